@@ -1,0 +1,111 @@
+//! Safe file output: never a half-written file, never a silent overwrite.
+//!
+//! Every file diffmorl produces (datasets, checkpoints, results) goes through
+//! [`write_atomic`]: the bytes are written to a temporary file in the destination's
+//! directory, flushed to disk, and renamed over the destination in one step, so a crash
+//! or an error leaves either the old file or the new one, never a truncated mix.
+
+use std::fs;
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+/// What to do when the destination already exists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverwritePolicy {
+    /// Refuse with an error (the default for results and datasets).
+    Refuse,
+    /// Replace the old file (checkpoints, or when the user said `--force`).
+    Replace,
+}
+
+fn temp_path(dest: &Path) -> PathBuf {
+    let name = dest
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let unique = format!(
+        ".{name}.{}.{}.tmp",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0)
+    );
+    dest.with_file_name(unique)
+}
+
+/// Writes a file atomically. `write` receives a buffered writer on a temporary file next
+/// to `dest`; on success the temporary file is synced and renamed to `dest`; on any error
+/// (from `write` or from the file system) it is removed and `dest` is left untouched.
+pub fn write_atomic<E, F>(dest: &Path, policy: OverwritePolicy, write: F) -> Result<(), E>
+where
+    E: From<io::Error>,
+    F: FnOnce(&mut io::BufWriter<fs::File>) -> Result<(), E>,
+{
+    if policy == OverwritePolicy::Refuse && dest.exists() {
+        return Err(io::Error::new(
+            io::ErrorKind::AlreadyExists,
+            format!(
+                "{} already exists; refusing to overwrite it (choose another path or pass --force)",
+                dest.display()
+            ),
+        )
+        .into());
+    }
+    if let Some(dir) = dest.parent() {
+        if !dir.as_os_str().is_empty() && !dir.exists() {
+            fs::create_dir_all(dir)?;
+        }
+    }
+    let tmp = temp_path(dest);
+    let result = (|| -> Result<(), E> {
+        let file = fs::File::create(&tmp)?;
+        let mut buf = io::BufWriter::with_capacity(1 << 20, file);
+        write(&mut buf)?;
+        buf.flush()?;
+        let file = buf.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        fs::rename(&tmp, dest)?;
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Writes `bytes` to `dest` atomically (see [`write_atomic`]).
+pub fn write_bytes_atomic(dest: &Path, policy: OverwritePolicy, bytes: &[u8]) -> io::Result<()> {
+    write_atomic(dest, policy, |w| w.write_all(bytes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_and_refuses_to_overwrite() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("sub/out.txt");
+        write_bytes_atomic(&p, OverwritePolicy::Refuse, b"one").unwrap();
+        assert_eq!(fs::read(&p).unwrap(), b"one");
+        let err = write_bytes_atomic(&p, OverwritePolicy::Refuse, b"two").unwrap_err();
+        assert_eq!(err.kind(), io::ErrorKind::AlreadyExists);
+        assert_eq!(fs::read(&p).unwrap(), b"one");
+        write_bytes_atomic(&p, OverwritePolicy::Replace, b"two").unwrap();
+        assert_eq!(fs::read(&p).unwrap(), b"two");
+    }
+
+    #[test]
+    fn failed_write_leaves_nothing_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.bin");
+        let r: io::Result<()> = write_atomic(&p, OverwritePolicy::Refuse, |w| {
+            w.write_all(b"partial")?;
+            Err(io::Error::other("boom"))
+        });
+        assert!(r.is_err());
+        assert!(!p.exists());
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0, "temp file removed");
+    }
+}

@@ -1,0 +1,228 @@
+//! Preference-lacking regions and the classification of evaluated preferences.
+//!
+//! The paper's incomplete datasets (§4.1, App. B.2) remove every trajectory whose
+//! preference lies in a union of L1 balls. Its "radius r" is per objective: the ball
+//! B(c, r) rejects ‖ω − c‖₁ ≤ r · n_objectives (centre [0.5, 0.5], radius 0.1 rejects
+//! ω0 ∈ [0.4, 0.6]). Evaluated preferences are then in-distribution, interpolation
+//! (inside a lacking region) or extrapolation (outside the data's preference range).
+
+use serde::{Deserialize, Serialize};
+
+/// Slack for boundary comparisons, so that grid points lying exactly on a ball's
+/// boundary (e.g. ω0 = 0.4 for the example above) are inside despite round-off.
+const BOUNDARY_EPS: f64 = 1e-9;
+
+/// One L1 ball with the paper's per-objective radius convention.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct L1Ball {
+    /// Centre (a preference).
+    pub center: Vec<f64>,
+    /// Paper radius r; the ball is ‖ω − c‖₁ ≤ r · n_objectives.
+    pub radius: f64,
+}
+
+impl L1Ball {
+    /// The L1 threshold ε = r · n_objectives.
+    pub fn epsilon(&self) -> f64 {
+        self.radius * self.center.len() as f64
+    }
+
+    /// True if ‖ω − c‖₁ ≤ ε.
+    pub fn contains(&self, pref: &[f64]) -> bool {
+        let d: f64 = pref
+            .iter()
+            .zip(&self.center)
+            .map(|(a, b)| (a - b).abs())
+            .sum();
+        d <= self.epsilon() + BOUNDARY_EPS
+    }
+}
+
+/// A union of L1 balls (possibly empty: a complete dataset).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LackingRegion {
+    /// The balls.
+    pub balls: Vec<L1Ball>,
+}
+
+/// A malformed lacking region.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RegionError {
+    /// Centres and radii given in different numbers.
+    #[error("{centers} centre(s) but {radii} radius/radii: give one --radius per --center")]
+    Count {
+        /// Centres given.
+        centers: usize,
+        /// Radii given.
+        radii: usize,
+    },
+    /// A centre has the wrong number of components or is not a preference.
+    #[error("centre {index}: {reason}")]
+    Center {
+        /// Which centre.
+        index: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A radius is negative or not finite.
+    #[error("radius {index} is {radius}; expected a finite number >= 0")]
+    Radius {
+        /// Which radius.
+        index: usize,
+        /// Its value.
+        radius: f64,
+    },
+}
+
+impl LackingRegion {
+    /// Builds a region from paired centres and radii, checking each centre is a
+    /// preference over `n_objectives` objectives.
+    pub fn new(
+        centers: Vec<Vec<f64>>,
+        radii: Vec<f64>,
+        n_objectives: usize,
+    ) -> Result<Self, RegionError> {
+        if centers.len() != radii.len() {
+            return Err(RegionError::Count {
+                centers: centers.len(),
+                radii: radii.len(),
+            });
+        }
+        let mut balls = Vec::with_capacity(centers.len());
+        for (index, (center, radius)) in centers.into_iter().zip(radii).enumerate() {
+            crate::validate_preference(&center, n_objectives).map_err(|e| RegionError::Center {
+                index,
+                reason: e.to_string(),
+            })?;
+            if !(radius.is_finite() && radius >= 0.0) {
+                return Err(RegionError::Radius { index, radius });
+            }
+            balls.push(L1Ball { center, radius });
+        }
+        Ok(Self { balls })
+    }
+
+    /// True if no ball is defined.
+    pub fn is_empty(&self) -> bool {
+        self.balls.is_empty()
+    }
+
+    /// True if `pref` lies in any ball.
+    pub fn contains(&self, pref: &[f64]) -> bool {
+        self.balls.iter().any(|b| b.contains(pref))
+    }
+}
+
+/// Where an evaluated preference lies relative to the training data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PreferenceKind {
+    /// Inside the data's preference range and outside every lacking region.
+    InDistribution,
+    /// Inside a lacking region (within the data's range).
+    Interpolation,
+    /// Outside the data's per-objective preference range.
+    Extrapolation,
+}
+
+impl PreferenceKind {
+    /// Lower-case label used in tables and files.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::InDistribution => "in_distribution",
+            Self::Interpolation => "interpolation",
+            Self::Extrapolation => "extrapolation",
+        }
+    }
+}
+
+/// The training data's preference support: per-objective range minus a lacking region.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PreferenceRegion {
+    /// Smallest preference component per objective in the training data.
+    pub pref_min: Vec<f64>,
+    /// Largest preference component per objective in the training data.
+    pub pref_max: Vec<f64>,
+    /// Regions removed from the data.
+    pub lacking: LackingRegion,
+}
+
+impl PreferenceRegion {
+    /// Classifies one preference. Outside the range wins over inside a ball: a ball that
+    /// sticks out of the data's range does not turn extrapolation into interpolation.
+    pub fn classify(&self, pref: &[f64]) -> PreferenceKind {
+        let inside_range = pref
+            .iter()
+            .zip(self.pref_min.iter().zip(&self.pref_max))
+            .all(|(&w, (&lo, &hi))| lo - BOUNDARY_EPS <= w && w <= hi + BOUNDARY_EPS);
+        if !inside_range {
+            PreferenceKind::Extrapolation
+        } else if self.lacking.contains(pref) {
+            PreferenceKind::Interpolation
+        } else {
+            PreferenceKind::InDistribution
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_example_radius_convention() {
+        let r = LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2).unwrap();
+        assert!(r.contains(&[0.4, 0.6]));
+        assert!(r.contains(&[0.6, 0.4]));
+        assert!(r.contains(&[0.5, 0.5]));
+        assert!(!r.contains(&[0.39, 0.61]));
+        assert!(!r.contains(&[0.61, 0.39]));
+    }
+
+    #[test]
+    fn several_balls_and_three_objectives() {
+        let r = LackingRegion::new(
+            vec![vec![0.2, 0.8], vec![0.8, 0.2]],
+            vec![0.05, 0.1],
+            2,
+        )
+        .unwrap();
+        assert!(r.contains(&[0.24, 0.76]));
+        assert!(!r.contains(&[0.26, 0.74]));
+        assert!(r.contains(&[0.89, 0.11]));
+        assert!(!r.contains(&[0.5, 0.5]));
+        let r3 = LackingRegion::new(vec![vec![1.0 / 3.0; 3]], vec![0.1], 3).unwrap();
+        // ε = 0.3 in L1.
+        assert!(r3.contains(&[0.4, 0.3, 0.3]));
+        assert!(!r3.contains(&[0.5, 0.25, 0.25]));
+    }
+
+    #[test]
+    fn malformed_regions() {
+        assert!(matches!(
+            LackingRegion::new(vec![vec![0.5, 0.5]], vec![], 2),
+            Err(RegionError::Count { .. })
+        ));
+        assert!(matches!(
+            LackingRegion::new(vec![vec![0.7, 0.7]], vec![0.1], 2),
+            Err(RegionError::Center { index: 0, .. })
+        ));
+        assert!(matches!(
+            LackingRegion::new(vec![vec![0.5, 0.5]], vec![-0.1], 2),
+            Err(RegionError::Radius { .. })
+        ));
+    }
+
+    #[test]
+    fn classification() {
+        let region = PreferenceRegion {
+            pref_min: vec![0.1, 0.1],
+            pref_max: vec![0.9, 0.9],
+            lacking: LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2).unwrap(),
+        };
+        assert_eq!(region.classify(&[0.05, 0.95]), PreferenceKind::Extrapolation);
+        assert_eq!(region.classify(&[0.5, 0.5]), PreferenceKind::Interpolation);
+        assert_eq!(region.classify(&[0.3, 0.7]), PreferenceKind::InDistribution);
+        assert_eq!(region.classify(&[0.1, 0.9]), PreferenceKind::InDistribution);
+    }
+}

@@ -1,0 +1,46 @@
+//! What a denoising network is conditioned on, and the one method the diffusion
+//! process needs from it.
+//!
+//! The diffusion crate only sees [`Denoiser`]; any network (temporal U-Net, the "PC"
+//! ablation, a DiT for MODULI) plugs in by implementing it, as in CleanDiffuser where
+//! the diffusion process, the denoising network and the condition encoder are separate
+//! parts that combine freely.
+
+use tch::Tensor;
+
+/// Conditioning of one batch: the preference ω is always given; the return condition
+/// ω ⊙ R/R_max can be masked out (classifier-free guidance's "null" condition).
+#[derive(Debug)]
+pub struct Condition {
+    /// Preferences ω, shape `[B, n_objectives]`, float32.
+    pub preference: Tensor,
+    /// Weighted normalised returns ω ⊙ R / R_max, shape `[B, n_objectives]`, float32.
+    pub weighted_return: Tensor,
+    /// Shape `[B]`, float32: 1 where the return condition is used, 0 where the network
+    /// must use its null return embedding instead.
+    pub return_mask: Tensor,
+}
+
+impl Condition {
+    /// Number of rows in the batch.
+    pub fn batch_size(&self) -> i64 {
+        self.preference.size()[0]
+    }
+
+    /// A shallow copy (tensors share storage).
+    pub fn shallow_clone(&self) -> Self {
+        Self {
+            preference: self.preference.shallow_clone(),
+            weighted_return: self.weighted_return.shallow_clone(),
+            return_mask: self.return_mask.shallow_clone(),
+        }
+    }
+}
+
+/// A network that predicts the noise ε in a noisy trajectory.
+pub trait Denoiser {
+    /// Predicts ε for `x_t` (shape `[B, H, C]`: batch, horizon, channels) at diffusion
+    /// step indices `t` (shape `[B]`, int64, 0-based) under `cond`. `train` switches
+    /// dropout and similar layers.
+    fn predict_eps(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, train: bool) -> Tensor;
+}
