@@ -18,6 +18,7 @@ pub mod preference;
 pub mod region;
 pub mod sampler;
 pub mod seed;
+pub mod tensorfile;
 
 pub use grid::PreferenceGrid;
 pub use io::{write_atomic, OverwritePolicy};

@@ -236,8 +236,8 @@ fn affine_dirichlet(rng: &mut Rng, bounds: &PreferenceBounds, a_lo: f64, a_hi: f
     } else {
         vec![1.0 / n as f64; n]
     };
-    for i in 0..n {
-        w[i] = w[i] * (bounds.hi[i] - bounds.lo[i]) + bounds.lo[i];
+    for (wi, (lo, hi)) in w.iter_mut().zip(bounds.lo.iter().zip(&bounds.hi)) {
+        *wi = *wi * (hi - lo) + lo;
     }
     let s: f64 = w.iter().sum();
     w.iter().map(|x| x / s).collect()

@@ -1,0 +1,36 @@
+//! Multi-objective metrics for diffmorl (SPEC §6), all for **maximisation**:
+//!
+//! * [`non_dominated`]: indices of the strictly non-dominated points,
+//!   O(n log n) sweeps for 2 and 3 objectives;
+//! * [`hypervolume`] (HV): exact, w.r.t. a reference point (SPEC: the
+//!   origin), points below it dropped; sweeps for 2-D / 3-D, slicing above;
+//! * [`sparsity()`] (SP): PGMORL/PEDA sparsity of the strictly non-dominated
+//!   points (see the [`sparsity`](mod@sparsity) module for how we follow PEDA);
+//! * [`return_mismatch_per_preference`] (RM): L1 distance between each
+//!   evaluated return and its target return from the complete expert dataset,
+//!   with [`mean_over`] to report it inside a lacking region and over all;
+//! * [`summarize`]: HV, SP and counts in one serialisable [`FrontSummary`].
+//!
+//! Point sets are slices of anything `AsRef<[f64]>` (`Vec<Vec<f64>>`,
+//! `[[f64; 3]]`, ...), one row per point. Every fallible function validates
+//! its input (equal dimensions, finite values, matching reference) and
+//! returns a [`MetricsError`] saying which row and coordinate is wrong; no
+//! function panics on any input.
+#![warn(missing_docs)]
+
+mod error;
+mod flat;
+mod hypervolume;
+mod mismatch;
+mod pareto;
+pub mod sparsity;
+mod summary;
+
+pub use error::MetricsError;
+pub use hypervolume::hypervolume;
+pub use mismatch::{
+    match_reference, mean, mean_over, return_mismatch_per_preference, PREFERENCE_TIE_TOLERANCE,
+};
+pub use pareto::{non_dominated, try_non_dominated};
+pub use sparsity::{sparsity, sparsity_front, sparsity_of_set, sparsity_with_reference};
+pub use summary::{summarize, FrontSummary};

@@ -1,0 +1,39 @@
+//! One-call summary of a front, as written to a run's results files.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{hypervolume, sparsity_with_reference, try_non_dominated, MetricsError};
+
+/// Hypervolume, sparsity and point counts of one evaluated point set.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrontSummary {
+    /// Exact hypervolume w.r.t. the reference ([`hypervolume`]).
+    pub hv: f64,
+    /// PEDA-compatible sparsity with points below the same reference dropped
+    /// ([`sparsity_with_reference`]).
+    pub sp: f64,
+    /// Number of input points (all of them, before any filtering).
+    pub n_points: usize,
+    /// Number of distinct strictly non-dominated values among *all* points
+    /// ([`crate::non_dominated`]; points below the reference are not
+    /// dropped and duplicates count once).
+    pub n_nondominated: usize,
+}
+
+/// Computes a [`FrontSummary`] of `points` with respect to `reference`
+/// (SPEC §6 uses the origin).
+///
+/// # Errors
+/// As [`hypervolume`]: ragged, zero-dimensional or non-finite points, or a bad
+/// reference.
+pub fn summarize<P: AsRef<[f64]>>(
+    points: &[P],
+    reference: &[f64],
+) -> Result<FrontSummary, MetricsError> {
+    Ok(FrontSummary {
+        hv: hypervolume(points, reference)?,
+        sp: sparsity_with_reference(points, reference)?,
+        n_points: points.len(),
+        n_nondominated: try_non_dominated(points)?.len(),
+    })
+}

@@ -1,0 +1,365 @@
+//! Checks the fast algorithms against independent, obviously-correct
+//! brute-force versions on seeded random inputs, plus hand-computed cases.
+
+use diffmorl_metrics::{
+    hypervolume, non_dominated, sparsity, summarize, try_non_dominated, FrontSummary, MetricsError,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The O(n²) definition: strictly non-dominated, duplicates kept once (first
+/// index).
+fn naive_non_dominated(points: &[Vec<f64>]) -> Vec<usize> {
+    let dominates = |q: &[f64], p: &[f64]| {
+        q.iter().zip(p).all(|(a, b)| a >= b) && q.iter().zip(p).any(|(a, b)| a > b)
+    };
+    (0..points.len())
+        .filter(|&i| {
+            let p = &points[i];
+            !points.iter().any(|q| dominates(q, p)) && !points[..i].iter().any(|q| q == p)
+        })
+        .collect()
+}
+
+/// Union-of-boxes volume on the grid of distinct coordinates: a grid cell is
+/// covered iff some point is >= the cell's upper corner in every coordinate.
+fn brute_hypervolume(points: &[Vec<f64>], reference: &[f64]) -> f64 {
+    let d = reference.len();
+    let kept: Vec<&Vec<f64>> = points
+        .iter()
+        .filter(|p| p.iter().zip(reference).all(|(v, r)| v >= r))
+        .collect();
+    let axes: Vec<Vec<f64>> = (0..d)
+        .map(|j| {
+            let mut a: Vec<f64> = kept.iter().map(|p| p[j]).collect();
+            a.push(reference[j]);
+            a.sort_by(f64::total_cmp);
+            a.dedup();
+            a
+        })
+        .collect();
+    let cells: Vec<usize> = axes.iter().map(|a| a.len() - 1).collect();
+    if cells.contains(&0) {
+        return 0.0;
+    }
+    let mut idx = vec![0usize; d];
+    let mut total = 0.0;
+    'outer: loop {
+        let covered = kept
+            .iter()
+            .any(|p| (0..d).all(|j| p[j] >= axes[j][idx[j] + 1]));
+        if covered {
+            total += (0..d)
+                .map(|j| axes[j][idx[j] + 1] - axes[j][idx[j]])
+                .product::<f64>();
+        }
+        for j in 0..d {
+            idx[j] += 1;
+            if idx[j] < cells[j] {
+                continue 'outer;
+            }
+            idx[j] = 0;
+        }
+        break;
+    }
+    total
+}
+
+fn random_points(rng: &mut ChaCha8Rng, n: usize, d: usize, ints: bool) -> Vec<Vec<f64>> {
+    (0..n)
+        .map(|_| {
+            (0..d)
+                .map(|_| {
+                    if ints {
+                        // Few distinct values: many ties and exact duplicates,
+                        // some below the reference 0.
+                        f64::from(rng.random_range(-1..6i32))
+                    } else {
+                        rng.random_range(-0.2..1.0)
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Points on the positive part of a sphere: no point dominates another.
+fn sphere_points(rng: &mut ChaCha8Rng, n: usize, d: usize) -> Vec<Vec<f64>> {
+    (0..n)
+        .map(|_| {
+            let v: Vec<f64> = (0..d).map(|_| rng.random_range(0.01..1.0)).collect();
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            v.into_iter().map(|x| x / norm).collect()
+        })
+        .collect()
+}
+
+fn assert_close(a: f64, b: f64, what: &str) {
+    let tol = 1e-9 * a.abs().max(b.abs()).max(1.0);
+    assert!((a - b).abs() <= tol, "{what}: {a} vs {b}");
+}
+
+#[test]
+fn non_dominated_matches_definition() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for d in 1..=5 {
+        for trial in 0..200 {
+            let n = rng.random_range(0..40);
+            let pts = random_points(&mut rng, n, d, trial % 2 == 0);
+            let expected = naive_non_dominated(&pts);
+            assert_eq!(non_dominated(&pts), expected, "d={d} trial={trial} {pts:?}");
+            assert_eq!(try_non_dominated(&pts).unwrap(), expected);
+        }
+    }
+}
+
+#[test]
+fn hypervolume_matches_brute_force() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for (d, max_n, trials) in [
+        (1, 30, 50),
+        (2, 30, 300),
+        (3, 30, 300),
+        (4, 14, 80),
+        (5, 8, 30),
+    ] {
+        for trial in 0..trials {
+            let n = rng.random_range(0..=max_n);
+            let ints = trial % 3 == 0;
+            let pts = if trial % 5 == 4 {
+                sphere_points(&mut rng, n, d)
+            } else {
+                random_points(&mut rng, n, d, ints)
+            };
+            let reference: Vec<f64> = if trial % 4 == 1 {
+                (0..d).map(|_| rng.random_range(-0.5..0.3)).collect()
+            } else {
+                vec![0.0; d]
+            };
+            let fast = hypervolume(&pts, &reference).unwrap();
+            let slow = brute_hypervolume(&pts, &reference);
+            assert_close(fast, slow, &format!("d={d} trial={trial}"));
+        }
+    }
+}
+
+#[test]
+fn hand_cases() {
+    let r2 = [0.0, 0.0];
+    assert_eq!(
+        hypervolume(&[[1.0, 3.0], [2.0, 2.0], [3.0, 1.0]], &r2).unwrap(),
+        6.0
+    );
+    // Order, dominated points and duplicates change nothing.
+    let messy = [
+        [2.0, 2.0],
+        [3.0, 1.0],
+        [1.0, 1.0],
+        [1.0, 3.0],
+        [2.0, 2.0],
+        [0.0, 0.0],
+    ];
+    assert_eq!(hypervolume(&messy, &r2).unwrap(), 6.0);
+    // Points below the reference are dropped even if they would add volume.
+    let below = [
+        [1.0, 3.0],
+        [2.0, 2.0],
+        [3.0, 1.0],
+        [10.0, -0.5],
+        [-1.0, 10.0],
+    ];
+    assert_eq!(hypervolume(&below, &r2).unwrap(), 6.0);
+    // A point on the reference adds nothing.
+    assert_eq!(hypervolume(&[[5.0, 0.0]], &r2).unwrap(), 0.0);
+
+    // 3-D: boxes 2×1×1, 1×2×1, 1×1×2 overlap in the unit cube: 3·2 − 3·1 + 1 = 4.
+    let pts3 = [[2.0, 1.0, 1.0], [1.0, 2.0, 1.0], [1.0, 1.0, 2.0]];
+    assert_eq!(hypervolume(&pts3, &[0.0; 3]).unwrap(), 4.0);
+    // Add a point covering (0,3)×(0,3)×(0,0.5): 4 + 9·0.5 − overlap(3 unit-ish
+    // boxes cut at z = 0.5: area 2+2+1−1−1−1+1 = 3)·0.5 = 4 + 4.5 − 1.5 = 7.
+    let mut pts3b = pts3.to_vec();
+    pts3b.push([3.0, 3.0, 0.5]);
+    assert_eq!(hypervolume(&pts3b, &[0.0; 3]).unwrap(), 7.0);
+    // 4-D single box and two nested boxes.
+    assert_eq!(
+        hypervolume(&[[1.0, 2.0, 3.0, 4.0]], &[0.0; 4]).unwrap(),
+        24.0
+    );
+    assert_eq!(
+        hypervolume(&[[1.0, 2.0, 3.0, 4.0], [0.5, 1.0, 1.0, 1.0]], &[0.0; 4]).unwrap(),
+        24.0
+    );
+    // 1-D.
+    assert_eq!(hypervolume(&[[2.0], [5.0], [-1.0]], &[1.0]).unwrap(), 4.0);
+
+    // Single point, empty set.
+    assert_eq!(hypervolume(&[[2.0, 3.0]], &r2).unwrap(), 6.0);
+    let empty: Vec<Vec<f64>> = vec![];
+    assert_eq!(hypervolume(&empty, &r2).unwrap(), 0.0);
+    assert_eq!(sparsity(&empty).unwrap(), 0.0);
+    assert!(non_dominated(&empty).is_empty());
+}
+
+#[test]
+fn errors_name_the_problem() {
+    let r2 = [0.0, 0.0];
+    let ragged = vec![vec![1.0, 2.0], vec![1.0, 2.0], vec![3.0]];
+    assert_eq!(
+        hypervolume(&ragged, &r2),
+        Err(MetricsError::DimensionMismatch {
+            what: "points",
+            index: 2,
+            expected: 2,
+            got: 1
+        })
+    );
+    let nan = vec![vec![1.0, 2.0], vec![1.0, f64::NAN]];
+    assert!(matches!(
+        sparsity(&nan),
+        Err(MetricsError::NonFinite {
+            what: "points",
+            index: 1,
+            coordinate: 1,
+            ..
+        })
+    ));
+    assert_eq!(
+        hypervolume(&[[1.0, 2.0]], &[0.0; 3]),
+        Err(MetricsError::ReferenceLength {
+            expected: 2,
+            got: 3
+        })
+    );
+    assert!(matches!(
+        hypervolume(&[[1.0, 2.0]], &[0.0, f64::NEG_INFINITY]),
+        Err(MetricsError::NonFiniteReference { coordinate: 1, .. })
+    ));
+    let zero: Vec<Vec<f64>> = vec![vec![]];
+    assert_eq!(
+        hypervolume(&zero, &[]),
+        Err(MetricsError::ZeroDimension { what: "points" })
+    );
+    let empty: Vec<Vec<f64>> = vec![];
+    assert_eq!(
+        hypervolume(&empty, &[]),
+        Err(MetricsError::ZeroDimension { what: "reference" })
+    );
+    // Messages carry the context.
+    let msg = hypervolume(&ragged, &r2).unwrap_err().to_string();
+    assert!(
+        msg.contains("points[2]") && msg.contains('1') && msg.contains('2'),
+        "{msg}"
+    );
+}
+
+#[test]
+fn summary_counts_and_serde() {
+    let pts = [
+        [1.0, 5.0],
+        [2.0, 3.0],
+        [4.0, 1.0],
+        [2.0, 3.0],
+        [0.5, 0.5],
+        [-1.0, 9.0],
+    ];
+    let s = summarize(&pts, &[0.0, 0.0]).unwrap();
+    // HV of (1,5),(2,3),(4,1): 1·5 + 1·3 + 2·1 = 10.
+    assert_eq!(s.hv, 10.0);
+    // SP front keeps the duplicate (PEDA): 13 / (4 − 1).
+    assert!((s.sp - 13.0 / 3.0).abs() < 1e-15);
+    assert_eq!(s.n_points, 6);
+    // (-1, 9) is non-dominated among all points; the duplicate counts once.
+    assert_eq!(s.n_nondominated, 4);
+    let json = serde_json::to_string(&s).unwrap();
+    let back: FrontSummary = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, s);
+}
+
+/// 50 000 points must be handled by the O(n log n) paths; this test finishes
+/// in a fraction of a second at the test profile's opt-level 1 and would take
+/// minutes if anything were quadratic. No timing assertion (CI noise).
+#[test]
+fn large_fronts_are_not_quadratic() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let n = 50_000;
+    // Uniform cube: small front. Sphere: every point on the front, which is
+    // the worst case for the staircases.
+    for d in [2, 3] {
+        for pts in [
+            random_points(&mut rng, n, d, false),
+            sphere_points(&mut rng, n, d),
+        ] {
+            let nd = non_dominated(&pts);
+            let hv = hypervolume(&pts, &vec![0.0; d]).unwrap();
+            let sp = sparsity(&pts).unwrap();
+            assert!(!nd.is_empty() && hv > 0.0 && sp >= 0.0);
+        }
+    }
+    // All-front check for the sphere: nothing can be dominated.
+    let pts = sphere_points(&mut rng, n, 3);
+    assert_eq!(non_dominated(&pts).len(), n);
+    // HV of a fine sphere sample approaches the octant volume π/6 from below.
+    let hv = hypervolume(&pts, &[0.0; 3]).unwrap();
+    assert!(hv < std::f64::consts::PI / 6.0 && hv > 0.45, "{hv}");
+}
+
+/// SPEC sizes: 501 evaluated preferences against a 50 000-trajectory dataset.
+/// One linear scan per preference; no timing assertion.
+#[test]
+fn return_mismatch_at_spec_size() {
+    use diffmorl_metrics::{match_reference, mean, mean_over, return_mismatch_per_preference};
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let n_ref = 50_000;
+    let reference_prefs: Vec<[f64; 2]> = (0..n_ref)
+        .map(|_| {
+            let w = rng.random_range(0.0..1.0);
+            [w, 1.0 - w]
+        })
+        .collect();
+    let reference_returns: Vec<[f64; 2]> = reference_prefs
+        .iter()
+        .map(|w| [100.0 * w[0] + rng.random_range(0.0..5.0), 100.0 * w[1]])
+        .collect();
+    let eval_prefs: Vec<[f64; 2]> = (0..=500)
+        .map(|i| {
+            let w = f64::from(i) / 500.0;
+            [w, 1.0 - w]
+        })
+        .collect();
+    let eval_returns: Vec<[f64; 2]> = eval_prefs
+        .iter()
+        .map(|w| [100.0 * w[0], 100.0 * w[1]])
+        .collect();
+    let rm = return_mismatch_per_preference(
+        &eval_prefs,
+        &eval_returns,
+        &reference_prefs,
+        &reference_returns,
+    )
+    .unwrap();
+    let matched = match_reference(&eval_prefs, &reference_prefs, &reference_returns).unwrap();
+    assert_eq!(rm.len(), 501);
+    // Spot-check against a direct scan for a few preferences.
+    for e in [0usize, 137, 250, 500] {
+        let w = eval_prefs[e];
+        let dist = |r: &[f64; 2]| (w[0] - r[0]).abs() + (w[1] - r[1]).abs();
+        let best = reference_prefs
+            .iter()
+            .map(dist)
+            .fold(f64::INFINITY, f64::min);
+        let r = matched[e];
+        assert!(dist(&reference_prefs[r]) <= best + 1e-12);
+        let g = reference_returns[r];
+        assert_close(
+            rm[e],
+            (g[0] - eval_returns[e][0]).abs() + (g[1] - eval_returns[e][1]).abs(),
+            "rm",
+        );
+    }
+    let lacking: Vec<bool> = eval_prefs
+        .iter()
+        .map(|w| (0.4..=0.6).contains(&w[0]))
+        .collect();
+    assert!(mean_over(&rm, &lacking).unwrap().is_some());
+    assert!(mean(&rm).unwrap() >= 0.0);
+}
