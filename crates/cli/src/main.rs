@@ -1,0 +1,64 @@
+//! `diffmorl`: the command line. A thin layer: every command parses its arguments,
+//! calls one library function and prints or writes the result.
+
+mod dataset_cmd;
+mod metrics_cmd;
+mod run_cmd;
+
+use clap::{Parser, Subcommand};
+
+/// Offline multi-objective RL with preference-conditioned diffusion planners.
+#[derive(Parser)]
+#[command(name = "diffmorl", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Hypervolume, sparsity and front size of a set of return vectors.
+    Metrics(metrics_cmd::MetricsArgs),
+    /// Dataset tools: stats, convert, make-incomplete, collect.
+    #[command(subcommand)]
+    Dataset(dataset_cmd::DatasetCommand),
+    /// List the environment ids.
+    Envs,
+    /// Train a planner on a dataset.
+    Train(run_cmd::TrainArgs),
+    /// Evaluate a trained planner over a preference grid (HV, SP, RM, plots).
+    Eval(run_cmd::EvalArgs),
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Metrics(a) => metrics_cmd::run(a),
+        Command::Dataset(c) => dataset_cmd::run(c),
+        Command::Train(a) => run_cmd::train_cmd(a),
+        Command::Eval(a) => run_cmd::eval_cmd(a).map(|_| ()),
+        Command::Envs => {
+            for id in diffmorl_envs::env_ids() {
+                let env = diffmorl_envs::make_env(id)?;
+                let s = env.spec();
+                println!(
+                    "{id:<16} obs {:>3}  act {:>2}  objectives {} [{}]  max steps {}",
+                    s.obs_dim,
+                    s.act_dim,
+                    s.n_objectives,
+                    s.objective_names.join(", "),
+                    s.max_episode_steps
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        // One line: the cause chain joined, as the issue asks for.
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

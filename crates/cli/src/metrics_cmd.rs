@@ -1,0 +1,48 @@
+//! `diffmorl metrics FILE [--ref 0,0] [--json]`.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use clap::Args;
+
+/// Arguments of `diffmorl metrics`.
+#[derive(Args)]
+pub struct MetricsArgs {
+    /// CSV (one return vector a row, optional header) or JSON (list of lists).
+    file: PathBuf,
+    /// Hypervolume reference point, comma-separated (default: the origin).
+    #[arg(long = "ref", value_name = "X,Y,..", allow_hyphen_values = true)]
+    reference: Option<String>,
+    /// Print a JSON object with keys hv, sp, n_points, n_nondominated.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: MetricsArgs) -> anyhow::Result<()> {
+    let points = diffmorl_data::points::read_points(&a.file)?;
+    let d = points[0].len();
+    let reference = match &a.reference {
+        Some(r) => diffmorl_core::preference::parse_vector(r)
+            .map_err(anyhow::Error::msg)
+            .context("--ref")?,
+        None => vec![0.0; d],
+    };
+    if reference.len() != d {
+        bail!(
+            "--ref has {} values but the points in {} have {d}",
+            reference.len(),
+            a.file.display()
+        );
+    }
+    let s = diffmorl_metrics::summarize(&points, &reference)
+        .with_context(|| a.file.display().to_string())?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+    } else {
+        println!("hypervolume:    {:.10e}", s.hv);
+        println!("sparsity:       {:.10e}", s.sp);
+        println!("points:         {}", s.n_points);
+        println!("non-dominated:  {}", s.n_nondominated);
+    }
+    Ok(())
+}

@@ -1,0 +1,177 @@
+//! Collecting datasets by running a behaviour policy on an environment.
+//!
+//! Trajectory i draws its preference and its policy noise from stream i of the master
+//! seed and resets its environment with seed i of a second stream, so the dataset is the
+//! same for the same seed whatever the number of threads. Attempts run in parallel in
+//! batches; accepted trajectories are appended in attempt order.
+
+use diffmorl_core::{PreferenceSampler, SeedStream};
+use diffmorl_envs::{make_env, Policy};
+use rayon::prelude::*;
+
+use crate::dataset::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
+use crate::DataError;
+
+/// Which trajectories to collect.
+#[derive(Debug, Clone)]
+pub struct CollectConfig {
+    /// Environment id (see `diffmorl_envs::env_ids`).
+    pub env_id: String,
+    /// Number of trajectories to keep.
+    pub n_trajectories: usize,
+    /// Master seed.
+    pub seed: u64,
+    /// Preference distribution given to the policy.
+    pub sampler: PreferenceSampler,
+    /// Label every trajectory with its normalised return R/ΣR instead of the sampled
+    /// preference: what D4MORL does for its policies, and what the grid case study needs
+    /// for a random policy that ignores the preference.
+    pub label_from_return: bool,
+    /// Give up after this many attempts per kept trajectory (when `accept` rejects).
+    pub max_attempts_per_trajectory: usize,
+}
+
+impl CollectConfig {
+    /// A configuration with the defaults: sampled preferences as labels, up to 1000
+    /// attempts per kept trajectory.
+    pub fn new(env_id: &str, n_trajectories: usize, seed: u64, sampler: PreferenceSampler) -> Self {
+        Self {
+            env_id: env_id.to_string(),
+            n_trajectories,
+            seed,
+            sampler,
+            label_from_return: false,
+            max_attempts_per_trajectory: 1000,
+        }
+    }
+}
+
+struct Rollout {
+    pref: Vec<f64>,
+    obs: Vec<f32>,
+    next: Vec<f32>,
+    act: Vec<f32>,
+    rew: Vec<f64>,
+    term: Vec<bool>,
+    ret: Vec<f64>,
+}
+
+fn rollout(cfg: &CollectConfig, policy: &dyn Policy, i: u64) -> Result<Rollout, DataError> {
+    let mut env = make_env(&cfg.env_id).map_err(|e| DataError::Argument(e.to_string()))?;
+    let spec = env.spec().clone();
+    let mut rng = SeedStream::new(cfg.seed, "collect").rng(i);
+    let env_seed = SeedStream::new(cfg.seed, "collect-env").seed(i);
+    let pref = cfg
+        .sampler
+        .sample(&mut rng)
+        .map_err(|e| DataError::Argument(e.to_string()))?;
+    let mut r = Rollout {
+        pref,
+        obs: Vec::new(),
+        next: Vec::new(),
+        act: Vec::new(),
+        rew: Vec::new(),
+        term: Vec::new(),
+        ret: vec![0.0; spec.n_objectives],
+    };
+    let mut obs = env.reset(env_seed);
+    for t in 0..spec.max_episode_steps {
+        let mut a = policy.act(&obs, &r.pref, t, &mut rng);
+        // Store what the environment actually executes (D4MORL stores clipped actions).
+        for (k, ak) in a.iter_mut().enumerate() {
+            *ak = ak.clamp(spec.action_low[k], spec.action_high[k]);
+        }
+        let step = env.step(&a);
+        r.obs.extend(obs.iter().map(|&x| x as f32));
+        r.next.extend(step.obs.iter().map(|&x| x as f32));
+        r.act.extend(a.iter().map(|&x| x as f32));
+        r.rew.extend_from_slice(&step.reward);
+        for (g, x) in r.ret.iter_mut().zip(&step.reward) {
+            *g += x;
+        }
+        let done = step.terminated || step.truncated || t + 1 == spec.max_episode_steps;
+        r.term.push(done);
+        obs = step.obs;
+        if done {
+            break;
+        }
+    }
+    if cfg.label_from_return {
+        let s: f64 = r.ret.iter().sum();
+        if !(s > 0.0) || r.ret.iter().any(|&g| g < 0.0) {
+            return Err(DataError::Argument(format!(
+                "cannot label trajectory {i} by its normalised return {:?}: needs non-negative returns with a positive sum",
+                r.ret
+            )));
+        }
+        r.pref = r.ret.iter().map(|g| g / s).collect();
+    }
+    Ok(r)
+}
+
+/// Collects `cfg.n_trajectories` trajectories of `policy`, keeping those whose vector
+/// return satisfies `accept` (all if `None`). `progress` is called with the number of
+/// trajectories kept so far.
+pub fn collect(
+    cfg: &CollectConfig,
+    policy: &dyn Policy,
+    accept: Option<&(dyn Fn(&[f64]) -> bool + Sync)>,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Dataset, DataError> {
+    if cfg.n_trajectories == 0 {
+        return Err(DataError::Argument("asked for 0 trajectories".into()));
+    }
+    let env = make_env(&cfg.env_id).map_err(|e| DataError::Argument(e.to_string()))?;
+    let spec = env.spec().clone();
+    if cfg.sampler.n_objectives() != spec.n_objectives {
+        return Err(DataError::Argument(format!(
+            "preference sampler has {} objectives but {} has {}",
+            cfg.sampler.n_objectives(),
+            spec.id,
+            spec.n_objectives
+        )));
+    }
+    let mut meta = DatasetMeta::new(spec.obs_dim, spec.act_dim, spec.n_objectives);
+    meta.env_id = Some(spec.id.clone());
+    meta.objective_names = spec.objective_names.clone();
+    let mut builder = DatasetBuilder::new(meta);
+    let max_attempts = cfg.n_trajectories.saturating_mul(cfg.max_attempts_per_trajectory.max(1));
+    let batch = (rayon::current_num_threads() * 64).max(64);
+    let mut next_attempt = 0usize;
+    while builder.len() < cfg.n_trajectories {
+        if next_attempt >= max_attempts {
+            return Err(DataError::Argument(format!(
+                "kept only {} of {} trajectories after {max_attempts} attempts: the acceptance filter is too strict",
+                builder.len(),
+                cfg.n_trajectories
+            )));
+        }
+        let need = cfg.n_trajectories - builder.len();
+        let size = if accept.is_some() { batch } else { need.min(batch) };
+        let end = (next_attempt + size).min(max_attempts);
+        let rollouts: Vec<Result<Rollout, DataError>> = (next_attempt..end)
+            .into_par_iter()
+            .map(|i| rollout(cfg, policy, i as u64))
+            .collect();
+        next_attempt = end;
+        for r in rollouts {
+            let r = r?;
+            if accept.is_some_and(|f| !f(&r.ret)) {
+                continue;
+            }
+            builder.push(TrajectoryRef {
+                preference: &r.pref,
+                observations: &r.obs,
+                next_observations: &r.next,
+                actions: &r.act,
+                raw_rewards: &r.rew,
+                terminals: &r.term,
+            })?;
+            if builder.len() == cfg.n_trajectories {
+                break;
+            }
+        }
+        progress(builder.len());
+    }
+    builder.finish()
+}

@@ -1,0 +1,448 @@
+//! From trajectories to training samples (SPEC §4 "Sample"): normalisation and
+//! horizon-H fragments with their conditions.
+//!
+//! A sample is `(ω, x, R)`: the trajectory's preference, a fragment
+//! `x = [s_t; a_t] … [s_{t+H−1}; a_{t+H−1}]` (rows of obs_dim + act_dim channels, all in
+//! [−1, 1]) and the normalised return label. Fragments that run past the end of a
+//! trajectory repeat its last state with a zero action; those rows are masked out of
+//! the loss. Starts are uniform over all steps of the dataset, so trajectories are drawn
+//! in proportion to their length (as PEDA does).
+
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+
+use crate::{DataError, Dataset};
+use diffmorl_core::seed::Rng;
+
+/// How states are scaled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StateScaling {
+    /// Per-dimension min-max to [−1, 1] (default: the sampler clips x0 to [−1, 1], so the
+    /// data must live there).
+    #[default]
+    MinMax,
+    /// Per-dimension (x − mean)/std (then clipped to [−1, 1] only by the sampler).
+    Gaussian,
+}
+
+/// Which return labels a fragment.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum ReturnLabel {
+    /// The trajectory's undiscounted vector return Σ_t r_t (the D4MORL objective; default).
+    #[default]
+    Trajectory,
+    /// The discounted return-to-go Σ_{k≥t} γ^{k−t} r_k from the fragment's start.
+    ToGo {
+        /// Discount γ.
+        gamma: f64,
+    },
+}
+
+/// Affine maps between raw data and the network's [−1, 1] space, fitted on a dataset and
+/// stored with every checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Normaliser {
+    /// State scaling mode.
+    pub state_scaling: StateScaling,
+    /// Per state dimension: normalised = (x − obs_shift) / obs_scale.
+    pub obs_shift: Vec<f64>,
+    /// See `obs_shift`.
+    pub obs_scale: Vec<f64>,
+    /// Per action dimension: normalised = (a − act_shift) / act_scale (data min-max).
+    pub act_shift: Vec<f64>,
+    /// See `act_shift`.
+    pub act_scale: Vec<f64>,
+    /// Per objective: normalised return = (R − ret_low) / (r_max − ret_low).
+    pub ret_low: Vec<f64>,
+    /// R_max: the largest trajectory return per objective.
+    pub r_max: Vec<f64>,
+}
+
+fn min_max<T: Copy + Into<f64>>(values: &[T], width: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut lo = vec![f64::INFINITY; width];
+    let mut hi = vec![f64::NEG_INFINITY; width];
+    for row in values.chunks_exact(width) {
+        for k in 0..width {
+            let v: f64 = row[k].into();
+            lo[k] = lo[k].min(v);
+            hi[k] = hi[k].max(v);
+        }
+    }
+    (lo, hi)
+}
+
+/// shift/scale mapping [lo, hi] onto [−1, 1]; a constant dimension maps to 0.
+fn to_unit(lo: &[f64], hi: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    lo.iter()
+        .zip(hi)
+        .map(|(&l, &h)| {
+            let half = (h - l) / 2.0;
+            ((l + h) / 2.0, if half > 1e-12 { half } else { 1.0 })
+        })
+        .unzip()
+}
+
+impl Normaliser {
+    /// Fits the maps on `dataset`.
+    ///
+    /// Returns are divided by R_max per objective (SPEC §4) when every trajectory return
+    /// of that objective is ≥ 0; tasks with negative returns (MO-LQR) instead map
+    /// [min return, R_max] to [0, 1], so that 1 still means "the best return in the data"
+    /// (the planner's target ω ⊙ 1) and the label keeps its direction.
+    pub fn fit(dataset: &Dataset, state_scaling: StateScaling) -> Self {
+        let m = dataset.meta();
+        let (obs_shift, obs_scale) = match state_scaling {
+            StateScaling::MinMax => {
+                let (lo, hi) = min_max(dataset.observations(), m.obs_dim);
+                to_unit(&lo, &hi)
+            }
+            StateScaling::Gaussian => {
+                let n = dataset.n_steps() as f64;
+                let mut mean = vec![0.0; m.obs_dim];
+                for row in dataset.observations().chunks_exact(m.obs_dim) {
+                    for k in 0..m.obs_dim {
+                        mean[k] += row[k] as f64 / n;
+                    }
+                }
+                let mut var = vec![0.0; m.obs_dim];
+                for row in dataset.observations().chunks_exact(m.obs_dim) {
+                    for k in 0..m.obs_dim {
+                        var[k] += (row[k] as f64 - mean[k]).powi(2) / n;
+                    }
+                }
+                let std = var.iter().map(|v| if v.sqrt() > 1e-12 { v.sqrt() } else { 1.0 }).collect();
+                (mean, std)
+            }
+        };
+        let (alo, ahi) = min_max(dataset.actions(), m.act_dim);
+        let (act_shift, act_scale) = to_unit(&alo, &ahi);
+        let returns = dataset.returns();
+        let r_max = dataset.r_max();
+        let ret_low = (0..m.n_objectives)
+            .map(|k| {
+                let lo = returns.iter().map(|g| g[k]).fold(f64::INFINITY, f64::min);
+                if lo >= 0.0 {
+                    0.0
+                } else {
+                    lo
+                }
+            })
+            .collect();
+        Self {
+            state_scaling,
+            obs_shift,
+            obs_scale,
+            act_shift,
+            act_scale,
+            ret_low,
+            r_max,
+        }
+    }
+
+    /// Normalises one state into `out`.
+    pub fn normalise_obs_into<T: Copy + Into<f64>>(&self, obs: &[T], out: &mut [f32]) {
+        for k in 0..obs.len() {
+            out[k] = ((obs[k].into() - self.obs_shift[k]) / self.obs_scale[k]) as f32;
+        }
+    }
+
+    /// Normalises one action into `out`.
+    pub fn normalise_action_into<T: Copy + Into<f64>>(&self, act: &[T], out: &mut [f32]) {
+        for k in 0..act.len() {
+            out[k] = ((act[k].into() - self.act_shift[k]) / self.act_scale[k]) as f32;
+        }
+    }
+
+    /// Maps a network action in [−1, 1] back to the environment's units.
+    pub fn denormalise_action(&self, act: &[f32]) -> Vec<f64> {
+        act.iter()
+            .enumerate()
+            .map(|(k, &a)| a as f64 * self.act_scale[k] + self.act_shift[k])
+            .collect()
+    }
+
+    /// Normalised return of a raw vector return.
+    pub fn normalise_return(&self, ret: &[f64]) -> Vec<f64> {
+        ret.iter()
+            .enumerate()
+            .map(|(k, &g)| {
+                let span = self.r_max[k] - self.ret_low[k];
+                if span.abs() > 1e-12 {
+                    (g - self.ret_low[k]) / span
+                } else {
+                    1.0
+                }
+            })
+            .collect()
+    }
+}
+
+/// How fragments are cut.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FragmentConfig {
+    /// Horizon H (rows per fragment).
+    pub horizon: usize,
+    /// Return label.
+    pub return_label: ReturnLabel,
+}
+
+/// A batch of samples, row-major f32 buffers ready to become tensors.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Batch {
+    /// Number of samples.
+    pub size: usize,
+    /// Rows per sample (H).
+    pub horizon: usize,
+    /// State channels (the first `obs_dim` of each row).
+    pub obs_dim: usize,
+    /// Action channels (the last `act_dim` of each row).
+    pub act_dim: usize,
+    /// Objectives.
+    pub n_objectives: usize,
+    /// Fragments `[size, horizon, obs_dim + act_dim]`.
+    pub x: Vec<f32>,
+    /// 1 for real rows, 0 for padding: `[size, horizon]`.
+    pub mask: Vec<f32>,
+    /// Preferences ω `[size, n_objectives]`.
+    pub preference: Vec<f32>,
+    /// Normalised return labels R `[size, n_objectives]` (the condition is ω ⊙ R).
+    pub ret: Vec<f32>,
+}
+
+impl Batch {
+    /// Channels per row.
+    pub fn channels(&self) -> usize {
+        self.obs_dim + self.act_dim
+    }
+
+    /// An empty batch with the same shape parameters.
+    pub fn empty_like(&self) -> Batch {
+        Batch {
+            size: 0,
+            x: Vec::new(),
+            mask: Vec::new(),
+            preference: Vec::new(),
+            ret: Vec::new(),
+            ..*self
+        }
+    }
+
+    /// Appends sample `i` of `other`.
+    pub fn push_from(&mut self, other: &Batch, i: usize) {
+        let (xs, hs, n) = (other.horizon * other.channels(), other.horizon, other.n_objectives);
+        self.x.extend_from_slice(&other.x[i * xs..(i + 1) * xs]);
+        self.mask.extend_from_slice(&other.mask[i * hs..(i + 1) * hs]);
+        self.preference.extend_from_slice(&other.preference[i * n..(i + 1) * n]);
+        self.ret.extend_from_slice(&other.ret[i * n..(i + 1) * n]);
+        self.size += 1;
+    }
+
+    /// ω ⊙ R per sample (the return condition).
+    pub fn weighted_return(&self) -> Vec<f32> {
+        self.preference.iter().zip(&self.ret).map(|(w, r)| w * r).collect()
+    }
+}
+
+/// Draws fragments from a dataset. Normalised states and actions are precomputed once,
+/// so a batch costs one copy per row.
+#[derive(Debug, Clone)]
+pub struct FragmentSampler {
+    cfg: FragmentConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    n_obj: usize,
+    offsets: Vec<usize>,
+    /// Trajectory of every step (for uniform-over-steps starts).
+    step_traj: Vec<u32>,
+    /// Normalised [s; a] rows of all steps.
+    rows: Vec<f32>,
+    preferences: Vec<f32>,
+    /// Per trajectory (Trajectory label) or per step (ToGo label), normalised.
+    labels: Vec<f32>,
+}
+
+impl FragmentSampler {
+    /// Prepares `dataset` with `norm`.
+    pub fn new(dataset: &Dataset, norm: &Normaliser, cfg: FragmentConfig) -> Result<Self, DataError> {
+        if cfg.horizon == 0 {
+            return Err(DataError::Argument("horizon must be at least 1".into()));
+        }
+        if dataset.is_empty() {
+            return Err(DataError::Empty { path: None });
+        }
+        let m = dataset.meta();
+        let (o, u, n) = (m.obs_dim, m.act_dim, m.n_objectives);
+        let c = o + u;
+        let mut rows = vec![0f32; dataset.n_steps() * c];
+        for (s, row) in rows.chunks_exact_mut(c).enumerate() {
+            norm.normalise_obs_into(&dataset.observations()[s * o..(s + 1) * o], &mut row[..o]);
+            norm.normalise_action_into(&dataset.actions()[s * u..(s + 1) * u], &mut row[o..]);
+        }
+        let mut step_traj = Vec::with_capacity(dataset.n_steps());
+        for (i, w) in dataset.offsets().windows(2).enumerate() {
+            step_traj.extend(std::iter::repeat_n(i as u32, w[1] - w[0]));
+        }
+        let labels: Vec<f32> = match cfg.return_label {
+            ReturnLabel::Trajectory => dataset
+                .returns()
+                .iter()
+                .flat_map(|g| norm.normalise_return(g))
+                .map(|v| v as f32)
+                .collect(),
+            ReturnLabel::ToGo { gamma } => {
+                let mut out = vec![0f32; dataset.n_steps() * n];
+                let rew = dataset.raw_rewards();
+                for w in dataset.offsets().windows(2) {
+                    let mut acc = vec![0.0f64; n];
+                    for s in (w[0]..w[1]).rev() {
+                        for k in 0..n {
+                            acc[k] = rew[s * n + k] + gamma * acc[k];
+                        }
+                        for (k, v) in norm.normalise_return(&acc).into_iter().enumerate() {
+                            out[s * n + k] = v as f32;
+                        }
+                    }
+                }
+                out
+            }
+        };
+        Ok(Self {
+            cfg,
+            obs_dim: o,
+            act_dim: u,
+            n_obj: n,
+            offsets: dataset.offsets().to_vec(),
+            step_traj,
+            rows,
+            preferences: dataset.preferences().iter().map(|&p| p as f32).collect(),
+            labels,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FragmentConfig {
+        &self.cfg
+    }
+
+    /// The fragment starting at global step `start`, appended to `batch`.
+    pub fn push_fragment(&self, start: usize, batch: &mut Batch) {
+        let c = self.obs_dim + self.act_dim;
+        let h = self.cfg.horizon;
+        let traj = self.step_traj[start] as usize;
+        let end = self.offsets[traj + 1];
+        let real = (end - start).min(h);
+        batch.x.extend_from_slice(&self.rows[start * c..(start + real) * c]);
+        let last = &self.rows[(end - 1) * c..(end - 1) * c + self.obs_dim];
+        for _ in real..h {
+            batch.x.extend_from_slice(last);
+            batch.x.extend(std::iter::repeat_n(0f32, self.act_dim));
+        }
+        batch.mask.extend((0..h).map(|r| if r < real { 1.0 } else { 0.0 }));
+        let n = self.n_obj;
+        batch.preference.extend_from_slice(&self.preferences[traj * n..(traj + 1) * n]);
+        let label_row = match self.cfg.return_label {
+            ReturnLabel::Trajectory => traj,
+            ReturnLabel::ToGo { .. } => start,
+        };
+        batch.ret.extend_from_slice(&self.labels[label_row * n..(label_row + 1) * n]);
+        batch.size += 1;
+    }
+
+    /// An empty batch of this sampler's shape.
+    pub fn empty_batch(&self) -> Batch {
+        Batch {
+            size: 0,
+            horizon: self.cfg.horizon,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            n_objectives: self.n_obj,
+            x: Vec::new(),
+            mask: Vec::new(),
+            preference: Vec::new(),
+            ret: Vec::new(),
+        }
+    }
+
+    /// `size` fragments with starts uniform over all steps.
+    pub fn sample(&self, size: usize, rng: &mut Rng) -> Batch {
+        let mut b = self.empty_batch();
+        let h = self.cfg.horizon;
+        let c = self.obs_dim + self.act_dim;
+        b.x.reserve(size * h * c);
+        for _ in 0..size {
+            let start = rng.random_range(0..self.step_traj.len());
+            self.push_fragment(start, &mut b);
+        }
+        b
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::tests::toy;
+    use diffmorl_core::SeedStream;
+
+    #[test]
+    fn normaliser_maps_data_into_unit_box() {
+        let d = toy(5);
+        let n = Normaliser::fit(&d, StateScaling::MinMax);
+        let mut out = [0f32; 2];
+        let (lo, hi) = min_max(d.observations(), 2);
+        n.normalise_obs_into(&[lo[0], lo[1]], &mut out);
+        assert_eq!(out, [-1.0, -1.0]);
+        n.normalise_obs_into(&[hi[0], hi[1]], &mut out);
+        assert_eq!(out, [1.0, 1.0]);
+        let mut a = [0f32];
+        n.normalise_action_into(&[0.4f32], &mut a);
+        assert!((n.denormalise_action(&a)[0] - 0.4).abs() < 1e-6);
+        // Returns ≥ 0: divided by R_max = (5, 1.5).
+        assert_eq!(n.normalise_return(&[2.5, 1.5]), vec![0.5, 1.0]);
+    }
+
+    #[test]
+    fn fragments_pad_and_mask_at_the_end() {
+        let d = toy(4); // lengths 1, 2, 3, 4
+        let norm = Normaliser::fit(&d, StateScaling::MinMax);
+        let s = FragmentSampler::new(&d, &norm, FragmentConfig { horizon: 3, return_label: ReturnLabel::Trajectory }).unwrap();
+        let mut b = s.empty_batch();
+        // Global step 4 is trajectory 2, local step 1 (trajectory 2 = steps 3..6).
+        s.push_fragment(4, &mut b);
+        assert_eq!(b.mask, vec![1.0, 1.0, 0.0]);
+        let c = 3;
+        // Padded row repeats the last state with a zero action.
+        assert_eq!(&b.x[2 * c..2 * c + 2], &b.x[c..c + 2]);
+        assert_eq!(b.x[2 * c + 2], 0.0);
+        assert_eq!(b.preference, vec![2.0 / 3.0, 1.0 / 3.0]);
+        let want: Vec<f32> = norm.normalise_return(&d.trajectory(2).vector_return()).iter().map(|&v| v as f32).collect();
+        assert_eq!(b.ret, want);
+    }
+
+    #[test]
+    fn return_to_go_labels() {
+        let d = toy(3);
+        let norm = Normaliser::fit(&d, StateScaling::MinMax);
+        let s = FragmentSampler::new(&d, &norm, FragmentConfig { horizon: 2, return_label: ReturnLabel::ToGo { gamma: 1.0 } }).unwrap();
+        let mut b = s.empty_batch();
+        // Trajectory 2 (steps 3..6, ω0 = 1) has rewards (1, 0) per step; from local step 1: (2, 0).
+        s.push_fragment(4, &mut b);
+        let want: Vec<f32> = norm.normalise_return(&[2.0, 0.0]).iter().map(|&v| v as f32).collect();
+        assert_eq!(b.ret, want);
+    }
+
+    #[test]
+    fn same_seed_same_batch_and_length_weighting() {
+        let d = toy(4);
+        let norm = Normaliser::fit(&d, StateScaling::MinMax);
+        let s = FragmentSampler::new(&d, &norm, FragmentConfig { horizon: 2, return_label: ReturnLabel::Trajectory }).unwrap();
+        let a = s.sample(64, &mut SeedStream::new(1, "b").rng(0));
+        let b = s.sample(64, &mut SeedStream::new(1, "b").rng(0));
+        assert_eq!(a, b);
+        let big = s.sample(20_000, &mut SeedStream::new(2, "b").rng(0));
+        // Trajectory 3 holds 4 of 10 steps: ~40 % of samples have ω0 = 1.
+        let frac = big.preference.chunks(2).filter(|p| p[0] == 1.0).count() as f64 / 20_000.0;
+        assert!((frac - 0.4).abs() < 0.02, "{frac}");
+    }
+}

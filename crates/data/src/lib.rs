@@ -1,0 +1,78 @@
+//! Offline multi-objective datasets.
+//!
+//! A [`Dataset`] is a set of trajectories, each with one preference ω, states,
+//! actions, vector rewards and terminal flags (SPEC §3). It can be
+//! - read and written in the project's native format ([`native`], safetensors with a
+//!   JSON header, memory-mapped on load),
+//! - read from and written to D4MORL pickles ([`d4morl`], through the data-only
+//!   [`pickle`] reader that never runs code),
+//! - collected from any behaviour policy on any environment ([`collect`]),
+//! - made incomplete by removing preference regions ([`incomplete`]),
+//! - summarised ([`stats`]: sizes, R_max, preference coverage, behaviour HV/SP).
+//!
+//! [`load`] and [`save`] pick the format from the file extension.
+#![warn(missing_docs)]
+
+pub mod collect;
+pub mod d4morl;
+pub mod dataset;
+pub mod error;
+pub mod fragments;
+pub mod mixup;
+pub mod incomplete;
+pub mod native;
+pub mod pickle;
+pub mod points;
+pub mod stats;
+
+pub use collect::{collect, CollectConfig};
+pub use dataset::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
+pub use error::DataError;
+pub use incomplete::make_incomplete;
+pub use stats::DatasetStats;
+
+use diffmorl_core::OverwritePolicy;
+use std::path::Path;
+
+/// On-disk dataset formats, chosen by file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// `.safetensors`: the native format ([`native`]).
+    Native,
+    /// `.pkl` / `.pickle`: a D4MORL-layout pickle ([`d4morl`]).
+    D4morlPickle,
+}
+
+impl Format {
+    /// The format of `path`, from its extension.
+    pub fn from_path(path: &Path) -> Result<Self, DataError> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("safetensors") => Ok(Self::Native),
+            Some("pkl") | Some("pickle") => Ok(Self::D4morlPickle),
+            _ => Err(DataError::Format {
+                path: path.to_path_buf(),
+                message: "unknown dataset extension; expected .safetensors (native) or .pkl (D4MORL pickle)".into(),
+            }),
+        }
+    }
+}
+
+/// Loads a dataset in the format given by the extension of `path`.
+pub fn load(path: &Path) -> Result<Dataset, DataError> {
+    match Format::from_path(path)? {
+        Format::Native => native::read(path),
+        Format::D4morlPickle => d4morl::read(path),
+    }
+}
+
+/// Saves a dataset atomically in the format given by the extension of `path`.
+pub fn save(dataset: &Dataset, path: &Path, policy: OverwritePolicy) -> Result<(), DataError> {
+    match Format::from_path(path)? {
+        Format::Native => native::write(dataset, path, policy),
+        Format::D4morlPickle => d4morl::write(dataset, path, policy),
+    }
+}

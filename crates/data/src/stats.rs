@@ -1,0 +1,119 @@
+//! Dataset summary (`diffmorl dataset stats`).
+
+use serde::{Deserialize, Serialize};
+
+use crate::{DataError, Dataset};
+
+/// What `dataset stats` reports. Field names are the `--json` keys.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetStats {
+    /// Environment id, when the dataset records one.
+    pub env_id: Option<String>,
+    /// Number of trajectories.
+    pub n_trajectories: usize,
+    /// Number of steps over all trajectories.
+    pub n_steps: usize,
+    /// State dimension.
+    pub obs_dim: usize,
+    /// Action dimension.
+    pub act_dim: usize,
+    /// Number of objectives.
+    pub n_objectives: usize,
+    /// Shortest and longest trajectory.
+    pub min_length: usize,
+    /// Longest trajectory.
+    pub max_length: usize,
+    /// Per objective, the largest trajectory return (sum of raw rewards).
+    pub r_max: Vec<f64>,
+    /// Smallest preference component per objective.
+    pub pref_min: Vec<f64>,
+    /// Largest preference component per objective.
+    pub pref_max: Vec<f64>,
+    /// Reference point used for `hv`.
+    pub hv_reference: Vec<f64>,
+    /// Hypervolume of the trajectory returns (the behaviour front).
+    pub hv: f64,
+    /// Sparsity of the behaviour front.
+    pub sp: f64,
+    /// Non-dominated trajectory returns.
+    pub n_nondominated: usize,
+    /// Number of lacking-region balls recorded in the dataset.
+    pub n_lacking_balls: usize,
+}
+
+/// Summarises `dataset`, computing the behaviour front's HV against `reference`.
+pub fn dataset_stats(dataset: &Dataset, reference: &[f64]) -> Result<DatasetStats, DataError> {
+    let m = dataset.meta();
+    let returns = dataset.returns();
+    let front = diffmorl_metrics::summarize(&returns, reference)
+        .map_err(|e| DataError::Argument(format!("behaviour front: {e}")))?;
+    let (pref_min, pref_max) = dataset.preference_range();
+    let lengths = dataset.offsets().windows(2).map(|w| w[1] - w[0]);
+    Ok(DatasetStats {
+        env_id: m.env_id.clone(),
+        n_trajectories: dataset.len(),
+        n_steps: dataset.n_steps(),
+        obs_dim: m.obs_dim,
+        act_dim: m.act_dim,
+        n_objectives: m.n_objectives,
+        min_length: lengths.clone().min().unwrap_or(0),
+        max_length: lengths.max().unwrap_or(0),
+        r_max: dataset.r_max(),
+        pref_min,
+        pref_max,
+        hv_reference: reference.to_vec(),
+        hv: front.hv,
+        sp: front.sp,
+        n_nondominated: front.n_nondominated,
+        n_lacking_balls: m.lacking.balls.len(),
+    })
+}
+
+impl DatasetStats {
+    /// Human-readable report.
+    pub fn to_text(&self) -> String {
+        let v = |x: &[f64]| {
+            x.iter()
+                .map(|v| format!("{v:.6}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        format!(
+            "env:                {}\ntrajectories:       {}\nsteps:              {} (length {}..{})\nobs_dim / act_dim:  {} / {}\nobjectives:         {}\nR_max:              [{}]\npreference min:     [{}]\npreference max:     [{}]\nbehaviour HV:       {:.6e} (reference [{}])\nbehaviour SP:       {:.6e} ({} non-dominated returns)\nlacking-region balls: {}\n",
+            self.env_id.as_deref().unwrap_or("(unknown)"),
+            self.n_trajectories,
+            self.n_steps,
+            self.min_length,
+            self.max_length,
+            self.obs_dim,
+            self.act_dim,
+            self.n_objectives,
+            v(&self.r_max),
+            v(&self.pref_min),
+            v(&self.pref_max),
+            self.hv,
+            v(&self.hv_reference),
+            self.sp,
+            self.n_nondominated,
+            self.n_lacking_balls,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::tests::toy;
+
+    #[test]
+    fn stats_of_toy() {
+        let d = toy(5);
+        let s = dataset_stats(&d, &[0.0, 0.0]).unwrap();
+        assert_eq!((s.n_trajectories, s.n_steps, s.min_length, s.max_length), (5, 15, 1, 5));
+        assert_eq!(s.r_max, vec![5.0, 1.5]);
+        // Returns: (0,1) (0.5,1.5) (1.5,1.5) (3,1) (5,0); front (1.5,1.5) (3,1) (5,0) + ...
+        // HV = 1.5·1.5 + (3−1.5)·1 + 0 = 3.75.
+        assert!((s.hv - 3.75).abs() < 1e-12, "{}", s.hv);
+        assert!(s.to_text().contains("trajectories:       5"));
+    }
+}

@@ -1,0 +1,352 @@
+//! Scoring evaluated returns: HV, SP, RM, preference kinds, distance to a known front.
+
+use std::collections::BTreeMap;
+
+use diffmorl_core::{PreferenceKind, PreferenceRegion};
+use diffmorl_metrics::{hypervolume, non_dominated, return_mismatch_per_preference, sparsity};
+use serde::{Deserialize, Serialize};
+
+use crate::EvalError;
+
+/// Mean and standard error (sample std / √n; 0 when n = 1) over seeds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeanSe {
+    /// Mean.
+    pub mean: f64,
+    /// Standard error of the mean.
+    pub se: f64,
+    /// Number of values.
+    pub n: usize,
+}
+
+impl MeanSe {
+    /// Mean ± SE of `values`; `None` if empty.
+    pub fn of(values: &[f64]) -> Option<Self> {
+        let n = values.len();
+        if n == 0 {
+            return None;
+        }
+        let mean = values.iter().sum::<f64>() / n as f64;
+        let se = if n > 1 {
+            let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+            (var / n as f64).sqrt()
+        } else {
+            0.0
+        };
+        Some(Self { mean, se, n })
+    }
+
+    /// `mean ± se` with `digits` significant digits in scientific notation.
+    pub fn display(&self) -> String {
+        format!("{:.4e} ± {:.2e}", self.mean, self.se)
+    }
+}
+
+/// Everything about an evaluation except the agent's returns.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvalSetup {
+    /// Environment id.
+    pub env_id: String,
+    /// Agent label (e.g. `diffmorl`, `bc`).
+    pub agent: String,
+    /// Objective names.
+    pub objective_names: Vec<String>,
+    /// Evaluated preferences.
+    pub prefs: Vec<Vec<f64>>,
+    /// The training data's preference support (for the kind of every preference).
+    pub region: PreferenceRegion,
+    /// Hypervolume reference point.
+    pub hv_reference: Vec<f64>,
+    /// Name of the complete dataset used for Return Mismatch, if any.
+    pub rm_reference_name: Option<String>,
+    /// Its trajectory preferences (not written to results files).
+    #[serde(skip)]
+    pub rm_reference_prefs: Vec<Vec<f64>>,
+    /// Its trajectory returns (not written to results files).
+    #[serde(skip)]
+    pub rm_reference_returns: Vec<Vec<f64>>,
+    /// The optimal return per evaluated preference, for tasks with a known front.
+    pub optimal: Option<Vec<Vec<f64>>>,
+    /// The training data's non-dominated returns (for plots).
+    pub dataset_front: Vec<Vec<f64>>,
+    /// Free-form settings recorded with the results (sampler, guidance, episodes, …).
+    pub settings: serde_json::Value,
+}
+
+/// The results of one seed.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SeedResult {
+    /// Evaluation seed.
+    pub seed: u64,
+    /// Mean return vector per preference.
+    pub returns: Vec<Vec<f64>>,
+    /// Hypervolume of all returns.
+    pub hv: f64,
+    /// Sparsity (PEDA's: non-negative, non-dominated points).
+    pub sp: f64,
+    /// Number of distinct non-dominated returns.
+    pub n_nondominated: usize,
+    /// ‖G*(ω) − G(ω)‖₁ per preference (when an RM reference is given).
+    pub rm_per_preference: Option<Vec<f64>>,
+    /// RM over the preferences inside the lacking region (the headline RM).
+    pub rm_interpolation: Option<f64>,
+    /// RM over all preferences.
+    pub rm_all: Option<f64>,
+    /// RM per preference kind.
+    pub rm_by_kind: BTreeMap<String, f64>,
+    /// ‖G_opt(ω) − G(ω)‖₁ per preference (known front only).
+    pub optimal_distance: Option<Vec<f64>>,
+    /// Mean of `optimal_distance`.
+    pub mean_optimal_distance: Option<f64>,
+    /// Hypervolume of the returns per preference kind.
+    pub hv_by_kind: BTreeMap<String, f64>,
+}
+
+/// A complete evaluation: setup, per-seed results and the summary over seeds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// The setup.
+    pub setup: EvalSetup,
+    /// Kind of every preference.
+    pub kinds: Vec<PreferenceKind>,
+    /// Preferences per kind.
+    pub kind_counts: BTreeMap<String, usize>,
+    /// Per-seed results.
+    pub seeds: Vec<SeedResult>,
+    /// HV over seeds.
+    pub hv: MeanSe,
+    /// SP over seeds.
+    pub sp: MeanSe,
+    /// RM inside the lacking region over seeds.
+    pub rm_interpolation: Option<MeanSe>,
+    /// RM over all preferences, over seeds.
+    pub rm_all: Option<MeanSe>,
+    /// HV of the known optimal front (MO-LQR).
+    pub hv_optimal: Option<f64>,
+    /// Mean distance to the optimal returns, over seeds.
+    pub mean_optimal_distance: Option<MeanSe>,
+    /// HV of the training data's returns.
+    pub hv_dataset: f64,
+}
+
+fn l1(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum()
+}
+
+fn mean_where(values: &[f64], keep: impl Fn(usize) -> bool) -> Option<f64> {
+    let sel: Vec<f64> = values.iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, v)| *v).collect();
+    if sel.is_empty() {
+        None
+    } else {
+        Some(sel.iter().sum::<f64>() / sel.len() as f64)
+    }
+}
+
+const KINDS: [PreferenceKind; 3] = [
+    PreferenceKind::InDistribution,
+    PreferenceKind::Interpolation,
+    PreferenceKind::Extrapolation,
+];
+
+/// Scores the returns of every seed (`(seed, returns per preference)`).
+pub fn build_report(setup: EvalSetup, runs: Vec<(u64, Vec<Vec<f64>>)>) -> Result<EvalReport, EvalError> {
+    if runs.is_empty() {
+        return Err(EvalError::Invalid("no evaluation runs".into()));
+    }
+    let n = setup.prefs.len();
+    let kinds: Vec<PreferenceKind> = setup.prefs.iter().map(|p| setup.region.classify(p)).collect();
+    let mut kind_counts = BTreeMap::new();
+    for k in KINDS {
+        kind_counts.insert(k.label().to_string(), kinds.iter().filter(|&&x| x == k).count());
+    }
+    let reference = &setup.hv_reference;
+    let mut seeds = Vec::with_capacity(runs.len());
+    for (seed, returns) in runs {
+        if returns.len() != n {
+            return Err(EvalError::Invalid(format!("seed {seed}: {} returns for {n} preferences", returns.len())));
+        }
+        let hv = hypervolume(&returns, reference)?;
+        let sp = sparsity(&returns)?;
+        let n_nondominated = non_dominated(&returns).len();
+        let mut hv_by_kind = BTreeMap::new();
+        for k in KINDS {
+            let pts: Vec<&Vec<f64>> = returns.iter().zip(&kinds).filter(|(_, &kk)| kk == k).map(|(r, _)| r).collect();
+            if !pts.is_empty() {
+                hv_by_kind.insert(k.label().to_string(), hypervolume(&pts, reference)?);
+            }
+        }
+        let rm = if setup.rm_reference_prefs.is_empty() {
+            None
+        } else {
+            Some(return_mismatch_per_preference(
+                &setup.prefs,
+                &returns,
+                &setup.rm_reference_prefs,
+                &setup.rm_reference_returns,
+            )?)
+        };
+        let mut rm_by_kind = BTreeMap::new();
+        if let Some(rm) = &rm {
+            for k in KINDS {
+                if let Some(m) = mean_where(rm, |i| kinds[i] == k) {
+                    rm_by_kind.insert(k.label().to_string(), m);
+                }
+            }
+        }
+        let optimal_distance = setup
+            .optimal
+            .as_ref()
+            .map(|opt| opt.iter().zip(&returns).map(|(o, g)| l1(o, g)).collect::<Vec<f64>>());
+        seeds.push(SeedResult {
+            seed,
+            hv,
+            sp,
+            n_nondominated,
+            rm_interpolation: rm.as_ref().and_then(|rm| mean_where(rm, |i| kinds[i] == PreferenceKind::Interpolation)),
+            rm_all: rm.as_ref().and_then(|rm| mean_where(rm, |_| true)),
+            rm_by_kind,
+            mean_optimal_distance: optimal_distance.as_ref().and_then(|d| mean_where(d, |_| true)),
+            optimal_distance,
+            rm_per_preference: rm,
+            hv_by_kind,
+            returns,
+        });
+    }
+    let collect = |f: &dyn Fn(&SeedResult) -> Option<f64>| -> Option<MeanSe> {
+        let v: Vec<f64> = seeds.iter().filter_map(f).collect();
+        if v.len() == seeds.len() {
+            MeanSe::of(&v)
+        } else {
+            None
+        }
+    };
+    let hv_optimal = match &setup.optimal {
+        Some(opt) => Some(hypervolume(opt, reference)?),
+        None => None,
+    };
+    let hv_dataset = hypervolume(&setup.dataset_front, reference)?;
+    Ok(EvalReport {
+        hv: collect(&|s| Some(s.hv)).expect("non-empty"),
+        sp: collect(&|s| Some(s.sp)).expect("non-empty"),
+        rm_interpolation: collect(&|s| s.rm_interpolation),
+        rm_all: collect(&|s| s.rm_all),
+        mean_optimal_distance: collect(&|s| s.mean_optimal_distance),
+        hv_optimal,
+        hv_dataset,
+        kinds,
+        kind_counts,
+        seeds,
+        setup,
+    })
+}
+
+impl EvalReport {
+    /// Per preference, the return vector averaged over seeds.
+    pub fn mean_returns(&self) -> Vec<Vec<f64>> {
+        let n_seeds = self.seeds.len() as f64;
+        let mut out = vec![vec![0.0; self.setup.objective_names.len().max(self.seeds[0].returns[0].len())]; self.setup.prefs.len()];
+        for s in &self.seeds {
+            for (o, r) in out.iter_mut().zip(&s.returns) {
+                for (ok, rk) in o.iter_mut().zip(r) {
+                    *ok += rk / n_seeds;
+                }
+            }
+        }
+        out
+    }
+
+    /// The Markdown summary.
+    pub fn to_markdown(&self) -> String {
+        let s = &self.setup;
+        let mut md = format!(
+            "# Evaluation: {} on {}\n\n{} preferences ({}), {} seed(s). HV reference [{}].\n\n| metric | mean ± s.e. |\n|---|---|\n",
+            s.agent,
+            s.env_id,
+            s.prefs.len(),
+            self.kind_counts.iter().map(|(k, v)| format!("{v} {k}")).collect::<Vec<_>>().join(", "),
+            self.seeds.len(),
+            s.hv_reference.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(", "),
+        );
+        md += &format!("| HV ↑ | {} |\n| SP ↓ | {} |\n", self.hv.display(), self.sp.display());
+        match &self.rm_interpolation {
+            Some(rm) => md += &format!("| RM (lacking region) ↓ | {} |\n", rm.display()),
+            None if s.rm_reference_name.is_some() => md += "| RM (lacking region) ↓ | n/a (no preference in a lacking region) |\n",
+            None => {}
+        }
+        if let Some(rm) = &self.rm_all {
+            md += &format!("| RM (all) ↓ | {} |\n", rm.display());
+        }
+        md += &format!("| HV of the dataset | {:.4e} |\n", self.hv_dataset);
+        if let Some(h) = self.hv_optimal {
+            md += &format!("| HV of the optimal front | {:.4e} |\n| HV / optimal | {:.4} |\n", h, self.hv.mean / h);
+        }
+        if let Some(d) = &self.mean_optimal_distance {
+            md += &format!("| mean ‖G_opt − G‖₁ | {} |\n", d.display());
+        }
+        if let Some(name) = &s.rm_reference_name {
+            md += &format!("\nRM reference: `{name}`.\n");
+        }
+        md
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diffmorl_core::LackingRegion;
+
+    fn setup(prefs: Vec<Vec<f64>>) -> EvalSetup {
+        EvalSetup {
+            env_id: "toy".into(),
+            agent: "test".into(),
+            objective_names: vec!["a".into(), "b".into()],
+            region: PreferenceRegion {
+                pref_min: vec![0.25, 0.25],
+                pref_max: vec![0.75, 0.75],
+                lacking: LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.05], 2).unwrap(),
+            },
+            prefs,
+            hv_reference: vec![0.0, 0.0],
+            rm_reference_name: Some("ref".into()),
+            rm_reference_prefs: vec![vec![0.0, 1.0], vec![0.5, 0.5], vec![1.0, 0.0]],
+            rm_reference_returns: vec![vec![0.0, 4.0], vec![3.0, 3.0], vec![4.0, 0.0]],
+            optimal: Some(vec![vec![0.0, 4.0], vec![3.0, 3.0], vec![4.0, 0.0]]),
+            dataset_front: vec![vec![1.0, 1.0]],
+            settings: serde_json::json!({}),
+        }
+    }
+
+    #[test]
+    fn report_by_hand() {
+        let prefs = vec![vec![0.0, 1.0], vec![0.5, 0.5], vec![1.0, 0.0]];
+        let r1 = vec![vec![0.0, 4.0], vec![2.0, 2.0], vec![4.0, 0.0]];
+        let r2 = vec![vec![0.0, 4.0], vec![3.0, 3.0], vec![4.0, 0.0]];
+        let rep = build_report(setup(prefs), vec![(0, r1), (1, r2)]).unwrap();
+        assert_eq!(rep.kinds, vec![PreferenceKind::Extrapolation, PreferenceKind::Interpolation, PreferenceKind::Extrapolation]);
+        // Seed 0: HV of (0,4),(2,2),(4,0) = 2·4 − ... staircase: 2·2 + 2·0 + ... = 4 + 0 (x in [2,4] has height 0)
+        // exactly: boxes [0,0]×[0,4] (area 0), [0,2]×[0,2] (4), [0,4]×[0,0] (0) → 4.
+        assert!((rep.seeds[0].hv - 4.0).abs() < 1e-12);
+        assert!((rep.seeds[1].hv - 9.0).abs() < 1e-12);
+        assert!((rep.hv.mean - 6.5).abs() < 1e-12);
+        assert!((rep.hv.se - 2.5).abs() < 1e-12, "se = std/√n = 3.5355/1.4142");
+        // RM: seed 0 misses (3,3) by 2 at ω = (0.5, 0.5), the lacking-region preference.
+        assert_eq!(rep.seeds[0].rm_interpolation, Some(2.0));
+        assert!((rep.seeds[0].rm_all.unwrap() - 2.0 / 3.0).abs() < 1e-12);
+        assert_eq!(rep.seeds[1].rm_all, Some(0.0));
+        assert_eq!(rep.hv_optimal, Some(9.0));
+        assert!((rep.mean_optimal_distance.unwrap().mean - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(rep.kind_counts["interpolation"], 1);
+        let md = rep.to_markdown();
+        assert!(md.contains("HV / optimal"), "{md}");
+        assert_eq!(rep.mean_returns()[1], vec![2.5, 2.5]);
+    }
+
+    #[test]
+    fn mean_se() {
+        let m = MeanSe::of(&[1.0, 2.0, 3.0]).unwrap();
+        assert_eq!(m.mean, 2.0);
+        assert!((m.se - (1.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert_eq!(MeanSe::of(&[5.0]).unwrap().se, 0.0);
+        assert!(MeanSe::of(&[]).is_none());
+    }
+}

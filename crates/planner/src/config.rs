@@ -1,0 +1,228 @@
+//! All hyper-parameters of a DiffMORL run.
+
+use diffmorl_data::fragments::{ReturnLabel, StateScaling};
+use diffmorl_data::mixup::{Augmentation, MixupConfig};
+use diffmorl_diffusion::{EmaConfig, Sampler};
+use diffmorl_nets::ConditionMode;
+use serde::{Deserialize, Serialize};
+
+use crate::PlannerError;
+
+/// Hyper-parameters of training and planning. Defaults are CPU-sized; [`Self::paper`]
+/// gives the paper's network. Unknown keys are rejected (typos fail loudly).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Fragment length H.
+    pub horizon: usize,
+    /// U-Net base width.
+    pub dim: usize,
+    /// U-Net width multipliers per level.
+    pub dim_mults: Vec<usize>,
+    /// Convolution kernel size.
+    pub kernel_size: usize,
+    /// `ipe` (independent preference encoder) or `pc` (ablation: ω as extra channels).
+    pub condition_mode: ConditionMode,
+    /// Diffusion steps K.
+    pub diffusion_steps: usize,
+    /// Loss weight of the first action a_t (1 = plain eq. 7; Diffuser uses 10).
+    pub action_weight: f64,
+    /// Probability p of replacing the return condition by the null condition.
+    pub cond_drop_prob: f64,
+    /// Batch size b (before augmentation).
+    pub batch_size: usize,
+    /// Training steps N.
+    pub train_steps: usize,
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// EMA of the weights used for planning.
+    pub ema: EmaConfig,
+    /// Batch augmentation: mixup (MT, the default), none (CT) or noise.
+    pub augmentation: Augmentation,
+    /// State normalisation.
+    pub state_scaling: StateScaling,
+    /// Return label of fragments.
+    pub return_label: ReturnLabel,
+    /// Sampler used for planning.
+    pub sampler: Sampler,
+    /// Guidance scale w (eq. 8); 0 plans without the return condition, 1 without guidance.
+    pub guidance: f64,
+    /// Target normalised return: planning conditions on ω ⊙ (target · 1).
+    pub target_return: f64,
+    /// Checkpoint every this many steps (and at the end).
+    pub checkpoint_every: usize,
+    /// Report progress every this many steps.
+    pub log_every: usize,
+    /// Master seed of the run.
+    pub seed: u64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            horizon: 32,
+            dim: 32,
+            dim_mults: vec![1, 2, 4],
+            kernel_size: 5,
+            condition_mode: ConditionMode::Ipe,
+            diffusion_steps: 20,
+            action_weight: 1.0,
+            cond_drop_prob: 0.25,
+            batch_size: 256,
+            train_steps: 20_000,
+            learning_rate: 2e-4,
+            ema: EmaConfig::default(),
+            augmentation: Augmentation::Mixup(MixupConfig::default()),
+            state_scaling: StateScaling::MinMax,
+            return_label: ReturnLabel::Trajectory,
+            sampler: Sampler::ddim(8),
+            guidance: 1.2,
+            target_return: 1.0,
+            checkpoint_every: 1000,
+            log_every: 100,
+            seed: 0,
+        }
+    }
+}
+
+impl PlannerConfig {
+    /// The paper-sized network (dim 128, mults 1,4,8) and 4·10⁵ steps; meant for a GPU.
+    pub fn paper() -> Self {
+        Self {
+            dim: 128,
+            dim_mults: vec![1, 4, 8],
+            train_steps: 400_000,
+            checkpoint_every: 10_000,
+            ..Self::default()
+        }
+    }
+
+    /// A named preset: `cpu` (the default) or `paper`.
+    pub fn preset(name: &str) -> Result<Self, PlannerError> {
+        match name {
+            "cpu" => Ok(Self::default()),
+            "paper" => Ok(Self::paper()),
+            _ => Err(PlannerError::Config(format!("unknown preset '{name}' (expected cpu or paper)"))),
+        }
+    }
+
+    /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, PlannerError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?;
+        let is_json = path.extension().is_some_and(|e| e == "json");
+        let cfg: Self = if is_json {
+            serde_json::from_str(&text).map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?
+        } else {
+            toml::from_str(&text).map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Applies `key=value` overrides (dotted keys reach nested fields, e.g.
+    /// `augmentation.lambda0=0.5`, `ema.decay=0.999`, `sampler.steps=4`). Values are
+    /// JSON when they parse as JSON (numbers, booleans, lists), strings otherwise.
+    /// Setting a `kind` replaces the whole tagged object, e.g. `augmentation.kind=none`.
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, PlannerError> {
+        let mut v = serde_json::to_value(self).expect("config serialises");
+        for o in overrides {
+            let (key, value) = o
+                .split_once('=')
+                .ok_or_else(|| PlannerError::Config(format!("--set '{o}': expected key=value")))?;
+            let parsed: serde_json::Value =
+                serde_json::from_str(value).unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
+            let parts: Vec<&str> = key.split('.').collect();
+            set_path(&mut v, &parts, parsed).map_err(|m| PlannerError::Config(format!("--set '{o}': {m}")))?;
+        }
+        let cfg: Self = serde_json::from_value(v).map_err(|e| PlannerError::Config(format!("--set: {e}")))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks ranges that serde cannot.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        let bad = |m: String| Err(PlannerError::Config(m));
+        if self.horizon == 0 || self.batch_size == 0 || self.diffusion_steps == 0 {
+            return bad("horizon, batch_size and diffusion_steps must be at least 1".into());
+        }
+        if !(0.0..=1.0).contains(&self.cond_drop_prob) {
+            return bad(format!("cond_drop_prob = {} must be in [0, 1]", self.cond_drop_prob));
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return bad(format!("learning_rate = {} must be positive", self.learning_rate));
+        }
+        if self.checkpoint_every == 0 || self.log_every == 0 {
+            return bad("checkpoint_every and log_every must be at least 1".into());
+        }
+        if let Sampler::Ddim { steps, .. } = self.sampler {
+            if steps == 0 || steps > self.diffusion_steps {
+                return bad(format!("sampler.steps = {steps} must be in 1..={}", self.diffusion_steps));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_reach_nested_keys_and_reject_typos() {
+        let c = PlannerConfig::default()
+            .with_overrides(&[
+                "train_steps=123".into(),
+                "augmentation.lambda0=0.5".into(),
+                "ema.decay=0.9".into(),
+                "dim_mults=[1,2]".into(),
+                "condition_mode=pc".into(),
+            ])
+            .unwrap();
+        assert_eq!(c.train_steps, 123);
+        assert_eq!(c.dim_mults, vec![1, 2]);
+        assert_eq!(c.condition_mode, ConditionMode::Pc);
+        match c.augmentation {
+            Augmentation::Mixup(m) => assert_eq!(m.lambda0, 0.5),
+            other => panic!("{other:?}"),
+        }
+        let none = c.with_overrides(&["augmentation.kind=none".into()]).unwrap();
+        assert_eq!(none.augmentation, Augmentation::None);
+        assert!(PlannerConfig::default().with_overrides(&["trian_steps=1".into()]).unwrap_err().to_string().contains("unknown key"));
+        assert!(PlannerConfig::default().with_overrides(&["cond_drop_prob=2".into()]).is_err());
+        assert!(PlannerConfig::default().with_overrides(&["sampler.steps=50".into()]).is_err());
+    }
+
+    #[test]
+    fn toml_round_trip() {
+        let c = PlannerConfig::paper();
+        let text = toml::to_string(&c).unwrap();
+        let back: PlannerConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, c);
+        let partial: PlannerConfig = toml::from_str("train_steps = 7\n[augmentation]\nkind = \"none\"\n").unwrap();
+        assert_eq!(partial.train_steps, 7);
+        assert_eq!(partial.augmentation, Augmentation::None);
+    }
+}
+
+/// Sets `value` at the dotted path `parts` of a JSON object tree; the key must exist.
+fn set_path(node: &mut serde_json::Value, parts: &[&str], value: serde_json::Value) -> Result<(), String> {
+    let obj = node.as_object_mut().ok_or_else(|| "not a section".to_string())?;
+    let (first, rest) = parts.split_first().ok_or_else(|| "empty key".to_string())?;
+    if !obj.contains_key(*first) {
+        return Err(format!(
+            "unknown key '{first}' (known here: {})",
+            obj.keys().cloned().collect::<Vec<_>>().join(", ")
+        ));
+    }
+    if rest.is_empty() {
+        if *first == "kind" {
+            // A new variant of a tagged enum: drop the old variant's fields.
+            obj.clear();
+        }
+        obj.insert(first.to_string(), value);
+        Ok(())
+    } else {
+        set_path(obj.get_mut(*first).expect("checked"), rest, value).map_err(|e| format!("{first}.{e}"))
+    }
+}

@@ -1,0 +1,129 @@
+//! Planning (paper Alg. 2, eq. 8): for every environment of the batch, sample a fragment
+//! from noise with the current state inpainted at each step and guidance towards
+//! ω ⊙ (target · 1), execute its first action, observe, replan.
+
+use std::path::Path;
+
+use diffmorl_diffusion::{GaussianDiffusion, NoiseRng, SampleOptions, Sampler};
+use diffmorl_eval::{Agent, AgentError};
+use diffmorl_nets::{Condition, TemporalUnet};
+use tch::{nn::VarStore, Device, Kind, Tensor};
+
+use crate::checkpoint::{Checkpoint, PlannerMeta};
+use crate::train::build_model;
+use crate::PlannerError;
+
+/// A trained DiffMORL planner (EMA weights), usable as an evaluation [`Agent`].
+pub struct DiffmorlPlanner {
+    meta: PlannerMeta,
+    _vs: VarStore,
+    unet: TemporalUnet,
+    diffusion: GaussianDiffusion,
+    opts: SampleOptions,
+    target_return: f64,
+    device: Device,
+    prefs: Vec<Vec<f64>>,
+    rng: NoiseRng,
+}
+
+impl DiffmorlPlanner {
+    /// Loads the planner of a run directory (or checkpoint file) onto `device`.
+    pub fn load(run: &Path, device: Device) -> Result<Self, PlannerError> {
+        let ckpt = Checkpoint::load(run)?;
+        let meta = ckpt.meta.clone();
+        let mut vs = VarStore::new(device);
+        let (unet, diffusion) = build_model(&meta.config, meta.obs_dim, meta.act_dim, meta.n_objectives, &vs)?;
+        ckpt.load_into("ema", &mut vs)?;
+        vs.freeze();
+        let opts = SampleOptions {
+            sampler: meta.config.sampler,
+            guidance: Some(meta.config.guidance),
+            ..SampleOptions::default()
+        };
+        Ok(Self {
+            target_return: meta.config.target_return,
+            meta,
+            _vs: vs,
+            unet,
+            diffusion,
+            opts,
+            device,
+            prefs: Vec::new(),
+            rng: NoiseRng::new(0, device),
+        })
+    }
+
+    /// The run's metadata.
+    pub fn meta(&self) -> &PlannerMeta {
+        &self.meta
+    }
+
+    /// Overrides the sampler and guidance scale recorded at training.
+    pub fn set_sampling(&mut self, sampler: Option<Sampler>, guidance: Option<f64>) -> Result<(), PlannerError> {
+        if let Some(s) = sampler {
+            s.timesteps(self.meta.config.diffusion_steps)?;
+            self.opts.sampler = s;
+        }
+        if let Some(w) = guidance {
+            self.opts.guidance = Some(w);
+        }
+        Ok(())
+    }
+
+    /// The current sampling options.
+    pub fn sampling(&self) -> &SampleOptions {
+        &self.opts
+    }
+
+    /// Plans for a batch: `obs` (`B × obs_dim`, raw) and `prefs` (B preferences) →
+    /// first actions (`B × act_dim`, in the environment's units).
+    pub fn plan(&mut self, obs: &[f64], prefs: &[&[f64]]) -> Result<Vec<f64>, PlannerError> {
+        let (o, u, k) = (self.meta.obs_dim, self.meta.act_dim, self.meta.n_objectives);
+        let b = prefs.len();
+        let mut state = vec![0f32; b * o];
+        for i in 0..b {
+            self.meta.normaliser.normalise_obs_into(&obs[i * o..(i + 1) * o], &mut state[i * o..(i + 1) * o]);
+        }
+        let pref: Vec<f32> = prefs.iter().flat_map(|p| p.iter().map(|&v| v as f32)).collect();
+        let target = self.target_return as f32;
+        let wret: Vec<f32> = pref.iter().map(|w| w * target).collect();
+        let (bi, ki) = (b as i64, k as i64);
+        let cond = Condition {
+            preference: Tensor::from_slice(&pref).view([bi, ki]).to_device(self.device),
+            weighted_return: Tensor::from_slice(&wret).view([bi, ki]).to_device(self.device),
+            return_mask: Tensor::ones([bi], (Kind::Float, self.device)),
+        };
+        let state_t = Tensor::from_slice(&state).view([bi, o as i64]).to_device(self.device);
+        let x0 = self.diffusion.sample(
+            &self.unet,
+            &cond,
+            &state_t,
+            self.meta.config.horizon as i64,
+            &self.opts,
+            &mut self.rng,
+        )?;
+        let first = x0.select(1, 0).narrow(1, o as i64, u as i64).to_device(Device::Cpu).contiguous().view(-1);
+        let a: Vec<f32> = Vec::<f32>::try_from(&first)?;
+        let mut out = Vec::with_capacity(b * u);
+        for row in a.chunks_exact(u) {
+            out.extend(self.meta.normaliser.denormalise_action(row));
+        }
+        Ok(out)
+    }
+}
+
+impl Agent for DiffmorlPlanner {
+    fn reset(&mut self, prefs: &[Vec<f64>], seed: u64) -> Result<(), AgentError> {
+        self.prefs = prefs.to_vec();
+        self.rng = NoiseRng::new(seed, self.device);
+        Ok(())
+    }
+
+    fn act(&mut self, active: &[usize], obs: &[f64]) -> Result<Vec<f64>, AgentError> {
+        let all = std::mem::take(&mut self.prefs);
+        let prefs: Vec<&[f64]> = active.iter().map(|&i| all[i].as_slice()).collect();
+        let out = self.plan(obs, &prefs);
+        self.prefs = all;
+        Ok(out?)
+    }
+}

@@ -1,0 +1,276 @@
+//! Training (paper Alg. 1): fragments → augmentation → classifier-free ε-loss → Adam → EMA.
+//!
+//! Every random choice of step s derives from `(seed, s)`: the batch and its mixup from
+//! stream s of `SeedStream(seed, "batch")`, the diffusion noise, steps and condition
+//! dropout from a [`NoiseRng`] seeded with `(seed, s)`. A run resumed from a checkpoint
+//! at step s therefore continues exactly as if it had not stopped.
+
+use std::path::Path;
+use std::time::Instant;
+
+use diffmorl_core::seed::splitmix64;
+use diffmorl_core::{write_atomic, OverwritePolicy, PreferenceRegion, SeedStream};
+use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, Normaliser};
+use diffmorl_data::Dataset;
+use diffmorl_diffusion::{DiffusionConfig, Ema, GaussianDiffusion, NoiseRng};
+use diffmorl_nets::{Condition, TemporalUnet, UnetConfig};
+use tch::{nn::VarStore, Device, Kind, Tensor};
+
+use crate::checkpoint::{self, Checkpoint, CheckpointParts, PlannerMeta, CHECKPOINT_FILE};
+use crate::optim::Adam;
+use crate::{PlannerConfig, PlannerError};
+
+/// Reported every `log_every` steps.
+#[derive(Debug, Clone, Copy)]
+pub struct TrainProgress {
+    /// Steps done.
+    pub step: usize,
+    /// Steps in total.
+    pub total: usize,
+    /// Mean loss over the last reporting window.
+    pub loss: f64,
+    /// Training steps per second over the window.
+    pub steps_per_sec: f64,
+}
+
+/// What a finished (or resumed-and-finished) run reports.
+#[derive(Debug, Clone)]
+pub struct TrainOutcome {
+    /// Final step.
+    pub step: usize,
+    /// Mean loss of the last window.
+    pub final_loss: f64,
+    /// Steps per second over this invocation.
+    pub steps_per_sec: f64,
+    /// (step, loss) history of this run, including resumed parts.
+    pub history: Vec<(usize, f64)>,
+}
+
+/// The network and diffusion process of `cfg` for a task with these dimensions.
+pub fn build_model(
+    cfg: &PlannerConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    n_objectives: usize,
+    vs: &VarStore,
+) -> Result<(TemporalUnet, GaussianDiffusion), PlannerError> {
+    let unet_cfg = UnetConfig {
+        horizon: cfg.horizon,
+        transition_dim: obs_dim + act_dim,
+        n_objectives,
+        dim: cfg.dim,
+        dim_mults: cfg.dim_mults.clone(),
+        kernel_size: cfg.kernel_size,
+        condition_mode: cfg.condition_mode,
+        ..UnetConfig::default()
+    };
+    let unet = TemporalUnet::new(&vs.root(), &unet_cfg)?;
+    let mut dcfg = DiffusionConfig::new(obs_dim as i64, act_dim as i64);
+    dcfg.n_steps = cfg.diffusion_steps;
+    dcfg.action_weight = cfg.action_weight;
+    dcfg.cond_drop_prob = cfg.cond_drop_prob;
+    let diffusion = GaussianDiffusion::new(dcfg, vs.device())?;
+    Ok((unet, diffusion))
+}
+
+/// Tensors of a batch: (x [B,H,C], row mask [B,H], condition with the return kept).
+pub fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Condition) {
+    let (n, h, c, k) = (b.size as i64, b.horizon as i64, b.channels() as i64, b.n_objectives as i64);
+    let x = Tensor::from_slice(&b.x).view([n, h, c]).to_device(device);
+    let mask = Tensor::from_slice(&b.mask).view([n, h]).to_device(device);
+    let cond = Condition {
+        preference: Tensor::from_slice(&b.preference).view([n, k]).to_device(device),
+        weighted_return: Tensor::from_slice(&b.weighted_return()).view([n, k]).to_device(device),
+        return_mask: Tensor::ones([n], (Kind::Float, device)),
+    };
+    (x, mask, cond)
+}
+
+fn fingerprint(d: &Dataset) -> (usize, usize, f64) {
+    (d.len(), d.n_steps(), d.raw_rewards().iter().sum())
+}
+
+fn write_log(run_dir: &Path, history: &[(usize, f64)]) -> Result<(), PlannerError> {
+    let mut csv = String::from("step,loss\n");
+    for (s, l) in history {
+        csv += &format!("{s},{l}\n");
+    }
+    let p = run_dir.join("train_log.csv");
+    write_atomic(&p, OverwritePolicy::Replace, |w| std::io::Write::write_all(w, csv.as_bytes()))
+        .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", p.display())))
+}
+
+fn read_log(run_dir: &Path, upto: usize) -> Vec<(usize, f64)> {
+    std::fs::read_to_string(run_dir.join("train_log.csv"))
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let (s, v) = l.split_once(',')?;
+            Some((s.parse().ok()?, v.parse().ok()?))
+        })
+        .filter(|(s, _)| *s <= upto)
+        .collect()
+}
+
+/// Trains a DiffMORL planner on `dataset` into `run_dir`.
+///
+/// A new run refuses an existing run directory that holds a checkpoint; `resume`
+/// continues from it (the configuration must be the same except `train_steps`, and the
+/// dataset must be the same). `dataset_name` is recorded for provenance.
+pub fn train(
+    cfg: &PlannerConfig,
+    dataset: &Dataset,
+    dataset_name: &str,
+    run_dir: &Path,
+    resume: bool,
+    device: Device,
+    on_progress: &mut dyn FnMut(&TrainProgress),
+) -> Result<TrainOutcome, PlannerError> {
+    cfg.validate()?;
+    let ckpt_path = run_dir.join(CHECKPOINT_FILE);
+    let previous = if ckpt_path.exists() {
+        if !resume {
+            return Err(PlannerError::Checkpoint(format!(
+                "{} already holds a run ({}); pass --resume to continue it or choose another --out",
+                run_dir.display(),
+                ckpt_path.display()
+            )));
+        }
+        Some(Checkpoint::load(run_dir)?)
+    } else {
+        if resume {
+            return Err(PlannerError::Checkpoint(format!("--resume: {} does not exist", ckpt_path.display())));
+        }
+        None
+    };
+    let m = dataset.meta();
+    let env_id = m
+        .env_id
+        .clone()
+        .ok_or_else(|| PlannerError::Config("the dataset records no environment id; cannot plan on it".into()))?;
+    let (pref_min, pref_max) = dataset.preference_range();
+    let returns = dataset.returns();
+    let front: Vec<Vec<f64>> = diffmorl_metrics::non_dominated(&returns).into_iter().map(|i| returns[i].clone()).collect();
+    let meta = match &previous {
+        Some(p) => {
+            let mut same = p.meta.config.clone();
+            same.train_steps = cfg.train_steps;
+            if &same != cfg {
+                return Err(PlannerError::Checkpoint(format!(
+                    "--resume: the configuration differs from the one {} was trained with (only train_steps may change)",
+                    p.path.display()
+                )));
+            }
+            if p.meta.dataset_fingerprint != fingerprint(dataset) {
+                return Err(PlannerError::Checkpoint(format!(
+                    "--resume: the dataset differs from the one {} was trained on ({})",
+                    p.path.display(),
+                    p.meta.dataset_name
+                )));
+            }
+            PlannerMeta { config: cfg.clone(), ..p.meta.clone() }
+        }
+        None => PlannerMeta {
+            algo: "diffmorl".into(),
+            config: cfg.clone(),
+            env_id,
+            objective_names: m.objective_names.clone(),
+            obs_dim: m.obs_dim,
+            act_dim: m.act_dim,
+            n_objectives: m.n_objectives,
+            normaliser: Normaliser::fit(dataset, cfg.state_scaling),
+            region: PreferenceRegion { pref_min, pref_max, lacking: m.lacking.clone() },
+            dataset_front: front,
+            dataset_fingerprint: fingerprint(dataset),
+            dataset_name: dataset_name.to_string(),
+        },
+    };
+    std::fs::create_dir_all(run_dir).map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", run_dir.display())))?;
+    let cfg_json = serde_json::to_vec_pretty(&meta.config).expect("config serialises");
+    let cfg_path = run_dir.join("config.json");
+    write_atomic(&cfg_path, OverwritePolicy::Replace, |w| std::io::Write::write_all(w, &cfg_json))
+        .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", cfg_path.display())))?;
+
+    let sampler = FragmentSampler::new(
+        dataset,
+        &meta.normaliser,
+        FragmentConfig { horizon: cfg.horizon, return_label: cfg.return_label },
+    )?;
+    tch::manual_seed(splitmix64(cfg.seed) as i64);
+    let mut vs = VarStore::new(device);
+    let (unet, diffusion) = build_model(cfg, m.obs_dim, m.act_dim, m.n_objectives, &vs)?;
+    let mut params: Vec<(String, Tensor)> =
+        vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+    params.sort_by(|a, b| a.0.cmp(&b.0));
+    let mut adam = Adam::new(params, cfg.learning_rate);
+    let (mut ema, start, mut history) = match &previous {
+        Some(p) => {
+            // Build the EMA from the saved average, then restore the live weights.
+            p.load_into("ema", &mut vs)?;
+            let ema = Ema::new(&vs, cfg.ema.clone())?;
+            p.load_into("model", &mut vs)?;
+            {
+                let _g = tch::no_grad_guard();
+                for (k, name) in adam.names().to_vec().iter().enumerate() {
+                    adam.m[k].copy_(&p.tensor("adam_m", name, device)?);
+                    adam.v[k].copy_(&p.tensor("adam_v", name, device)?);
+                }
+            }
+            adam.t = p.adam_t;
+            (ema, p.step, read_log(run_dir, p.step))
+        }
+        None => (Ema::new(&vs, cfg.ema.clone())?, 0, Vec::new()),
+    };
+    let batch_stream = SeedStream::new(cfg.seed, "batch");
+    let run_start = Instant::now();
+    let mut window_start = Instant::now();
+    let (mut window_loss, mut window_n) = (0.0, 0usize);
+    let mut last_loss = f64::NAN;
+    for step in start..cfg.train_steps {
+        let mut rng = batch_stream.rng(step as u64);
+        let batch = cfg.augmentation.apply(sampler.sample(cfg.batch_size, &mut rng), step, &mut rng);
+        let (x, mask, cond) = batch_tensors(&batch, device);
+        let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), device);
+        let cond = diffusion.drop_return_condition(&cond, &mut noise);
+        let loss = diffusion.loss(&unet, &x, &cond, &mask, &mut noise)?;
+        adam.zero_grad();
+        loss.backward();
+        adam.step();
+        ema.step(step, &vs)?;
+        let l = loss.double_value(&[]);
+        if !l.is_finite() {
+            return Err(PlannerError::Diverged(format!("loss is {l} at step {step}; lower learning_rate")));
+        }
+        window_loss += l;
+        window_n += 1;
+        let done = step + 1;
+        if done % cfg.log_every == 0 || done == cfg.train_steps {
+            last_loss = window_loss / window_n as f64;
+            history.push((done, last_loss));
+            on_progress(&TrainProgress {
+                step: done,
+                total: cfg.train_steps,
+                loss: last_loss,
+                steps_per_sec: window_n as f64 / window_start.elapsed().as_secs_f64().max(1e-9),
+            });
+            window_loss = 0.0;
+            window_n = 0;
+            window_start = Instant::now();
+        }
+        if done % cfg.checkpoint_every == 0 || done == cfg.train_steps {
+            checkpoint::save(run_dir, &CheckpointParts { step: done, meta: &meta, model: &vs, ema: ema.shadow(), adam: &adam })?;
+            write_log(run_dir, &history)?;
+        }
+    }
+    if start >= cfg.train_steps && previous.is_some() {
+        last_loss = history.last().map(|h| h.1).unwrap_or(f64::NAN);
+    }
+    let ran = cfg.train_steps.saturating_sub(start);
+    Ok(TrainOutcome {
+        step: cfg.train_steps.max(start),
+        final_loss: last_loss,
+        steps_per_sec: ran as f64 / run_start.elapsed().as_secs_f64().max(1e-9),
+        history,
+    })
+}
