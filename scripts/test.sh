@@ -4,4 +4,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
+# rustdoc does not apply the rpath of .cargo/config.toml to doctest binaries.
+export LD_LIBRARY_PATH="$PWD/.deps/libtorch/lib:$PWD/.deps/cuda-lib:$PWD/.deps/mujoco${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+# Several test binaries' threads share 2 cores: OpenMP threads that spin while waiting
+# would steal them from each other.
+export OMP_WAIT_POLICY=PASSIVE
 cargo test --release --workspace "$@"

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use clap::{Args, Subcommand};
 use diffmorl_core::preference::parse_vector;
-use diffmorl_core::{LackingRegion, OverwritePolicy, PreferenceBounds, PreferenceSampler, SamplerKind};
+use diffmorl_core::{
+    LackingRegion, OverwritePolicy, PreferenceBounds, PreferenceSampler, SamplerKind,
+};
 use diffmorl_data::{collect, CollectConfig, Dataset};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -107,7 +109,10 @@ fn policy(force: bool) -> OverwritePolicy {
 
 fn refuse_existing(path: &std::path::Path, force: bool) -> anyhow::Result<()> {
     if !force && path.exists() {
-        bail!("{} already exists; refusing to overwrite it (choose another path or pass --force)", path.display());
+        bail!(
+            "{} already exists; refusing to overwrite it (choose another path or pass --force)",
+            path.display()
+        );
     }
     Ok(())
 }
@@ -120,7 +125,12 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
             diffmorl_data::Format::from_path(&a.output)?;
             let d = diffmorl_data::load(&a.input)?;
             diffmorl_data::save(&d, &a.output, policy(a.force))?;
-            eprintln!("wrote {} ({} trajectories, {} steps)", a.output.display(), d.len(), d.n_steps());
+            eprintln!(
+                "wrote {} ({} trajectories, {} steps)",
+                a.output.display(),
+                d.len(),
+                d.n_steps()
+            );
             Ok(())
         }
         DatasetCommand::MakeIncomplete(a) => {
@@ -161,11 +171,18 @@ fn default_reference(d: &Dataset) -> Vec<f64> {
 fn stats(a: StatsArgs) -> anyhow::Result<()> {
     let d = diffmorl_data::load(&a.file)?;
     let reference = match &a.reference {
-        Some(r) => parse_vector(r).map_err(anyhow::Error::msg).context("--ref")?,
+        Some(r) => parse_vector(r)
+            .map_err(anyhow::Error::msg)
+            .context("--ref")?,
         None => default_reference(&d),
     };
     if reference.len() != d.meta().n_objectives {
-        bail!("--ref has {} values but {} has {} objectives", reference.len(), a.file.display(), d.meta().n_objectives);
+        bail!(
+            "--ref has {} values but {} has {} objectives",
+            reference.len(),
+            a.file.display(),
+            d.meta().n_objectives
+        );
     }
     let s = diffmorl_data::stats::dataset_stats(&d, &reference)?;
     if a.json {
@@ -185,16 +202,25 @@ fn collect_cmd(a: CollectArgs) -> anyhow::Result<()> {
     let parse_bound = |s: &Option<String>, default: f64, flag: &str| -> anyhow::Result<Vec<f64>> {
         match s {
             Some(s) => {
-                let v = parse_vector(s).map_err(anyhow::Error::msg).context(flag.to_string())?;
+                let v = parse_vector(s)
+                    .map_err(anyhow::Error::msg)
+                    .context(flag.to_string())?;
                 if v.len() != n {
-                    bail!("{flag} has {} values but {} has {n} objectives", v.len(), a.env);
+                    bail!(
+                        "{flag} has {} values but {} has {n} objectives",
+                        v.len(),
+                        a.env
+                    );
                 }
                 Ok(v)
             }
             None => Ok(vec![default; n]),
         }
     };
-    let bounds = PreferenceBounds::new(parse_bound(&a.pref_min, 0.0, "--pref-min")?, parse_bound(&a.pref_max, 1.0, "--pref-max")?)?;
+    let bounds = PreferenceBounds::new(
+        parse_bound(&a.pref_min, 0.0, "--pref-min")?,
+        parse_bound(&a.pref_max, 1.0, "--pref-max")?,
+    )?;
     let sampler = PreferenceSampler::new(kind, bounds)?;
     if !(a.noise.is_finite() && a.noise >= 0.0) {
         bail!("--noise must be a finite number >= 0 (got {})", a.noise);
@@ -209,7 +235,11 @@ fn collect_cmd(a: CollectArgs) -> anyhow::Result<()> {
             cfg.label_from_return = true;
             Some(
                 g.split(',')
-                    .map(|x| x.trim().parse::<usize>().map_err(|_| anyhow::anyhow!("--goals: '{x}' is not a goal number")))
+                    .map(|x| {
+                        x.trim()
+                            .parse::<usize>()
+                            .map_err(|_| anyhow::anyhow!("--goals: '{x}' is not a goal number"))
+                    })
                     .collect::<anyhow::Result<_>>()?,
             )
         }
@@ -217,22 +247,33 @@ fn collect_cmd(a: CollectArgs) -> anyhow::Result<()> {
     };
     let accept = goals.map(|goals| {
         // goal_of_return is 0-based; --goals uses the paper's g1..g5.
-        move |ret: &[f64]| diffmorl_envs::grid::goal_of_return(4, ret).is_some_and(|g| goals.contains(&(g + 1)))
+        move |ret: &[f64]| {
+            diffmorl_envs::grid::goal_of_return(4, ret).is_some_and(|g| goals.contains(&(g + 1)))
+        }
     });
     let bar = ProgressBar::new(a.trajectories as u64);
     bar.set_style(
-        ProgressStyle::with_template("collect {bar:40} {pos}/{len} trajectories  {per_sec}  ETA {eta}")
-            .expect("template"),
+        ProgressStyle::with_template(
+            "collect {bar:40} {pos}/{len} trajectories  {per_sec}  ETA {eta}",
+        )
+        .expect("template"),
     );
     let progress = |k: usize| bar.set_position(k as u64);
     let d = collect(
         &cfg,
         behaviour.as_ref(),
-        accept.as_ref().map(|f| f as &(dyn Fn(&[f64]) -> bool + Sync)),
+        accept
+            .as_ref()
+            .map(|f| f as &(dyn Fn(&[f64]) -> bool + Sync)),
         &progress,
     )?;
     bar.finish_and_clear();
     diffmorl_data::save(&d, &a.out, policy(a.force))?;
-    eprintln!("wrote {} ({} trajectories, {} steps)", a.out.display(), d.len(), d.n_steps());
+    eprintln!(
+        "wrote {} ({} trajectories, {} steps)",
+        a.out.display(),
+        d.len(),
+        d.n_steps()
+    );
     Ok(())
 }

@@ -1,7 +1,10 @@
 //! `diffmorl`: the command line. A thin layer: every command parses its arguments,
 //! calls one library function and prints or writes the result.
 
+mod bench_cmd;
+mod case_study_cmd;
 mod dataset_cmd;
+mod demo_cmd;
 mod metrics_cmd;
 mod run_cmd;
 
@@ -24,6 +27,14 @@ enum Command {
     Dataset(dataset_cmd::DatasetCommand),
     /// List the environment ids.
     Envs,
+    /// The end-to-end demo: collect → make incomplete → train (mixup vs none) → evaluate → compare.
+    Demo(demo_cmd::DemoArgs),
+    /// Throughput benchmarks (dataset loading, training, planning, environments).
+    #[command(subcommand)]
+    Bench(bench_cmd::BenchCommand),
+    /// Case studies of the paper (grid navigation, Fig. 2).
+    #[command(subcommand)]
+    CaseStudy(case_study_cmd::CaseStudy),
     /// Train a planner on a dataset.
     Train(run_cmd::TrainArgs),
     /// Evaluate a trained planner over a preference grid (HV, SP, RM, plots).
@@ -34,6 +45,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Metrics(a) => metrics_cmd::run(a),
         Command::Dataset(c) => dataset_cmd::run(c),
+        Command::Bench(c) => bench_cmd::run(c),
+        Command::CaseStudy(c) => case_study_cmd::run(c),
+        Command::Demo(a) => demo_cmd::demo_cmd(a),
         Command::Train(a) => run_cmd::train_cmd(a),
         Command::Eval(a) => run_cmd::eval_cmd(a).map(|_| ()),
         Command::Envs => {

@@ -60,7 +60,11 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     let cfg = resolve_config(&a)?;
     let mut dataset = diffmorl_data::load(&a.dataset)?;
     match dataset.meta().env_id.clone() {
-        Some(id) if id != a.env => bail!("--env {} but {} was collected on {id}", a.env, a.dataset.display()),
+        Some(id) if id != a.env => bail!(
+            "--env {} but {} was collected on {id}",
+            a.env,
+            a.dataset.display()
+        ),
         Some(_) => {}
         None => {
             let env = diffmorl_envs::make_env(&a.env)?;
@@ -69,7 +73,14 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
             if (s.obs_dim, s.act_dim, s.n_objectives) != (m.obs_dim, m.act_dim, m.n_objectives) {
                 bail!(
                     "{} has (obs {}, act {}, objectives {}) but {} has ({}, {}, {})",
-                    a.dataset.display(), m.obs_dim, m.act_dim, m.n_objectives, a.env, s.obs_dim, s.act_dim, s.n_objectives
+                    a.dataset.display(),
+                    m.obs_dim,
+                    m.act_dim,
+                    m.n_objectives,
+                    a.env,
+                    s.obs_dim,
+                    s.act_dim,
+                    s.n_objectives
                 );
             }
             dataset.meta_mut().env_id = Some(a.env.clone());
@@ -78,7 +89,10 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     }
     let device = parse_device(&a.device)?;
     let bar = ProgressBar::new(cfg.train_steps as u64);
-    bar.set_style(ProgressStyle::with_template("train {bar:30} {pos}/{len} steps  {msg}  ETA {eta}").expect("template"));
+    bar.set_style(
+        ProgressStyle::with_template("train {bar:30} {pos}/{len} steps  {msg}  ETA {eta}")
+            .expect("template"),
+    );
     let outcome = train(
         &cfg,
         &dataset,
@@ -88,12 +102,18 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         device,
         &mut |p| {
             bar.set_position(p.step as u64);
-            bar.set_message(format!("loss {:.4}  {:.1} steps/s", p.loss, p.steps_per_sec));
+            bar.set_message(format!(
+                "loss {:.4}  {:.1} steps/s",
+                p.loss, p.steps_per_sec
+            ));
             if !bar.is_hidden() {
                 return;
             }
             // Not a terminal (CI, logs): one line per report.
-            eprintln!("train step {}/{} loss {:.5} {:.1} steps/s", p.step, p.total, p.loss, p.steps_per_sec);
+            eprintln!(
+                "train step {}/{} loss {:.5} {:.1} steps/s",
+                p.step, p.total, p.loss, p.steps_per_sec
+            );
         },
     )?;
     bar.finish_and_clear();
@@ -131,6 +151,9 @@ pub struct EvalArgs {
     /// Guidance scale w (default: the run's).
     #[arg(long)]
     pub guidance: Option<f64>,
+    /// Sampler noise scale (default: the run's).
+    #[arg(long)]
+    pub temperature: Option<f64>,
     /// Complete dataset for Return Mismatch (G*(ω) from its closest-preference trajectory).
     #[arg(long)]
     pub reference: Option<PathBuf>,
@@ -154,19 +177,24 @@ pub struct EvalArgs {
 /// Evaluates a trained run; returns the report (also written to `--out`).
 pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
     if !a.force && a.out.join("results.json").exists() {
-        bail!("{} already holds results; choose another --out or pass --force", a.out.display());
+        bail!(
+            "{} already holds results; choose another --out or pass --force",
+            a.out.display()
+        );
     }
     let device = parse_device(&a.device)?;
     let mut planner = DiffmorlPlanner::load(&a.run, device)?;
     let sampler = match (a.sampler.as_deref(), a.steps) {
         (None, None) => None,
         (Some("ddpm"), None) => Some(Sampler::Ddpm),
-        (Some("ddpm"), Some(_)) => bail!("--steps applies to --sampler ddim only (DDPM uses all K steps)"),
+        (Some("ddpm"), Some(_)) => {
+            bail!("--steps applies to --sampler ddim only (DDPM uses all K steps)")
+        }
         (Some("ddim") | None, Some(s)) => Some(Sampler::ddim(s)),
         (Some("ddim"), None) => Some(Sampler::ddim(8)),
         (Some(other), _) => bail!("--sampler {other}: expected ddim or ddpm"),
     };
-    planner.set_sampling(sampler, a.guidance)?;
+    planner.set_sampling(sampler, a.guidance, a.temperature)?;
     let meta = planner.meta().clone();
     let env = diffmorl_envs::make_env(&meta.env_id)?;
     let spec = env.spec().clone();
@@ -175,16 +203,27 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
         None => PreferenceGrid::default_for(spec.n_objectives),
     };
     let hv_reference = match &a.hv_ref {
-        Some(r) => diffmorl_core::preference::parse_vector(r).map_err(anyhow::Error::msg).context("--ref")?,
+        Some(r) => diffmorl_core::preference::parse_vector(r)
+            .map_err(anyhow::Error::msg)
+            .context("--ref")?,
         None => spec.hv_reference.clone(),
     };
     let (rm_prefs, rm_returns, rm_name) = match &a.reference {
         Some(p) => {
             let d = diffmorl_data::load(p)?;
             if d.meta().n_objectives != spec.n_objectives {
-                bail!("--reference {} has {} objectives, the run has {}", p.display(), d.meta().n_objectives, spec.n_objectives);
+                bail!(
+                    "--reference {} has {} objectives, the run has {}",
+                    p.display(),
+                    d.meta().n_objectives,
+                    spec.n_objectives
+                );
             }
-            (d.preference_rows(), d.returns(), Some(p.display().to_string()))
+            (
+                d.preference_rows(),
+                d.returns(),
+                Some(p.display().to_string()),
+            )
         }
         None => (Vec::new(), Vec::new(), None),
     };
@@ -227,21 +266,32 @@ pub fn rollout_seeds(
     if seeds == 0 {
         bail!("--seeds must be at least 1");
     }
-    let max_steps = diffmorl_envs::make_env(&setup.env_id)?.spec().max_episode_steps;
+    let max_steps = diffmorl_envs::make_env(&setup.env_id)?
+        .spec()
+        .max_episode_steps;
     let mut runs = Vec::new();
     for s in 0..seeds as u64 {
         let seed = base_seed + s;
         let bar = ProgressBar::new((max_steps * episodes) as u64);
         bar.set_style(
-            ProgressStyle::with_template("eval seed {prefix} {bar:30} {pos}/{len} env steps  {msg}  {per_sec}  ETA {eta}")
-                .expect("template"),
+            ProgressStyle::with_template(
+                "eval seed {prefix} {bar:30} {pos}/{len} env steps  {msg}  {per_sec}  ETA {eta}",
+            )
+            .expect("template"),
         );
         bar.set_prefix(seed.to_string());
         let start = std::time::Instant::now();
-        let returns = run_episodes(agent, &setup.env_id, &setup.prefs, seed, episodes, &mut |p| {
-            bar.set_position((p.episode * max_steps + p.step) as u64);
-            bar.set_message(format!("{}/{} running", p.running, p.total));
-        })?;
+        let returns = run_episodes(
+            agent,
+            &setup.env_id,
+            &setup.prefs,
+            seed,
+            episodes,
+            &mut |p| {
+                bar.set_position((p.episode * max_steps + p.step) as u64);
+                bar.set_message(format!("{}/{} running", p.running, p.total));
+            },
+        )?;
         bar.finish_and_clear();
         let secs = start.elapsed().as_secs_f64();
         eprintln!(

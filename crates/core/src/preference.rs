@@ -101,7 +101,10 @@ mod tests {
     fn rejects_bad_vectors() {
         assert!(matches!(
             validate_preference(&[0.5, 0.5], 3),
-            Err(PreferenceError::Dimension { expected: 3, got: 2 })
+            Err(PreferenceError::Dimension {
+                expected: 3,
+                got: 2
+            })
         ));
         assert!(matches!(
             validate_preference(&[f64::NAN, 1.0], 2),

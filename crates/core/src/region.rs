@@ -181,12 +181,8 @@ mod tests {
 
     #[test]
     fn several_balls_and_three_objectives() {
-        let r = LackingRegion::new(
-            vec![vec![0.2, 0.8], vec![0.8, 0.2]],
-            vec![0.05, 0.1],
-            2,
-        )
-        .unwrap();
+        let r =
+            LackingRegion::new(vec![vec![0.2, 0.8], vec![0.8, 0.2]], vec![0.05, 0.1], 2).unwrap();
         assert!(r.contains(&[0.24, 0.76]));
         assert!(!r.contains(&[0.26, 0.74]));
         assert!(r.contains(&[0.89, 0.11]));
@@ -220,7 +216,10 @@ mod tests {
             pref_max: vec![0.9, 0.9],
             lacking: LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2).unwrap(),
         };
-        assert_eq!(region.classify(&[0.05, 0.95]), PreferenceKind::Extrapolation);
+        assert_eq!(
+            region.classify(&[0.05, 0.95]),
+            PreferenceKind::Extrapolation
+        );
         assert_eq!(region.classify(&[0.5, 0.5]), PreferenceKind::Interpolation);
         assert_eq!(region.classify(&[0.3, 0.7]), PreferenceKind::InDistribution);
         assert_eq!(region.classify(&[0.1, 0.9]), PreferenceKind::InDistribution);

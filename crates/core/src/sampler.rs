@@ -51,7 +51,9 @@ pub struct PreferenceBounds {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SamplerError {
     /// lo and hi differ in length or are empty.
-    #[error("preference bounds: lo has {lo} entries and hi has {hi}; expected the same non-zero count")]
+    #[error(
+        "preference bounds: lo has {lo} entries and hi has {hi}; expected the same non-zero count"
+    )]
     Dimension {
         /// Entries of lo.
         lo: usize,
@@ -59,7 +61,9 @@ pub enum SamplerError {
         hi: usize,
     },
     /// A bound is outside [0, 1], not finite, or lo > hi.
-    #[error("preference bounds for objective {index}: [{lo}, {hi}] must satisfy 0 <= lo <= hi <= 1")]
+    #[error(
+        "preference bounds for objective {index}: [{lo}, {hi}] must satisfy 0 <= lo <= hi <= 1"
+    )]
     Range {
         /// Objective.
         index: usize,
@@ -69,7 +73,9 @@ pub enum SamplerError {
         hi: f64,
     },
     /// Σlo > 1 or Σhi < 1: no point of the simplex satisfies the bounds.
-    #[error("preference bounds exclude the whole simplex (sum of lo = {sum_lo}, sum of hi = {sum_hi})")]
+    #[error(
+        "preference bounds exclude the whole simplex (sum of lo = {sum_lo}, sum of hi = {sum_hi})"
+    )]
     Empty {
         /// Σ lo.
         sum_lo: f64,
@@ -193,9 +199,7 @@ impl PreferenceSampler {
             SamplerKind::Uniform => {
                 for _ in 0..MAX_REJECTIONS {
                     // Exp(1) draws normalised to sum 1 are a flat Dirichlet.
-                    let k: Vec<f64> = (0..self.n_objectives())
-                        .map(|_| Exp1.sample(rng))
-                        .collect();
+                    let k: Vec<f64> = (0..self.n_objectives()).map(|_| Exp1.sample(rng)).collect();
                     let s: f64 = k.iter().sum();
                     let w: Vec<f64> = k.iter().map(|x| x / s).collect();
                     if self.bounds.contains(&w) {
@@ -298,8 +302,12 @@ mod tests {
     #[test]
     fn same_seed_same_preferences() {
         let s = PreferenceSampler::new(SamplerKind::Wide, bounds2()).unwrap();
-        let a = s.sample_many(&mut SeedStream::new(3, "t").rng(0), 10).unwrap();
-        let b = s.sample_many(&mut SeedStream::new(3, "t").rng(0), 10).unwrap();
+        let a = s
+            .sample_many(&mut SeedStream::new(3, "t").rng(0), 10)
+            .unwrap();
+        let b = s
+            .sample_many(&mut SeedStream::new(3, "t").rng(0), 10)
+            .unwrap();
         assert_eq!(a, b);
     }
 

@@ -135,7 +135,9 @@ pub fn collect(
     meta.env_id = Some(spec.id.clone());
     meta.objective_names = spec.objective_names.clone();
     let mut builder = DatasetBuilder::new(meta);
-    let max_attempts = cfg.n_trajectories.saturating_mul(cfg.max_attempts_per_trajectory.max(1));
+    let max_attempts = cfg
+        .n_trajectories
+        .saturating_mul(cfg.max_attempts_per_trajectory.max(1));
     let batch = (rayon::current_num_threads() * 64).max(64);
     let mut next_attempt = 0usize;
     while builder.len() < cfg.n_trajectories {
@@ -147,7 +149,11 @@ pub fn collect(
             )));
         }
         let need = cfg.n_trajectories - builder.len();
-        let size = if accept.is_some() { batch } else { need.min(batch) };
+        let size = if accept.is_some() {
+            batch
+        } else {
+            need.min(batch)
+        };
         let end = (next_attempt + size).min(max_attempts);
         let rollouts: Vec<Result<Rollout, DataError>> = (next_attempt..end)
             .into_par_iter()

@@ -59,11 +59,23 @@ fn dtype_name(d: &ArrayData) -> &'static str {
 }
 
 /// A (T, width) float array as f64 rows; 1-D arrays are (T, 1).
-fn matrix(path: &Path, i: usize, field: &str, a: &NdArray) -> Result<(usize, usize, Vec<f64>), DataError> {
+fn matrix(
+    path: &Path,
+    i: usize,
+    field: &str,
+    a: &NdArray,
+) -> Result<(usize, usize, Vec<f64>), DataError> {
     let (rows, cols) = match a.shape.as_slice() {
         [t] => (*t, 1),
         [t, w] => (*t, *w),
-        s => return Err(bad(path, i, field, format!("has shape {s:?}, expected (T, width)"))),
+        s => {
+            return Err(bad(
+                path,
+                i,
+                field,
+                format!("has shape {s:?}, expected (T, width)"),
+            ))
+        }
     };
     let data = match &a.data {
         ArrayData::F64(v) => v.clone(),
@@ -73,7 +85,10 @@ fn matrix(path: &Path, i: usize, field: &str, a: &NdArray) -> Result<(usize, usi
                 path,
                 i,
                 field,
-                format!("has dtype {}, expected float64 or float32", dtype_name(other)),
+                format!(
+                    "has dtype {}, expected float64 or float32",
+                    dtype_name(other)
+                ),
             ))
         }
     };
@@ -83,7 +98,12 @@ fn matrix(path: &Path, i: usize, field: &str, a: &NdArray) -> Result<(usize, usi
 fn terminal_flags(path: &Path, i: usize, a: &NdArray) -> Result<Vec<bool>, DataError> {
     let ok_shape = matches!(a.shape.as_slice(), [_] | [_, 1]);
     if !ok_shape {
-        return Err(bad(path, i, "terminals", format!("has shape {:?}, expected (T,)", a.shape)));
+        return Err(bad(
+            path,
+            i,
+            "terminals",
+            format!("has shape {:?}, expected (T,)", a.shape),
+        ));
     }
     Ok(match &a.data {
         ArrayData::Bool(v) => v.clone(),
@@ -128,12 +148,17 @@ pub fn from_value(path: &Path, value: &Value) -> Result<Dataset, DataError> {
             }
         };
         let (t_obs, obs_dim, obs) = matrix(path, i, "observations", get("observations")?)?;
-        let (t_next, next_dim, next) = matrix(path, i, "next_observations", get("next_observations")?)?;
+        let (t_next, next_dim, next) =
+            matrix(path, i, "next_observations", get("next_observations")?)?;
         let (t_act, act_dim, act) = matrix(path, i, "actions", get("actions")?)?;
         let (t_rew, n_obj, rew) = matrix(path, i, "raw_rewards", get("raw_rewards")?)?;
         let pref_arr = get("preference")?;
         let (t_pref, pref_dim, pref) = matrix(path, i, "preference", pref_arr)?;
-        let (t_pref, pref_dim) = if pref_arr.shape.len() == 1 { (1, t_pref) } else { (t_pref, pref_dim) };
+        let (t_pref, pref_dim) = if pref_arr.shape.len() == 1 {
+            (1, t_pref)
+        } else {
+            (t_pref, pref_dim)
+        };
         let term = terminal_flags(path, i, get("terminals")?)?;
         let t = term.len();
         for (field, rows) in [
@@ -143,14 +168,29 @@ pub fn from_value(path: &Path, value: &Value) -> Result<Dataset, DataError> {
             ("raw_rewards", t_rew),
         ] {
             if rows != t {
-                return Err(bad(path, i, field, format!("has {rows} rows but terminals has {t}")));
+                return Err(bad(
+                    path,
+                    i,
+                    field,
+                    format!("has {rows} rows but terminals has {t}"),
+                ));
             }
         }
         if next_dim != obs_dim {
-            return Err(bad(path, i, "next_observations", format!("has width {next_dim}, observations has {obs_dim}")));
+            return Err(bad(
+                path,
+                i,
+                "next_observations",
+                format!("has width {next_dim}, observations has {obs_dim}"),
+            ));
         }
         if pref_dim != n_obj {
-            return Err(bad(path, i, "preference", format!("has {pref_dim} objectives, raw_rewards has {n_obj}")));
+            return Err(bad(
+                path,
+                i,
+                "preference",
+                format!("has {pref_dim} objectives, raw_rewards has {n_obj}"),
+            ));
         }
         if t_pref == 0 {
             return Err(bad(path, i, "preference", "has no rows"));
@@ -167,7 +207,8 @@ pub fn from_value(path: &Path, value: &Value) -> Result<Dataset, DataError> {
                 format!("row {r} differs from row 0; expected the trajectory's preference repeated on every row"),
             ));
         }
-        let b = builder.get_or_insert_with(|| DatasetBuilder::new(DatasetMeta::new(obs_dim, act_dim, n_obj)));
+        let b = builder
+            .get_or_insert_with(|| DatasetBuilder::new(DatasetMeta::new(obs_dim, act_dim, n_obj)));
         let first = b_meta_dims(b);
         if first != (obs_dim, act_dim, n_obj) {
             return Err(bad(
@@ -193,7 +234,10 @@ pub fn from_value(path: &Path, value: &Value) -> Result<Dataset, DataError> {
         })
         .map_err(|e| e.in_file(path))?;
     }
-    builder.expect("non-empty").finish().map_err(|e| e.in_file(path))
+    builder
+        .expect("non-empty")
+        .finish()
+        .map_err(|e| e.in_file(path))
 }
 
 fn b_meta_dims(b: &DatasetBuilder) -> (usize, usize, usize) {
@@ -226,12 +270,26 @@ pub fn write(dataset: &Dataset, path: &Path, policy: OverwritePolicy) -> Result<
         for t in dataset.iter() {
             let steps = t.len();
             let widen = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
-            let pref_rows: Vec<f64> = (0..steps).flat_map(|_| t.preference.iter().copied()).collect();
+            let pref_rows: Vec<f64> = (0..steps)
+                .flat_map(|_| t.preference.iter().copied())
+                .collect();
             let dict = Value::Dict(vec![
-                (Value::Str("observations".into()), f64_array(vec![steps, m.obs_dim], widen(t.observations))),
-                (Value::Str("next_observations".into()), f64_array(vec![steps, m.obs_dim], widen(t.next_observations))),
-                (Value::Str("actions".into()), f64_array(vec![steps, m.act_dim], widen(t.actions))),
-                (Value::Str("preference".into()), f64_array(vec![steps, m.n_objectives], pref_rows)),
+                (
+                    Value::Str("observations".into()),
+                    f64_array(vec![steps, m.obs_dim], widen(t.observations)),
+                ),
+                (
+                    Value::Str("next_observations".into()),
+                    f64_array(vec![steps, m.obs_dim], widen(t.next_observations)),
+                ),
+                (
+                    Value::Str("actions".into()),
+                    f64_array(vec![steps, m.act_dim], widen(t.actions)),
+                ),
+                (
+                    Value::Str("preference".into()),
+                    f64_array(vec![steps, m.n_objectives], pref_rows),
+                ),
                 (
                     Value::Str("terminals".into()),
                     Value::Array(NdArray {
@@ -239,7 +297,10 @@ pub fn write(dataset: &Dataset, path: &Path, policy: OverwritePolicy) -> Result<
                         data: ArrayData::Bool(t.terminals.to_vec()),
                     }),
                 ),
-                (Value::Str("raw_rewards".into()), f64_array(vec![steps, m.n_objectives], t.raw_rewards.to_vec())),
+                (
+                    Value::Str("raw_rewards".into()),
+                    f64_array(vec![steps, m.n_objectives], t.raw_rewards.to_vec()),
+                ),
             ]);
             pw.write_value(&dict)?;
         }

@@ -267,7 +267,12 @@ fn invalid(trajectory: usize, field: &str, message: String) -> DataError {
     }
 }
 
-fn check_finite<T: Copy + Into<f64>>(values: &[T], width: usize, trajectory: usize, field: &str) -> Result<(), DataError> {
+fn check_finite<T: Copy + Into<f64>>(
+    values: &[T],
+    width: usize,
+    trajectory: usize,
+    field: &str,
+) -> Result<(), DataError> {
     if let Some(pos) = values.iter().position(|v| !(*v).into().is_finite()) {
         return Err(invalid(
             trajectory,
@@ -335,7 +340,11 @@ impl DatasetBuilder {
         let m = &self.data.meta;
         let steps = t.terminals.len();
         if steps == 0 {
-            return Err(invalid(i, "terminals", "trajectory has 0 steps (expected at least 1)".into()));
+            return Err(invalid(
+                i,
+                "terminals",
+                "trajectory has 0 steps (expected at least 1)".into(),
+            ));
         }
         for (field, len, width) in [
             ("observations", t.observations.len(), m.obs_dim),
@@ -393,7 +402,11 @@ pub(crate) mod tests {
         let mut b = DatasetBuilder::new(DatasetMeta::new(2, 1, 2));
         for i in 0..n {
             let t = i + 1;
-            let w0 = if n > 1 { i as f64 / (n - 1) as f64 } else { 0.5 };
+            let w0 = if n > 1 {
+                i as f64 / (n - 1) as f64
+            } else {
+                0.5
+            };
             let obs: Vec<f32> = (0..2 * t).map(|k| (i * 100 + k) as f32).collect();
             let next: Vec<f32> = obs.iter().map(|x| x + 0.5).collect();
             let act: Vec<f32> = (0..t).map(|k| k as f32 * 0.1).collect();
@@ -451,12 +464,26 @@ pub(crate) mod tests {
             .to_string()
         };
         let e = bad(&mut b, &[0.5, 0.5], &[0.0; 3], &[0.0; 4]);
-        assert!(e.contains("trajectory 0, field 'observations'") && e.contains("expected 2 steps × 2"), "{e}");
+        assert!(
+            e.contains("trajectory 0, field 'observations'") && e.contains("expected 2 steps × 2"),
+            "{e}"
+        );
         let e = bad(&mut b, &[0.5, 0.6], &ok_obs, &[0.0; 4]);
-        assert!(e.contains("field 'preference'") && e.contains("sums to"), "{e}");
+        assert!(
+            e.contains("field 'preference'") && e.contains("sums to"),
+            "{e}"
+        );
         let e = bad(&mut b, &[0.5, 0.5], &ok_obs, &[0.0, f64::NAN, 0.0, 0.0]);
-        assert!(e.contains("field 'raw_rewards'") && e.contains("step 0, column 1"), "{e}");
-        let e = bad(&mut b, &[0.5, 0.5], &[0.0, f32::INFINITY, 0.0, 0.0], &[0.0; 4]);
+        assert!(
+            e.contains("field 'raw_rewards'") && e.contains("step 0, column 1"),
+            "{e}"
+        );
+        let e = bad(
+            &mut b,
+            &[0.5, 0.5],
+            &[0.0, f32::INFINITY, 0.0, 0.0],
+            &[0.0; 4],
+        );
         assert!(e.contains("field 'observations'"), "{e}");
         assert!(matches!(b.finish(), Err(DataError::Empty { .. })));
     }

@@ -112,7 +112,10 @@ impl Normaliser {
                         var[k] += (row[k] as f64 - mean[k]).powi(2) / n;
                     }
                 }
-                let std = var.iter().map(|v| if v.sqrt() > 1e-12 { v.sqrt() } else { 1.0 }).collect();
+                let std = var
+                    .iter()
+                    .map(|v| if v.sqrt() > 1e-12 { v.sqrt() } else { 1.0 })
+                    .collect();
                 (mean, std)
             }
         };
@@ -231,17 +234,27 @@ impl Batch {
 
     /// Appends sample `i` of `other`.
     pub fn push_from(&mut self, other: &Batch, i: usize) {
-        let (xs, hs, n) = (other.horizon * other.channels(), other.horizon, other.n_objectives);
+        let (xs, hs, n) = (
+            other.horizon * other.channels(),
+            other.horizon,
+            other.n_objectives,
+        );
         self.x.extend_from_slice(&other.x[i * xs..(i + 1) * xs]);
-        self.mask.extend_from_slice(&other.mask[i * hs..(i + 1) * hs]);
-        self.preference.extend_from_slice(&other.preference[i * n..(i + 1) * n]);
+        self.mask
+            .extend_from_slice(&other.mask[i * hs..(i + 1) * hs]);
+        self.preference
+            .extend_from_slice(&other.preference[i * n..(i + 1) * n]);
         self.ret.extend_from_slice(&other.ret[i * n..(i + 1) * n]);
         self.size += 1;
     }
 
     /// ω ⊙ R per sample (the return condition).
     pub fn weighted_return(&self) -> Vec<f32> {
-        self.preference.iter().zip(&self.ret).map(|(w, r)| w * r).collect()
+        self.preference
+            .iter()
+            .zip(&self.ret)
+            .map(|(w, r)| w * r)
+            .collect()
     }
 }
 
@@ -265,7 +278,11 @@ pub struct FragmentSampler {
 
 impl FragmentSampler {
     /// Prepares `dataset` with `norm`.
-    pub fn new(dataset: &Dataset, norm: &Normaliser, cfg: FragmentConfig) -> Result<Self, DataError> {
+    pub fn new(
+        dataset: &Dataset,
+        norm: &Normaliser,
+        cfg: FragmentConfig,
+    ) -> Result<Self, DataError> {
         if cfg.horizon == 0 {
             return Err(DataError::Argument("horizon must be at least 1".into()));
         }
@@ -333,20 +350,28 @@ impl FragmentSampler {
         let traj = self.step_traj[start] as usize;
         let end = self.offsets[traj + 1];
         let real = (end - start).min(h);
-        batch.x.extend_from_slice(&self.rows[start * c..(start + real) * c]);
+        batch
+            .x
+            .extend_from_slice(&self.rows[start * c..(start + real) * c]);
         let last = &self.rows[(end - 1) * c..(end - 1) * c + self.obs_dim];
         for _ in real..h {
             batch.x.extend_from_slice(last);
             batch.x.extend(std::iter::repeat_n(0f32, self.act_dim));
         }
-        batch.mask.extend((0..h).map(|r| if r < real { 1.0 } else { 0.0 }));
+        batch
+            .mask
+            .extend((0..h).map(|r| if r < real { 1.0 } else { 0.0 }));
         let n = self.n_obj;
-        batch.preference.extend_from_slice(&self.preferences[traj * n..(traj + 1) * n]);
+        batch
+            .preference
+            .extend_from_slice(&self.preferences[traj * n..(traj + 1) * n]);
         let label_row = match self.cfg.return_label {
             ReturnLabel::Trajectory => traj,
             ReturnLabel::ToGo { .. } => start,
         };
-        batch.ret.extend_from_slice(&self.labels[label_row * n..(label_row + 1) * n]);
+        batch
+            .ret
+            .extend_from_slice(&self.labels[label_row * n..(label_row + 1) * n]);
         batch.size += 1;
     }
 
@@ -406,7 +431,15 @@ mod tests {
     fn fragments_pad_and_mask_at_the_end() {
         let d = toy(4); // lengths 1, 2, 3, 4
         let norm = Normaliser::fit(&d, StateScaling::MinMax);
-        let s = FragmentSampler::new(&d, &norm, FragmentConfig { horizon: 3, return_label: ReturnLabel::Trajectory }).unwrap();
+        let s = FragmentSampler::new(
+            &d,
+            &norm,
+            FragmentConfig {
+                horizon: 3,
+                return_label: ReturnLabel::Trajectory,
+            },
+        )
+        .unwrap();
         let mut b = s.empty_batch();
         // Global step 4 is trajectory 2, local step 1 (trajectory 2 = steps 3..6).
         s.push_fragment(4, &mut b);
@@ -416,7 +449,11 @@ mod tests {
         assert_eq!(&b.x[2 * c..2 * c + 2], &b.x[c..c + 2]);
         assert_eq!(b.x[2 * c + 2], 0.0);
         assert_eq!(b.preference, vec![2.0 / 3.0, 1.0 / 3.0]);
-        let want: Vec<f32> = norm.normalise_return(&d.trajectory(2).vector_return()).iter().map(|&v| v as f32).collect();
+        let want: Vec<f32> = norm
+            .normalise_return(&d.trajectory(2).vector_return())
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
         assert_eq!(b.ret, want);
     }
 
@@ -424,11 +461,23 @@ mod tests {
     fn return_to_go_labels() {
         let d = toy(3);
         let norm = Normaliser::fit(&d, StateScaling::MinMax);
-        let s = FragmentSampler::new(&d, &norm, FragmentConfig { horizon: 2, return_label: ReturnLabel::ToGo { gamma: 1.0 } }).unwrap();
+        let s = FragmentSampler::new(
+            &d,
+            &norm,
+            FragmentConfig {
+                horizon: 2,
+                return_label: ReturnLabel::ToGo { gamma: 1.0 },
+            },
+        )
+        .unwrap();
         let mut b = s.empty_batch();
         // Trajectory 2 (steps 3..6, ω0 = 1) has rewards (1, 0) per step; from local step 1: (2, 0).
         s.push_fragment(4, &mut b);
-        let want: Vec<f32> = norm.normalise_return(&[2.0, 0.0]).iter().map(|&v| v as f32).collect();
+        let want: Vec<f32> = norm
+            .normalise_return(&[2.0, 0.0])
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
         assert_eq!(b.ret, want);
     }
 
@@ -436,7 +485,15 @@ mod tests {
     fn same_seed_same_batch_and_length_weighting() {
         let d = toy(4);
         let norm = Normaliser::fit(&d, StateScaling::MinMax);
-        let s = FragmentSampler::new(&d, &norm, FragmentConfig { horizon: 2, return_label: ReturnLabel::Trajectory }).unwrap();
+        let s = FragmentSampler::new(
+            &d,
+            &norm,
+            FragmentConfig {
+                horizon: 2,
+                return_label: ReturnLabel::Trajectory,
+            },
+        )
+        .unwrap();
         let a = s.sample(64, &mut SeedStream::new(1, "b").rng(0));
         let b = s.sample(64, &mut SeedStream::new(1, "b").rng(0));
         assert_eq!(a, b);

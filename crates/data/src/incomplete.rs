@@ -24,7 +24,10 @@ pub fn make_incomplete(dataset: &Dataset, region: &LackingRegion) -> Result<Data
             "the lacking region removes every trajectory; use smaller radii".into(),
         ));
     }
-    out.meta_mut().lacking.balls.extend(region.balls.iter().cloned());
+    out.meta_mut()
+        .lacking
+        .balls
+        .extend(region.balls.iter().cloned());
     Ok(out)
 }
 
@@ -37,9 +40,13 @@ mod tests {
     fn removes_exactly_the_balls() {
         // toy(11): ω0 = 0, 0.1, …, 1.
         let d = toy(11);
-        let region = LackingRegion::new(vec![vec![0.5, 0.5], vec![0.9, 0.1]], vec![0.1, 0.05], 2).unwrap();
+        let region =
+            LackingRegion::new(vec![vec![0.5, 0.5], vec![0.9, 0.1]], vec![0.1, 0.05], 2).unwrap();
         let out = make_incomplete(&d, &region).unwrap();
-        let kept: Vec<f64> = out.iter().map(|t| (t.preference[0] * 10.0).round()).collect();
+        let kept: Vec<f64> = out
+            .iter()
+            .map(|t| (t.preference[0] * 10.0).round())
+            .collect();
         // Removes ω0 ∈ [0.4, 0.6] (ε = 0.2 in L1) and ω0 ∈ [0.85, 0.95].
         assert_eq!(kept, vec![0.0, 1.0, 2.0, 3.0, 7.0, 8.0, 10.0]);
         assert_eq!(out.meta().lacking, region);
@@ -51,7 +58,10 @@ mod tests {
     fn wrong_dimension_or_everything_removed() {
         let d = toy(3);
         let r3 = LackingRegion::new(vec![vec![0.3, 0.3, 0.4]], vec![0.1], 3).unwrap();
-        assert!(make_incomplete(&d, &r3).unwrap_err().to_string().contains("3 components"));
+        assert!(make_incomplete(&d, &r3)
+            .unwrap_err()
+            .to_string()
+            .contains("3 components"));
         let all = LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.5], 2).unwrap();
         assert!(make_incomplete(&d, &all).is_err());
     }

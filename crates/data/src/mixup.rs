@@ -91,8 +91,14 @@ impl Augmentation {
         let extra_of = |e: Option<usize>| e.unwrap_or(half);
         match *self {
             Augmentation::None => batch,
-            Augmentation::Mixup(cfg) if !stopped(cfg.stop_step) => mixup(batch, &cfg, extra_of(cfg.extra), rng),
-            Augmentation::Noise { noise, extra, stop_step } if !stopped(stop_step) => {
+            Augmentation::Mixup(cfg) if !stopped(cfg.stop_step) => {
+                mixup(batch, &cfg, extra_of(cfg.extra), rng)
+            }
+            Augmentation::Noise {
+                noise,
+                extra,
+                stop_step,
+            } if !stopped(stop_step) => {
                 let extra = extra_of(extra);
                 add_noise(batch, noise, extra, rng)
             }
@@ -183,7 +189,9 @@ mod tests {
             n_objectives: n,
             x: (0..size * h * c).map(|k| (k / (h * c)) as f32).collect(),
             mask: vec![1.0; size * h],
-            preference: (0..size).flat_map(|i| [i as f32 / size as f32, 1.0 - i as f32 / size as f32]).collect(),
+            preference: (0..size)
+                .flat_map(|i| [i as f32 / size as f32, 1.0 - i as f32 / size as f32])
+                .collect(),
             ret: (0..size).flat_map(|i| [i as f32, 2.0 * i as f32]).collect(),
         }
     }
@@ -199,15 +207,24 @@ mod tests {
         for s in 64..96 {
             // x of sample k is the constant k, ret = (k, 2k), ω0 = k/64: the same λ mixes all.
             let x = out.x[s * 6];
-            assert!(out.x[s * 6..s * 6 + 6].iter().all(|&v| (v - x).abs() < 1e-5));
-            assert!((out.ret[2 * s] - x).abs() < 1e-4 && (out.ret[2 * s + 1] - 2.0 * x).abs() < 1e-4);
+            assert!(out.x[s * 6..s * 6 + 6]
+                .iter()
+                .all(|&v| (v - x).abs() < 1e-5));
+            assert!(
+                (out.ret[2 * s] - x).abs() < 1e-4 && (out.ret[2 * s + 1] - 2.0 * x).abs() < 1e-4
+            );
             assert!((out.preference[2 * s] - x / 64.0).abs() < 1e-5);
             let p = &out.preference[2 * s..2 * s + 2];
-            assert!((p[0] + p[1] - 1.0).abs() < 1e-5, "mixed preferences still sum to 1");
+            assert!(
+                (p[0] + p[1] - 1.0).abs() < 1e-5,
+                "mixed preferences still sum to 1"
+            );
             lambdas.push(x);
         }
         // Parents are 0..63, so mixed values can leave [0, 63] only through λ ∉ [0, 1].
-        assert!(lambdas.iter().all(|&v| (-0.2 * 63.0 - 1e-3..=1.2 * 63.0 + 1e-3).contains(&v)));
+        assert!(lambdas
+            .iter()
+            .all(|&v| (-0.2 * 63.0 - 1e-3..=1.2 * 63.0 + 1e-3).contains(&v)));
     }
 
     #[test]
@@ -224,8 +241,15 @@ mod tests {
             seen_max = seen_max.max(v);
         }
         assert!(seen_min >= -0.2 - 1e-6 && seen_max <= 1.2 + 1e-6);
-        assert!(seen_min < -0.1 && seen_max > 1.1, "λ really extrapolates: {seen_min} {seen_max}");
-        let cfg = MixupConfig { per_batch_lambda: true, extra: Some(50), ..Default::default() };
+        assert!(
+            seen_min < -0.1 && seen_max > 1.1,
+            "λ really extrapolates: {seen_min} {seen_max}"
+        );
+        let cfg = MixupConfig {
+            per_batch_lambda: true,
+            extra: Some(50),
+            ..Default::default()
+        };
         let out = mixup(batch(2), &cfg, 50, &mut SeedStream::new(4, "m").rng(0));
         let vals: Vec<f32> = (2..52).map(|s| out.x[s * 6]).collect();
         // With one λ, each mixed value is λ, 1 − λ, 0 or 1 (i = j): at most 4 distinct values.
@@ -237,19 +261,31 @@ mod tests {
 
     #[test]
     fn stops_at_n_prime_and_is_reproducible() {
-        let aug = Augmentation::Mixup(MixupConfig { stop_step: Some(100), ..Default::default() });
+        let aug = Augmentation::Mixup(MixupConfig {
+            stop_step: Some(100),
+            ..Default::default()
+        });
         let a = aug.apply(batch(8), 99, &mut SeedStream::new(5, "m").rng(0));
         let b = aug.apply(batch(8), 99, &mut SeedStream::new(5, "m").rng(0));
         assert_eq!(a, b);
         assert_eq!(a.size, 12);
-        assert_eq!(aug.apply(batch(8), 100, &mut SeedStream::new(5, "m").rng(0)).size, 8);
+        assert_eq!(
+            aug.apply(batch(8), 100, &mut SeedStream::new(5, "m").rng(0))
+                .size,
+            8
+        );
     }
 
     #[test]
     fn masks_combine_and_noise_is_truncated() {
         let mut b = batch(2);
         b.mask = vec![1.0, 1.0, 0.0, 1.0, 0.0, 0.0];
-        let out = mixup(b, &MixupConfig::default(), 4, &mut SeedStream::new(6, "m").rng(0));
+        let out = mixup(
+            b,
+            &MixupConfig::default(),
+            4,
+            &mut SeedStream::new(6, "m").rng(0),
+        );
         for s in 2..6 {
             let m = &out.mask[s * 3..s * 3 + 3];
             assert_eq!(m[2], 0.0);
@@ -257,7 +293,12 @@ mod tests {
         for noise in [NoiseKind::Additive, NoiseKind::Multiplicative] {
             let mut base = batch(4);
             base.x.iter_mut().for_each(|v| *v = 0.5);
-            let out = Augmentation::Noise { noise, extra: Some(8), stop_step: None }.apply(base, 0, &mut SeedStream::new(7, "m").rng(0));
+            let out = Augmentation::Noise {
+                noise,
+                extra: Some(8),
+                stop_step: None,
+            }
+            .apply(base, 0, &mut SeedStream::new(7, "m").rng(0));
             assert_eq!(out.size, 12);
             for &v in &out.x[4 * 6..] {
                 let e = match noise {
@@ -267,7 +308,9 @@ mod tests {
                 assert!(e.abs() <= 0.1 + 1e-6, "{e}");
             }
             // Preferences and returns are copied unchanged.
-            assert!(out.preference[8..].iter().all(|p| out.preference[..8].contains(p)));
+            assert!(out.preference[8..]
+                .iter()
+                .all(|p| out.preference[..8].contains(p)));
         }
     }
 }

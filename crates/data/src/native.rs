@@ -42,17 +42,40 @@ pub fn write(dataset: &Dataset, path: &Path, policy: OverwritePolicy) -> Result<
     let terminals: Vec<u8> = dataset.terminals().iter().map(|&t| t as u8).collect();
     let tensors = [
         TensorEntry::new("offsets", vec![n_traj + 1], TensorData::I64(&offsets)),
-        TensorEntry::new("preferences", vec![n_traj, m.n_objectives], TensorData::F64(dataset.preferences())),
-        TensorEntry::new("observations", vec![n_steps, m.obs_dim], TensorData::F32(dataset.observations())),
-        TensorEntry::new("next_observations", vec![n_steps, m.obs_dim], TensorData::F32(dataset.next_observations())),
-        TensorEntry::new("actions", vec![n_steps, m.act_dim], TensorData::F32(dataset.actions())),
-        TensorEntry::new("raw_rewards", vec![n_steps, m.n_objectives], TensorData::F64(dataset.raw_rewards())),
+        TensorEntry::new(
+            "preferences",
+            vec![n_traj, m.n_objectives],
+            TensorData::F64(dataset.preferences()),
+        ),
+        TensorEntry::new(
+            "observations",
+            vec![n_steps, m.obs_dim],
+            TensorData::F32(dataset.observations()),
+        ),
+        TensorEntry::new(
+            "next_observations",
+            vec![n_steps, m.obs_dim],
+            TensorData::F32(dataset.next_observations()),
+        ),
+        TensorEntry::new(
+            "actions",
+            vec![n_steps, m.act_dim],
+            TensorData::F32(dataset.actions()),
+        ),
+        TensorEntry::new(
+            "raw_rewards",
+            vec![n_steps, m.n_objectives],
+            TensorData::F64(dataset.raw_rewards()),
+        ),
         TensorEntry::new("terminals", vec![n_steps], TensorData::U8(&terminals)),
     ];
     let metadata = BTreeMap::from([
         ("format".to_string(), FORMAT_NAME.to_string()),
         ("version".to_string(), FORMAT_VERSION.to_string()),
-        ("meta".to_string(), serde_json::to_string(m).expect("metadata serialises")),
+        (
+            "meta".to_string(),
+            serde_json::to_string(m).expect("metadata serialises"),
+        ),
     ]);
     write_safetensors(path, policy, &tensors, &metadata).map_err(|e| DataError::Io {
         path: path.to_path_buf(),
@@ -81,13 +104,19 @@ impl Reader<'_> {
         if t.dtype() != dtype {
             return Err(format_err(
                 self.path,
-                format!("tensor '{name}' has dtype {:?}, expected {dtype:?}", t.dtype()),
+                format!(
+                    "tensor '{name}' has dtype {:?}, expected {dtype:?}",
+                    t.dtype()
+                ),
             ));
         }
         if t.shape() != shape {
             return Err(format_err(
                 self.path,
-                format!("tensor '{name}' has shape {:?}, expected {shape:?}", t.shape()),
+                format!(
+                    "tensor '{name}' has shape {:?}, expected {shape:?}",
+                    t.shape()
+                ),
             ));
         }
         Ok(t.data())
@@ -95,11 +124,15 @@ impl Reader<'_> {
 }
 
 fn f32s(b: &[u8]) -> Vec<f32> {
-    b.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect()
+    b.chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect()
 }
 
 fn f64s(b: &[u8]) -> Vec<f64> {
-    b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect()
+    b.chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+        .collect()
 }
 
 /// Reads a native dataset, validating every trajectory (shapes, finiteness, preferences).
@@ -140,33 +173,34 @@ pub fn read(path: &Path) -> Result<Dataset, DataError> {
     let meta: DatasetMeta = md
         .get("meta")
         .ok_or_else(|| format_err(path, "metadata 'meta' is missing"))
-        .and_then(|m| serde_json::from_str(m).map_err(|e| format_err(path, format!("metadata 'meta' is invalid: {e}"))))?;
+        .and_then(|m| {
+            serde_json::from_str(m)
+                .map_err(|e| format_err(path, format!("metadata 'meta' is invalid: {e}")))
+        })?;
     let st = SafeTensors::deserialize(&mmap)
         .map_err(|e| format_err(path, format!("corrupt safetensors data ({e})")))?;
     let r = Reader { path, st };
-    let n_traj = r
-        .st
-        .tensor("offsets")
-        .map_err(|_| format_err(path, "tensor 'offsets' is missing"))?
-        .shape()
-        .first()
-        .copied()
-        .unwrap_or(0)
-        .checked_sub(1)
-        .ok_or_else(|| format_err(path, "tensor 'offsets' is empty"))?;
+    let n_traj =
+        r.st.tensor("offsets")
+            .map_err(|_| format_err(path, "tensor 'offsets' is missing"))?
+            .shape()
+            .first()
+            .copied()
+            .unwrap_or(0)
+            .checked_sub(1)
+            .ok_or_else(|| format_err(path, "tensor 'offsets' is empty"))?;
     let offsets: Vec<i64> = r
         .tensor("offsets", Dtype::I64, &[n_traj + 1])?
         .chunks_exact(8)
         .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
         .collect();
-    let n_steps = r
-        .st
-        .tensor("terminals")
-        .map_err(|_| format_err(path, "tensor 'terminals' is missing"))?
-        .shape()
-        .first()
-        .copied()
-        .unwrap_or(0);
+    let n_steps =
+        r.st.tensor("terminals")
+            .map_err(|_| format_err(path, "tensor 'terminals' is missing"))?
+            .shape()
+            .first()
+            .copied()
+            .unwrap_or(0);
     if offsets[0] != 0
         || offsets.windows(2).any(|w| w[1] < w[0])
         || offsets[n_traj] as usize != n_steps
@@ -184,7 +218,13 @@ pub fn read(path: &Path) -> Result<Dataset, DataError> {
     let rew = f64s(r.tensor("raw_rewards", Dtype::F64, &[n_steps, n])?);
     let term_bytes = r.tensor("terminals", Dtype::U8, &[n_steps])?;
     if let Some(pos) = term_bytes.iter().position(|&b| b > 1) {
-        return Err(format_err(path, format!("tensor 'terminals' has value {} at step {pos}, expected 0 or 1", term_bytes[pos])));
+        return Err(format_err(
+            path,
+            format!(
+                "tensor 'terminals' has value {} at step {pos}, expected 0 or 1",
+                term_bytes[pos]
+            ),
+        ));
     }
     let term: Vec<bool> = term_bytes.iter().map(|&b| b == 1).collect();
     let mut b = DatasetBuilder::new(meta);
@@ -215,7 +255,8 @@ mod tests {
         let p = dir.path().join("d.safetensors");
         let mut d = toy(7);
         d.meta_mut().env_id = Some("MO-LQR-2obj".into());
-        d.meta_mut().lacking = diffmorl_core::LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2).unwrap();
+        d.meta_mut().lacking =
+            diffmorl_core::LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2).unwrap();
         write(&d, &p, OverwritePolicy::Refuse).unwrap();
         let back = read(&p).unwrap();
         assert_eq!(back, d);

@@ -41,10 +41,19 @@ pub fn read_points(path: &Path) -> Result<Vec<Vec<f64>>, DataError> {
     }
     for (i, p) in points.iter().enumerate() {
         if p.len() != d {
-            return Err(fmt_err(path, format!("point {i} has {} values, point 0 has {d}", p.len())));
+            return Err(fmt_err(
+                path,
+                format!("point {i} has {} values, point 0 has {d}", p.len()),
+            ));
         }
         if let Some(k) = p.iter().position(|v| !v.is_finite()) {
-            return Err(fmt_err(path, format!("point {i}, coordinate {k} is {} (expected a finite number)", p[k])));
+            return Err(fmt_err(
+                path,
+                format!(
+                    "point {i}, coordinate {k} is {} (expected a finite number)",
+                    p[k]
+                ),
+            ));
         }
     }
     Ok(points)
@@ -64,8 +73,12 @@ fn parse_json(path: &Path, text: &str) -> Result<Vec<Vec<f64>>, DataError> {
                 .iter()
                 .enumerate()
                 .map(|(k, x)| {
-                    x.as_f64()
-                        .ok_or_else(|| fmt_err(path, format!("point {i}, coordinate {k} is not a number ({x})")))
+                    x.as_f64().ok_or_else(|| {
+                        fmt_err(
+                            path,
+                            format!("point {i}, coordinate {k} is not a number ({x})"),
+                        )
+                    })
                 })
                 .collect()
         })
@@ -87,8 +100,14 @@ fn parse_csv(path: &Path, text: &str) -> Result<Vec<Vec<f64>>, DataError> {
             // A header is allowed only as the first non-blank line and only if no cell is a number.
             Err(_) if first_data_line && cells.iter().all(|c| c.parse::<f64>().is_err()) => {}
             Err(_) => {
-                let bad = cells.iter().find(|c| c.parse::<f64>().is_err()).unwrap_or(&"");
-                return Err(fmt_err(path, format!("line {}: '{bad}' is not a number", lineno + 1)));
+                let bad = cells
+                    .iter()
+                    .find(|c| c.parse::<f64>().is_err())
+                    .unwrap_or(&"");
+                return Err(fmt_err(
+                    path,
+                    format!("line {}: '{bad}' is not a number", lineno + 1),
+                ));
             }
         }
         first_data_line = false;
@@ -110,7 +129,10 @@ mod tests {
     #[test]
     fn csv_with_and_without_header() {
         let (_d, p) = write("a.csv", "run,energy\n1,2\n\n3.5, 4\n");
-        assert_eq!(read_points(&p).unwrap(), vec![vec![1.0, 2.0], vec![3.5, 4.0]]);
+        assert_eq!(
+            read_points(&p).unwrap(),
+            vec![vec![1.0, 2.0], vec![3.5, 4.0]]
+        );
         let (_d, p) = write("b.csv", "# comment\n1,2\n");
         assert_eq!(read_points(&p).unwrap(), vec![vec![1.0, 2.0]]);
     }
@@ -118,7 +140,10 @@ mod tests {
     #[test]
     fn json_points() {
         let (_d, p) = write("a.json", "[[1, 2], [3, 4.5]]");
-        assert_eq!(read_points(&p).unwrap(), vec![vec![1.0, 2.0], vec![3.0, 4.5]]);
+        assert_eq!(
+            read_points(&p).unwrap(),
+            vec![vec![1.0, 2.0], vec![3.0, 4.5]]
+        );
     }
 
     #[test]

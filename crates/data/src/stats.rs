@@ -109,7 +109,10 @@ mod tests {
     fn stats_of_toy() {
         let d = toy(5);
         let s = dataset_stats(&d, &[0.0, 0.0]).unwrap();
-        assert_eq!((s.n_trajectories, s.n_steps, s.min_length, s.max_length), (5, 15, 1, 5));
+        assert_eq!(
+            (s.n_trajectories, s.n_steps, s.min_length, s.max_length),
+            (5, 15, 1, 5)
+        );
         assert_eq!(s.r_max, vec![5.0, 1.5]);
         // Returns: (0,1) (0.5,1.5) (1.5,1.5) (3,1) (5,0); front (1.5,1.5) (3,1) (5,0) + ...
         // HV = 1.5·1.5 + (3−1.5)·1 + 0 = 3.75.

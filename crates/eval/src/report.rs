@@ -134,7 +134,12 @@ fn l1(a: &[f64], b: &[f64]) -> f64 {
 }
 
 fn mean_where(values: &[f64], keep: impl Fn(usize) -> bool) -> Option<f64> {
-    let sel: Vec<f64> = values.iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, v)| *v).collect();
+    let sel: Vec<f64> = values
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| keep(*i))
+        .map(|(_, v)| *v)
+        .collect();
     if sel.is_empty() {
         None
     } else {
@@ -149,28 +154,46 @@ const KINDS: [PreferenceKind; 3] = [
 ];
 
 /// Scores the returns of every seed (`(seed, returns per preference)`).
-pub fn build_report(setup: EvalSetup, runs: Vec<(u64, Vec<Vec<f64>>)>) -> Result<EvalReport, EvalError> {
+pub fn build_report(
+    setup: EvalSetup,
+    runs: Vec<(u64, Vec<Vec<f64>>)>,
+) -> Result<EvalReport, EvalError> {
     if runs.is_empty() {
         return Err(EvalError::Invalid("no evaluation runs".into()));
     }
     let n = setup.prefs.len();
-    let kinds: Vec<PreferenceKind> = setup.prefs.iter().map(|p| setup.region.classify(p)).collect();
+    let kinds: Vec<PreferenceKind> = setup
+        .prefs
+        .iter()
+        .map(|p| setup.region.classify(p))
+        .collect();
     let mut kind_counts = BTreeMap::new();
     for k in KINDS {
-        kind_counts.insert(k.label().to_string(), kinds.iter().filter(|&&x| x == k).count());
+        kind_counts.insert(
+            k.label().to_string(),
+            kinds.iter().filter(|&&x| x == k).count(),
+        );
     }
     let reference = &setup.hv_reference;
     let mut seeds = Vec::with_capacity(runs.len());
     for (seed, returns) in runs {
         if returns.len() != n {
-            return Err(EvalError::Invalid(format!("seed {seed}: {} returns for {n} preferences", returns.len())));
+            return Err(EvalError::Invalid(format!(
+                "seed {seed}: {} returns for {n} preferences",
+                returns.len()
+            )));
         }
         let hv = hypervolume(&returns, reference)?;
         let sp = sparsity(&returns)?;
         let n_nondominated = non_dominated(&returns).len();
         let mut hv_by_kind = BTreeMap::new();
         for k in KINDS {
-            let pts: Vec<&Vec<f64>> = returns.iter().zip(&kinds).filter(|(_, &kk)| kk == k).map(|(r, _)| r).collect();
+            let pts: Vec<&Vec<f64>> = returns
+                .iter()
+                .zip(&kinds)
+                .filter(|(_, &kk)| kk == k)
+                .map(|(r, _)| r)
+                .collect();
             if !pts.is_empty() {
                 hv_by_kind.insert(k.label().to_string(), hypervolume(&pts, reference)?);
             }
@@ -193,19 +216,25 @@ pub fn build_report(setup: EvalSetup, runs: Vec<(u64, Vec<Vec<f64>>)>) -> Result
                 }
             }
         }
-        let optimal_distance = setup
-            .optimal
-            .as_ref()
-            .map(|opt| opt.iter().zip(&returns).map(|(o, g)| l1(o, g)).collect::<Vec<f64>>());
+        let optimal_distance = setup.optimal.as_ref().map(|opt| {
+            opt.iter()
+                .zip(&returns)
+                .map(|(o, g)| l1(o, g))
+                .collect::<Vec<f64>>()
+        });
         seeds.push(SeedResult {
             seed,
             hv,
             sp,
             n_nondominated,
-            rm_interpolation: rm.as_ref().and_then(|rm| mean_where(rm, |i| kinds[i] == PreferenceKind::Interpolation)),
+            rm_interpolation: rm
+                .as_ref()
+                .and_then(|rm| mean_where(rm, |i| kinds[i] == PreferenceKind::Interpolation)),
             rm_all: rm.as_ref().and_then(|rm| mean_where(rm, |_| true)),
             rm_by_kind,
-            mean_optimal_distance: optimal_distance.as_ref().and_then(|d| mean_where(d, |_| true)),
+            mean_optimal_distance: optimal_distance
+                .as_ref()
+                .and_then(|d| mean_where(d, |_| true)),
             optimal_distance,
             rm_per_preference: rm,
             hv_by_kind,
@@ -244,7 +273,16 @@ impl EvalReport {
     /// Per preference, the return vector averaged over seeds.
     pub fn mean_returns(&self) -> Vec<Vec<f64>> {
         let n_seeds = self.seeds.len() as f64;
-        let mut out = vec![vec![0.0; self.setup.objective_names.len().max(self.seeds[0].returns[0].len())]; self.setup.prefs.len()];
+        let mut out = vec![
+            vec![
+                0.0;
+                self.setup
+                    .objective_names
+                    .len()
+                    .max(self.seeds[0].returns[0].len())
+            ];
+            self.setup.prefs.len()
+        ];
         for s in &self.seeds {
             for (o, r) in out.iter_mut().zip(&s.returns) {
                 for (ok, rk) in o.iter_mut().zip(r) {
@@ -267,10 +305,16 @@ impl EvalReport {
             self.seeds.len(),
             s.hv_reference.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(", "),
         );
-        md += &format!("| HV ↑ | {} |\n| SP ↓ | {} |\n", self.hv.display(), self.sp.display());
+        md += &format!(
+            "| HV ↑ | {} |\n| SP ↓ | {} |\n",
+            self.hv.display(),
+            self.sp.display()
+        );
         match &self.rm_interpolation {
             Some(rm) => md += &format!("| RM (lacking region) ↓ | {} |\n", rm.display()),
-            None if s.rm_reference_name.is_some() => md += "| RM (lacking region) ↓ | n/a (no preference in a lacking region) |\n",
+            None if s.rm_reference_name.is_some() => {
+                md += "| RM (lacking region) ↓ | n/a (no preference in a lacking region) |\n"
+            }
             None => {}
         }
         if let Some(rm) = &self.rm_all {
@@ -278,7 +322,11 @@ impl EvalReport {
         }
         md += &format!("| HV of the dataset | {:.4e} |\n", self.hv_dataset);
         if let Some(h) = self.hv_optimal {
-            md += &format!("| HV of the optimal front | {:.4e} |\n| HV / optimal | {:.4} |\n", h, self.hv.mean / h);
+            md += &format!(
+                "| HV of the optimal front | {:.4e} |\n| HV / optimal | {:.4} |\n",
+                h,
+                self.hv.mean / h
+            );
         }
         if let Some(d) = &self.mean_optimal_distance {
             md += &format!("| mean ‖G_opt − G‖₁ | {} |\n", d.display());
@@ -322,13 +370,23 @@ mod tests {
         let r1 = vec![vec![0.0, 4.0], vec![2.0, 2.0], vec![4.0, 0.0]];
         let r2 = vec![vec![0.0, 4.0], vec![3.0, 3.0], vec![4.0, 0.0]];
         let rep = build_report(setup(prefs), vec![(0, r1), (1, r2)]).unwrap();
-        assert_eq!(rep.kinds, vec![PreferenceKind::Extrapolation, PreferenceKind::Interpolation, PreferenceKind::Extrapolation]);
+        assert_eq!(
+            rep.kinds,
+            vec![
+                PreferenceKind::Extrapolation,
+                PreferenceKind::Interpolation,
+                PreferenceKind::Extrapolation
+            ]
+        );
         // Seed 0: HV of (0,4),(2,2),(4,0) = 2·4 − ... staircase: 2·2 + 2·0 + ... = 4 + 0 (x in [2,4] has height 0)
         // exactly: boxes [0,0]×[0,4] (area 0), [0,2]×[0,2] (4), [0,4]×[0,0] (0) → 4.
         assert!((rep.seeds[0].hv - 4.0).abs() < 1e-12);
         assert!((rep.seeds[1].hv - 9.0).abs() < 1e-12);
         assert!((rep.hv.mean - 6.5).abs() < 1e-12);
-        assert!((rep.hv.se - 2.5).abs() < 1e-12, "se = std/√n = 3.5355/1.4142");
+        assert!(
+            (rep.hv.se - 2.5).abs() < 1e-12,
+            "se = std/√n = 3.5355/1.4142"
+        );
         // RM: seed 0 misses (3,3) by 2 at ω = (0.5, 0.5), the lacking-region preference.
         assert_eq!(rep.seeds[0].rm_interpolation, Some(2.0));
         assert!((rep.seeds[0].rm_all.unwrap() - 2.0 / 3.0).abs() < 1e-12);

@@ -31,7 +31,9 @@ pub fn run_episodes(
 ) -> Result<Vec<Vec<f64>>, EvalError> {
     let n = prefs.len();
     if n == 0 || episodes == 0 {
-        return Err(EvalError::Invalid("need at least one preference and one episode".into()));
+        return Err(EvalError::Invalid(
+            "need at least one preference and one episode".into(),
+        ));
     }
     let mut envs = VecEnv::new(env_id, n)?;
     let spec = envs.spec().clone();
@@ -72,12 +74,17 @@ pub fn run_episodes(
                 )));
             }
             for (k, &i) in active.iter().enumerate() {
-                actions[i * act_dim..(i + 1) * act_dim].copy_from_slice(&a[k * act_dim..(k + 1) * act_dim]);
+                actions[i * act_dim..(i + 1) * act_dim]
+                    .copy_from_slice(&a[k * act_dim..(k + 1) * act_dim]);
             }
             envs.step(&actions);
             let rewards: Vec<f64> = active
                 .iter()
-                .flat_map(|&i| envs.last_rewards()[i * n_obj..(i + 1) * n_obj].iter().copied())
+                .flat_map(|&i| {
+                    envs.last_rewards()[i * n_obj..(i + 1) * n_obj]
+                        .iter()
+                        .copied()
+                })
                 .collect();
             agent.observe(&active, &rewards);
             step += 1;

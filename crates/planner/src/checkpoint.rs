@@ -68,7 +68,12 @@ pub struct Checkpoint {
 }
 
 fn to_f32(t: &Tensor) -> Vec<f32> {
-    let flat = t.detach().to_device(Device::Cpu).to_kind(Kind::Float).contiguous().view(-1);
+    let flat = t
+        .detach()
+        .to_device(Device::Cpu)
+        .to_kind(Kind::Float)
+        .contiguous()
+        .view(-1);
     Vec::<f32>::try_from(&flat).expect("float tensor")
 }
 
@@ -95,13 +100,18 @@ pub fn save(run_dir: &Path, parts: &CheckpointParts<'_>) -> Result<PathBuf, Plan
     for (name, t) in &vars {
         let shape = t.size().iter().map(|&d| d as usize).collect::<Vec<_>>();
         owned.push((format!("model.{name}"), shape.clone(), to_f32(t)));
-        let e = parts
-            .ema
-            .get(name)
-            .ok_or_else(|| PlannerError::Checkpoint(format!("EMA has no average for variable '{name}'")))?;
+        let e = parts.ema.get(name).ok_or_else(|| {
+            PlannerError::Checkpoint(format!("EMA has no average for variable '{name}'"))
+        })?;
         owned.push((format!("ema.{name}"), shape, to_f32(e)));
     }
-    for ((name, m), v) in parts.adam.names().iter().zip(&parts.adam.m).zip(&parts.adam.v) {
+    for ((name, m), v) in parts
+        .adam
+        .names()
+        .iter()
+        .zip(&parts.adam.m)
+        .zip(&parts.adam.v)
+    {
         let shape = m.size().iter().map(|&d| d as usize).collect::<Vec<_>>();
         owned.push((format!("adam_m.{name}"), shape.clone(), to_f32(m)));
         owned.push((format!("adam_v.{name}"), shape, to_f32(v)));
@@ -115,7 +125,10 @@ pub fn save(run_dir: &Path, parts: &CheckpointParts<'_>) -> Result<PathBuf, Plan
         ("version".to_string(), FORMAT_VERSION.to_string()),
         ("step".to_string(), parts.step.to_string()),
         ("adam_t".to_string(), parts.adam.t.to_string()),
-        ("meta".to_string(), serde_json::to_string(parts.meta).expect("meta serialises")),
+        (
+            "meta".to_string(),
+            serde_json::to_string(parts.meta).expect("meta serialises"),
+        ),
     ]);
     let path = run_dir.join(CHECKPOINT_FILE);
     write_safetensors(&path, OverwritePolicy::Replace, &entries, &metadata)
@@ -126,20 +139,39 @@ pub fn save(run_dir: &Path, parts: &CheckpointParts<'_>) -> Result<PathBuf, Plan
 impl Checkpoint {
     /// Reads `run_dir/checkpoint.safetensors` (or a checkpoint file given directly).
     pub fn load(run: &Path) -> Result<Self, PlannerError> {
-        let path = if run.is_dir() { run.join(CHECKPOINT_FILE) } else { run.to_path_buf() };
+        let path = if run.is_dir() {
+            run.join(CHECKPOINT_FILE)
+        } else {
+            run.to_path_buf()
+        };
         let err = |m: String| PlannerError::Checkpoint(format!("{}: {m}", path.display()));
         let bytes = std::fs::read(&path).map_err(|e| err(e.to_string()))?;
-        let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| err(format!("not a checkpoint ({e})")))?;
+        let (_, header) = SafeTensors::read_metadata(&bytes)
+            .map_err(|e| err(format!("not a checkpoint ({e})")))?;
         let md = header.metadata().clone().unwrap_or_default();
         if md.get("format").map(String::as_str) != Some(FORMAT_NAME) {
-            return Err(err(format!("metadata 'format' is {:?}, expected \"{FORMAT_NAME}\"", md.get("format"))));
+            return Err(err(format!(
+                "metadata 'format' is {:?}, expected \"{FORMAT_NAME}\"",
+                md.get("format")
+            )));
         }
-        let version: u32 = md.get("version").and_then(|v| v.parse().ok()).ok_or_else(|| err("no version".into()))?;
+        let version: u32 = md
+            .get("version")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| err("no version".into()))?;
         if version > FORMAT_VERSION {
-            return Err(err(format!("checkpoint version {version} is newer than this diffmorl reads ({FORMAT_VERSION})")));
+            return Err(err(format!(
+                "checkpoint version {version} is newer than this diffmorl reads ({FORMAT_VERSION})"
+            )));
         }
-        let step = md.get("step").and_then(|v| v.parse().ok()).ok_or_else(|| err("no 'step'".into()))?;
-        let adam_t = md.get("adam_t").and_then(|v| v.parse().ok()).ok_or_else(|| err("no 'adam_t'".into()))?;
+        let step = md
+            .get("step")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| err("no 'step'".into()))?;
+        let adam_t = md
+            .get("adam_t")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| err("no 'adam_t'".into()))?;
         let meta: PlannerMeta = md
             .get("meta")
             .ok_or_else(|| err("no 'meta'".into()))
@@ -148,26 +180,45 @@ impl Checkpoint {
         let mut tensors = HashMap::new();
         for (name, view) in st.tensors() {
             if view.dtype() != safetensors::Dtype::F32 {
-                return Err(err(format!("tensor '{name}' is {:?}, expected F32", view.dtype())));
+                return Err(err(format!(
+                    "tensor '{name}' is {:?}, expected F32",
+                    view.dtype()
+                )));
             }
-            let data: Vec<f32> = view.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+            let data: Vec<f32> = view
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect();
             if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-                return Err(err(format!("tensor '{name}' has a non-finite value at {i}")));
+                return Err(err(format!(
+                    "tensor '{name}' has a non-finite value at {i}"
+                )));
             }
             tensors.insert(name, (view.shape().to_vec(), data));
         }
-        Ok(Self { path, step, adam_t, meta, tensors })
+        Ok(Self {
+            path,
+            step,
+            adam_t,
+            meta,
+            tensors,
+        })
     }
 
     /// The tensor `prefix.name` on `device`.
     pub fn tensor(&self, prefix: &str, name: &str, device: Device) -> Result<Tensor, PlannerError> {
         let key = format!("{prefix}.{name}");
-        let (shape, data) = self
-            .tensors
-            .get(&key)
-            .ok_or_else(|| PlannerError::Checkpoint(format!("{}: tensor '{key}' is missing", self.path.display())))?;
+        let (shape, data) = self.tensors.get(&key).ok_or_else(|| {
+            PlannerError::Checkpoint(format!(
+                "{}: tensor '{key}' is missing",
+                self.path.display()
+            ))
+        })?;
         let shape: Vec<i64> = shape.iter().map(|&d| d as i64).collect();
-        Ok(Tensor::from_slice(data).view(shape.as_slice()).to_device(device))
+        Ok(Tensor::from_slice(data)
+            .view(shape.as_slice())
+            .to_device(device))
     }
 
     /// Copies the `prefix` weights (`model` or `ema`) into every variable of `vs`.

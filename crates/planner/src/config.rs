@@ -49,6 +49,9 @@ pub struct PlannerConfig {
     pub guidance: f64,
     /// Target normalised return: planning conditions on ω ⊙ (target · 1).
     pub target_return: f64,
+    /// Scale of the sampler's initial and injected noise (1 = the learned distribution;
+    /// Decision Diffuser plans at 0.5, closer to the mode).
+    pub temperature: f64,
     /// Checkpoint every this many steps (and at the end).
     pub checkpoint_every: usize,
     /// Report progress every this many steps.
@@ -78,6 +81,7 @@ impl Default for PlannerConfig {
             sampler: Sampler::ddim(8),
             guidance: 1.2,
             target_return: 1.0,
+            temperature: 0.5,
             checkpoint_every: 1000,
             log_every: 100,
             seed: 0,
@@ -102,7 +106,9 @@ impl PlannerConfig {
         match name {
             "cpu" => Ok(Self::default()),
             "paper" => Ok(Self::paper()),
-            _ => Err(PlannerError::Config(format!("unknown preset '{name}' (expected cpu or paper)"))),
+            _ => Err(PlannerError::Config(format!(
+                "unknown preset '{name}' (expected cpu or paper)"
+            ))),
         }
     }
 
@@ -112,9 +118,11 @@ impl PlannerConfig {
             .map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?;
         let is_json = path.extension().is_some_and(|e| e == "json");
         let cfg: Self = if is_json {
-            serde_json::from_str(&text).map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?
+            serde_json::from_str(&text)
+                .map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?
         } else {
-            toml::from_str(&text).map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?
+            toml::from_str(&text)
+                .map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?
         };
         cfg.validate()?;
         Ok(cfg)
@@ -130,12 +138,14 @@ impl PlannerConfig {
             let (key, value) = o
                 .split_once('=')
                 .ok_or_else(|| PlannerError::Config(format!("--set '{o}': expected key=value")))?;
-            let parsed: serde_json::Value =
-                serde_json::from_str(value).unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
+            let parsed: serde_json::Value = serde_json::from_str(value)
+                .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
             let parts: Vec<&str> = key.split('.').collect();
-            set_path(&mut v, &parts, parsed).map_err(|m| PlannerError::Config(format!("--set '{o}': {m}")))?;
+            set_path(&mut v, &parts, parsed)
+                .map_err(|m| PlannerError::Config(format!("--set '{o}': {m}")))?;
         }
-        let cfg: Self = serde_json::from_value(v).map_err(|e| PlannerError::Config(format!("--set: {e}")))?;
+        let cfg: Self =
+            serde_json::from_value(v).map_err(|e| PlannerError::Config(format!("--set: {e}")))?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -147,17 +157,26 @@ impl PlannerConfig {
             return bad("horizon, batch_size and diffusion_steps must be at least 1".into());
         }
         if !(0.0..=1.0).contains(&self.cond_drop_prob) {
-            return bad(format!("cond_drop_prob = {} must be in [0, 1]", self.cond_drop_prob));
+            return bad(format!(
+                "cond_drop_prob = {} must be in [0, 1]",
+                self.cond_drop_prob
+            ));
         }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return bad(format!("learning_rate = {} must be positive", self.learning_rate));
+            return bad(format!(
+                "learning_rate = {} must be positive",
+                self.learning_rate
+            ));
         }
         if self.checkpoint_every == 0 || self.log_every == 0 {
             return bad("checkpoint_every and log_every must be at least 1".into());
         }
         if let Sampler::Ddim { steps, .. } = self.sampler {
             if steps == 0 || steps > self.diffusion_steps {
-                return bad(format!("sampler.steps = {steps} must be in 1..={}", self.diffusion_steps));
+                return bad(format!(
+                    "sampler.steps = {steps} must be in 1..={}",
+                    self.diffusion_steps
+                ));
             }
         }
         Ok(())
@@ -186,11 +205,21 @@ mod tests {
             Augmentation::Mixup(m) => assert_eq!(m.lambda0, 0.5),
             other => panic!("{other:?}"),
         }
-        let none = c.with_overrides(&["augmentation.kind=none".into()]).unwrap();
+        let none = c
+            .with_overrides(&["augmentation.kind=none".into()])
+            .unwrap();
         assert_eq!(none.augmentation, Augmentation::None);
-        assert!(PlannerConfig::default().with_overrides(&["trian_steps=1".into()]).unwrap_err().to_string().contains("unknown key"));
-        assert!(PlannerConfig::default().with_overrides(&["cond_drop_prob=2".into()]).is_err());
-        assert!(PlannerConfig::default().with_overrides(&["sampler.steps=50".into()]).is_err());
+        assert!(PlannerConfig::default()
+            .with_overrides(&["trian_steps=1".into()])
+            .unwrap_err()
+            .to_string()
+            .contains("unknown key"));
+        assert!(PlannerConfig::default()
+            .with_overrides(&["cond_drop_prob=2".into()])
+            .is_err());
+        assert!(PlannerConfig::default()
+            .with_overrides(&["sampler.steps=50".into()])
+            .is_err());
     }
 
     #[test]
@@ -199,15 +228,22 @@ mod tests {
         let text = toml::to_string(&c).unwrap();
         let back: PlannerConfig = toml::from_str(&text).unwrap();
         assert_eq!(back, c);
-        let partial: PlannerConfig = toml::from_str("train_steps = 7\n[augmentation]\nkind = \"none\"\n").unwrap();
+        let partial: PlannerConfig =
+            toml::from_str("train_steps = 7\n[augmentation]\nkind = \"none\"\n").unwrap();
         assert_eq!(partial.train_steps, 7);
         assert_eq!(partial.augmentation, Augmentation::None);
     }
 }
 
 /// Sets `value` at the dotted path `parts` of a JSON object tree; the key must exist.
-fn set_path(node: &mut serde_json::Value, parts: &[&str], value: serde_json::Value) -> Result<(), String> {
-    let obj = node.as_object_mut().ok_or_else(|| "not a section".to_string())?;
+fn set_path(
+    node: &mut serde_json::Value,
+    parts: &[&str],
+    value: serde_json::Value,
+) -> Result<(), String> {
+    let obj = node
+        .as_object_mut()
+        .ok_or_else(|| "not a section".to_string())?;
     let (first, rest) = parts.split_first().ok_or_else(|| "empty key".to_string())?;
     if !obj.contains_key(*first) {
         return Err(format!(
@@ -223,6 +259,7 @@ fn set_path(node: &mut serde_json::Value, parts: &[&str], value: serde_json::Val
         obj.insert(first.to_string(), value);
         Ok(())
     } else {
-        set_path(obj.get_mut(*first).expect("checked"), rest, value).map_err(|e| format!("{first}.{e}"))
+        set_path(obj.get_mut(*first).expect("checked"), rest, value)
+            .map_err(|e| format!("{first}.{e}"))
     }
 }

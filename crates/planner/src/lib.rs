@@ -56,7 +56,9 @@ pub fn parse_device(name: &str) -> Result<tch::Device, PlannerError> {
             .parse::<usize>()
             .map_err(|_| PlannerError::Config(format!("device '{s}': expected cuda:N")))
             .and_then(cuda),
-        s => Err(PlannerError::Config(format!("unknown device '{s}' (expected cpu, cuda or cuda:N)"))),
+        s => Err(PlannerError::Config(format!(
+            "unknown device '{s}' (expected cpu, cuda or cuda:N)"
+        ))),
     }
 }
 

@@ -26,8 +26,14 @@ impl Adam {
     /// reproducibility), with β = (0.9, 0.999), ε = 1e-8.
     pub fn new(params: Vec<(String, Tensor)>, lr: f64) -> Self {
         let (names, params): (Vec<String>, Vec<Tensor>) = params.into_iter().unzip();
-        let m = params.iter().map(|p| p.zeros_like().set_requires_grad(false)).collect();
-        let v = params.iter().map(|p| p.zeros_like().set_requires_grad(false)).collect();
+        let m = params
+            .iter()
+            .map(|p| p.zeros_like().set_requires_grad(false))
+            .collect();
+        let v = params
+            .iter()
+            .map(|p| p.zeros_like().set_requires_grad(false))
+            .collect();
         Self {
             lr,
             beta1: 0.9,
@@ -67,8 +73,12 @@ impl Adam {
             if !g.defined() {
                 continue;
             }
-            let _ = m.g_mul_scalar_(self.beta1).g_add_(&(&g * (1.0 - self.beta1)));
-            let _ = v.g_mul_scalar_(self.beta2).g_add_(&(g.square() * (1.0 - self.beta2)));
+            let _ = m
+                .g_mul_scalar_(self.beta1)
+                .g_add_(&(&g * (1.0 - self.beta1)));
+            let _ = v
+                .g_mul_scalar_(self.beta2)
+                .g_add_(&(g.square() * (1.0 - self.beta2)));
             let denom = (v.sqrt() / bc2.sqrt()).g_add_scalar(self.eps);
             let update = (&*m / denom) * (self.lr / bc1);
             let _ = p.g_sub_(&update.to_kind(Kind::Float));

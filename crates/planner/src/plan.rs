@@ -23,6 +23,8 @@ pub struct DiffmorlPlanner {
     target_return: f64,
     device: Device,
     prefs: Vec<Vec<f64>>,
+    /// Optional normalised return target per environment of the batch.
+    targets: Option<Vec<Vec<f64>>>,
     rng: NoiseRng,
 }
 
@@ -32,12 +34,19 @@ impl DiffmorlPlanner {
         let ckpt = Checkpoint::load(run)?;
         let meta = ckpt.meta.clone();
         let mut vs = VarStore::new(device);
-        let (unet, diffusion) = build_model(&meta.config, meta.obs_dim, meta.act_dim, meta.n_objectives, &vs)?;
+        let (unet, diffusion) = build_model(
+            &meta.config,
+            meta.obs_dim,
+            meta.act_dim,
+            meta.n_objectives,
+            &vs,
+        )?;
         ckpt.load_into("ema", &mut vs)?;
         vs.freeze();
         let opts = SampleOptions {
             sampler: meta.config.sampler,
             guidance: Some(meta.config.guidance),
+            temperature: meta.config.temperature,
             ..SampleOptions::default()
         };
         Ok(Self {
@@ -49,6 +58,7 @@ impl DiffmorlPlanner {
             opts,
             device,
             prefs: Vec::new(),
+            targets: None,
             rng: NoiseRng::new(0, device),
         })
     }
@@ -59,7 +69,20 @@ impl DiffmorlPlanner {
     }
 
     /// Overrides the sampler and guidance scale recorded at training.
-    pub fn set_sampling(&mut self, sampler: Option<Sampler>, guidance: Option<f64>) -> Result<(), PlannerError> {
+    pub fn set_sampling(
+        &mut self,
+        sampler: Option<Sampler>,
+        guidance: Option<f64>,
+        temperature: Option<f64>,
+    ) -> Result<(), PlannerError> {
+        if let Some(t) = temperature {
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(PlannerError::Config(format!(
+                    "temperature {t} must be >= 0"
+                )));
+            }
+            self.opts.temperature = t;
+        }
         if let Some(s) = sampler {
             s.timesteps(self.meta.config.diffusion_steps)?;
             self.opts.sampler = s;
@@ -75,25 +98,60 @@ impl DiffmorlPlanner {
         &self.opts
     }
 
-    /// Plans for a batch: `obs` (`B × obs_dim`, raw) and `prefs` (B preferences) →
-    /// first actions (`B × act_dim`, in the environment's units).
-    pub fn plan(&mut self, obs: &[f64], prefs: &[&[f64]]) -> Result<Vec<f64>, PlannerError> {
+    /// Conditions environment i of the next batches on the raw vector return
+    /// `targets[i]` (normalised like the training labels) instead of ω ⊙ (target · 1);
+    /// `None` restores the default. Used to request specific goals (grid case study).
+    pub fn set_return_targets(&mut self, targets: Option<&[Vec<f64>]>) {
+        self.targets = targets.map(|t| {
+            t.iter()
+                .map(|g| self.meta.normaliser.normalise_return(g))
+                .collect()
+        });
+    }
+
+    /// Plans for a batch: `obs` (`B × obs_dim`, raw) and `prefs` (B preferences), with
+    /// optional normalised return targets per row → first actions (`B × act_dim`, in the
+    /// environment's units).
+    pub fn plan(
+        &mut self,
+        obs: &[f64],
+        prefs: &[&[f64]],
+        targets: Option<&[&[f64]]>,
+    ) -> Result<Vec<f64>, PlannerError> {
         let (o, u, k) = (self.meta.obs_dim, self.meta.act_dim, self.meta.n_objectives);
         let b = prefs.len();
         let mut state = vec![0f32; b * o];
         for i in 0..b {
-            self.meta.normaliser.normalise_obs_into(&obs[i * o..(i + 1) * o], &mut state[i * o..(i + 1) * o]);
+            self.meta
+                .normaliser
+                .normalise_obs_into(&obs[i * o..(i + 1) * o], &mut state[i * o..(i + 1) * o]);
         }
-        let pref: Vec<f32> = prefs.iter().flat_map(|p| p.iter().map(|&v| v as f32)).collect();
+        let pref: Vec<f32> = prefs
+            .iter()
+            .flat_map(|p| p.iter().map(|&v| v as f32))
+            .collect();
         let target = self.target_return as f32;
-        let wret: Vec<f32> = pref.iter().map(|w| w * target).collect();
+        let wret: Vec<f32> = match targets {
+            None => pref.iter().map(|w| w * target).collect(),
+            Some(t) => prefs
+                .iter()
+                .zip(t)
+                .flat_map(|(p, r)| p.iter().zip(r.iter()).map(|(w, g)| (w * g) as f32))
+                .collect(),
+        };
         let (bi, ki) = (b as i64, k as i64);
         let cond = Condition {
-            preference: Tensor::from_slice(&pref).view([bi, ki]).to_device(self.device),
-            weighted_return: Tensor::from_slice(&wret).view([bi, ki]).to_device(self.device),
+            preference: Tensor::from_slice(&pref)
+                .view([bi, ki])
+                .to_device(self.device),
+            weighted_return: Tensor::from_slice(&wret)
+                .view([bi, ki])
+                .to_device(self.device),
             return_mask: Tensor::ones([bi], (Kind::Float, self.device)),
         };
-        let state_t = Tensor::from_slice(&state).view([bi, o as i64]).to_device(self.device);
+        let state_t = Tensor::from_slice(&state)
+            .view([bi, o as i64])
+            .to_device(self.device);
         let x0 = self.diffusion.sample(
             &self.unet,
             &cond,
@@ -102,7 +160,12 @@ impl DiffmorlPlanner {
             &self.opts,
             &mut self.rng,
         )?;
-        let first = x0.select(1, 0).narrow(1, o as i64, u as i64).to_device(Device::Cpu).contiguous().view(-1);
+        let first = x0
+            .select(1, 0)
+            .narrow(1, o as i64, u as i64)
+            .to_device(Device::Cpu)
+            .contiguous()
+            .view(-1);
         let a: Vec<f32> = Vec::<f32>::try_from(&first)?;
         let mut out = Vec::with_capacity(b * u);
         for row in a.chunks_exact(u) {
@@ -121,9 +184,14 @@ impl Agent for DiffmorlPlanner {
 
     fn act(&mut self, active: &[usize], obs: &[f64]) -> Result<Vec<f64>, AgentError> {
         let all = std::mem::take(&mut self.prefs);
+        let targets = self.targets.take();
         let prefs: Vec<&[f64]> = active.iter().map(|&i| all[i].as_slice()).collect();
-        let out = self.plan(obs, &prefs);
+        let rows: Option<Vec<&[f64]>> = targets
+            .as_ref()
+            .map(|t| active.iter().map(|&i| t[i].as_slice()).collect());
+        let out = self.plan(obs, &prefs, rows.as_deref());
         self.prefs = all;
+        self.targets = targets;
         Ok(out?)
     }
 }

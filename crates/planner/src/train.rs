@@ -75,12 +75,21 @@ pub fn build_model(
 
 /// Tensors of a batch: (x [B,H,C], row mask [B,H], condition with the return kept).
 pub fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Condition) {
-    let (n, h, c, k) = (b.size as i64, b.horizon as i64, b.channels() as i64, b.n_objectives as i64);
+    let (n, h, c, k) = (
+        b.size as i64,
+        b.horizon as i64,
+        b.channels() as i64,
+        b.n_objectives as i64,
+    );
     let x = Tensor::from_slice(&b.x).view([n, h, c]).to_device(device);
     let mask = Tensor::from_slice(&b.mask).view([n, h]).to_device(device);
     let cond = Condition {
-        preference: Tensor::from_slice(&b.preference).view([n, k]).to_device(device),
-        weighted_return: Tensor::from_slice(&b.weighted_return()).view([n, k]).to_device(device),
+        preference: Tensor::from_slice(&b.preference)
+            .view([n, k])
+            .to_device(device),
+        weighted_return: Tensor::from_slice(&b.weighted_return())
+            .view([n, k])
+            .to_device(device),
         return_mask: Tensor::ones([n], (Kind::Float, device)),
     };
     (x, mask, cond)
@@ -96,8 +105,10 @@ fn write_log(run_dir: &Path, history: &[(usize, f64)]) -> Result<(), PlannerErro
         csv += &format!("{s},{l}\n");
     }
     let p = run_dir.join("train_log.csv");
-    write_atomic(&p, OverwritePolicy::Replace, |w| std::io::Write::write_all(w, csv.as_bytes()))
-        .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", p.display())))
+    write_atomic(&p, OverwritePolicy::Replace, |w| {
+        std::io::Write::write_all(w, csv.as_bytes())
+    })
+    .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", p.display())))
 }
 
 fn read_log(run_dir: &Path, upto: usize) -> Vec<(usize, f64)> {
@@ -140,18 +151,23 @@ pub fn train(
         Some(Checkpoint::load(run_dir)?)
     } else {
         if resume {
-            return Err(PlannerError::Checkpoint(format!("--resume: {} does not exist", ckpt_path.display())));
+            return Err(PlannerError::Checkpoint(format!(
+                "--resume: {} does not exist",
+                ckpt_path.display()
+            )));
         }
         None
     };
     let m = dataset.meta();
-    let env_id = m
-        .env_id
-        .clone()
-        .ok_or_else(|| PlannerError::Config("the dataset records no environment id; cannot plan on it".into()))?;
+    let env_id = m.env_id.clone().ok_or_else(|| {
+        PlannerError::Config("the dataset records no environment id; cannot plan on it".into())
+    })?;
     let (pref_min, pref_max) = dataset.preference_range();
     let returns = dataset.returns();
-    let front: Vec<Vec<f64>> = diffmorl_metrics::non_dominated(&returns).into_iter().map(|i| returns[i].clone()).collect();
+    let front: Vec<Vec<f64>> = diffmorl_metrics::non_dominated(&returns)
+        .into_iter()
+        .map(|i| returns[i].clone())
+        .collect();
     let meta = match &previous {
         Some(p) => {
             let mut same = p.meta.config.clone();
@@ -169,7 +185,10 @@ pub fn train(
                     p.meta.dataset_name
                 )));
             }
-            PlannerMeta { config: cfg.clone(), ..p.meta.clone() }
+            PlannerMeta {
+                config: cfg.clone(),
+                ..p.meta.clone()
+            }
         }
         None => PlannerMeta {
             algo: "diffmorl".into(),
@@ -180,28 +199,41 @@ pub fn train(
             act_dim: m.act_dim,
             n_objectives: m.n_objectives,
             normaliser: Normaliser::fit(dataset, cfg.state_scaling),
-            region: PreferenceRegion { pref_min, pref_max, lacking: m.lacking.clone() },
+            region: PreferenceRegion {
+                pref_min,
+                pref_max,
+                lacking: m.lacking.clone(),
+            },
             dataset_front: front,
             dataset_fingerprint: fingerprint(dataset),
             dataset_name: dataset_name.to_string(),
         },
     };
-    std::fs::create_dir_all(run_dir).map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", run_dir.display())))?;
+    std::fs::create_dir_all(run_dir)
+        .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", run_dir.display())))?;
     let cfg_json = serde_json::to_vec_pretty(&meta.config).expect("config serialises");
     let cfg_path = run_dir.join("config.json");
-    write_atomic(&cfg_path, OverwritePolicy::Replace, |w| std::io::Write::write_all(w, &cfg_json))
-        .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", cfg_path.display())))?;
+    write_atomic(&cfg_path, OverwritePolicy::Replace, |w| {
+        std::io::Write::write_all(w, &cfg_json)
+    })
+    .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", cfg_path.display())))?;
 
     let sampler = FragmentSampler::new(
         dataset,
         &meta.normaliser,
-        FragmentConfig { horizon: cfg.horizon, return_label: cfg.return_label },
+        FragmentConfig {
+            horizon: cfg.horizon,
+            return_label: cfg.return_label,
+        },
     )?;
     tch::manual_seed(splitmix64(cfg.seed) as i64);
     let mut vs = VarStore::new(device);
     let (unet, diffusion) = build_model(cfg, m.obs_dim, m.act_dim, m.n_objectives, &vs)?;
-    let mut params: Vec<(String, Tensor)> =
-        vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+    let mut params: Vec<(String, Tensor)> = vs
+        .variables()
+        .into_iter()
+        .filter(|(_, t)| t.requires_grad())
+        .collect();
     params.sort_by(|a, b| a.0.cmp(&b.0));
     let mut adam = Adam::new(params, cfg.learning_rate);
     let (mut ema, start, mut history) = match &previous {
@@ -229,7 +261,9 @@ pub fn train(
     let mut last_loss = f64::NAN;
     for step in start..cfg.train_steps {
         let mut rng = batch_stream.rng(step as u64);
-        let batch = cfg.augmentation.apply(sampler.sample(cfg.batch_size, &mut rng), step, &mut rng);
+        let batch =
+            cfg.augmentation
+                .apply(sampler.sample(cfg.batch_size, &mut rng), step, &mut rng);
         let (x, mask, cond) = batch_tensors(&batch, device);
         let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), device);
         let cond = diffusion.drop_return_condition(&cond, &mut noise);
@@ -240,7 +274,9 @@ pub fn train(
         ema.step(step, &vs)?;
         let l = loss.double_value(&[]);
         if !l.is_finite() {
-            return Err(PlannerError::Diverged(format!("loss is {l} at step {step}; lower learning_rate")));
+            return Err(PlannerError::Diverged(format!(
+                "loss is {l} at step {step}; lower learning_rate"
+            )));
         }
         window_loss += l;
         window_n += 1;
@@ -259,7 +295,16 @@ pub fn train(
             window_start = Instant::now();
         }
         if done % cfg.checkpoint_every == 0 || done == cfg.train_steps {
-            checkpoint::save(run_dir, &CheckpointParts { step: done, meta: &meta, model: &vs, ema: ema.shadow(), adam: &adam })?;
+            checkpoint::save(
+                run_dir,
+                &CheckpointParts {
+                    step: done,
+                    meta: &meta,
+                    model: &vs,
+                    ema: ema.shadow(),
+                    adam: &adam,
+                },
+            )?;
             write_log(run_dir, &history)?;
         }
     }

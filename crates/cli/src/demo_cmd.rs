@@ -1,0 +1,232 @@
+//! `diffmorl demo`: the README's main job, end to end on a built-in task in minutes.
+//!
+//! 1. collect an MO-LQR (2 objectives) dataset from the Riccati-optimal policy with
+//!    action noise, over uniformly sampled preferences;
+//! 2. remove the preferences ω0 ∈ [0.4, 0.6] (centre [0.5, 0.5], radius 0.1);
+//! 3. train DiffMORL with mixup (MT) and without (CT) on the incomplete data;
+//! 4. evaluate both over a preference grid against the exact Pareto front;
+//! 5. print the comparison and say whether mixup helped in the lacking region.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use diffmorl_core::{
+    LackingRegion, OverwritePolicy, PreferenceBounds, PreferenceGrid, PreferenceKind,
+    PreferenceSampler, SamplerKind,
+};
+use diffmorl_data::mixup::Augmentation;
+use diffmorl_eval::report::build_report;
+use diffmorl_eval::{known_front, write_results, EvalReport, EvalSetup};
+use diffmorl_planner::{train, DiffmorlPlanner, PlannerConfig};
+
+use crate::run_cmd::rollout_seeds;
+
+/// Arguments of `diffmorl demo`.
+#[derive(Args)]
+pub struct DemoArgs {
+    /// Output folder (default: the first free runs/demo, runs/demo-2, …).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Training steps per model.
+    #[arg(long, default_value_t = 3000)]
+    pub steps: usize,
+    /// Preferences evaluated.
+    #[arg(long, default_value_t = 101)]
+    pub prefs: usize,
+    /// Evaluation seeds.
+    #[arg(long, default_value_t = 3)]
+    pub seeds: usize,
+    /// Trajectories collected.
+    #[arg(long, default_value_t = 1000)]
+    pub trajectories: usize,
+    /// Master seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+const ENV: &str = "MO-LQR-2obj";
+
+fn free_dir(base: &Path) -> PathBuf {
+    if !base.exists() {
+        return base.to_path_buf();
+    }
+    (2..)
+        .map(|k| PathBuf::from(format!("{}-{k}", base.display())))
+        .find(|p| !p.exists())
+        .expect("some free name")
+}
+
+/// The demo's network and training settings: CPU-sized for a 2-core machine.
+pub fn demo_config(steps: usize, seed: u64, mixup: bool) -> PlannerConfig {
+    let base = PlannerConfig {
+        horizon: 8,
+        dim: 32,
+        dim_mults: vec![1, 2],
+        train_steps: steps,
+        batch_size: 256,
+        action_weight: 10.0,
+        checkpoint_every: steps.max(1),
+        log_every: (steps / 10).max(1),
+        seed,
+        ..PlannerConfig::default()
+    };
+    let mut cfg = base;
+    cfg.ema.start_step = steps / 5;
+    if !mixup {
+        cfg.augmentation = Augmentation::None;
+    }
+    cfg
+}
+
+/// Runs the demo.
+pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
+    let start = std::time::Instant::now();
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| free_dir(Path::new("runs/demo")));
+    if out.exists() {
+        anyhow::bail!("{} already exists; choose another --out", out.display());
+    }
+    std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
+    eprintln!("demo: writing everything to {}", out.display());
+
+    // 1–2. Data.
+    let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))?;
+    let mut cc = diffmorl_data::CollectConfig::new(ENV, a.trajectories, a.seed, sampler);
+    cc.max_attempts_per_trajectory = 1;
+    let behaviour = diffmorl_envs::behaviour_policy(ENV, 0.3)?;
+    let complete = diffmorl_data::collect(&cc, behaviour.as_ref(), None, &|_| {})?;
+    let complete_path = out.join("complete.safetensors");
+    diffmorl_data::save(&complete, &complete_path, OverwritePolicy::Refuse)?;
+    let region = LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2)?;
+    let incomplete = diffmorl_data::make_incomplete(&complete, &region)?;
+    diffmorl_data::save(
+        &incomplete,
+        &out.join("incomplete.safetensors"),
+        OverwritePolicy::Refuse,
+    )?;
+    eprintln!(
+        "demo: collected {} trajectories of {ENV}; {} remain after removing ω0 ∈ [0.4, 0.6]",
+        complete.len(),
+        incomplete.len()
+    );
+
+    // 3–4. Train and evaluate MT and CT.
+    let grid = PreferenceGrid::with_count(2, a.prefs)?;
+    let optimal = known_front(ENV, grid.points());
+    let spec = diffmorl_envs::make_env(ENV)?.spec().clone();
+    let mut reports: Vec<(String, EvalReport, f64)> = Vec::new();
+    for (label, mixup) in [
+        ("DiffMORL (MT: mixup)", true),
+        ("DiffMORL (CT: no mixup)", false),
+    ] {
+        let name = if mixup { "mt" } else { "ct" };
+        let cfg = demo_config(a.steps, a.seed, mixup);
+        let run_dir = out.join(format!("run-{name}"));
+        let t0 = std::time::Instant::now();
+        let outcome = train(
+            &cfg,
+            &incomplete,
+            "incomplete.safetensors",
+            &run_dir,
+            false,
+            tch::Device::Cpu,
+            &mut |p| {
+                eprintln!(
+                    "train {name} step {}/{} loss {:.5} {:.1} steps/s",
+                    p.step, p.total, p.loss, p.steps_per_sec
+                );
+            },
+        )?;
+        let train_secs = t0.elapsed().as_secs_f64();
+        eprintln!(
+            "demo: trained {name} in {train_secs:.0} s ({:.1} steps/s)",
+            outcome.steps_per_sec
+        );
+        let mut planner = DiffmorlPlanner::load(&run_dir, tch::Device::Cpu)?;
+        let meta = planner.meta().clone();
+        let setup = EvalSetup {
+            env_id: ENV.into(),
+            agent: label.into(),
+            objective_names: spec.objective_names.clone(),
+            prefs: grid.points().to_vec(),
+            region: meta.region.clone(),
+            hv_reference: spec.hv_reference.clone(),
+            rm_reference_name: Some("complete.safetensors".into()),
+            rm_reference_prefs: complete.preference_rows(),
+            rm_reference_returns: complete.returns(),
+            optimal: optimal.clone(),
+            dataset_front: meta.dataset_front.clone(),
+            settings: serde_json::json!({"sampling": planner.sampling(), "seeds": a.seeds}),
+        };
+        let runs = rollout_seeds(&mut planner, &setup, a.seed, a.seeds, 1)?;
+        let report = build_report(setup, runs)?;
+        write_results(&out.join(format!("eval-{name}")), &report, false)?;
+        reports.push((label.to_string(), report, train_secs));
+    }
+
+    // 5. Compare.
+    let interp = |r: &EvalReport| -> f64 {
+        let d: Vec<f64> = r
+            .seeds
+            .iter()
+            .flat_map(|s| {
+                s.optimal_distance
+                    .as_ref()
+                    .expect("known front")
+                    .iter()
+                    .zip(&r.kinds)
+                    .filter(|(_, k)| **k == PreferenceKind::Interpolation)
+                    .map(|(d, _)| *d)
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        d.iter().sum::<f64>() / d.len().max(1) as f64
+    };
+    let hv_opt = reports[0].1.hv_optimal.expect("known front");
+    let mut md = format!(
+        "# diffmorl demo: {ENV}, incomplete data (ω0 ∈ [0.4, 0.6] removed)\n\n{} trajectories collected ({} kept), {} training steps per model, {} preferences × {} seeds.\n\n| method | HV ↑ | HV / optimal | SP ↓ | RM lacking region ↓ | RM all ↓ | ‖G_opt − G‖₁ in lacking region ↓ | train s |\n|---|---|---|---|---|---|---|---|\n",
+        complete.len(), incomplete.len(), a.steps, grid.len(), a.seeds
+    );
+    for (label, r, secs) in &reports {
+        md += &format!(
+            "| {label} | {} | {:.3} | {} | {} | {} | {:.2} | {secs:.0} |\n",
+            r.hv.display(),
+            r.hv.mean / hv_opt,
+            r.sp.display(),
+            r.rm_interpolation.map(|m| m.display()).unwrap_or_default(),
+            r.rm_all.map(|m| m.display()).unwrap_or_default(),
+            interp(r),
+        );
+    }
+    md += &format!("| Riccati optimum (exact) | {hv_opt:.4e} | 1.000 | | | | 0 | |\n");
+    md += &format!(
+        "| behaviour data (incomplete) | {:.4e} | {:.3} | | | | | |\n",
+        reports[0].1.hv_dataset,
+        reports[0].1.hv_dataset / hv_opt
+    );
+    let (mt, ct) = (&reports[0].1, &reports[1].1);
+    let (rm_mt, rm_ct) = (
+        mt.rm_interpolation.map(|m| m.mean).unwrap_or(f64::NAN),
+        ct.rm_interpolation.map(|m| m.mean).unwrap_or(f64::NAN),
+    );
+    md += &format!(
+        "\nIn the lacking region, mixup {} Return Mismatch ({:.2} with mixup vs {:.2} without) and {} the distance to the exact optimum ({:.2} vs {:.2}).\n",
+        if rm_mt < rm_ct { "lowered" } else { "did not lower" },
+        rm_mt,
+        rm_ct,
+        if interp(mt) < interp(ct) { "lowered" } else { "did not lower" },
+        interp(mt),
+        interp(ct),
+    );
+    md += &format!(
+        "\nTotal wall time: {:.0} s. Plots: `eval-mt/pareto.png`, `eval-ct/pareto.png`.\n",
+        start.elapsed().as_secs_f64()
+    );
+    let p = out.join("summary.md");
+    diffmorl_core::io::write_bytes_atomic(&p, OverwritePolicy::Refuse, md.as_bytes())?;
+    println!("{md}");
+    Ok(())
+}

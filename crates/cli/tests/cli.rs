@@ -1,0 +1,369 @@
+//! The command line on real files: exit codes, one-line errors naming the file, outputs
+//! that other tools (Python + numpy) read back.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_diffmorl"))
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("run diffmorl")
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = run(args);
+    assert!(
+        o.status.success(),
+        "{args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Fails, with a single error line that contains every `needles`.
+fn fails(args: &[&str], needles: &[&str]) {
+    let o = run(args);
+    assert!(!o.status.success(), "{args:?} should fail");
+    let err = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "one error line expected, got: {err}");
+    assert!(lines[0].starts_with("error: "), "{err}");
+    for n in needles {
+        assert!(lines[0].contains(n), "'{n}' not in: {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+fn python() -> PathBuf {
+    if let Ok(p) = std::env::var("DIFFMORL_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python");
+    assert!(
+        p.exists(),
+        "no Python with numpy: run scripts/setup.sh (or set DIFFMORL_PYTHON)"
+    );
+    p
+}
+
+fn json(s: &str) -> serde_json::Value {
+    serde_json::from_str(s).unwrap_or_else(|e| panic!("{e}: {s}"))
+}
+
+#[test]
+fn metrics_on_csv_and_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("front.csv");
+    std::fs::write(&csv, "run,energy\n1,3\n2,2\n3,1\n1,1\n").unwrap();
+    let v = json(&ok(&["metrics", csv.to_str().unwrap(), "--json"]));
+    assert_eq!(v["hv"], 6.0);
+    assert_eq!(v["n_points"], 4);
+    assert_eq!(v["n_nondominated"], 3);
+    // SP on (1,3),(2,2),(3,1): per objective gaps 1,1 → (1+1+1+1)/2 = 2.
+    assert_eq!(v["sp"], 2.0);
+    let js = dir.path().join("front.json");
+    std::fs::write(&js, "[[1,3],[2,2],[3,1]]").unwrap();
+    let v = json(&ok(&[
+        "metrics",
+        js.to_str().unwrap(),
+        "--json",
+        "--ref",
+        "1,1",
+    ]));
+    // Above (1,1) only the box [1,2]×[1,2] has area.
+    assert_eq!(v["hv"], 1.0);
+    let text = ok(&["metrics", js.to_str().unwrap()]);
+    assert!(
+        text.contains("hypervolume") && text.contains("non-dominated:  3"),
+        "{text}"
+    );
+}
+
+#[test]
+fn metrics_errors_are_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "1,2\n3\n").unwrap();
+    fails(&["metrics", bad.to_str().unwrap()], &["bad.csv", "point 1"]);
+    fails(&["metrics", "/nonexistent/x.csv"], &["/nonexistent/x.csv"]);
+    let good = dir.path().join("good.csv");
+    std::fs::write(&good, "1,2\n").unwrap();
+    fails(
+        &["metrics", good.to_str().unwrap(), "--ref", "0,0,0"],
+        &["--ref", "3 values"],
+    );
+}
+
+#[test]
+fn collect_stats_convert_incomplete_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    ok(&[
+        "dataset",
+        "collect",
+        "--env",
+        "MO-LQR-2obj",
+        "--trajectories",
+        "200",
+        "--seed",
+        "3",
+        "--out",
+        &p("lqr.safetensors"),
+    ]);
+    let s = json(&ok(&["dataset", "stats", &p("lqr.safetensors"), "--json"]));
+    for key in [
+        "n_trajectories",
+        "n_steps",
+        "obs_dim",
+        "act_dim",
+        "n_objectives",
+        "r_max",
+        "pref_min",
+        "pref_max",
+        "hv",
+        "sp",
+    ] {
+        assert!(s.get(key).is_some(), "missing {key}: {s}");
+    }
+    assert_eq!(s["n_trajectories"], 200);
+    assert_eq!(s["n_steps"], 200 * 50);
+    assert!(
+        s["hv"].as_f64().unwrap() > 0.0,
+        "LQR stats use the task's reference point"
+    );
+    // Same seed, same data.
+    ok(&[
+        "dataset",
+        "collect",
+        "--env",
+        "MO-LQR-2obj",
+        "--trajectories",
+        "200",
+        "--seed",
+        "3",
+        "--out",
+        &p("again.safetensors"),
+    ]);
+    assert_eq!(
+        std::fs::read(p("lqr.safetensors")).unwrap(),
+        std::fs::read(p("again.safetensors")).unwrap()
+    );
+    // Never overwrite silently.
+    fails(
+        &[
+            "dataset",
+            "collect",
+            "--env",
+            "MO-LQR-2obj",
+            "--out",
+            &p("lqr.safetensors"),
+        ],
+        &["already exists"],
+    );
+    // Native → pickle → native keeps every number the pickle can hold (f32 obs widened to f64).
+    ok(&["dataset", "convert", &p("lqr.safetensors"), &p("lqr.pkl")]);
+    ok(&["dataset", "convert", &p("lqr.pkl"), &p("back.safetensors")]);
+    let a = json(&ok(&[
+        "dataset",
+        "stats",
+        &p("lqr.safetensors"),
+        "--json",
+        "--ref",
+        "-350,-350",
+    ]));
+    let b = json(&ok(&[
+        "dataset",
+        "stats",
+        &p("back.safetensors"),
+        "--json",
+        "--ref",
+        "-350,-350",
+    ]));
+    for key in [
+        "n_trajectories",
+        "n_steps",
+        "r_max",
+        "pref_min",
+        "pref_max",
+        "hv",
+        "sp",
+    ] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+    // Incomplete: ω0 ∈ [0.4, 0.6] removed.
+    ok(&[
+        "dataset",
+        "make-incomplete",
+        &p("lqr.safetensors"),
+        &p("inc.safetensors"),
+        "--center",
+        "0.5,0.5",
+        "--radius",
+        "0.1",
+    ]);
+    let d = diffmorl_data::load(Path::new(&p("inc.safetensors"))).unwrap();
+    assert!(d.iter().all(|t| !(0.4..=0.6).contains(&t.preference[0])));
+    assert!(d.len() < 200 && d.len() > 100);
+    assert_eq!(d.meta().lacking.balls.len(), 1);
+    fails(
+        &[
+            "dataset",
+            "make-incomplete",
+            &p("lqr.safetensors"),
+            &p("x.safetensors"),
+            "--center",
+            "0.5,0.6",
+            "--radius",
+            "0.1",
+        ],
+        &["centre 0", "sums to"],
+    );
+    assert!(!Path::new(&p("x.safetensors")).exists());
+    fails(
+        &[
+            "dataset",
+            "collect",
+            "--env",
+            "MO-Nope",
+            "--out",
+            &p("n.safetensors"),
+        ],
+        &["MO-Nope", "MO-LQR-2obj"],
+    );
+}
+
+#[test]
+fn grid_case_study_data_keeps_only_requested_goals() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grid.safetensors");
+    ok(&[
+        "dataset",
+        "collect",
+        "--env",
+        "MO-Grid",
+        "--trajectories",
+        "100",
+        "--goals",
+        "2,4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let d = diffmorl_data::load(&out).unwrap();
+    assert_eq!(d.len(), 100);
+    for t in d.iter() {
+        let g = t.vector_return();
+        // g2 = (1 right, 3 ups), g4 = (3, 1); the preference is the normalised return.
+        assert!(g == vec![1.0, 3.0] || g == vec![3.0, 1.0], "{g:?}");
+        assert_eq!(t.preference[0], g[0] / 4.0);
+    }
+}
+
+#[test]
+fn python_reads_our_pickles_and_we_read_pythons() {
+    let dir = tempfile::tempdir().unwrap();
+    let py_pkl = dir.path().join("MO-Toy_50000_expert_uniform.pkl");
+    // A D4MORL-layout pickle written by real numpy: 3 trajectories, known returns.
+    let script = r#"
+import pickle, sys, numpy as np
+trajs = []
+for i, T in enumerate([5, 3, 4]):
+    w = np.array([i / 2, 1 - i / 2])
+    trajs.append({
+        'observations': np.arange(T * 3, dtype=np.float64).reshape(T, 3) + i,
+        'next_observations': np.arange(T * 3, dtype=np.float64).reshape(T, 3) + i + 1,
+        'actions': np.full((T, 2), 0.25 * i),
+        'preference': np.tile(w, (T, 1)),
+        'terminals': np.array([False] * (T - 1) + [True]),
+        'raw_rewards': np.tile(np.array([1.0 + i, 2.0 - i]), (T, 1)),
+    })
+with open(sys.argv[1], 'wb') as f:
+    pickle.dump(trajs, f, protocol=4)
+"#;
+    let st = Command::new(python())
+        .arg("-c")
+        .arg(script)
+        .arg(&py_pkl)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let s = json(&ok(&[
+        "dataset",
+        "stats",
+        py_pkl.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(s["n_trajectories"], 3);
+    assert_eq!(s["n_steps"], 12);
+    // Returns: (5, 10), (6, 3), (12, 0) → R_max = (12, 10).
+    assert_eq!(s["r_max"], serde_json::json!([12.0, 10.0]));
+    assert_eq!(
+        (s["obs_dim"].as_u64(), s["act_dim"].as_u64()),
+        (Some(3), Some(2))
+    );
+    // And back to Python through our writer.
+    let ours = dir.path().join("ours.pkl");
+    ok(&[
+        "dataset",
+        "convert",
+        py_pkl.to_str().unwrap(),
+        ours.to_str().unwrap(),
+    ]);
+    let check = r#"
+import pickle, sys, numpy as np
+a = pickle.load(open(sys.argv[1], 'rb')); b = pickle.load(open(sys.argv[2], 'rb'))
+assert len(a) == len(b) == 3
+for x, y in zip(a, b):
+    for k in ['observations', 'next_observations', 'actions', 'preference', 'terminals', 'raw_rewards']:
+        assert x[k].shape == y[k].shape, (k, x[k].shape, y[k].shape)
+        assert x[k].dtype == y[k].dtype, (k, x[k].dtype, y[k].dtype)
+        assert np.array_equal(x[k], y[k]), k
+print('ok')
+"#;
+    let o = Command::new(python())
+        .arg("-W")
+        .arg("error")
+        .arg("-c")
+        .arg(check)
+        .arg(&py_pkl)
+        .arg(&ours)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // A truncated pickle: clear error, no output file.
+    let bytes = std::fs::read(&py_pkl).unwrap();
+    let cut = dir.path().join("cut.pkl");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = dir.path().join("never.safetensors");
+    fails(
+        &[
+            "dataset",
+            "convert",
+            cut.to_str().unwrap(),
+            out.to_str().unwrap(),
+        ],
+        &["cut.pkl"],
+    );
+    assert!(!out.exists());
+    // NaN in a reward: names the trajectory and field.
+    let nan = dir.path().join("nan.pkl");
+    let script_nan = r#"
+import pickle, sys, numpy as np
+r = np.ones((4, 2)); r[2, 1] = np.nan
+t = {'observations': np.zeros((4, 3)), 'next_observations': np.zeros((4, 3)), 'actions': np.zeros((4, 2)),
+     'preference': np.tile([0.5, 0.5], (4, 1)), 'terminals': np.array([0, 0, 0, 1], dtype=bool), 'raw_rewards': r}
+pickle.dump([t, t], open(sys.argv[1], 'wb'), protocol=5)
+"#;
+    assert!(Command::new(python())
+        .arg("-c")
+        .arg(script_nan)
+        .arg(&nan)
+        .status()
+        .unwrap()
+        .success());
+    fails(
+        &["dataset", "stats", nan.to_str().unwrap()],
+        &["nan.pkl", "trajectory 0", "raw_rewards", "step 2, column 1"],
+    );
+}

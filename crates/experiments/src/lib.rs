@@ -1,0 +1,29 @@
+//! The paper's experiments as functions a user (or the CLI) calls.
+//!
+//! - [`grid`]: the grid case study (paper §5.2, Fig. 2).
+#![warn(missing_docs)]
+
+pub mod grid;
+
+/// Errors of an experiment (each wraps the layer that failed).
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    /// Data layer.
+    #[error(transparent)]
+    Data(#[from] diffmorl_data::DataError),
+    /// Planner.
+    #[error(transparent)]
+    Planner(#[from] diffmorl_planner::PlannerError),
+    /// Evaluation.
+    #[error(transparent)]
+    Eval(#[from] diffmorl_eval::EvalError),
+    /// Environments.
+    #[error(transparent)]
+    Env(#[from] diffmorl_envs::EnvError),
+    /// Plots.
+    #[error(transparent)]
+    Plot(#[from] diffmorl_plot::PlotError),
+    /// Anything else (names the file or setting).
+    #[error("{0}")]
+    Other(String),
+}

@@ -1,0 +1,57 @@
+//! Neural networks of diffmorl (on libtorch through `tch`).
+//!
+//! * [`TemporalUnet`] (built from a [`UnetConfig`]): the Decision-Diffuser temporal U-Net with
+//!   DiffMORL's condition path (diffusion-step, independent preference and return encoders),
+//!   implementing [`Denoiser`] for the diffusion crate.
+//! * [`Mlp`] (built from an [`MlpConfig`]): the plain Linear/activation/dropout stack the baselines
+//!   (BC, MORvS) and the inverse-dynamics model use.
+//! * [`bench`](mod@bench): timing of forward and training steps, shared by the `diffmorl bench` command and the
+//!   `bench_unet` example so that Rust and `benchmarks/pytorch_unet.py` measure the same thing.
+//!
+//! Every layer is created under a named [`tch::nn::Path`], so a [`tch::nn::VarStore`] saved to a
+//! `.safetensors` file has stable, readable tensor names (e.g. `down.0.res0.block0.conv.weight`);
+//! checkpoints and the PyTorch mirror rely on them (see [`unet`] for the full scheme).
+//!
+//! (`no_run`: rustdoc does not apply the rpath that `.cargo/config.toml` gives ordinary builds,
+//! so a doctest binary cannot find libtorch; `tests/unet.rs::crate_doc_example` runs it.)
+//! ```no_run
+//! use diffmorl_nets::{Condition, Denoiser, UnetConfig};
+//! use tch::{nn, Device, Kind, Tensor};
+//!
+//! let vs = nn::VarStore::new(Device::Cpu);
+//! let cfg = UnetConfig::new(32, 23, 2); // horizon, obs_dim + act_dim, objectives
+//! let net = cfg.build(&vs.root())?;
+//! let opts = (Kind::Float, Device::Cpu);
+//! let x_t = Tensor::randn([4, 32, 23], opts);
+//! let t = Tensor::from_slice(&[0i64, 5, 10, 19]);
+//! let preference = Tensor::from_slice2(&[[0.2f32, 0.8], [0.5, 0.5], [1.0, 0.0], [0.0, 1.0]]);
+//! let cond = Condition {
+//!     weighted_return: &preference * 0.9,
+//!     preference,
+//!     return_mask: Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0]), // last two: null condition
+//! };
+//! let eps = net.predict_eps(&x_t, &t, &cond, false);
+//! assert_eq!(eps.size(), [4, 32, 23]);
+//! # Ok::<(), diffmorl_nets::NetError>(())
+//! ```
+#![warn(missing_docs)]
+
+pub mod bench;
+pub mod condition;
+mod error;
+mod layers;
+pub mod mlp;
+pub mod unet;
+
+pub use condition::{Condition, Denoiser};
+pub use error::NetError;
+pub use mlp::{Activation, Mlp, MlpConfig};
+pub use unet::{ConditionMode, TemporalUnet, UnetConfig};
+
+/// Number of scalar trainable parameters in a var store (what papers call the parameter count).
+pub fn num_parameters(vs: &tch::nn::VarStore) -> i64 {
+    vs.trainable_variables()
+        .iter()
+        .map(|t| t.numel() as i64)
+        .sum()
+}

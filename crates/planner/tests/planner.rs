@@ -1,0 +1,149 @@
+//! End-to-end checks of the DiffMORL planner on MO-LQR, whose optimum is known exactly.
+//! Run in release mode (`scripts/test.sh`); the front test trains for a few minutes.
+
+use std::path::Path;
+
+use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
+use diffmorl_data::mixup::Augmentation;
+use diffmorl_data::{collect, CollectConfig, Dataset};
+use diffmorl_eval::{known_front, run_episodes};
+use diffmorl_planner::{train, DiffmorlPlanner, PlannerConfig};
+use tch::Device;
+
+const ENV: &str = "MO-LQR-2obj";
+
+fn lqr_data(n: usize, noise: f64, seed: u64, bounds: PreferenceBounds) -> Dataset {
+    let sampler = PreferenceSampler::new(SamplerKind::Uniform, bounds).unwrap();
+    let policy = diffmorl_envs::behaviour_policy(ENV, noise).unwrap();
+    collect(
+        &CollectConfig::new(ENV, n, seed, sampler),
+        policy.as_ref(),
+        None,
+        &|_| {},
+    )
+    .unwrap()
+}
+
+fn small_config(steps: usize) -> PlannerConfig {
+    let mut c = PlannerConfig {
+        horizon: 8,
+        dim: 32,
+        dim_mults: vec![1, 2],
+        train_steps: steps,
+        batch_size: 256,
+        action_weight: 10.0,
+        checkpoint_every: steps,
+        log_every: steps,
+        ..PlannerConfig::default()
+    };
+    c.ema.start_step = steps / 5;
+    c
+}
+
+fn quiet(_: &diffmorl_planner::TrainProgress) {}
+
+/// The tests of this file run in parallel on 2 cores: one libtorch thread each.
+fn one_thread() {
+    tch::set_num_threads(1);
+}
+
+#[test]
+fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
+    one_thread();
+    let dir = tempfile::tempdir().unwrap();
+    let data = lqr_data(20, 0.1, 1, PreferenceBounds::simplex(2));
+    let mut cfg = small_config(20);
+    cfg.dim = 8;
+    cfg.checkpoint_every = 10;
+    cfg.ema.start_step = 0;
+    cfg.ema.update_every = 1;
+    let straight = dir.path().join("straight");
+    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    let halves = dir.path().join("halves");
+    let mut half = cfg.clone();
+    half.train_steps = 10;
+    train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
+    // A second fresh run into the same directory is refused; --resume continues it.
+    let err = train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("--resume"), "{err}");
+    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
+    let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
+    assert!(a == b, "resumed run differs from the uninterrupted one");
+    // Resuming with another configuration is refused.
+    let mut other = cfg.clone();
+    other.learning_rate = 1e-3;
+    assert!(train(&other, &data, "d", &halves, true, Device::Cpu, &mut quiet).is_err());
+}
+
+#[test]
+fn tiny_planner_overfits_one_trajectory_and_replays_it() {
+    one_thread();
+    // One noise-free trajectory of the optimal policy for ω = (0.3, 0.7).
+    let bounds = PreferenceBounds::new(vec![0.3, 0.7], vec![0.3, 0.7]).unwrap();
+    let data = lqr_data(1, 0.0, 2, bounds);
+    let target = data.trajectory(0).vector_return();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(1500);
+    cfg.augmentation = Augmentation::None;
+    train(
+        &cfg,
+        &data,
+        "one",
+        dir.path(),
+        false,
+        Device::Cpu,
+        &mut quiet,
+    )
+    .unwrap();
+    let mut planner = DiffmorlPlanner::load(dir.path(), Device::Cpu).unwrap();
+    let returns = run_episodes(&mut planner, ENV, &[vec![0.3, 0.7]], 0, 1, &mut |_| {}).unwrap();
+    let rel: Vec<f64> = returns[0]
+        .iter()
+        .zip(&target)
+        .map(|(g, t)| ((g - t) / t).abs())
+        .collect();
+    assert!(
+        rel.iter().all(|&r| r < 0.05),
+        "replayed {:?}, recorded {target:?}",
+        returns[0]
+    );
+}
+
+#[test]
+fn planner_reaches_most_of_the_optimal_hypervolume_on_complete_data() {
+    one_thread();
+    let data = lqr_data(1000, 0.1, 3, PreferenceBounds::simplex(2));
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = small_config(3000);
+    train(
+        &cfg,
+        &data,
+        "lqr",
+        dir.path(),
+        false,
+        Device::Cpu,
+        &mut quiet,
+    )
+    .unwrap();
+    let mut planner = DiffmorlPlanner::load(dir.path(), Device::Cpu).unwrap();
+    let grid = PreferenceGrid::with_count(2, 51).unwrap();
+    let returns = run_episodes(&mut planner, ENV, grid.points(), 0, 1, &mut |_| {}).unwrap();
+    let reference = diffmorl_envs::make_env(ENV)
+        .unwrap()
+        .spec()
+        .hv_reference
+        .clone();
+    let hv = diffmorl_metrics::hypervolume(&returns, &reference).unwrap();
+    let opt = diffmorl_metrics::hypervolume(&known_front(ENV, grid.points()).unwrap(), &reference)
+        .unwrap();
+    let ratio = hv / opt;
+    eprintln!("HV {hv:.1} / optimal {opt:.1} = {ratio:.4}");
+    assert!(
+        ratio >= 0.9,
+        "DiffMORL reached {ratio:.4} of the optimal front's hypervolume"
+    );
+    assert!(Path::new(&dir.path().join("train_log.csv")).exists());
+}
