@@ -84,13 +84,13 @@ impl BehaviourCloning {
                 return_label: ReturnLabel::Trajectory,
             },
         )?;
-        tch::manual_seed(cfg.seed as i64);
         let vs = nn::VarStore::new(device);
         let mlp_cfg = MlpConfig::new(o + n, cfg.hidden.clone(), u)
             .with_activation(Activation::Relu)
             .with_dropout(cfg.dropout)
             .with_output_activation(Activation::Tanh);
-        let mlp = Mlp::new(&vs.root(), &mlp_cfg).map_err(|e| DataError::Argument(e.to_string()))?;
+        let mlp = diffmorl_nets::with_seeded_init(cfg.seed, || Mlp::new(&vs.root(), &mlp_cfg))
+            .map_err(|e| DataError::Argument(e.to_string()))?;
         let mut opt = nn::AdamW {
             wd: cfg.weight_decay,
             ..Default::default()

@@ -55,3 +55,15 @@ pub fn num_parameters(vs: &tch::nn::VarStore) -> i64 {
         .map(|t| t.numel() as i64)
         .sum()
 }
+
+/// Runs `build` (which creates network variables) with libtorch's global generator seeded
+/// by `seed`, holding a process-wide lock. libtorch initialises weights from that one
+/// global generator, so two networks built at the same time on different threads (tests,
+/// parallel experiment cells) would otherwise interleave their draws and get weights that
+/// depend on scheduling; under the lock every build sees the same stream.
+pub fn with_seeded_init<T>(seed: u64, build: impl FnOnce() -> T) -> T {
+    static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = INIT.lock().unwrap_or_else(|e| e.into_inner());
+    tch::manual_seed(seed as i64);
+    build()
+}

@@ -226,9 +226,10 @@ pub fn train(
             return_label: cfg.return_label,
         },
     )?;
-    tch::manual_seed(splitmix64(cfg.seed) as i64);
     let mut vs = VarStore::new(device);
-    let (unet, diffusion) = build_model(cfg, m.obs_dim, m.act_dim, m.n_objectives, &vs)?;
+    let (unet, diffusion) = diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {
+        build_model(cfg, m.obs_dim, m.act_dim, m.n_objectives, &vs)
+    })?;
     let mut params: Vec<(String, Tensor)> = vs
         .variables()
         .into_iter()

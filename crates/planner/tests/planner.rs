@@ -12,8 +12,14 @@ use tch::Device;
 
 const ENV: &str = "MO-LQR-2obj";
 
-fn lqr_data(n: usize, noise: f64, seed: u64, bounds: PreferenceBounds) -> Dataset {
-    let sampler = PreferenceSampler::new(SamplerKind::Uniform, bounds).unwrap();
+fn lqr_data(
+    n: usize,
+    noise: f64,
+    seed: u64,
+    kind: SamplerKind,
+    bounds: PreferenceBounds,
+) -> Dataset {
+    let sampler = PreferenceSampler::new(kind, bounds).unwrap();
     let policy = diffmorl_envs::behaviour_policy(ENV, noise).unwrap();
     collect(
         &CollectConfig::new(ENV, n, seed, sampler),
@@ -51,7 +57,13 @@ fn one_thread() {
 fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
     one_thread();
     let dir = tempfile::tempdir().unwrap();
-    let data = lqr_data(20, 0.1, 1, PreferenceBounds::simplex(2));
+    let data = lqr_data(
+        20,
+        0.1,
+        1,
+        SamplerKind::Uniform,
+        PreferenceBounds::simplex(2),
+    );
     let mut cfg = small_config(20);
     cfg.dim = 8;
     cfg.checkpoint_every = 10;
@@ -82,8 +94,10 @@ fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
 fn tiny_planner_overfits_one_trajectory_and_replays_it() {
     one_thread();
     // One noise-free trajectory of the optimal policy for ω = (0.3, 0.7).
+    // Degenerate bounds: the wide sampler's affine map sends every draw to exactly (0.3, 0.7).
     let bounds = PreferenceBounds::new(vec![0.3, 0.7], vec![0.3, 0.7]).unwrap();
-    let data = lqr_data(1, 0.0, 2, bounds);
+    let data = lqr_data(1, 0.0, 2, SamplerKind::Wide, bounds);
+    assert_eq!(data.trajectory(0).preference, &[0.3, 0.7]);
     let target = data.trajectory(0).vector_return();
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = small_config(1500);
@@ -115,7 +129,13 @@ fn tiny_planner_overfits_one_trajectory_and_replays_it() {
 #[test]
 fn planner_reaches_most_of_the_optimal_hypervolume_on_complete_data() {
     one_thread();
-    let data = lqr_data(1000, 0.1, 3, PreferenceBounds::simplex(2));
+    let data = lqr_data(
+        1000,
+        0.1,
+        3,
+        SamplerKind::Uniform,
+        PreferenceBounds::simplex(2),
+    );
     let dir = tempfile::tempdir().unwrap();
     let cfg = small_config(3000);
     train(
