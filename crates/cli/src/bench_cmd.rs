@@ -108,13 +108,25 @@ fn dataset(a: DatasetBench) -> anyhow::Result<()> {
         }
         Ok(median(t))
     };
-    let raw = time(&mut || Ok(drop(diffmorl_data::pickle::read_pickle_file(&pkl)?)))?;
-    let full = time(&mut || Ok(drop(diffmorl_data::d4morl::read(&pkl)?)))?;
+    let raw = time(&mut || {
+        diffmorl_data::pickle::read_pickle_file(&pkl)
+            .map(drop)
+            .map_err(Into::into)
+    })?;
+    let full = time(&mut || {
+        diffmorl_data::d4morl::read(&pkl)
+            .map(drop)
+            .map_err(Into::into)
+    })?;
     let d = diffmorl_data::d4morl::read(&pkl)?;
     let native = dir.join("bench.safetensors");
     diffmorl_data::native::write(&d, &native, OverwritePolicy::Replace)?;
     let native_mb = std::fs::metadata(&native)?.len() as f64 / 1e6;
-    let nat = time(&mut || Ok(drop(diffmorl_data::native::read(&native)?)))?;
+    let nat = time(&mut || {
+        diffmorl_data::native::read(&native)
+            .map(drop)
+            .map_err(Into::into)
+    })?;
     println!("| what | seconds (median of {reps}) | MB/s of its file |\n|---|---|---|");
     println!(
         "| diffmorl: pickle → values (reader only) | {raw:.3} | {:.0} |",

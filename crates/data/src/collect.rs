@@ -98,7 +98,7 @@ fn rollout(cfg: &CollectConfig, policy: &dyn Policy, i: u64) -> Result<Rollout, 
     }
     if cfg.label_from_return {
         let s: f64 = r.ret.iter().sum();
-        if !(s > 0.0) || r.ret.iter().any(|&g| g < 0.0) {
+        if s.is_nan() || s <= 0.0 || r.ret.iter().any(|&g| g < 0.0) {
             return Err(DataError::Argument(format!(
                 "cannot label trajectory {i} by its normalised return {:?}: needs non-negative returns with a positive sum",
                 r.ret
@@ -109,13 +109,16 @@ fn rollout(cfg: &CollectConfig, policy: &dyn Policy, i: u64) -> Result<Rollout, 
     Ok(r)
 }
 
+/// A filter on a trajectory's vector return (`true` keeps it).
+pub type ReturnFilter<'a> = &'a (dyn Fn(&[f64]) -> bool + Sync);
+
 /// Collects `cfg.n_trajectories` trajectories of `policy`, keeping those whose vector
 /// return satisfies `accept` (all if `None`). `progress` is called with the number of
 /// trajectories kept so far.
 pub fn collect(
     cfg: &CollectConfig,
     policy: &dyn Policy,
-    accept: Option<&(dyn Fn(&[f64]) -> bool + Sync)>,
+    accept: Option<ReturnFilter<'_>>,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Dataset, DataError> {
     if cfg.n_trajectories == 0 {

@@ -3,7 +3,9 @@
 use std::collections::BTreeMap;
 
 use diffmorl_core::{PreferenceKind, PreferenceRegion};
-use diffmorl_metrics::{hypervolume, non_dominated, return_mismatch_per_preference, sparsity};
+use diffmorl_metrics::{
+    hypervolume, non_dominated, return_mismatch_per_preference, sparsity_with_reference,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::EvalError;
@@ -82,7 +84,8 @@ pub struct SeedResult {
     pub returns: Vec<Vec<f64>>,
     /// Hypervolume of all returns.
     pub hv: f64,
-    /// Sparsity (PEDA's: non-negative, non-dominated points).
+    /// Sparsity over the non-dominated points not below the HV reference (PEDA's rule with
+    /// reference 0).
     pub sp: f64,
     /// Number of distinct non-dominated returns.
     pub n_nondominated: usize,
@@ -184,7 +187,9 @@ pub fn build_report(
             )));
         }
         let hv = hypervolume(&returns, reference)?;
-        let sp = sparsity(&returns)?;
+        // PEDA drops points below 0 before SP; with the task's reference point instead, tasks
+        // with negative returns (MO-LQR) get a meaningful SP and D4MORL tasks (reference 0) PEDA's.
+        let sp = sparsity_with_reference(&returns, reference)?;
         let n_nondominated = non_dominated(&returns).len();
         let mut hv_by_kind = BTreeMap::new();
         for k in KINDS {

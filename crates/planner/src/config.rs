@@ -183,6 +183,35 @@ impl PlannerConfig {
     }
 }
 
+/// Sets `value` at the dotted path `parts` of a JSON object tree; the key must exist.
+fn set_path(
+    node: &mut serde_json::Value,
+    parts: &[&str],
+    value: serde_json::Value,
+) -> Result<(), String> {
+    let obj = node
+        .as_object_mut()
+        .ok_or_else(|| "not a section".to_string())?;
+    let (first, rest) = parts.split_first().ok_or_else(|| "empty key".to_string())?;
+    if !obj.contains_key(*first) {
+        return Err(format!(
+            "unknown key '{first}' (known here: {})",
+            obj.keys().cloned().collect::<Vec<_>>().join(", ")
+        ));
+    }
+    if rest.is_empty() {
+        if *first == "kind" {
+            // A new variant of a tagged enum: drop the old variant's fields.
+            obj.clear();
+        }
+        obj.insert(first.to_string(), value);
+        Ok(())
+    } else {
+        set_path(obj.get_mut(*first).expect("checked"), rest, value)
+            .map_err(|e| format!("{first}.{e}"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,34 +261,5 @@ mod tests {
             toml::from_str("train_steps = 7\n[augmentation]\nkind = \"none\"\n").unwrap();
         assert_eq!(partial.train_steps, 7);
         assert_eq!(partial.augmentation, Augmentation::None);
-    }
-}
-
-/// Sets `value` at the dotted path `parts` of a JSON object tree; the key must exist.
-fn set_path(
-    node: &mut serde_json::Value,
-    parts: &[&str],
-    value: serde_json::Value,
-) -> Result<(), String> {
-    let obj = node
-        .as_object_mut()
-        .ok_or_else(|| "not a section".to_string())?;
-    let (first, rest) = parts.split_first().ok_or_else(|| "empty key".to_string())?;
-    if !obj.contains_key(*first) {
-        return Err(format!(
-            "unknown key '{first}' (known here: {})",
-            obj.keys().cloned().collect::<Vec<_>>().join(", ")
-        ));
-    }
-    if rest.is_empty() {
-        if *first == "kind" {
-            // A new variant of a tagged enum: drop the old variant's fields.
-            obj.clear();
-        }
-        obj.insert(first.to_string(), value);
-        Ok(())
-    } else {
-        set_path(obj.get_mut(*first).expect("checked"), rest, value)
-            .map_err(|e| format!("{first}.{e}"))
     }
 }
