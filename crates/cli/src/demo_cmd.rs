@@ -17,7 +17,7 @@ use diffmorl_core::{
 };
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_eval::report::build_report;
-use diffmorl_eval::{known_front, write_results, EvalReport, EvalSetup};
+use diffmorl_eval::{write_results, EvalReport, EvalSetup};
 use diffmorl_planner::{train, DiffmorlPlanner, PlannerConfig};
 
 use crate::run_cmd::rollout_seeds;
@@ -115,8 +115,6 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
 
     // 3–4. Train and evaluate MT and CT.
     let grid = PreferenceGrid::with_count(2, a.prefs)?;
-    let optimal = known_front(ENV, grid.points());
-    let spec = diffmorl_envs::make_env(ENV)?.spec().clone();
     let mut reports: Vec<(String, EvalReport, f64)> = Vec::new();
     for (label, mixup) in [
         ("DiffMORL (MT: mixup)", true),
@@ -147,20 +145,15 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
         );
         let mut planner = DiffmorlPlanner::load(&run_dir, tch::Device::Cpu)?;
         let meta = planner.meta().clone();
-        let setup = EvalSetup {
-            env_id: ENV.into(),
-            agent: label.into(),
-            objective_names: spec.objective_names.clone(),
-            prefs: grid.points().to_vec(),
-            region: meta.region.clone(),
-            hv_reference: spec.hv_reference.clone(),
-            rm_reference_name: Some("complete.safetensors".into()),
-            rm_reference_prefs: complete.preference_rows(),
-            rm_reference_returns: complete.returns(),
-            optimal: optimal.clone(),
-            dataset_front: meta.dataset_front.clone(),
-            settings: serde_json::json!({"sampling": planner.sampling(), "seeds": a.seeds}),
-        };
+        let mut setup = EvalSetup::for_task(
+            ENV,
+            label,
+            grid.points().to_vec(),
+            meta.region.clone(),
+            meta.dataset_front.clone(),
+        )?
+        .with_rm_reference("complete.safetensors", &complete)?;
+        setup.settings = serde_json::json!({"sampling": planner.sampling(), "seeds": a.seeds});
         let runs = rollout_seeds(&mut planner, &setup, a.seed, a.seeds, 1)?;
         let report = build_report(setup, runs)?;
         write_results(&out.join(format!("eval-{name}")), &report, false)?;

@@ -7,7 +7,7 @@ use clap::Args;
 use diffmorl_core::PreferenceGrid;
 use diffmorl_diffusion::Sampler;
 use diffmorl_eval::report::build_report;
-use diffmorl_eval::{known_front, run_episodes, write_results, EvalReport, EvalSetup};
+use diffmorl_eval::{run_episodes, write_results, EvalReport, EvalSetup};
 use diffmorl_planner::{parse_device, train, DiffmorlPlanner, PlannerConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -202,51 +202,28 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
         Some(n) => PreferenceGrid::with_count(spec.n_objectives, n).context("--prefs")?,
         None => PreferenceGrid::default_for(spec.n_objectives),
     };
-    let hv_reference = match &a.hv_ref {
-        Some(r) => diffmorl_core::preference::parse_vector(r)
+    let mut setup = EvalSetup::for_task(
+        &meta.env_id,
+        &meta.algo,
+        grid.points().to_vec(),
+        meta.region.clone(),
+        meta.dataset_front.clone(),
+    )?;
+    if let Some(r) = &a.hv_ref {
+        setup.hv_reference = diffmorl_core::preference::parse_vector(r)
             .map_err(anyhow::Error::msg)
-            .context("--ref")?,
-        None => spec.hv_reference.clone(),
-    };
-    let (rm_prefs, rm_returns, rm_name) = match &a.reference {
-        Some(p) => {
-            let d = diffmorl_data::load(p)?;
-            if d.meta().n_objectives != spec.n_objectives {
-                bail!(
-                    "--reference {} has {} objectives, the run has {}",
-                    p.display(),
-                    d.meta().n_objectives,
-                    spec.n_objectives
-                );
-            }
-            (
-                d.preference_rows(),
-                d.returns(),
-                Some(p.display().to_string()),
-            )
-        }
-        None => (Vec::new(), Vec::new(), None),
-    };
-    let setup = EvalSetup {
-        env_id: meta.env_id.clone(),
-        agent: meta.algo.clone(),
-        objective_names: spec.objective_names.clone(),
-        prefs: grid.points().to_vec(),
-        region: meta.region.clone(),
-        hv_reference,
-        rm_reference_name: rm_name,
-        rm_reference_prefs: rm_prefs,
-        rm_reference_returns: rm_returns,
-        optimal: known_front(&meta.env_id, grid.points()),
-        dataset_front: meta.dataset_front.clone(),
-        settings: serde_json::json!({
-            "run": a.run.display().to_string(),
-            "sampling": planner.sampling(),
-            "episodes": a.episodes,
-            "seeds": a.seeds,
-            "device": a.device,
-        }),
-    };
+            .context("--ref")?;
+    }
+    if let Some(p) = &a.reference {
+        setup = setup.with_rm_reference(&p.display().to_string(), &diffmorl_data::load(p)?)?;
+    }
+    setup.settings = serde_json::json!({
+        "run": a.run.display().to_string(),
+        "sampling": planner.sampling(),
+        "episodes": a.episodes,
+        "seeds": a.seeds,
+        "device": a.device,
+    });
     let runs = rollout_seeds(&mut planner, &setup, a.seed, a.seeds, a.episodes)?;
     let report = build_report(setup, runs)?;
     write_results(&a.out, &report, a.force)?;

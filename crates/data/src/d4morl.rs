@@ -63,7 +63,7 @@ fn matrix(
     path: &Path,
     i: usize,
     field: &str,
-    a: &NdArray,
+    a: NdArray,
 ) -> Result<(usize, usize, Vec<f64>), DataError> {
     let (rows, cols) = match a.shape.as_slice() {
         [t] => (*t, 1),
@@ -77,8 +77,9 @@ fn matrix(
             ))
         }
     };
-    let data = match &a.data {
-        ArrayData::F64(v) => v.clone(),
+    let data = match a.data {
+        // Moved, not copied: D4MORL files are several GB of float64.
+        ArrayData::F64(v) => v,
         ArrayData::F32(v) => v.iter().map(|&x| x as f64).collect(),
         other => {
             return Err(bad(
@@ -87,7 +88,7 @@ fn matrix(
                 field,
                 format!(
                     "has dtype {}, expected float64 or float32",
-                    dtype_name(other)
+                    dtype_name(&other)
                 ),
             ))
         }
@@ -116,7 +117,7 @@ fn terminal_flags(path: &Path, i: usize, a: &NdArray) -> Result<Vec<bool>, DataE
 }
 
 /// Converts the unpickled value of a D4MORL file into a [`Dataset`].
-pub fn from_value(path: &Path, value: &Value) -> Result<Dataset, DataError> {
+pub fn from_value(path: &Path, value: Value) -> Result<Dataset, DataError> {
     let items = match value {
         Value::List(items) | Value::Tuple(items) => items,
         _ => {
@@ -132,17 +133,17 @@ pub fn from_value(path: &Path, value: &Value) -> Result<Dataset, DataError> {
         });
     }
     let mut builder: Option<DatasetBuilder> = None;
-    for (i, item) in items.iter().enumerate() {
-        let Value::Dict(pairs) = item else {
+    for (i, item) in items.into_iter().enumerate() {
+        let Value::Dict(mut pairs) = item else {
             return Err(bad(path, i, "(trajectory)", "is not a dict"));
         };
-        let get = |key: &str| -> Result<&NdArray, DataError> {
-            let v = pairs
+        // Takes the array out of the dict so its buffer is moved, not copied.
+        let mut get = |key: &str| -> Result<NdArray, DataError> {
+            let at = pairs
                 .iter()
-                .find(|(k, _)| matches!(k, Value::Str(s) if s == key))
-                .map(|(_, v)| v)
+                .position(|(k, _)| matches!(k, Value::Str(s) if s == key))
                 .ok_or_else(|| bad(path, i, key, "is missing"))?;
-            match v {
+            match pairs.swap_remove(at).1 {
                 Value::Array(a) => Ok(a),
                 _ => Err(bad(path, i, key, "is not a numpy array")),
             }
@@ -153,13 +154,14 @@ pub fn from_value(path: &Path, value: &Value) -> Result<Dataset, DataError> {
         let (t_act, act_dim, act) = matrix(path, i, "actions", get("actions")?)?;
         let (t_rew, n_obj, rew) = matrix(path, i, "raw_rewards", get("raw_rewards")?)?;
         let pref_arr = get("preference")?;
+        let pref_is_row = pref_arr.shape.len() == 1;
         let (t_pref, pref_dim, pref) = matrix(path, i, "preference", pref_arr)?;
-        let (t_pref, pref_dim) = if pref_arr.shape.len() == 1 {
+        let (t_pref, pref_dim) = if pref_is_row {
             (1, t_pref)
         } else {
             (t_pref, pref_dim)
         };
-        let term = terminal_flags(path, i, get("terminals")?)?;
+        let term = terminal_flags(path, i, &get("terminals")?)?;
         let t = term.len();
         for (field, rows) in [
             ("observations", t_obs),
@@ -251,7 +253,7 @@ pub fn read(path: &Path) -> Result<Dataset, DataError> {
         path: path.to_path_buf(),
         source,
     })?;
-    from_value(path, &value)
+    from_value(path, value)
 }
 
 fn f64_array(shape: Vec<usize>, data: Vec<f64>) -> Value {

@@ -242,15 +242,7 @@ impl MoEnv for MoGrid {
     }
 
     fn step(&mut self, action: &[f64]) -> Step {
-        let mut obs = vec![0.0; 2];
-        let mut reward = vec![0.0; 2];
-        let s = self.step_into(action, &mut obs, &mut reward);
-        Step {
-            obs,
-            reward,
-            terminated: s.terminated,
-            truncated: s.truncated,
-        }
+        crate::step_with_buffers(self, action)
     }
 
     fn step_into(&mut self, action: &[f64], obs: &mut [f64], reward: &mut [f64]) -> StepStatus {

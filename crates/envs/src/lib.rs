@@ -168,6 +168,20 @@ pub trait MoEnv: Send {
     }
 }
 
+/// [`MoEnv::step`] for tasks that implement the allocation-free [`MoEnv::step_into`]:
+/// allocates the observation and reward of one step and fills them through it.
+pub fn step_with_buffers<E: MoEnv + ?Sized>(env: &mut E, action: &[f64]) -> Step {
+    let mut obs = vec![0.0; env.spec().obs_dim];
+    let mut reward = vec![0.0; env.spec().n_objectives];
+    let s = env.step_into(action, &mut obs, &mut reward);
+    Step {
+        obs,
+        reward,
+        terminated: s.terminated,
+        truncated: s.truncated,
+    }
+}
+
 /// Errors of this crate.
 #[derive(Debug, Error)]
 pub enum EnvError {

@@ -681,15 +681,7 @@ impl MoEnv for MoLqr {
     }
 
     fn step(&mut self, action: &[f64]) -> Step {
-        let mut obs = vec![0.0; self.spec.obs_dim];
-        let mut reward = vec![0.0; self.spec.n_objectives];
-        let s = self.step_into(action, &mut obs, &mut reward);
-        Step {
-            obs,
-            reward,
-            terminated: s.terminated,
-            truncated: s.truncated,
-        }
+        crate::step_with_buffers(self, action)
     }
 
     fn step_into(&mut self, action: &[f64], obs: &mut [f64], reward: &mut [f64]) -> StepStatus {

@@ -75,6 +75,56 @@ pub struct EvalSetup {
     pub settings: serde_json::Value,
 }
 
+impl EvalSetup {
+    /// The setup for evaluating `agent` on the registered task `env_id` over `prefs`: the
+    /// task's objective names and HV reference point, and its exact front when one is known
+    /// ([`crate::known_front`]). No RM reference and empty settings; see
+    /// [`Self::with_rm_reference`].
+    pub fn for_task(
+        env_id: &str,
+        agent: &str,
+        prefs: Vec<Vec<f64>>,
+        region: PreferenceRegion,
+        dataset_front: Vec<Vec<f64>>,
+    ) -> Result<Self, EvalError> {
+        let spec = diffmorl_envs::make_env(env_id)?.spec().clone();
+        Ok(Self {
+            env_id: env_id.to_string(),
+            agent: agent.to_string(),
+            objective_names: spec.objective_names,
+            optimal: crate::known_front(env_id, &prefs),
+            prefs,
+            region,
+            hv_reference: spec.hv_reference,
+            rm_reference_name: None,
+            rm_reference_prefs: Vec::new(),
+            rm_reference_returns: Vec::new(),
+            dataset_front,
+            settings: serde_json::Value::Null,
+        })
+    }
+
+    /// Uses the complete dataset `reference` (called `name` in the results) for Return
+    /// Mismatch; its objective count must match the task's.
+    pub fn with_rm_reference(
+        mut self,
+        name: &str,
+        reference: &diffmorl_data::Dataset,
+    ) -> Result<Self, EvalError> {
+        let (got, want) = (reference.meta().n_objectives, self.objective_names.len());
+        if got != want {
+            return Err(EvalError::Invalid(format!(
+                "RM reference {name} has {got} objectives, the task {} has {want}",
+                self.env_id
+            )));
+        }
+        self.rm_reference_name = Some(name.to_string());
+        self.rm_reference_prefs = reference.preference_rows();
+        self.rm_reference_returns = reference.returns();
+        Ok(self)
+    }
+}
+
 /// The results of one seed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SeedResult {
