@@ -6,7 +6,10 @@
 #   - torch==2.11.0 (--no-deps): its libtorch (≈1.2 GB unpacked) is what the `tch` crate links against
 #   - nvidia-cuda-runtime, nvidia-cuda-cupti (≈57 MB): libtorch_cpu.so needs libcudart/libcupti at load
 #     time even on CPU; versions pinned to what torch 2.11's cuda-toolkit==13.0.2 names
-#   - mujoco==3.17.0           : only its libmujoco.so.3.17.0 (for the MuJoCo tasks)
+#   - mujoco==3.17.0           : its libmujoco.so.3.17.0 is what the MuJoCo tasks link against (crate
+#                                mujoco-rs =7.0.0, its download feature never enabled); the Python package
+#                                itself (with its small pure-Python deps) runs the reference loop that
+#                                BENCHMARKS.md compares with
 # and writes `.cargo/config.toml` (untracked) so that plain `cargo build` / `cargo test` find
 # libtorch and embed an rpath: no LD_LIBRARY_PATH is needed to run the binaries.
 set -euo pipefail
@@ -14,15 +17,15 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 py=${PYTHON:-python3}
 venv="$root/.venv"
-stamp="$venv/.diffmorl-setup-v1"
+stamp="$venv/.diffmorl-setup-v2"
 
 if [ ! -f "$stamp" ]; then
   echo "[setup] creating $venv (numpy, torch 2.11.0 CPU libs, mujoco 3.17.0)" >&2
   "$py" -m venv "$venv"
   "$venv/bin/pip" install -q --disable-pip-version-check --upgrade pip >/dev/null
-  "$venv/bin/pip" install -q --disable-pip-version-check numpy
+  "$venv/bin/pip" install -q --disable-pip-version-check numpy mujoco==3.17.0
   "$venv/bin/pip" install -q --disable-pip-version-check --no-deps torch==2.11.0 \
-    'nvidia-cuda-runtime==13.0.96.*' 'nvidia-cuda-cupti==13.0.85.*' mujoco==3.17.0
+    'nvidia-cuda-runtime==13.0.96.*' 'nvidia-cuda-cupti==13.0.85.*'
   touch "$stamp"
 fi
 

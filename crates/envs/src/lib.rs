@@ -22,6 +22,8 @@
 pub mod grid;
 mod linalg;
 pub mod lqr;
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
 pub mod point_mass;
 pub mod policy;
 pub mod vec_env;
@@ -239,22 +241,35 @@ impl std::fmt::Debug for EnvEntry {
     }
 }
 
-/// Every registered environment. The built-in tasks come first; the MuJoCo module (a
-/// later cargo feature) appends its entries here, which is the one place to extend.
+/// Every registered environment. The built-in tasks come first; with the cargo feature
+/// `mujoco`, the six D4MORL tasks follow ([`mujoco`]). This is the one place to extend.
 pub fn registry() -> Vec<EnvEntry> {
-    // The feature-gated physics tasks will extend this list here
-    // (`entries.extend(mujoco::entries())` under `#[cfg(feature = "mujoco")]`).
-    vec![
+    #[allow(unused_mut)]
+    let mut entries = vec![
         lqr::entry_2obj(),
         lqr::entry_3obj(),
         grid::entry(),
         point_mass::entry(),
-    ]
+    ];
+    #[cfg(feature = "mujoco")]
+    entries.extend(mujoco::entries());
+    entries
 }
 
 /// The ids accepted by [`make_env`], in registry order.
 pub fn env_ids() -> Vec<&'static str> {
     registry().into_iter().map(|e| e.id).collect()
+}
+
+/// The tasks that need no physics library (the ones with a built-in behaviour policy),
+/// for tests that run every such task.
+#[cfg(test)]
+pub(crate) fn builtin_ids() -> Vec<&'static str> {
+    registry()
+        .into_iter()
+        .filter(|e| e.behaviour.is_some())
+        .map(|e| e.id)
+        .collect()
 }
 
 pub(crate) fn find_entry(id: &str) -> Result<EnvEntry, EnvError> {
@@ -285,9 +300,10 @@ mod tests {
     fn registry_ids_are_unique_and_buildable() {
         let ids = env_ids();
         assert_eq!(
-            ids,
-            vec!["MO-LQR-2obj", "MO-LQR-3obj", "MO-Grid", "MO-PointMass"]
+            ids[..4],
+            ["MO-LQR-2obj", "MO-LQR-3obj", "MO-Grid", "MO-PointMass"]
         );
+        assert_eq!(ids.len(), if cfg!(feature = "mujoco") { 10 } else { 4 });
         for id in &ids {
             let env = make_env(id).unwrap();
             assert_eq!(env.spec().id, *id);

@@ -141,12 +141,12 @@ pub fn rollout_episode(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{env_ids, make_env};
+    use crate::make_env;
     use rand::SeedableRng;
 
     #[test]
     fn every_builtin_has_a_behaviour_policy() {
-        for id in env_ids() {
+        for id in crate::builtin_ids() {
             let pol = behaviour_policy(id, 0.3).unwrap();
             let mut env = make_env(id).unwrap();
             let spec = env.spec().clone();
@@ -173,7 +173,7 @@ mod tests {
 
     #[test]
     fn rollouts_are_deterministic_per_seed() {
-        for id in env_ids() {
+        for id in crate::builtin_ids() {
             let pol = behaviour_policy(id, 0.5).unwrap();
             let mut env = make_env(id).unwrap();
             let n = env.spec().n_objectives;

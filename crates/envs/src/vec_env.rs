@@ -313,7 +313,7 @@ impl VecEnv {
 mod tests {
     use super::*;
     use crate::policy::rollout_episode;
-    use crate::{behaviour_policy, env_ids, GridConfig, MoGrid};
+    use crate::{behaviour_policy, GridConfig, MoGrid};
     use rand::{Rng as _, SeedableRng};
 
     fn prefs_for(n_obj: usize, count: usize) -> Vec<Vec<f64>> {
@@ -330,7 +330,7 @@ mod tests {
 
     #[test]
     fn vec_env_equals_sequential_stepping() {
-        for id in env_ids() {
+        for id in crate::builtin_ids() {
             let n = 13;
             let mut venv = VecEnv::new(id, n).unwrap();
             venv.set_min_chunk(1);
@@ -410,7 +410,7 @@ mod tests {
 
     #[test]
     fn deterministic_across_thread_counts() {
-        for id in env_ids() {
+        for id in crate::builtin_ids() {
             let pol = behaviour_policy(id, 0.4).unwrap();
             let n_obj = crate::make_env(id).unwrap().spec().n_objectives;
             let prefs = prefs_for(n_obj, 37);
