@@ -1,4 +1,4 @@
-//! `diffmorl dataset …`: stats, convert, make-incomplete, collect.
+//! `diffmorl dataset …`: stats, convert, make-incomplete, collect, generate, replay.
 
 use std::path::PathBuf;
 
@@ -22,6 +22,235 @@ pub enum DatasetCommand {
     MakeIncomplete(IncompleteArgs),
     /// Collect a dataset from a behaviour policy on a built-in task.
     Collect(CollectArgs),
+    /// Generate D4MORL-style data on a MuJoCo task from PGMORL's behaviour policies.
+    Generate(GenerateArgs),
+    /// Replay PGMORL's behaviour policies and compare with their recorded objectives.
+    Replay(ReplayArgs),
+}
+
+/// Where the policy files come from, for error messages and help texts.
+const POLICY_SOURCE: &str = "PGMORL's Pareto-set policies (the ones D4MORL used) are published in the PEDA repository's history (data_generation/Precomputed_Results/<Env>/final); diffmorl reads them converted to <env>.safetensors (format: README, 'Behaviour policies')";
+
+#[derive(Args)]
+pub struct GenerateArgs {
+    /// Environment id: MO-HalfCheetah-v2, MO-Hopper-v2, MO-Hopper-v3, MO-Walker2d-v2,
+    /// MO-Ant-v2 or MO-Swimmer-v2.
+    #[arg(long)]
+    env: String,
+    /// PGMORL policy file (<env>.safetensors); default: $DIFFMORL_PGMORL/<env>.safetensors.
+    #[arg(long)]
+    policies: Option<PathBuf>,
+    /// expert (deterministic actions) or amateur (perturbed actions).
+    #[arg(long, default_value = "expert")]
+    quality: String,
+    /// Preference distribution: uniform, wide or narrow (D4MORL's High-/Med-/Low-H).
+    #[arg(long, default_value = "uniform")]
+    preferences: String,
+    /// Number of trajectories (D4MORL: 50000).
+    #[arg(long, default_value_t = 1000)]
+    trajectories: usize,
+    /// Master seed (same seed, same data, on any number of threads).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output dataset: .safetensors (native) or .pkl (D4MORL layout, readable by PEDA).
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace OUT if it exists.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Args)]
+pub struct ReplayArgs {
+    /// Environment id.
+    #[arg(long)]
+    env: String,
+    /// PGMORL policy file; default: $DIFFMORL_PGMORL/<env>.safetensors.
+    #[arg(long)]
+    policies: Option<PathBuf>,
+    /// Policies to replay, e.g. 0,5,17 (default: all).
+    #[arg(long)]
+    only: Option<String>,
+    /// Episodes per policy (reset noise differs between episodes).
+    #[arg(long, default_value_t = 1)]
+    episodes: usize,
+    /// Seed of the reset noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Reset-noise scale: default the task's (1e-3); 0 is the deterministic reset under
+    /// which PGMORL recorded its objectives.
+    #[arg(long)]
+    reset_noise: Option<f64>,
+    /// Flag policies whose replayed objectives deviate more than this fraction.
+    #[arg(long, default_value_t = 0.05)]
+    tolerance: f64,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn policy_file(env: &str, given: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    match given {
+        Some(p) => Ok(p.clone()),
+        None => diffmorl_data::pgmorl::policy_file_from_env(env).ok_or_else(|| {
+            anyhow::anyhow!(
+                "no policy file for {env}: pass --policies FILE or set DIFFMORL_PGMORL to a folder holding {env}.safetensors. {POLICY_SOURCE}"
+            )
+        }),
+    }
+}
+
+type Factory =
+    Box<dyn Fn() -> Result<Box<dyn diffmorl_envs::MoEnv>, diffmorl_envs::EnvError> + Sync>;
+
+/// Builds copies of `env`, with the MuJoCo reset noise set when one is given.
+fn make_task_env(env: &str, reset_noise: Option<f64>) -> anyhow::Result<Factory> {
+    diffmorl_envs::make_env(env)?;
+    let id = env.to_string();
+    match reset_noise {
+        None => Ok(Box::new(move || diffmorl_envs::make_env(&id))),
+        #[cfg(feature = "mujoco")]
+        Some(noise) => {
+            use diffmorl_envs::mujoco::{MujocoEnv, Task};
+            let task = Task::from_id(env).ok_or_else(|| {
+                anyhow::anyhow!("--reset-noise applies to the MuJoCo tasks only (got {env})")
+            })?;
+            MujocoEnv::new(task)?.set_reset_noise(noise)?;
+            Ok(Box::new(move || {
+                let mut e = MujocoEnv::new(task)?;
+                e.set_reset_noise(noise)?;
+                Ok(Box::new(e) as Box<dyn diffmorl_envs::MoEnv>)
+            }))
+        }
+        #[cfg(not(feature = "mujoco"))]
+        Some(_) => anyhow::bail!("--reset-noise needs a build with the mujoco feature"),
+    }
+}
+
+fn generate_cmd(a: GenerateArgs) -> anyhow::Result<()> {
+    use diffmorl_data::pgmorl::{generate, GenerateConfig, PgmorlPolicies, Quality};
+    refuse_existing(&a.out, a.force)?;
+    diffmorl_data::Format::from_path(&a.out)?;
+    let quality: Quality = a.quality.parse().map_err(anyhow::Error::msg)?;
+    let preferences: SamplerKind = a.preferences.parse().map_err(anyhow::Error::msg)?;
+    diffmorl_envs::make_env(&a.env)?;
+    let file = policy_file(&a.env, &a.policies)?;
+    let policies = PgmorlPolicies::load(&file)?;
+    let cfg = GenerateConfig {
+        env_id: a.env.clone(),
+        quality,
+        preferences,
+        n_trajectories: a.trajectories,
+        seed: a.seed,
+    };
+    eprintln!(
+        "generate: {} {}-{} from {} PGMORL policies ({}), {} trajectories on {} threads",
+        a.env,
+        quality.name(),
+        a.preferences,
+        policies.len(),
+        file.display(),
+        a.trajectories,
+        rayon::current_num_threads()
+    );
+    let bar = ProgressBar::new(a.trajectories as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "generate {bar:40} {pos}/{len} trajectories  {per_sec}  ETA {eta}",
+        )
+        .expect("template"),
+    );
+    let start = std::time::Instant::now();
+    let d = generate(&cfg, &policies, &|k| bar.set_position(k as u64))?;
+    bar.finish_and_clear();
+    let secs = start.elapsed().as_secs_f64();
+    diffmorl_data::save(&d, &a.out, policy(a.force))?;
+    eprintln!(
+        "wrote {} ({} trajectories, {} steps) in {secs:.1} s ({:.1} trajectories/s)",
+        a.out.display(),
+        d.len(),
+        d.n_steps(),
+        d.len() as f64 / secs
+    );
+    Ok(())
+}
+
+fn replay_cmd(a: ReplayArgs) -> anyhow::Result<()> {
+    use diffmorl_data::pgmorl::{replay, PgmorlPolicies};
+    let file = policy_file(&a.env, &a.policies)?;
+    let policies = PgmorlPolicies::load(&file)?;
+    let indices: Vec<usize> = match &a.only {
+        Some(s) => s
+            .split(',')
+            .map(|x| {
+                x.trim()
+                    .parse::<usize>()
+                    .map_err(|_| anyhow::anyhow!("--only: '{x}' is not a policy index"))
+            })
+            .collect::<anyhow::Result<_>>()?,
+        None => (0..policies.len()).collect(),
+    };
+    let make = make_task_env(&a.env, a.reset_noise)?;
+    let rows = replay(&policies, &*make, &indices, a.episodes, a.seed)?;
+    let outside: Vec<&diffmorl_data::pgmorl::ReplayRow> = rows
+        .iter()
+        .filter(|r| r.worst_deviation() > a.tolerance)
+        .collect();
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "env": a.env,
+                "policies": file.display().to_string(),
+                "episodes": a.episodes,
+                "tolerance": a.tolerance,
+                "rows": rows,
+                "outside": outside.iter().map(|r| r.policy).collect::<Vec<_>>(),
+            }))?
+        );
+        return Ok(());
+    }
+    let fmt = |v: &[f64], prec: usize| {
+        v.iter()
+            .map(|x| format!("{x:.prec$}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!("| policy | recorded | replayed | ratio | length |");
+    println!("|---|---|---|---|---|");
+    for r in &rows {
+        let mark = if r.worst_deviation() > a.tolerance {
+            " **"
+        } else {
+            ""
+        };
+        println!(
+            "| {}{mark} | {} | {} | {} | {:.0} |",
+            r.policy,
+            fmt(&r.recorded, 1),
+            fmt(&r.replayed, 1),
+            fmt(&r.ratio, 3),
+            r.mean_length
+        );
+    }
+    let worst = rows.iter().map(|r| r.worst_deviation()).fold(0.0, f64::max);
+    let median = {
+        let mut d: Vec<f64> = rows.iter().map(|r| r.worst_deviation()).collect();
+        d.sort_by(f64::total_cmp);
+        d[d.len() / 2]
+    };
+    println!(
+        "\n{}: {} policies replayed ({} episode(s) each, reset noise {}), {} outside ±{:.0} % (marked **); median worst deviation {:.2} %, largest {:.2} %",
+        a.env,
+        rows.len(),
+        a.episodes,
+        a.reset_noise.map_or("1e-3 (the task's)".to_string(), |n| n.to_string()),
+        outside.len(),
+        100.0 * a.tolerance,
+        100.0 * median,
+        100.0 * worst
+    );
+    Ok(())
 }
 
 #[derive(Args)]
@@ -156,6 +385,8 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
             Ok(())
         }
         DatasetCommand::Collect(a) => collect_cmd(a),
+        DatasetCommand::Generate(a) => generate_cmd(a),
+        DatasetCommand::Replay(a) => replay_cmd(a),
     }
 }
 

@@ -21,6 +21,7 @@ pub mod fragments;
 pub mod incomplete;
 pub mod mixup;
 pub mod native;
+pub mod pgmorl;
 pub mod pickle;
 pub mod points;
 pub mod stats;

@@ -27,7 +27,8 @@
 //! Reset: the model's initial state plus noise — U(±1e-3) on qpos and qvel for Hopper,
 //! Walker2d and Swimmer (Hopper keeps its initial height), U(±1e-3) on qpos and
 //! 1e-3·N(0, 1) on qvel for HalfCheetah and Ant — drawn from a generator seeded by the
-//! reset seed. Episodes are truncated at 500 steps. The hypervolume reference is the
+//! reset seed ([`MujocoEnv::set_reset_noise`] changes the scale; 0 is PGMORL's
+//! deterministic reset). Episodes are truncated at 500 steps. The hypervolume reference is the
 //! origin, as in PEDA (every objective is non-negative for any sensible policy).
 //!
 //! One compiled model per task is shared (read-only) by every copy; each copy owns its
@@ -326,6 +327,7 @@ pub struct MujocoEnv {
     dt: f64,
     t: usize,
     action: Vec<f64>,
+    reset_noise: f64,
 }
 
 impl std::fmt::Debug for MujocoEnv {
@@ -386,7 +388,24 @@ impl MujocoEnv {
             dt,
             t: 0,
             action: vec![0.0; nu],
+            reset_noise: RESET_NOISE,
         })
+    }
+
+    /// Sets the reset-noise scale (default [`RESET_NOISE`], the D4MORL tasks'). Zero gives
+    /// the deterministic reset of PGMORL's original environments, under which PGMORL
+    /// recorded its policies' objectives.
+    ///
+    /// # Errors
+    /// A negative or non-finite scale.
+    pub fn set_reset_noise(&mut self, scale: f64) -> Result<(), EnvError> {
+        if !(scale.is_finite() && scale >= 0.0) {
+            return Err(EnvError::InvalidConfig(format!(
+                "reset noise {scale} must be finite and ≥ 0"
+            )));
+        }
+        self.reset_noise = scale;
+        Ok(())
     }
 
     /// The task.
@@ -451,17 +470,24 @@ impl MoEnv for MujocoEnv {
     fn reset_into(&mut self, seed: u64, obs: &mut [f64]) {
         let mut rng = Rng::seed_from_u64(seed);
         self.data.reset();
-        let c = RESET_NOISE;
+        let c = self.reset_noise;
+        let uniform = |rng: &mut Rng| {
+            if c > 0.0 {
+                rng.random_range(-c..c)
+            } else {
+                0.0
+            }
+        };
         let qpos: Vec<f64> = self
             .init_qpos
             .iter()
-            .map(|q| q + rng.random_range(-c..c))
+            .map(|q| q + uniform(&mut rng))
             .collect();
         let qvel: Vec<f64> = self
             .init_qvel
             .iter()
             .map(|v| match self.task.velocity_noise() {
-                VelocityNoise::Uniform => v + rng.random_range(-c..c),
+                VelocityNoise::Uniform => v + uniform(&mut rng),
                 VelocityNoise::Gaussian => v + c * rng.sample::<f64, _>(StandardNormal),
             })
             .collect();
