@@ -367,3 +367,204 @@ pickle.dump([t, t], open(sys.argv[1], 'wb'), protocol=5)
         &["nan.pkl", "trajectory 0", "raw_rewards", "step 2, column 1"],
     );
 }
+
+fn shared_pgmorl(id: &str) -> Option<PathBuf> {
+    let dir = std::env::var_os("DIFFMORL_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
+    let f = dir.join(format!("pgmorl/{id}.safetensors"));
+    if f.is_file() {
+        Some(f)
+    } else {
+        eprintln!("SKIPPED: no {} (set DIFFMORL_SHARED)", f.display());
+        None
+    }
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn generate_writes_d4morl_pickles_python_reads_and_replay_prints_the_table() {
+    let Some(policies) = shared_pgmorl("MO-Swimmer-v2") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let pkl = dir.path().join("MO-Swimmer-v2_3_amateur_wide.pkl");
+    let p = policies.to_str().unwrap();
+    let args = [
+        "dataset",
+        "generate",
+        "--env",
+        "MO-Swimmer-v2",
+        "--policies",
+        p,
+        "--quality",
+        "amateur",
+        "--preferences",
+        "wide",
+        "--trajectories",
+        "3",
+        "--seed",
+        "4",
+        "--out",
+        pkl.to_str().unwrap(),
+    ];
+    ok(&args);
+    // Never overwritten silently.
+    fails(&args, &["already exists"]);
+    let script = "import pickle, sys, numpy as np\n\
+        d = pickle.load(open(sys.argv[1], 'rb'))\n\
+        assert isinstance(d, list) and len(d) == 3\n\
+        for t in d:\n\
+        \x20   T = len(t['actions'])\n\
+        \x20   assert T == 500 and t['observations'].shape == (T, 8) and t['next_observations'].shape == (T, 8)\n\
+        \x20   assert t['actions'].shape == (T, 2) and t['raw_rewards'].shape == (T, 2)\n\
+        \x20   assert t['preference'].shape == (T, 2) and abs(t['preference'][0].sum() - 1) < 1e-9\n\
+        \x20   assert t['terminals'].dtype == bool and t['terminals'][-1] and not t['terminals'][:-1].any()\n\
+        \x20   assert np.abs(t['actions']).max() <= 1.0\n\
+        print('ok')";
+    let out = Command::new(python())
+        .args(["-B", "-W", "error", "-c", script, pkl.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stats = json(&ok(&["dataset", "stats", pkl.to_str().unwrap(), "--json"]));
+    assert_eq!(stats["n_trajectories"], 3);
+    assert_eq!(stats["n_steps"], 1500);
+
+    let table = ok(&[
+        "dataset",
+        "replay",
+        "--env",
+        "MO-Swimmer-v2",
+        "--policies",
+        p,
+        "--only",
+        "0,173",
+    ]);
+    assert!(
+        table.contains("| policy | recorded | replayed | ratio | length |"),
+        "{table}"
+    );
+    assert!(
+        table.contains("| 173 |") && table.contains("2 policies replayed"),
+        "{table}"
+    );
+    let v = json(&ok(&[
+        "dataset",
+        "replay",
+        "--env",
+        "MO-Swimmer-v2",
+        "--policies",
+        p,
+        "--only",
+        "5",
+        "--json",
+        "--reset-noise",
+        "0",
+    ]));
+    let row = &v["rows"][0];
+    assert_eq!(row["policy"], 5);
+    let ratio = row["ratio"][0].as_f64().unwrap();
+    assert!((ratio - 1.0).abs() < 0.1, "{v}");
+
+    // Errors name what is wrong.
+    fails(
+        &[
+            "dataset",
+            "replay",
+            "--env",
+            "MO-Hopper-v2",
+            "--policies",
+            p,
+        ],
+        &["MO-Swimmer-v2", "MO-Hopper-v2"],
+    );
+    fails(
+        &[
+            "dataset",
+            "replay",
+            "--env",
+            "MO-Swimmer-v2",
+            "--policies",
+            p,
+            "--only",
+            "174",
+        ],
+        &["policy 174", "174 policies"],
+    );
+    let missing = dir.path().join("none.safetensors");
+    fails(
+        &[
+            "dataset",
+            "replay",
+            "--env",
+            "MO-Swimmer-v2",
+            "--policies",
+            missing.to_str().unwrap(),
+        ],
+        &["none.safetensors"],
+    );
+    fails(
+        &[
+            "dataset",
+            "generate",
+            "--env",
+            "MO-Swimmer-v2",
+            "--policies",
+            p,
+            "--quality",
+            "novice",
+            "--out",
+            dir.path().join("x.pkl").to_str().unwrap(),
+        ],
+        &["novice", "expert or amateur"],
+    );
+}
+
+#[test]
+fn generate_without_policy_file_says_where_to_get_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = bin()
+        .env_remove("DIFFMORL_PGMORL")
+        .args([
+            "dataset",
+            "generate",
+            "--env",
+            "MO-Hopper-v2",
+            "--out",
+            dir.path().join("h.safetensors").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    if cfg!(feature = "mujoco") {
+        assert!(
+            err.contains("--policies") && err.contains("DIFFMORL_PGMORL") && err.contains("PEDA"),
+            "{err}"
+        );
+    } else {
+        assert!(err.contains("unknown environment"), "{err}");
+    }
+}
+
+#[test]
+fn bench_env_runs_on_a_builtin_task() {
+    let table = ok(&[
+        "bench",
+        "env",
+        "--envs",
+        "MO-PointMass",
+        "--steps",
+        "200",
+        "--copies",
+        "3",
+        "--python",
+        "none",
+    ]);
+    assert!(table.contains("| MO-PointMass |"), "{table}");
+}

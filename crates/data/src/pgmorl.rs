@@ -49,6 +49,9 @@ pub struct PgmorlPolicies {
     obs_dim: usize,
     act_dim: usize,
     n_obj: usize,
+    // Weights are stored transposed ([P, in, out]) so that a layer is a sum of scaled
+    // contiguous rows, which the compiler vectorises (a row-times-vector dot product is
+    // one serial chain of additions).
     l0w: Vec<f64>,
     l0b: Vec<f64>,
     l1w: Vec<f64>,
@@ -182,10 +185,13 @@ impl PgmorlPolicies {
             ));
         }
         let obs_std = obs_var.iter().map(|v| (v + 1e-8).sqrt()).collect();
+        let l0w = transpose_stack(&l0w, n, HIDDEN, obs_dim);
+        let l1w = transpose_stack(&l1w, n, HIDDEN, HIDDEN);
+        let mw = transpose_stack(&mw, n, act_dim, HIDDEN);
         let mut normalised = Vec::with_capacity(objs.len());
         for (p, row) in objs.chunks_exact(n_obj).enumerate() {
             let s: f64 = row.iter().sum();
-            if !(s > 0.0) {
+            if s.is_nan() || s <= 0.0 {
                 return Err(format_err(
                     path,
                     format!("tensor 'objs', policy {p}: objectives {row:?} do not have a positive sum, so they give no preference"),
@@ -287,25 +293,28 @@ impl PgmorlPolicies {
             z[k] = ((obs[k] - mean[k]) / std[k]).clamp(-OBS_CLIP, OBS_CLIP);
         }
         let mut h0 = [0.0f64; HIDDEN];
-        dense_tanh(
-            &self.l0w[p * h * o..(p + 1) * h * o],
+        dense(
+            &self.l0w[p * o * h..(p + 1) * o * h],
             &self.l0b[p * h..(p + 1) * h],
             &z,
             &mut h0,
         );
+        h0.iter_mut().for_each(|v| *v = v.tanh());
         let mut h1 = [0.0f64; HIDDEN];
-        dense_tanh(
+        dense(
             &self.l1w[p * h * h..(p + 1) * h * h],
             &self.l1b[p * h..(p + 1) * h],
             &h0,
             &mut h1,
         );
+        h1.iter_mut().for_each(|v| *v = v.tanh());
         let a = self.act_dim;
-        let w = &self.mw[p * a * h..(p + 1) * a * h];
-        let b = &self.mb[p * a..(p + 1) * a];
-        for (j, out_j) in out.iter_mut().enumerate() {
-            *out_j = b[j] + dot(&w[j * h..(j + 1) * h], &h1);
-        }
+        dense(
+            &self.mw[p * h * a..(p + 1) * h * a],
+            &self.mb[p * a..(p + 1) * a],
+            &h1,
+            out,
+        );
     }
 
     /// Policy `p`'s deterministic action for `obs`.
@@ -316,15 +325,27 @@ impl PgmorlPolicies {
     }
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+/// `[P, rows, cols]` row-major → `[P, cols, rows]`.
+fn transpose_stack(w: &[f64], n: usize, rows: usize, cols: usize) -> Vec<f64> {
+    let mut t = vec![0.0; w.len()];
+    for p in 0..n {
+        let (src, dst) = (&w[p * rows * cols..], &mut t[p * rows * cols..]);
+        for r in 0..rows {
+            for c in 0..cols {
+                dst[c * rows + r] = src[r * cols + c];
+            }
+        }
+    }
+    t
 }
 
-/// `out = tanh(W x + b)` with `W` row-major `[out.len(), x.len()]`.
-fn dense_tanh(w: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
-    let n = x.len();
-    for (i, o) in out.iter_mut().enumerate() {
-        *o = (b[i] + dot(&w[i * n..(i + 1) * n], x)).tanh();
+/// `out = W x + b`, with `W` given transposed (`wt` row-major `[x.len(), out.len()]`).
+fn dense(wt: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
+    out.copy_from_slice(b);
+    for (row, &xk) in wt.chunks_exact(out.len()).zip(x) {
+        for (o, &w) in out.iter_mut().zip(row) {
+            *o += w * xk;
+        }
     }
 }
 

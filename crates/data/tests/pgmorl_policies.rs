@@ -190,8 +190,7 @@ fn policy_file(
 
 fn load_err(bytes: &[u8]) -> String {
     PgmorlPolicies::from_bytes(bytes, Path::new("policies.safetensors"))
-        .err()
-        .expect("should be rejected")
+        .expect_err("should be rejected")
         .to_string()
 }
 

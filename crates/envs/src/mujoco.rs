@@ -423,6 +423,20 @@ impl MujocoEnv {
         self.data.qvel()
     }
 
+    /// The physics of one environment step and nothing else: clips `action` to the bounds,
+    /// sets it as the control and advances `frame_skip` MuJoCo steps (no observation,
+    /// objectives or step count; [`MoEnv::step_into`] adds those). Public so that
+    /// benchmarks can time the physics alone.
+    pub fn simulate(&mut self, action: &[f64]) {
+        let mut a = std::mem::take(&mut self.action);
+        self.spec.clip_action_into(action, &mut a);
+        self.data.ctrl_mut().copy_from_slice(&a);
+        for _ in 0..self.task.frame_skip() {
+            self.data.step();
+        }
+        self.action = a;
+    }
+
     /// Cartesian position of the `torso` body's frame (`xpos`), as Gym's `get_body_com`
     /// reads it: after a step it still holds the kinematics of the last substep's start.
     pub fn torso_xpos(&self) -> [f64; 3] {
@@ -506,20 +520,15 @@ impl MoEnv for MujocoEnv {
     }
 
     fn step_into(&mut self, action: &[f64], obs: &mut [f64], reward: &mut [f64]) -> StepStatus {
-        let mut a = std::mem::take(&mut self.action);
-        self.spec.clip_action_into(action, &mut a);
-        self.data.ctrl_mut().copy_from_slice(&a);
         let before = self.position();
-        for _ in 0..self.task.frame_skip() {
-            self.data.step();
-        }
+        self.simulate(action);
         let after = self.position();
         let vel = [
             (after[0] - before[0]) / self.dt,
             (after[1] - before[1]) / self.dt,
         ];
-        self.task.objectives(vel, &a, self.data.qpos(), reward);
-        self.action = a;
+        self.task
+            .objectives(vel, &self.action, self.data.qpos(), reward);
         self.t += 1;
         self.write_obs(obs);
         StepStatus {
