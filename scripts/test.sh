@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The test command of the README: sets up the local dependencies (idempotent), then runs
-# every test of the workspace in release mode (the numeric tests are slow in debug).
+# every test of the workspace in release mode (the numeric tests are slow in debug). The
+# `diffmorl` binary's default feature `mujoco` puts the MuJoCo tasks (and their parity,
+# task, replay and generation tests) into the workspace build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
@@ -10,3 +12,6 @@ export LD_LIBRARY_PATH="$PWD/.deps/libtorch/lib:$PWD/.deps/cuda-lib:$PWD/.deps/m
 # would steal them from each other.
 export OMP_WAIT_POLICY=PASSIVE
 cargo test --release --workspace "$@"
+# The MuJoCo part is a feature: the environment and data crates also build and pass their
+# tests without it (registry of the built-in tasks only).
+cargo test --release -p diffmorl-envs -p diffmorl-data --lib "$@"

@@ -40,7 +40,7 @@ pub struct EnvBench {
     /// Environment steps of the one-copy loops.
     #[arg(long, default_value_t = 20_000)]
     steps: usize,
-    /// Copies in the batched loops.
+    /// Copies in the batched loops (full episodes, repeated until 10 × --steps copy-steps).
     #[arg(long, default_value_t = 500)]
     copies: usize,
     /// Folder of PGMORL policy files (<env>.safetensors) for the policy loops; default
@@ -472,25 +472,31 @@ fn env(a: EnvBench) -> anyhow::Result<()> {
             }
             Ok(a.steps as f64 / t0.elapsed().as_secs_f64())
         };
-        // Many copies, one full episode each (finished copies are not stepped).
+        // Many copies, one full episode each per round (finished copies are not stepped);
+        // rounds repeat until 10 × `steps` copy-steps, so that short tasks are timed long
+        // enough.
         let batched = |policy: Option<&SinglePolicy<'_>>| -> anyhow::Result<f64> {
             let mut v = diffmorl_envs::VecEnv::new(id, a.copies)?;
-            let seeds: Vec<u64> = (0..a.copies as u64).collect();
+            let prefs = vec![vec![]; a.copies];
+            let acts = vec![0.0; a.copies * spec.act_dim];
+            let (mut steps, mut round) = (0usize, 0u64);
             let t0 = Instant::now();
-            match policy {
-                Some(p) => {
-                    let prefs = vec![vec![]; a.copies];
-                    v.run_policy(p, &prefs, &seeds);
-                }
-                None => {
-                    v.reset(&seeds);
-                    let acts = vec![0.0; a.copies * spec.act_dim];
-                    while !v.all_done() {
-                        v.step(&acts);
+            while round == 0 || steps < 10 * a.steps {
+                let seeds: Vec<u64> = (0..a.copies as u64).map(|i| round * a.copies as u64 + i).collect();
+                match policy {
+                    Some(p) => {
+                        v.run_policy(p, &prefs, &seeds);
+                    }
+                    None => {
+                        v.reset(&seeds);
+                        while !v.all_done() {
+                            v.step(&acts);
+                        }
                     }
                 }
+                steps += v.lengths().iter().sum::<usize>();
+                round += 1;
             }
-            let steps: usize = v.lengths().iter().sum();
             Ok(steps as f64 / t0.elapsed().as_secs_f64())
         };
         let s_zero = single(None)?;
