@@ -482,7 +482,9 @@ fn env(a: EnvBench) -> anyhow::Result<()> {
             let (mut steps, mut round) = (0usize, 0u64);
             let t0 = Instant::now();
             while round == 0 || steps < 10 * a.steps {
-                let seeds: Vec<u64> = (0..a.copies as u64).map(|i| round * a.copies as u64 + i).collect();
+                let seeds: Vec<u64> = (0..a.copies as u64)
+                    .map(|i| round * a.copies as u64 + i)
+                    .collect();
                 match policy {
                     Some(p) => {
                         v.run_policy(p, &prefs, &seeds);

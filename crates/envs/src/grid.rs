@@ -229,9 +229,7 @@ impl MoEnv for MoGrid {
 
     /// The start is deterministic; the seed is accepted for the common contract.
     fn reset(&mut self, seed: u64) -> Vec<f64> {
-        let mut obs = vec![0.0; 2];
-        self.reset_into(seed, &mut obs);
-        obs
+        crate::reset_with_buffers(self, seed)
     }
 
     fn reset_into(&mut self, _seed: u64, obs: &mut [f64]) {

@@ -170,6 +170,14 @@ pub trait MoEnv: Send {
     }
 }
 
+/// [`MoEnv::reset`] for tasks that implement the allocation-free [`MoEnv::reset_into`]:
+/// allocates the first observation and fills it through it.
+pub fn reset_with_buffers<E: MoEnv + ?Sized>(env: &mut E, seed: u64) -> Vec<f64> {
+    let mut obs = vec![0.0; env.spec().obs_dim];
+    env.reset_into(seed, &mut obs);
+    obs
+}
+
 /// [`MoEnv::step`] for tasks that implement the allocation-free [`MoEnv::step_into`]:
 /// allocates the observation and reward of one step and fills them through it.
 pub fn step_with_buffers<E: MoEnv + ?Sized>(env: &mut E, action: &[f64]) -> Step {

@@ -476,9 +476,7 @@ impl MoEnv for MujocoEnv {
     }
 
     fn reset(&mut self, seed: u64) -> Vec<f64> {
-        let mut obs = vec![0.0; self.spec.obs_dim];
-        self.reset_into(seed, &mut obs);
-        obs
+        crate::reset_with_buffers(self, seed)
     }
 
     fn reset_into(&mut self, seed: u64, obs: &mut [f64]) {

@@ -238,9 +238,7 @@ impl MoEnv for MoPointMass {
     }
 
     fn reset(&mut self, seed: u64) -> Vec<f64> {
-        let mut obs = vec![0.0; 4];
-        self.reset_into(seed, &mut obs);
-        obs
+        crate::reset_with_buffers(self, seed)
     }
 
     fn reset_into(&mut self, seed: u64, obs: &mut [f64]) {
