@@ -55,7 +55,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 let env = diffmorl_envs::make_env(id)?;
                 let s = env.spec();
                 println!(
-                    "{id:<16} obs {:>3}  act {:>2}  objectives {} [{}]  max steps {}",
+                    "{id:<18} obs {:>3}  act {:>2}  objectives {} [{}]  max steps {}",
                     s.obs_dim,
                     s.act_dim,
                     s.n_objectives,

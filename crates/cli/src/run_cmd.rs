@@ -20,7 +20,7 @@ pub struct TrainArgs {
     /// Training data (.safetensors or D4MORL .pkl).
     #[arg(long)]
     pub dataset: PathBuf,
-    /// Algorithm (the baselines come with a later release).
+    /// Algorithm: diffmorl or bc (BC(P)); the other baselines come with a later release.
     #[arg(long, default_value = "diffmorl")]
     pub algo: String,
     /// Config file (.toml or .json); unset keys take the preset's values.
@@ -52,12 +52,24 @@ pub fn resolve_config(a: &TrainArgs) -> anyhow::Result<PlannerConfig> {
     Ok(base.with_overrides(&a.set)?)
 }
 
+/// Resolves the BC(P) configuration from preset, file and overrides.
+pub fn resolve_bc_config(a: &TrainArgs) -> anyhow::Result<diffmorl_baselines::bc::BcConfig> {
+    use diffmorl_baselines::bc::BcConfig;
+    let base = match &a.config {
+        Some(f) => BcConfig::from_file(f)?,
+        None => BcConfig::preset(&a.preset)?,
+    };
+    Ok(base.with_overrides(&a.set)?)
+}
+
 /// `diffmorl train`.
 pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
-    if a.algo != "diffmorl" {
-        bail!("--algo {}: only diffmorl is available in this version (baselines: see the README's roadmap)", a.algo);
+    if a.algo != "diffmorl" && a.algo != diffmorl_baselines::bc::ALGO {
+        bail!(
+            "--algo {}: expected diffmorl or bc (MORvS(P), MODT(P), CQL(P) and MODULI are not implemented yet)",
+            a.algo
+        );
     }
-    let cfg = resolve_config(&a)?;
     let mut dataset = diffmorl_data::load(&a.dataset)?;
     match dataset.meta().env_id.clone() {
         Some(id) if id != a.env => bail!(
@@ -88,34 +100,35 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         }
     }
     let device = parse_device(&a.device)?;
-    let bar = ProgressBar::new(cfg.train_steps as u64);
+    let name = a.dataset.display().to_string();
+    let bar = ProgressBar::new(0);
     bar.set_style(
         ProgressStyle::with_template("train {bar:30} {pos}/{len} steps  {msg}  ETA {eta}")
             .expect("template"),
     );
-    let outcome = train(
-        &cfg,
-        &dataset,
-        &a.dataset.display().to_string(),
-        &a.out,
-        a.resume,
-        device,
-        &mut |p| {
-            bar.set_position(p.step as u64);
-            bar.set_message(format!(
-                "loss {:.4}  {:.1} steps/s",
-                p.loss, p.steps_per_sec
-            ));
-            if !bar.is_hidden() {
-                return;
-            }
-            // Not a terminal (CI, logs): one line per report.
-            eprintln!(
-                "train step {}/{} loss {:.5} {:.1} steps/s",
-                p.step, p.total, p.loss, p.steps_per_sec
-            );
-        },
-    )?;
+    let mut report = |p: &diffmorl_planner::TrainProgress| {
+        bar.set_length(p.total as u64);
+        bar.set_position(p.step as u64);
+        bar.set_message(format!(
+            "loss {:.4}  {:.1} steps/s",
+            p.loss, p.steps_per_sec
+        ));
+        if !bar.is_hidden() {
+            return;
+        }
+        // Not a terminal (CI, logs): one line per report.
+        eprintln!(
+            "train step {}/{} loss {:.5} {:.1} steps/s",
+            p.step, p.total, p.loss, p.steps_per_sec
+        );
+    };
+    let outcome = if a.algo == diffmorl_baselines::bc::ALGO {
+        let cfg = resolve_bc_config(&a)?;
+        diffmorl_baselines::bc::train(&cfg, &dataset, &name, &a.out, a.resume, device, &mut report)?
+    } else {
+        let cfg = resolve_config(&a)?;
+        train(&cfg, &dataset, &name, &a.out, a.resume, device, &mut report)?
+    };
     bar.finish_and_clear();
     eprintln!(
         "trained {} steps (final loss {:.5}, {:.1} steps/s); run directory {}",
@@ -183,19 +196,43 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
         );
     }
     let device = parse_device(&a.device)?;
-    let mut planner = DiffmorlPlanner::load(&a.run, device)?;
-    let sampler = match (a.sampler.as_deref(), a.steps) {
-        (None, None) => None,
-        (Some("ddpm"), None) => Some(Sampler::Ddpm),
-        (Some("ddpm"), Some(_)) => {
-            bail!("--steps applies to --sampler ddim only (DDPM uses all K steps)")
+    let algo = diffmorl_nets::checkpoint::read_meta_json(&a.run)?["algo"]
+        .as_str()
+        .unwrap_or("diffmorl")
+        .to_string();
+    type Loaded = (
+        Box<dyn diffmorl_eval::Agent>,
+        diffmorl_data::TrainingData,
+        serde_json::Value,
+    );
+    let (mut agent, meta, sampling): Loaded = if algo == diffmorl_baselines::bc::ALGO {
+        if a.sampler.is_some()
+            || a.steps.is_some()
+            || a.guidance.is_some()
+            || a.temperature.is_some()
+        {
+            bail!("--sampler, --steps, --guidance and --temperature apply to diffmorl runs; {} is a {algo} run", a.run.display());
         }
-        (Some("ddim") | None, Some(s)) => Some(Sampler::ddim(s)),
-        (Some("ddim"), None) => Some(Sampler::ddim(8)),
-        (Some(other), _) => bail!("--sampler {other}: expected ddim or ddpm"),
+        let bc = diffmorl_baselines::bc::BehaviourCloning::load(&a.run, device)?;
+        let data = bc.meta().data.clone();
+        (Box::new(bc), data, serde_json::Value::Null)
+    } else {
+        let mut planner = DiffmorlPlanner::load(&a.run, device)?;
+        let sampler = match (a.sampler.as_deref(), a.steps) {
+            (None, None) => None,
+            (Some("ddpm"), None) => Some(Sampler::Ddpm),
+            (Some("ddpm"), Some(_)) => {
+                bail!("--steps applies to --sampler ddim only (DDPM uses all K steps)")
+            }
+            (Some("ddim") | None, Some(s)) => Some(Sampler::ddim(s)),
+            (Some("ddim"), None) => Some(Sampler::ddim(8)),
+            (Some(other), _) => bail!("--sampler {other}: expected ddim or ddpm"),
+        };
+        planner.set_sampling(sampler, a.guidance, a.temperature)?;
+        let data = training_data(planner.meta());
+        let sampling = serde_json::to_value(planner.sampling())?;
+        (Box::new(planner), data, sampling)
     };
-    planner.set_sampling(sampler, a.guidance, a.temperature)?;
-    let meta = planner.meta().clone();
     let env = diffmorl_envs::make_env(&meta.env_id)?;
     let spec = env.spec().clone();
     let grid = match a.prefs {
@@ -204,7 +241,7 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
     };
     let mut setup = EvalSetup::for_task(
         &meta.env_id,
-        &meta.algo,
+        &algo,
         grid.points().to_vec(),
         meta.region.clone(),
         meta.dataset_front.clone(),
@@ -219,17 +256,34 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
     }
     setup.settings = serde_json::json!({
         "run": a.run.display().to_string(),
-        "sampling": planner.sampling(),
+        "sampling": sampling,
         "episodes": a.episodes,
         "seeds": a.seeds,
         "device": a.device,
     });
-    let runs = rollout_seeds(&mut planner, &setup, a.seed, a.seeds, a.episodes)?;
+    let runs = rollout_seeds(agent.as_mut(), &setup, a.seed, a.seeds, a.episodes)?;
     let report = build_report(setup, runs)?;
     write_results(&a.out, &report, a.force)?;
     print!("{}", report.to_markdown());
     eprintln!("results in {}", a.out.display());
     Ok(report)
+}
+
+/// A planner run's description of its training data (the planner's metadata predates
+/// the shared [`diffmorl_data::TrainingData`] and lists the same fields inline).
+fn training_data(m: &diffmorl_planner::PlannerMeta) -> diffmorl_data::TrainingData {
+    diffmorl_data::TrainingData {
+        env_id: m.env_id.clone(),
+        objective_names: m.objective_names.clone(),
+        obs_dim: m.obs_dim,
+        act_dim: m.act_dim,
+        n_objectives: m.n_objectives,
+        normaliser: m.normaliser.clone(),
+        region: m.region.clone(),
+        dataset_front: m.dataset_front.clone(),
+        dataset_fingerprint: m.dataset_fingerprint,
+        dataset_name: m.dataset_name.clone(),
+    }
 }
 
 /// Runs `seeds` evaluation seeds with a progress bar.

@@ -568,3 +568,105 @@ fn bench_env_runs_on_a_builtin_task() {
     ]);
     assert!(table.contains("| MO-PointMass |"), "{table}");
 }
+
+#[test]
+fn train_and_eval_bc_through_the_same_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    ok(&[
+        "dataset",
+        "collect",
+        "--env",
+        "MO-LQR-2obj",
+        "--trajectories",
+        "30",
+        "--seed",
+        "1",
+        "--out",
+        &p("lqr.safetensors"),
+    ]);
+    let train = [
+        "train",
+        "--env",
+        "MO-LQR-2obj",
+        "--dataset",
+        &p("lqr.safetensors"),
+        "--algo",
+        "bc",
+        "--set",
+        "train_steps=60",
+        "--set",
+        "hidden=[32,32]",
+        "--set",
+        "log_every=20",
+        "--out",
+        &p("bc"),
+    ];
+    ok(&train);
+    assert!(dir.path().join("bc/checkpoint.safetensors").exists());
+    let log = std::fs::read_to_string(dir.path().join("bc/train_log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 4, "{log}");
+    // Same refusal and resume rules as the planner.
+    fails(&train, &["--resume"]);
+    let mut longer = train.to_vec();
+    longer[8] = "train_steps=80";
+    longer.push("--resume");
+    ok(&longer);
+    fails(
+        &[
+            "train",
+            "--env",
+            "MO-LQR-2obj",
+            "--dataset",
+            &p("lqr.safetensors"),
+            "--algo",
+            "bc",
+            "--set",
+            "dropout=1.5",
+            "--out",
+            &p("bad"),
+        ],
+        &["dropout"],
+    );
+    fails(
+        &[
+            "train",
+            "--env",
+            "MO-LQR-2obj",
+            "--dataset",
+            &p("lqr.safetensors"),
+            "--algo",
+            "morvs",
+            "--out",
+            &p("m"),
+        ],
+        &["morvs", "diffmorl or bc"],
+    );
+    let md = ok(&[
+        "eval",
+        "--run",
+        &p("bc"),
+        "--prefs",
+        "5",
+        "--seeds",
+        "1",
+        "--out",
+        &p("res"),
+    ]);
+    assert!(md.contains("HV"), "{md}");
+    let r = json(&std::fs::read_to_string(dir.path().join("res/results.json")).unwrap());
+    assert!(r.to_string().contains(r#""agent":"bc""#), "{r}");
+    assert!(dir.path().join("res/pareto.png").exists());
+    fails(
+        &[
+            "eval",
+            "--run",
+            &p("bc"),
+            "--guidance",
+            "2",
+            "--out",
+            &p("res2"),
+        ],
+        &["--guidance", "bc run"],
+    );
+}

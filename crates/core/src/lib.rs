@@ -12,6 +12,7 @@
 //! - [`seed`]: one master seed → independent, reproducible streams ([`SeedStream`]).
 //! - [`io`]: atomic writes (temp + rename) that never silently overwrite ([`write_atomic`]).
 
+pub mod config;
 pub mod grid;
 pub mod io;
 pub mod preference;

@@ -124,6 +124,12 @@ impl Dataset {
         self.len() == 0
     }
 
+    /// (trajectories, steps, Σ of every raw reward): what a run records to refuse resuming
+    /// on other data.
+    pub fn fingerprint(&self) -> (usize, usize, f64) {
+        (self.len(), self.n_steps(), self.raw_rewards().iter().sum())
+    }
+
     /// Total number of steps.
     pub fn n_steps(&self) -> usize {
         self.terminals.len()

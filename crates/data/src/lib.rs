@@ -24,12 +24,14 @@ pub mod native;
 pub mod pgmorl;
 pub mod pickle;
 pub mod points;
+pub mod provenance;
 pub mod stats;
 
 pub use collect::{collect, CollectConfig};
 pub use dataset::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
 pub use error::DataError;
 pub use incomplete::make_incomplete;
+pub use provenance::TrainingData;
 pub use stats::DatasetStats;
 
 use diffmorl_core::OverwritePolicy;

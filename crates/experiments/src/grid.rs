@@ -10,7 +10,7 @@
 
 use std::path::Path;
 
-use diffmorl_baselines::bc::{BcConfig, BehaviourCloning};
+use diffmorl_baselines::bc::{train_in_memory, BcConfig};
 use diffmorl_core::{OverwritePolicy, PreferenceBounds, PreferenceSampler, SamplerKind};
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::CollectConfig;
@@ -59,6 +59,7 @@ impl Default for GridStudyConfig {
             train_steps: 2000,
             batch_size: 256,
             learning_rate: 1e-3,
+            checkpoint_every: 2000,
             ..BcConfig::default()
         };
         Self {
@@ -180,7 +181,7 @@ pub fn run_grid_case_study(
     let mut bcfg = cfg.bc.clone();
     bcfg.seed = cfg.seed;
     bcfg.augmentation = Augmentation::None;
-    let mut bc = BehaviourCloning::train(&bcfg, &data, tch::Device::Cpu, &mut |s, l| {
+    let mut bc = train_in_memory(&bcfg, &data, tch::Device::Cpu, &mut |s, l| {
         if s % 500 == 0 {
             log(&format!("grid: bc step {s} loss {l:.4}"))
         }

@@ -14,6 +14,9 @@ pub enum ExperimentError {
     /// Planner.
     #[error(transparent)]
     Planner(#[from] diffmorl_planner::PlannerError),
+    /// Baselines.
+    #[error(transparent)]
+    Baseline(#[from] diffmorl_baselines::BaselineError),
     /// Evaluation.
     #[error(transparent)]
     Eval(#[from] diffmorl_eval::EvalError),

@@ -37,10 +37,12 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod checkpoint;
 pub mod condition;
 mod error;
 mod layers;
 pub mod mlp;
+pub mod optim;
 pub mod unet;
 
 pub use condition::{Condition, Denoiser};

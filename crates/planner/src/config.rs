@@ -114,38 +114,18 @@ impl PlannerConfig {
 
     /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
     pub fn from_file(path: &std::path::Path) -> Result<Self, PlannerError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?;
-        let is_json = path.extension().is_some_and(|e| e == "json");
-        let cfg: Self = if is_json {
-            serde_json::from_str(&text)
-                .map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?
-        } else {
-            toml::from_str(&text)
-                .map_err(|e| PlannerError::Config(format!("{}: {e}", path.display())))?
-        };
+        let cfg: Self =
+            diffmorl_core::config::read_config_file(path).map_err(PlannerError::Config)?;
         cfg.validate()?;
         Ok(cfg)
     }
 
     /// Applies `key=value` overrides (dotted keys reach nested fields, e.g.
-    /// `augmentation.lambda0=0.5`, `ema.decay=0.999`, `sampler.steps=4`). Values are
-    /// JSON when they parse as JSON (numbers, booleans, lists), strings otherwise.
-    /// Setting a `kind` replaces the whole tagged object, e.g. `augmentation.kind=none`.
+    /// `augmentation.lambda0=0.5`, `ema.decay=0.999`, `sampler.steps=4`); see
+    /// [`diffmorl_core::config::apply_overrides`].
     pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, PlannerError> {
-        let mut v = serde_json::to_value(self).expect("config serialises");
-        for o in overrides {
-            let (key, value) = o
-                .split_once('=')
-                .ok_or_else(|| PlannerError::Config(format!("--set '{o}': expected key=value")))?;
-            let parsed: serde_json::Value = serde_json::from_str(value)
-                .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
-            let parts: Vec<&str> = key.split('.').collect();
-            set_path(&mut v, &parts, parsed)
-                .map_err(|m| PlannerError::Config(format!("--set '{o}': {m}")))?;
-        }
-        let cfg: Self =
-            serde_json::from_value(v).map_err(|e| PlannerError::Config(format!("--set: {e}")))?;
+        let cfg = diffmorl_core::config::apply_overrides(self, overrides)
+            .map_err(PlannerError::Config)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -184,34 +164,6 @@ impl PlannerConfig {
 }
 
 /// Sets `value` at the dotted path `parts` of a JSON object tree; the key must exist.
-fn set_path(
-    node: &mut serde_json::Value,
-    parts: &[&str],
-    value: serde_json::Value,
-) -> Result<(), String> {
-    let obj = node
-        .as_object_mut()
-        .ok_or_else(|| "not a section".to_string())?;
-    let (first, rest) = parts.split_first().ok_or_else(|| "empty key".to_string())?;
-    if !obj.contains_key(*first) {
-        return Err(format!(
-            "unknown key '{first}' (known here: {})",
-            obj.keys().cloned().collect::<Vec<_>>().join(", ")
-        ));
-    }
-    if rest.is_empty() {
-        if *first == "kind" {
-            // A new variant of a tagged enum: drop the old variant's fields.
-            obj.clear();
-        }
-        obj.insert(first.to_string(), value);
-        Ok(())
-    } else {
-        set_path(obj.get_mut(*first).expect("checked"), rest, value)
-            .map_err(|e| format!("{first}.{e}"))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,7 +12,8 @@
 
 pub mod checkpoint;
 pub mod config;
-pub mod optim;
+/// The optimiser (moved to `diffmorl-nets`, shared with the baselines).
+pub use diffmorl_nets::optim;
 pub mod plan;
 pub mod train;
 
@@ -45,6 +46,12 @@ pub enum PlannerError {
     /// Training diverged.
     #[error("{0}")]
     Diverged(String),
+}
+
+impl From<diffmorl_nets::checkpoint::CheckpointError> for PlannerError {
+    fn from(e: diffmorl_nets::checkpoint::CheckpointError) -> Self {
+        PlannerError::Checkpoint(e.0)
+    }
 }
 
 /// Parses a device name: `cpu`, `cuda` or `cuda:N`.

@@ -9,42 +9,18 @@ use std::path::Path;
 use std::time::Instant;
 
 use diffmorl_core::seed::splitmix64;
-use diffmorl_core::{write_atomic, OverwritePolicy, PreferenceRegion, SeedStream};
+use diffmorl_core::{PreferenceRegion, SeedStream};
 use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, Normaliser};
 use diffmorl_data::Dataset;
 use diffmorl_diffusion::{DiffusionConfig, Ema, GaussianDiffusion, NoiseRng};
 use diffmorl_nets::{Condition, TemporalUnet, UnetConfig};
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
-use crate::checkpoint::{self, Checkpoint, CheckpointParts, PlannerMeta, CHECKPOINT_FILE};
+use crate::checkpoint::{self, Checkpoint, CheckpointParts, PlannerMeta};
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
 
-/// Reported every `log_every` steps.
-#[derive(Debug, Clone, Copy)]
-pub struct TrainProgress {
-    /// Steps done.
-    pub step: usize,
-    /// Steps in total.
-    pub total: usize,
-    /// Mean loss over the last reporting window.
-    pub loss: f64,
-    /// Training steps per second over the window.
-    pub steps_per_sec: f64,
-}
-
-/// What a finished (or resumed-and-finished) run reports.
-#[derive(Debug, Clone)]
-pub struct TrainOutcome {
-    /// Final step.
-    pub step: usize,
-    /// Mean loss of the last window.
-    pub final_loss: f64,
-    /// Steps per second over this invocation.
-    pub steps_per_sec: f64,
-    /// (step, loss) history of this run, including resumed parts.
-    pub history: Vec<(usize, f64)>,
-}
+pub use diffmorl_nets::checkpoint::{TrainOutcome, TrainProgress};
 
 /// The network and diffusion process of `cfg` for a task with these dimensions.
 pub fn build_model(
@@ -95,35 +71,6 @@ pub fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Condition) {
     (x, mask, cond)
 }
 
-fn fingerprint(d: &Dataset) -> (usize, usize, f64) {
-    (d.len(), d.n_steps(), d.raw_rewards().iter().sum())
-}
-
-fn write_log(run_dir: &Path, history: &[(usize, f64)]) -> Result<(), PlannerError> {
-    let mut csv = String::from("step,loss\n");
-    for (s, l) in history {
-        csv += &format!("{s},{l}\n");
-    }
-    let p = run_dir.join("train_log.csv");
-    write_atomic(&p, OverwritePolicy::Replace, |w| {
-        std::io::Write::write_all(w, csv.as_bytes())
-    })
-    .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", p.display())))
-}
-
-fn read_log(run_dir: &Path, upto: usize) -> Vec<(usize, f64)> {
-    std::fs::read_to_string(run_dir.join("train_log.csv"))
-        .unwrap_or_default()
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let (s, v) = l.split_once(',')?;
-            Some((s.parse().ok()?, v.parse().ok()?))
-        })
-        .filter(|(s, _)| *s <= upto)
-        .collect()
-}
-
 /// Trains a DiffMORL planner on `dataset` into `run_dir`.
 ///
 /// A new run refuses an existing run directory that holds a checkpoint; `resume`
@@ -139,25 +86,7 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, PlannerError> {
     cfg.validate()?;
-    let ckpt_path = run_dir.join(CHECKPOINT_FILE);
-    let previous = if ckpt_path.exists() {
-        if !resume {
-            return Err(PlannerError::Checkpoint(format!(
-                "{} already holds a run ({}); pass --resume to continue it or choose another --out",
-                run_dir.display(),
-                ckpt_path.display()
-            )));
-        }
-        Some(Checkpoint::load(run_dir)?)
-    } else {
-        if resume {
-            return Err(PlannerError::Checkpoint(format!(
-                "--resume: {} does not exist",
-                ckpt_path.display()
-            )));
-        }
-        None
-    };
+    let previous: Option<Checkpoint> = checkpoint::open_run(run_dir, resume)?;
     let m = dataset.meta();
     let env_id = m.env_id.clone().ok_or_else(|| {
         PlannerError::Config("the dataset records no environment id; cannot plan on it".into())
@@ -178,7 +107,7 @@ pub fn train(
                     p.path.display()
                 )));
             }
-            if p.meta.dataset_fingerprint != fingerprint(dataset) {
+            if p.meta.dataset_fingerprint != dataset.fingerprint() {
                 return Err(PlannerError::Checkpoint(format!(
                     "--resume: the dataset differs from the one {} was trained on ({})",
                     p.path.display(),
@@ -205,18 +134,11 @@ pub fn train(
                 lacking: m.lacking.clone(),
             },
             dataset_front: front,
-            dataset_fingerprint: fingerprint(dataset),
+            dataset_fingerprint: dataset.fingerprint(),
             dataset_name: dataset_name.to_string(),
         },
     };
-    std::fs::create_dir_all(run_dir)
-        .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", run_dir.display())))?;
-    let cfg_json = serde_json::to_vec_pretty(&meta.config).expect("config serialises");
-    let cfg_path = run_dir.join("config.json");
-    write_atomic(&cfg_path, OverwritePolicy::Replace, |w| {
-        std::io::Write::write_all(w, &cfg_json)
-    })
-    .map_err(|e| PlannerError::Checkpoint(format!("{}: {e}", cfg_path.display())))?;
+    checkpoint::write_config(run_dir, &meta.config)?;
 
     let sampler = FragmentSampler::new(
         dataset,
@@ -243,15 +165,8 @@ pub fn train(
             p.load_into("ema", &mut vs)?;
             let ema = Ema::new(&vs, cfg.ema.clone())?;
             p.load_into("model", &mut vs)?;
-            {
-                let _g = tch::no_grad_guard();
-                for (k, name) in adam.names().to_vec().iter().enumerate() {
-                    adam.m[k].copy_(&p.tensor("adam_m", name, device)?);
-                    adam.v[k].copy_(&p.tensor("adam_v", name, device)?);
-                }
-            }
-            adam.t = p.adam_t;
-            (ema, p.step, read_log(run_dir, p.step))
+            checkpoint::restore_adam(p, &mut adam, device)?;
+            (ema, p.step, checkpoint::read_log(run_dir, p.step))
         }
         None => (Ema::new(&vs, cfg.ema.clone())?, 0, Vec::new()),
     };
@@ -302,11 +217,11 @@ pub fn train(
                     step: done,
                     meta: &meta,
                     model: &vs,
-                    ema: ema.shadow(),
+                    ema: Some(ema.shadow()),
                     adam: &adam,
                 },
             )?;
-            write_log(run_dir, &history)?;
+            checkpoint::write_log(run_dir, &history)?;
         }
     }
     if start >= cfg.train_steps && previous.is_some() {

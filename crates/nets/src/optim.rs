@@ -8,6 +8,9 @@ use tch::{Kind, Tensor};
 pub struct Adam {
     /// Learning rate.
     pub lr: f64,
+    /// Decoupled weight decay (AdamW, Loshchilov & Hutter): each update also subtracts
+    /// `lr · weight_decay · p`. 0 (the default) is plain Adam.
+    pub weight_decay: f64,
     beta1: f64,
     beta2: f64,
     eps: f64,
@@ -36,6 +39,7 @@ impl Adam {
             .collect();
         Self {
             lr,
+            weight_decay: 0.0,
             beta1: 0.9,
             beta2: 0.999,
             eps: 1e-8,
@@ -72,6 +76,9 @@ impl Adam {
             let g = p.grad();
             if !g.defined() {
                 continue;
+            }
+            if self.weight_decay > 0.0 {
+                let _ = p.g_mul_scalar_(1.0 - self.lr * self.weight_decay);
             }
             let _ = m
                 .g_mul_scalar_(self.beta1)
@@ -110,5 +117,27 @@ mod tests {
         }
         assert!((x.double_value(&[0]) - 3.0).abs() < 0.05);
         assert_eq!(opt.t, 501);
+    }
+}
+
+#[cfg(test)]
+mod weight_decay_tests {
+    use super::*;
+
+    #[test]
+    fn decoupled_weight_decay_shrinks_parameters_without_a_gradient_signal() {
+        // Loss 0·x has gradient 0: plain Adam leaves x alone, AdamW multiplies it by
+        // (1 − lr·wd) per step.
+        let x = Tensor::from_slice(&[2.0f32]).set_requires_grad(true);
+        let mut opt = Adam::new(vec![("x".into(), x.shallow_clone())], 0.1);
+        opt.weight_decay = 0.5;
+        for _ in 0..3 {
+            let loss = (&x * 0.0).sum(Kind::Float);
+            opt.zero_grad();
+            loss.backward();
+            opt.step();
+        }
+        let expected = 2.0 * (1.0f64 - 0.1 * 0.5).powi(3);
+        assert!((x.double_value(&[0]) - expected).abs() < 1e-6);
     }
 }

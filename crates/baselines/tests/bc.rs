@@ -1,0 +1,163 @@
+//! BC(P) through its run directory: overfitting, checkpoint round trip, bit-for-bit
+//! resume, and closeness to the exact optimum on expert MO-LQR data.
+
+use diffmorl_baselines::bc::{train, BcConfig, BehaviourCloning};
+use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
+use diffmorl_data::{collect, CollectConfig, Dataset};
+use diffmorl_eval::{known_front, run_episodes, Agent};
+use diffmorl_nets::checkpoint::TrainProgress;
+use tch::Device;
+
+const ENV: &str = "MO-LQR-2obj";
+
+fn lqr_data(n: usize, noise: f64, seed: u64) -> Dataset {
+    let sampler =
+        PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
+    let policy = diffmorl_envs::behaviour_policy(ENV, noise).unwrap();
+    collect(
+        &CollectConfig::new(ENV, n, seed, sampler),
+        policy.as_ref(),
+        None,
+        &|_| {},
+    )
+    .unwrap()
+}
+
+fn quiet(_: &TrainProgress) {}
+
+fn one_thread() {
+    tch::set_num_threads(1);
+}
+
+#[test]
+fn loss_falls_tenfold_on_a_tiny_dataset() {
+    one_thread();
+    let data = lqr_data(4, 0.0, 1);
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = BcConfig {
+        hidden: vec![64, 64],
+        dropout: 0.0,
+        learning_rate: 1e-3,
+        train_steps: 600,
+        batch_size: 64,
+        log_every: 50,
+        checkpoint_every: 600,
+        ..BcConfig::default()
+    };
+    let out = train(
+        &cfg,
+        &data,
+        "tiny",
+        dir.path(),
+        false,
+        Device::Cpu,
+        &mut quiet,
+    )
+    .unwrap();
+    let first = out.history.first().unwrap().1;
+    let last = out.history.last().unwrap().1;
+    assert!(last * 10.0 < first, "loss {first} → {last}");
+    let log = std::fs::read_to_string(dir.path().join("train_log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 1 + 600 / 50);
+    assert!(dir.path().join("config.json").exists());
+}
+
+#[test]
+fn checkpoint_round_trip_and_bit_for_bit_resume() {
+    one_thread();
+    let data = lqr_data(20, 0.1, 2);
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = BcConfig {
+        hidden: vec![32, 32],
+        train_steps: 40,
+        checkpoint_every: 20,
+        log_every: 10,
+        ..BcConfig::default()
+    };
+    let straight = dir.path().join("straight");
+    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    let halves = dir.path().join("halves");
+    let half = BcConfig {
+        train_steps: 20,
+        ..cfg.clone()
+    };
+    train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
+    let err = train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("--resume"), "{err}");
+    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
+    let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
+    assert!(
+        a == b,
+        "resumed BC run differs from the uninterrupted one (dropout included)"
+    );
+    let other = BcConfig {
+        learning_rate: 1e-3,
+        ..cfg.clone()
+    };
+    assert!(train(&other, &data, "d", &halves, true, Device::Cpu, &mut quiet).is_err());
+    // Loading twice gives the same policy; the metadata names the algorithm and data.
+    let mut p = BehaviourCloning::load(&straight, Device::Cpu).unwrap();
+    let mut q = BehaviourCloning::load(&halves, Device::Cpu).unwrap();
+    assert_eq!(p.meta().algo, "bc");
+    assert_eq!(p.meta().data.env_id, ENV);
+    let prefs = vec![vec![0.3, 0.7], vec![0.9, 0.1]];
+    p.reset(&prefs, 0).unwrap();
+    q.reset(&prefs, 0).unwrap();
+    let obs = [10.0, 10.0, 3.0, -2.0];
+    assert_eq!(p.act(&[0, 1], &obs).unwrap(), q.act(&[0, 1], &obs).unwrap());
+    // A planner-shaped or missing checkpoint is refused with the file's name.
+    let missing = dir.path().join("nothing");
+    let e = BehaviourCloning::load(&missing, Device::Cpu).err().unwrap();
+    assert!(e.to_string().contains("nothing"), "{e}");
+}
+
+#[test]
+fn expert_lqr_bc_is_close_to_the_optimum_in_distribution() {
+    one_thread();
+    let data = lqr_data(500, 0.1, 3);
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = BcConfig {
+        hidden: vec![256, 256],
+        dropout: 0.0,
+        learning_rate: 1e-3,
+        batch_size: 256,
+        train_steps: 3000,
+        checkpoint_every: 3000,
+        log_every: 500,
+        ..BcConfig::default()
+    };
+    train(
+        &cfg,
+        &data,
+        "lqr",
+        dir.path(),
+        false,
+        Device::Cpu,
+        &mut quiet,
+    )
+    .unwrap();
+    let mut bc = BehaviourCloning::load(dir.path(), Device::Cpu).unwrap();
+    let grid = PreferenceGrid::with_count(2, 21).unwrap();
+    let returns = run_episodes(&mut bc, ENV, grid.points(), 0, 1, &mut |_| {}).unwrap();
+    let optimal = known_front(ENV, grid.points()).unwrap();
+    // Scalarised regret per preference relative to the optimal scalarised return.
+    let mut worst: f64 = 0.0;
+    for ((w, g), o) in grid.points().iter().zip(&returns).zip(&optimal) {
+        let v: f64 = w.iter().zip(g).map(|(a, b)| a * b).sum();
+        let vo: f64 = w.iter().zip(o).map(|(a, b)| a * b).sum();
+        worst = worst.max((vo - v) / vo.abs());
+    }
+    let reference = diffmorl_envs::make_env(ENV)
+        .unwrap()
+        .spec()
+        .hv_reference
+        .clone();
+    let ratio = diffmorl_metrics::hypervolume(&returns, &reference).unwrap()
+        / diffmorl_metrics::hypervolume(&optimal, &reference).unwrap();
+    eprintln!("BC(P) on expert LQR: worst scalarised regret {worst:.4}, HV ratio {ratio:.4}");
+    assert!(worst < 0.05, "worst scalarised regret {worst:.4}");
+    assert!(ratio > 0.95, "HV ratio {ratio:.4}");
+}

@@ -1,0 +1,354 @@
+//! Checkpoints: one safetensors file per run directory, written atomically, shared by
+//! the DiffMORL planner and the baselines.
+//!
+//! Tensors: `model.<var>` (live weights), `ema.<var>` (an exponential average, where the
+//! algorithm keeps one), `adam_m.<var>` / `adam_v.<var>` (optimiser moments), all
+//! float32. Metadata: `format = "diffmorl-checkpoint"`, `version = "1"`, `step`, `adam_t`,
+//! and `meta`, the JSON of the algorithm's metadata type `M` (config, normaliser, task,
+//! preference support, dataset fingerprint) — everything needed to act or to resume
+//! without the training script.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use diffmorl_core::tensorfile::{write_safetensors, TensorData, TensorEntry};
+use diffmorl_core::OverwritePolicy;
+use safetensors::SafeTensors;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use tch::{nn::VarStore, Device, Kind, Tensor};
+
+/// A checkpoint or run-directory problem; the message names the file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct CheckpointError(pub String);
+
+/// File name of the checkpoint inside a run directory.
+pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
+/// `format` metadata value.
+pub const FORMAT_NAME: &str = "diffmorl-checkpoint";
+/// Current version.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// A loaded checkpoint with metadata of type `M`.
+pub struct Checkpoint<M> {
+    /// Path it was read from.
+    pub path: PathBuf,
+    /// Steps completed.
+    pub step: usize,
+    /// Adam update count.
+    pub adam_t: i64,
+    /// Metadata.
+    pub meta: M,
+    tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
+}
+
+fn to_f32(t: &Tensor) -> Vec<f32> {
+    let flat = t
+        .detach()
+        .to_device(Device::Cpu)
+        .to_kind(Kind::Float)
+        .contiguous()
+        .view(-1);
+    Vec::<f32>::try_from(&flat).expect("float tensor")
+}
+
+/// Everything that goes into a checkpoint.
+pub struct CheckpointParts<'a, M> {
+    /// Steps completed.
+    pub step: usize,
+    /// Metadata.
+    pub meta: &'a M,
+    /// Live weights.
+    pub model: &'a VarStore,
+    /// EMA weights by variable name, for algorithms that keep an average.
+    pub ema: Option<&'a BTreeMap<String, Tensor>>,
+    /// Optimiser.
+    pub adam: &'a crate::optim::Adam,
+}
+
+/// Writes a checkpoint atomically to `run_dir/checkpoint.safetensors`, replacing the
+/// previous one (the run directory belongs to this run).
+pub fn save<M: Serialize>(
+    run_dir: &Path,
+    parts: &CheckpointParts<'_, M>,
+) -> Result<PathBuf, CheckpointError> {
+    let mut owned: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
+    let mut vars: Vec<(String, Tensor)> = parts.model.variables().into_iter().collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    for (name, t) in &vars {
+        let shape = t.size().iter().map(|&d| d as usize).collect::<Vec<_>>();
+        owned.push((format!("model.{name}"), shape.clone(), to_f32(t)));
+        if let Some(ema) = parts.ema {
+            let e = ema.get(name).ok_or_else(|| {
+                CheckpointError(format!("EMA has no average for variable '{name}'"))
+            })?;
+            owned.push((format!("ema.{name}"), shape, to_f32(e)));
+        }
+    }
+    for ((name, m), v) in parts
+        .adam
+        .names()
+        .iter()
+        .zip(&parts.adam.m)
+        .zip(&parts.adam.v)
+    {
+        let shape = m.size().iter().map(|&d| d as usize).collect::<Vec<_>>();
+        owned.push((format!("adam_m.{name}"), shape.clone(), to_f32(m)));
+        owned.push((format!("adam_v.{name}"), shape, to_f32(v)));
+    }
+    let entries: Vec<TensorEntry<'_>> = owned
+        .iter()
+        .map(|(n, s, d)| TensorEntry::new(n.clone(), s.clone(), TensorData::F32(d)))
+        .collect();
+    let metadata = BTreeMap::from([
+        ("format".to_string(), FORMAT_NAME.to_string()),
+        ("version".to_string(), FORMAT_VERSION.to_string()),
+        ("step".to_string(), parts.step.to_string()),
+        ("adam_t".to_string(), parts.adam.t.to_string()),
+        (
+            "meta".to_string(),
+            serde_json::to_string(parts.meta).expect("meta serialises"),
+        ),
+    ]);
+    let path = run_dir.join(CHECKPOINT_FILE);
+    write_safetensors(&path, OverwritePolicy::Replace, &entries, &metadata)
+        .map_err(|e| CheckpointError(format!("{}: {e}", path.display())))?;
+    Ok(path)
+}
+
+/// The `meta` JSON of a checkpoint without parsing it into a type (e.g. to read which
+/// algorithm wrote it).
+pub fn read_meta_json(run: &Path) -> Result<serde_json::Value, CheckpointError> {
+    let path = checkpoint_path(run);
+    let err = |m: String| CheckpointError(format!("{}: {m}", path.display()));
+    let bytes = std::fs::read(&path).map_err(|e| err(e.to_string()))?;
+    let (_, header) =
+        SafeTensors::read_metadata(&bytes).map_err(|e| err(format!("not a checkpoint ({e})")))?;
+    let md = header.metadata().clone().unwrap_or_default();
+    let m = md.get("meta").ok_or_else(|| err("no 'meta'".into()))?;
+    serde_json::from_str(m).map_err(|e| err(format!("bad 'meta': {e}")))
+}
+
+fn checkpoint_path(run: &Path) -> PathBuf {
+    if run.is_dir() {
+        run.join(CHECKPOINT_FILE)
+    } else {
+        run.to_path_buf()
+    }
+}
+
+impl<M: DeserializeOwned> Checkpoint<M> {
+    /// Reads `run_dir/checkpoint.safetensors` (or a checkpoint file given directly).
+    pub fn load(run: &Path) -> Result<Self, CheckpointError> {
+        let path = checkpoint_path(run);
+        let err = |m: String| CheckpointError(format!("{}: {m}", path.display()));
+        let bytes = std::fs::read(&path).map_err(|e| err(e.to_string()))?;
+        let (_, header) = SafeTensors::read_metadata(&bytes)
+            .map_err(|e| err(format!("not a checkpoint ({e})")))?;
+        let md = header.metadata().clone().unwrap_or_default();
+        if md.get("format").map(String::as_str) != Some(FORMAT_NAME) {
+            return Err(err(format!(
+                "metadata 'format' is {:?}, expected \"{FORMAT_NAME}\"",
+                md.get("format")
+            )));
+        }
+        let version: u32 = md
+            .get("version")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| err("no version".into()))?;
+        if version > FORMAT_VERSION {
+            return Err(err(format!(
+                "checkpoint version {version} is newer than this diffmorl reads ({FORMAT_VERSION})"
+            )));
+        }
+        let step = md
+            .get("step")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| err("no 'step'".into()))?;
+        let adam_t = md
+            .get("adam_t")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| err("no 'adam_t'".into()))?;
+        let meta: M = md
+            .get("meta")
+            .ok_or_else(|| err("no 'meta'".into()))
+            .and_then(|m| serde_json::from_str(m).map_err(|e| err(format!("bad 'meta': {e}"))))?;
+        let st = SafeTensors::deserialize(&bytes).map_err(|e| err(format!("corrupt ({e})")))?;
+        let mut tensors = HashMap::new();
+        for (name, view) in st.tensors() {
+            if view.dtype() != safetensors::Dtype::F32 {
+                return Err(err(format!(
+                    "tensor '{name}' is {:?}, expected F32",
+                    view.dtype()
+                )));
+            }
+            let data: Vec<f32> = view
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect();
+            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                return Err(err(format!(
+                    "tensor '{name}' has a non-finite value at {i}"
+                )));
+            }
+            tensors.insert(name, (view.shape().to_vec(), data));
+        }
+        Ok(Self {
+            path,
+            step,
+            adam_t,
+            meta,
+            tensors,
+        })
+    }
+}
+
+impl<M> Checkpoint<M> {
+    /// The tensor `prefix.name` on `device`.
+    pub fn tensor(
+        &self,
+        prefix: &str,
+        name: &str,
+        device: Device,
+    ) -> Result<Tensor, CheckpointError> {
+        let key = format!("{prefix}.{name}");
+        let (shape, data) = self.tensors.get(&key).ok_or_else(|| {
+            CheckpointError(format!(
+                "{}: tensor '{key}' is missing",
+                self.path.display()
+            ))
+        })?;
+        let shape: Vec<i64> = shape.iter().map(|&d| d as i64).collect();
+        Ok(Tensor::from_slice(data)
+            .view(shape.as_slice())
+            .to_device(device))
+    }
+
+    /// Copies the `prefix` weights (`model` or `ema`) into every variable of `vs`.
+    pub fn load_into(&self, prefix: &str, vs: &mut VarStore) -> Result<(), CheckpointError> {
+        let _g = tch::no_grad_guard();
+        let device = vs.device();
+        for (name, mut var) in vs.variables() {
+            let t = self.tensor(prefix, &name, device)?;
+            if t.size() != var.size() {
+                return Err(CheckpointError(format!(
+                    "{}: '{prefix}.{name}' has shape {:?}, the network expects {:?}",
+                    self.path.display(),
+                    t.size(),
+                    var.size()
+                )));
+            }
+            var.copy_(&t);
+        }
+        Ok(())
+    }
+}
+
+/// Opens a run directory for training: `None` for a new run (refusing a directory that
+/// already holds a checkpoint unless `resume`), the checkpoint to continue from with
+/// `resume` (refusing a missing one).
+pub fn open_run<M: DeserializeOwned>(
+    run_dir: &Path,
+    resume: bool,
+) -> Result<Option<Checkpoint<M>>, CheckpointError> {
+    let ckpt_path = run_dir.join(CHECKPOINT_FILE);
+    if ckpt_path.exists() {
+        if !resume {
+            return Err(CheckpointError(format!(
+                "{} already holds a run ({}); pass --resume to continue it or choose another --out",
+                run_dir.display(),
+                ckpt_path.display()
+            )));
+        }
+        Ok(Some(Checkpoint::load(run_dir)?))
+    } else if resume {
+        Err(CheckpointError(format!(
+            "--resume: {} does not exist",
+            ckpt_path.display()
+        )))
+    } else {
+        Ok(None)
+    }
+}
+
+/// Creates `run_dir` and writes `config.json` (the exact configuration) atomically.
+pub fn write_config<C: Serialize>(run_dir: &Path, config: &C) -> Result<(), CheckpointError> {
+    std::fs::create_dir_all(run_dir)
+        .map_err(|e| CheckpointError(format!("{}: {e}", run_dir.display())))?;
+    let json = serde_json::to_vec_pretty(config).expect("config serialises");
+    let path = run_dir.join("config.json");
+    diffmorl_core::write_atomic(&path, OverwritePolicy::Replace, |w| {
+        std::io::Write::write_all(w, &json)
+    })
+    .map_err(|e| CheckpointError(format!("{}: {e}", path.display())))
+}
+
+/// Writes `train_log.csv` (`step,loss`) atomically.
+pub fn write_log(run_dir: &Path, history: &[(usize, f64)]) -> Result<(), CheckpointError> {
+    let mut csv = String::from("step,loss\n");
+    for (s, l) in history {
+        csv += &format!("{s},{l}\n");
+    }
+    let p = run_dir.join("train_log.csv");
+    diffmorl_core::write_atomic(&p, OverwritePolicy::Replace, |w| {
+        std::io::Write::write_all(w, csv.as_bytes())
+    })
+    .map_err(|e| CheckpointError(format!("{}: {e}", p.display())))
+}
+
+/// The rows of `train_log.csv` up to step `upto` (what a resumed run continues).
+pub fn read_log(run_dir: &Path, upto: usize) -> Vec<(usize, f64)> {
+    std::fs::read_to_string(run_dir.join("train_log.csv"))
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let (s, v) = l.split_once(',')?;
+            Some((s.parse().ok()?, v.parse().ok()?))
+        })
+        .filter(|(s, _)| *s <= upto)
+        .collect()
+}
+
+/// Restores Adam's moments and step count from a checkpoint.
+pub fn restore_adam<M>(
+    ckpt: &Checkpoint<M>,
+    adam: &mut crate::optim::Adam,
+    device: Device,
+) -> Result<(), CheckpointError> {
+    let _g = tch::no_grad_guard();
+    for (k, name) in adam.names().to_vec().iter().enumerate() {
+        adam.m[k].copy_(&ckpt.tensor("adam_m", name, device)?);
+        adam.v[k].copy_(&ckpt.tensor("adam_v", name, device)?);
+    }
+    adam.t = ckpt.adam_t;
+    Ok(())
+}
+
+/// Reported every `log_every` steps.
+#[derive(Debug, Clone, Copy)]
+pub struct TrainProgress {
+    /// Steps done.
+    pub step: usize,
+    /// Steps in total.
+    pub total: usize,
+    /// Mean loss over the last reporting window.
+    pub loss: f64,
+    /// Training steps per second over the window.
+    pub steps_per_sec: f64,
+}
+
+/// What a finished (or resumed-and-finished) run reports.
+#[derive(Debug, Clone)]
+pub struct TrainOutcome {
+    /// Final step.
+    pub step: usize,
+    /// Mean loss of the last window.
+    pub final_loss: f64,
+    /// Steps per second over this invocation.
+    pub steps_per_sec: f64,
+    /// (step, loss) history of this run, including resumed parts.
+    pub history: Vec<(usize, f64)>,
+}
