@@ -2,12 +2,14 @@
 //! directories and checkpoint format ([`diffmorl_nets::checkpoint`]) and evaluated
 //! through the same [`diffmorl_eval::Agent`] interface as the DiffMORL planner.
 //!
-//! So far: [`bc`], BC(P) of PEDA — an MLP on the normalised state and the preference that
-//! regresses the action (`train --algo bc`). The other baselines of SPEC §5 (MORvS(P),
-//! MODT(P), CQL(P), MODULI) are a later milestone.
+//! So far: [`mlp_policy`], PEDA's MLP policies BC(P) (`train --algo bc`) and MORvS(P)
+//! (`train --algo morvs`), one mechanism with a parameter. The other baselines of SPEC §5
+//! (MODT(P), CQL(P), MODULI) are a later milestone.
 #![warn(missing_docs)]
 
-pub mod bc;
+pub mod mlp_policy;
+
+pub use mlp_policy::{MlpPolicy, MlpPolicyConfig, PolicyKind};
 
 /// Errors of the baselines.
 #[derive(Debug, thiserror::Error)]

@@ -20,7 +20,8 @@ pub struct TrainArgs {
     /// Training data (.safetensors or D4MORL .pkl).
     #[arg(long)]
     pub dataset: PathBuf,
-    /// Algorithm: diffmorl or bc (BC(P)); the other baselines come with a later release.
+    /// Algorithm: diffmorl, bc (BC(P)) or morvs (MORvS(P)); the other baselines come with a
+    /// later release.
     #[arg(long, default_value = "diffmorl")]
     pub algo: String,
     /// Config file (.toml or .json); unset keys take the preset's values.
@@ -52,21 +53,22 @@ pub fn resolve_config(a: &TrainArgs) -> anyhow::Result<PlannerConfig> {
     Ok(base.with_overrides(&a.set)?)
 }
 
-/// Resolves the BC(P) configuration from preset, file and overrides.
-pub fn resolve_bc_config(a: &TrainArgs) -> anyhow::Result<diffmorl_baselines::bc::BcConfig> {
-    use diffmorl_baselines::bc::BcConfig;
+/// Resolves an MLP-policy baseline's configuration from preset, file and overrides.
+pub fn resolve_policy_config(a: &TrainArgs) -> anyhow::Result<diffmorl_baselines::MlpPolicyConfig> {
+    use diffmorl_baselines::MlpPolicyConfig;
     let base = match &a.config {
-        Some(f) => BcConfig::from_file(f)?,
-        None => BcConfig::preset(&a.preset)?,
+        Some(f) => MlpPolicyConfig::from_file(f)?,
+        None => MlpPolicyConfig::preset(&a.preset)?,
     };
     Ok(base.with_overrides(&a.set)?)
 }
 
 /// `diffmorl train`.
 pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
-    if a.algo != "diffmorl" && a.algo != diffmorl_baselines::bc::ALGO {
+    let baseline = diffmorl_baselines::PolicyKind::from_algo(&a.algo);
+    if a.algo != "diffmorl" && baseline.is_none() {
         bail!(
-            "--algo {}: expected diffmorl or bc (MORvS(P), MODT(P), CQL(P) and MODULI are not implemented yet)",
+            "--algo {}: expected diffmorl, bc or morvs (MODT(P), CQL(P) and MODULI are not implemented yet)",
             a.algo
         );
     }
@@ -122,9 +124,18 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
             p.step, p.total, p.loss, p.steps_per_sec
         );
     };
-    let outcome = if a.algo == diffmorl_baselines::bc::ALGO {
-        let cfg = resolve_bc_config(&a)?;
-        diffmorl_baselines::bc::train(&cfg, &dataset, &name, &a.out, a.resume, device, &mut report)?
+    let outcome = if let Some(kind) = baseline {
+        let cfg = resolve_policy_config(&a)?;
+        diffmorl_baselines::mlp_policy::train(
+            kind,
+            &cfg,
+            &dataset,
+            &name,
+            &a.out,
+            a.resume,
+            device,
+            &mut report,
+        )?
     } else {
         let cfg = resolve_config(&a)?;
         train(&cfg, &dataset, &name, &a.out, a.resume, device, &mut report)?
@@ -205,7 +216,9 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
         diffmorl_data::TrainingData,
         serde_json::Value,
     );
-    let (mut agent, meta, sampling): Loaded = if algo == diffmorl_baselines::bc::ALGO {
+    let (mut agent, meta, sampling): Loaded = if diffmorl_baselines::PolicyKind::from_algo(&algo)
+        .is_some()
+    {
         if a.sampler.is_some()
             || a.steps.is_some()
             || a.guidance.is_some()
@@ -213,9 +226,9 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
         {
             bail!("--sampler, --steps, --guidance and --temperature apply to diffmorl runs; {} is a {algo} run", a.run.display());
         }
-        let bc = diffmorl_baselines::bc::BehaviourCloning::load(&a.run, device)?;
-        let data = bc.meta().data.clone();
-        (Box::new(bc), data, serde_json::Value::Null)
+        let policy = diffmorl_baselines::MlpPolicy::load(&a.run, device)?;
+        let data = policy.meta().data.clone();
+        (Box::new(policy), data, serde_json::Value::Null)
     } else {
         let mut planner = DiffmorlPlanner::load(&a.run, device)?;
         let sampler = match (a.sampler.as_deref(), a.steps) {

@@ -636,12 +636,41 @@ fn train_and_eval_bc_through_the_same_commands() {
             "--dataset",
             &p("lqr.safetensors"),
             "--algo",
-            "morvs",
+            "modt",
             "--out",
             &p("m"),
         ],
-        &["morvs", "diffmorl or bc"],
+        &["modt", "diffmorl, bc or morvs"],
     );
+    // MORvS(P) goes through the same commands.
+    ok(&[
+        "train",
+        "--env",
+        "MO-LQR-2obj",
+        "--dataset",
+        &p("lqr.safetensors"),
+        "--algo",
+        "morvs",
+        "--set",
+        "train_steps=40",
+        "--set",
+        "hidden=[16]",
+        "--out",
+        &p("morvs"),
+    ]);
+    ok(&[
+        "eval",
+        "--run",
+        &p("morvs"),
+        "--prefs",
+        "3",
+        "--seeds",
+        "1",
+        "--out",
+        &p("res-m"),
+    ]);
+    let r = std::fs::read_to_string(dir.path().join("res-m/results.json")).unwrap();
+    assert!(r.contains("\"agent\": \"morvs\""), "{r}");
     let md = ok(&[
         "eval",
         "--run",

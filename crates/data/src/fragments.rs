@@ -38,6 +38,13 @@ pub enum ReturnLabel {
         /// Discount γ.
         gamma: f64,
     },
+    /// The average future reward (1/(T_τ − t)) Σ_{k≥t} r_k of the trajectory τ from the
+    /// fragment's start (RvS's condition), scaled by `horizon` before normalising, so the
+    /// label is on the scale of a whole return (1 = the best return in the data).
+    AverageToGo {
+        /// The task's episode length T.
+        horizon: usize,
+    },
 }
 
 /// Affine maps between raw data and the network's [−1, 1] space, fitted on a dataset and
@@ -324,6 +331,25 @@ impl FragmentSampler {
                 }
                 out
             }
+            ReturnLabel::AverageToGo { horizon } => {
+                let mut out = vec![0f32; dataset.n_steps() * n];
+                let rew = dataset.raw_rewards();
+                for w in dataset.offsets().windows(2) {
+                    let mut acc = vec![0.0f64; n];
+                    for s in (w[0]..w[1]).rev() {
+                        for k in 0..n {
+                            acc[k] += rew[s * n + k];
+                        }
+                        let remaining = (w[1] - s) as f64;
+                        let projected: Vec<f64> =
+                            acc.iter().map(|g| g / remaining * horizon as f64).collect();
+                        for (k, v) in norm.normalise_return(&projected).into_iter().enumerate() {
+                            out[s * n + k] = v as f32;
+                        }
+                    }
+                }
+                out
+            }
         };
         Ok(Self {
             cfg,
@@ -341,6 +367,20 @@ impl FragmentSampler {
     /// The configuration.
     pub fn config(&self) -> &FragmentConfig {
         &self.cfg
+    }
+
+    /// Per-objective minimum and maximum of the (normalised) return labels.
+    pub fn label_range(&self) -> (Vec<f64>, Vec<f64>) {
+        let n = self.n_obj;
+        let mut lo = vec![f64::INFINITY; n];
+        let mut hi = vec![f64::NEG_INFINITY; n];
+        for row in self.labels.chunks_exact(n) {
+            for k in 0..n {
+                lo[k] = lo[k].min(row[k] as f64);
+                hi[k] = hi[k].max(row[k] as f64);
+            }
+        }
+        (lo, hi)
     }
 
     /// The fragment starting at global step `start`, appended to `batch`.
@@ -367,7 +407,7 @@ impl FragmentSampler {
             .extend_from_slice(&self.preferences[traj * n..(traj + 1) * n]);
         let label_row = match self.cfg.return_label {
             ReturnLabel::Trajectory => traj,
-            ReturnLabel::ToGo { .. } => start,
+            ReturnLabel::ToGo { .. } | ReturnLabel::AverageToGo { .. } => start,
         };
         batch
             .ret
@@ -475,6 +515,31 @@ mod tests {
         s.push_fragment(4, &mut b);
         let want: Vec<f32> = norm
             .normalise_return(&[2.0, 0.0])
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
+        assert_eq!(b.ret, want);
+    }
+
+    #[test]
+    fn average_to_go_labels() {
+        let d = toy(3);
+        let norm = Normaliser::fit(&d, StateScaling::MinMax);
+        let s = FragmentSampler::new(
+            &d,
+            &norm,
+            FragmentConfig {
+                horizon: 1,
+                return_label: ReturnLabel::AverageToGo { horizon: 10 },
+            },
+        )
+        .unwrap();
+        let mut b = s.empty_batch();
+        // Trajectory 2 (steps 3..6) earns (1, 0) per step: from local step 1 the average
+        // future reward is (1, 0), projected over 10 steps (10, 0).
+        s.push_fragment(4, &mut b);
+        let want: Vec<f32> = norm
+            .normalise_return(&[10.0, 0.0])
             .iter()
             .map(|&v| v as f32)
             .collect();

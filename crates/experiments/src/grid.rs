@@ -10,7 +10,7 @@
 
 use std::path::Path;
 
-use diffmorl_baselines::bc::{train_in_memory, BcConfig};
+use diffmorl_baselines::mlp_policy::{train_in_memory, MlpPolicyConfig, PolicyKind};
 use diffmorl_core::{OverwritePolicy, PreferenceBounds, PreferenceSampler, SamplerKind};
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::CollectConfig;
@@ -37,7 +37,7 @@ pub struct GridStudyConfig {
     /// DiffMORL settings.
     pub planner: PlannerConfig,
     /// BC(P) settings (the stand-in for the MLP baseline until MORvS(P) lands).
-    pub bc: BcConfig,
+    pub bc: MlpPolicyConfig,
     /// Seed.
     pub seed: u64,
 }
@@ -55,12 +55,12 @@ impl Default for GridStudyConfig {
             ..PlannerConfig::default()
         };
         planner.ema.start_step = 400;
-        let bc = BcConfig {
+        let bc = MlpPolicyConfig {
             train_steps: 2000,
             batch_size: 256,
             learning_rate: 1e-3,
             checkpoint_every: 2000,
-            ..BcConfig::default()
+            ..MlpPolicyConfig::default()
         };
         Self {
             trajectories: 1000,
@@ -181,11 +181,17 @@ pub fn run_grid_case_study(
     let mut bcfg = cfg.bc.clone();
     bcfg.seed = cfg.seed;
     bcfg.augmentation = Augmentation::None;
-    let mut bc = train_in_memory(&bcfg, &data, tch::Device::Cpu, &mut |s, l| {
-        if s % 500 == 0 {
-            log(&format!("grid: bc step {s} loss {l:.4}"))
-        }
-    })?;
+    let mut bc = train_in_memory(
+        PolicyKind::Bc,
+        &bcfg,
+        &data,
+        tch::Device::Cpu,
+        &mut |s, l| {
+            if s % 500 == 0 {
+                log(&format!("grid: bc step {s} loss {l:.4}"))
+            }
+        },
+    )?;
     results.push(evaluate(&mut bc, "BC(P)", cfg.episodes_per_goal, cfg.seed)?);
 
     let mut md = String::from("# Grid case study (paper Fig. 2)\n\nTotal-variation distance to the identity (lower is better).\n\n| method | in-distribution (g2, g4) | interpolation (g3) | extrapolation (g1, g5) |\n|---|---|---|---|\n");

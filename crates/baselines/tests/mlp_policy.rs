@@ -1,7 +1,7 @@
-//! BC(P) through its run directory: overfitting, checkpoint round trip, bit-for-bit
-//! resume, and closeness to the exact optimum on expert MO-LQR data.
+//! BC(P) and MORvS(P) through their run directories: overfitting, checkpoint round trip,
+//! bit-for-bit resume, and closeness to the exact optimum on expert MO-LQR data.
 
-use diffmorl_baselines::bc::{train, BcConfig, BehaviourCloning};
+use diffmorl_baselines::mlp_policy::{train as train_kind, MlpPolicy, MlpPolicyConfig, PolicyKind};
 use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
 use diffmorl_data::{collect, CollectConfig, Dataset};
 use diffmorl_eval::{known_front, run_episodes, Agent};
@@ -25,6 +25,28 @@ fn lqr_data(n: usize, noise: f64, seed: u64) -> Dataset {
 
 fn quiet(_: &TrainProgress) {}
 
+#[allow(clippy::too_many_arguments)]
+fn train(
+    cfg: &MlpPolicyConfig,
+    data: &Dataset,
+    name: &str,
+    dir: &std::path::Path,
+    resume: bool,
+    device: Device,
+    progress: &mut dyn FnMut(&TrainProgress),
+) -> Result<diffmorl_nets::checkpoint::TrainOutcome, diffmorl_baselines::BaselineError> {
+    train_kind(
+        PolicyKind::Bc,
+        cfg,
+        data,
+        name,
+        dir,
+        resume,
+        device,
+        progress,
+    )
+}
+
 fn one_thread() {
     tch::set_num_threads(1);
 }
@@ -32,9 +54,15 @@ fn one_thread() {
 #[test]
 fn loss_falls_tenfold_on_a_tiny_dataset() {
     one_thread();
+    for kind in [PolicyKind::Bc, PolicyKind::Rvs] {
+        loss_falls(kind);
+    }
+}
+
+fn loss_falls(kind: PolicyKind) {
     let data = lqr_data(4, 0.0, 1);
     let dir = tempfile::tempdir().unwrap();
-    let cfg = BcConfig {
+    let cfg = MlpPolicyConfig {
         hidden: vec![64, 64],
         dropout: 0.0,
         learning_rate: 1e-3,
@@ -42,9 +70,10 @@ fn loss_falls_tenfold_on_a_tiny_dataset() {
         batch_size: 64,
         log_every: 50,
         checkpoint_every: 600,
-        ..BcConfig::default()
+        ..MlpPolicyConfig::default()
     };
-    let out = train(
+    let out = train_kind(
+        kind,
         &cfg,
         &data,
         "tiny",
@@ -56,7 +85,7 @@ fn loss_falls_tenfold_on_a_tiny_dataset() {
     .unwrap();
     let first = out.history.first().unwrap().1;
     let last = out.history.last().unwrap().1;
-    assert!(last * 10.0 < first, "loss {first} → {last}");
+    assert!(last * 10.0 < first, "{kind:?}: loss {first} → {last}");
     let log = std::fs::read_to_string(dir.path().join("train_log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + 600 / 50);
     assert!(dir.path().join("config.json").exists());
@@ -67,17 +96,17 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     one_thread();
     let data = lqr_data(20, 0.1, 2);
     let dir = tempfile::tempdir().unwrap();
-    let cfg = BcConfig {
+    let cfg = MlpPolicyConfig {
         hidden: vec![32, 32],
         train_steps: 40,
         checkpoint_every: 20,
         log_every: 10,
-        ..BcConfig::default()
+        ..MlpPolicyConfig::default()
     };
     let straight = dir.path().join("straight");
     train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
     let halves = dir.path().join("halves");
-    let half = BcConfig {
+    let half = MlpPolicyConfig {
         train_steps: 20,
         ..cfg.clone()
     };
@@ -93,14 +122,14 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         a == b,
         "resumed BC run differs from the uninterrupted one (dropout included)"
     );
-    let other = BcConfig {
+    let other = MlpPolicyConfig {
         learning_rate: 1e-3,
         ..cfg.clone()
     };
     assert!(train(&other, &data, "d", &halves, true, Device::Cpu, &mut quiet).is_err());
     // Loading twice gives the same policy; the metadata names the algorithm and data.
-    let mut p = BehaviourCloning::load(&straight, Device::Cpu).unwrap();
-    let mut q = BehaviourCloning::load(&halves, Device::Cpu).unwrap();
+    let mut p = MlpPolicy::load(&straight, Device::Cpu).unwrap();
+    let mut q = MlpPolicy::load(&halves, Device::Cpu).unwrap();
     assert_eq!(p.meta().algo, "bc");
     assert_eq!(p.meta().data.env_id, ENV);
     let prefs = vec![vec![0.3, 0.7], vec![0.9, 0.1]];
@@ -110,16 +139,31 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     assert_eq!(p.act(&[0, 1], &obs).unwrap(), q.act(&[0, 1], &obs).unwrap());
     // A planner-shaped or missing checkpoint is refused with the file's name.
     let missing = dir.path().join("nothing");
-    let e = BehaviourCloning::load(&missing, Device::Cpu).err().unwrap();
+    let e = MlpPolicy::load(&missing, Device::Cpu).err().unwrap();
     assert!(e.to_string().contains("nothing"), "{e}");
 }
 
 #[test]
 fn expert_lqr_bc_is_close_to_the_optimum_in_distribution() {
     one_thread();
+    let (worst, ratio) = expert_lqr(PolicyKind::Bc);
+    assert!(worst < 0.05, "worst scalarised regret {worst:.4}");
+    assert!(ratio > 0.95, "HV ratio {ratio:.4}");
+}
+
+#[test]
+fn expert_lqr_morvs_reaches_most_of_the_optimal_hypervolume() {
+    one_thread();
+    let (worst, ratio) = expert_lqr(PolicyKind::Rvs);
+    assert!(worst < MORVS_REGRET, "worst scalarised regret {worst:.4}");
+    assert!(ratio > MORVS_HV, "HV ratio {ratio:.4}");
+}
+
+/// (worst scalarised regret over 21 in-distribution preferences, HV / optimal HV).
+fn expert_lqr(kind: PolicyKind) -> (f64, f64) {
     let data = lqr_data(500, 0.1, 3);
     let dir = tempfile::tempdir().unwrap();
-    let cfg = BcConfig {
+    let cfg = MlpPolicyConfig {
         hidden: vec![256, 256],
         dropout: 0.0,
         learning_rate: 1e-3,
@@ -127,9 +171,10 @@ fn expert_lqr_bc_is_close_to_the_optimum_in_distribution() {
         train_steps: 3000,
         checkpoint_every: 3000,
         log_every: 500,
-        ..BcConfig::default()
+        ..MlpPolicyConfig::default()
     };
-    train(
+    train_kind(
+        kind,
         &cfg,
         &data,
         "lqr",
@@ -139,7 +184,7 @@ fn expert_lqr_bc_is_close_to_the_optimum_in_distribution() {
         &mut quiet,
     )
     .unwrap();
-    let mut bc = BehaviourCloning::load(dir.path(), Device::Cpu).unwrap();
+    let mut bc = MlpPolicy::load(dir.path(), Device::Cpu).unwrap();
     let grid = PreferenceGrid::with_count(2, 21).unwrap();
     let returns = run_episodes(&mut bc, ENV, grid.points(), 0, 1, &mut |_| {}).unwrap();
     let optimal = known_front(ENV, grid.points()).unwrap();
@@ -157,7 +202,10 @@ fn expert_lqr_bc_is_close_to_the_optimum_in_distribution() {
         .clone();
     let ratio = diffmorl_metrics::hypervolume(&returns, &reference).unwrap()
         / diffmorl_metrics::hypervolume(&optimal, &reference).unwrap();
-    eprintln!("BC(P) on expert LQR: worst scalarised regret {worst:.4}, HV ratio {ratio:.4}");
-    assert!(worst < 0.05, "worst scalarised regret {worst:.4}");
-    assert!(ratio > 0.95, "HV ratio {ratio:.4}");
+    eprintln!("{kind:?} on expert LQR: worst scalarised regret {worst:.4}, HV ratio {ratio:.4}");
+    (worst, ratio)
 }
+
+// Measured 0.456 and 0.853 (this build, one thread); the bounds leave a margin.
+const MORVS_REGRET: f64 = 0.6;
+const MORVS_HV: f64 = 0.8;

@@ -1,8 +1,25 @@
-//! BC(P): behaviour cloning conditioned on the preference (PEDA's `mlp_bc` with the
-//! preference concatenated to the state, context 1): `a = tanh(MLP([s, ω]))`, MSE on the
-//! data's normalised actions, AdamW. Batches are single steps drawn over the dataset
-//! (trajectories weighted by length, as every fragment sampler here) and, optionally,
-//! augmented by the same mixup as DiffMORL (paper Fig. 5).
+//! The MLP-policy baselines of PEDA, one mechanism with a parameter ([`PolicyKind`]):
+//!
+//! - **BC(P)** (`--algo bc`): behaviour cloning conditioned on the preference (PEDA's
+//!   `mlp_bc` with the preference concatenated to the state, context 1):
+//!   `a = tanh(MLP([s, ω]))`;
+//! - **MORvS(P)** (`--algo morvs`): RvS (Emmons et al.) with the preference concatenated,
+//!   `a = tanh(MLP([s, ω, ḡ]))`, where ḡ is the average future vector reward from the
+//!   step to the end of its trajectory (PEDA's `find_avg_rtg_mo`). At evaluation ḡ is
+//!   PEDA's `use_max_rtg` target: `(ω ⊙ R_max − Σ_{k<t} ω ⊙ r_k) / (T − t)`, with R_max the
+//!   per-objective best return in the data and T the longest trajectory (500 on D4MORL).
+//!   The decrement by the *weighted* reward against an unweighted training label is PEDA's
+//!   own inconsistency, kept so that the numbers compare. ḡ is fed on the scale of a whole
+//!   return (ḡ·T through the run's return normaliser, so 1 is the data's best) and, our
+//!   addition, clamped to the range of the training labels: the decremented target leaves
+//!   that range when rewards are not stationary (MO-LQR's costs fall over an episode) or
+//!   negative (ω ⊙ R_max > R_max when R_max < 0), and the network then extrapolates its
+//!   condition (on expert MO-LQR data the clamp raises the HV ratio from 0.79 to 0.85).
+//!
+//! Both regress the data's normalised actions with MSE and AdamW. Batches are single steps
+//! drawn over the dataset (trajectories weighted by length, as every fragment sampler
+//! here) and, optionally, augmented by the same mixup as DiffMORL (paper Fig. 5), which
+//! mixes ω, s, a and ḡ with one λ per pair.
 //!
 //! A run directory holds what the planner's does: `config.json`, `train_log.csv` and
 //! `checkpoint.safetensors` (weights, Adam moments, and as metadata the configuration and
@@ -30,8 +47,35 @@ use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 
-/// The `algo` name of BC(P) runs.
-pub const ALGO: &str = "bc";
+/// Which MLP-policy baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PolicyKind {
+    /// BC(P): input [s, ω].
+    Bc,
+    /// MORvS(P): input [s, ω, ḡ].
+    Rvs,
+}
+
+impl PolicyKind {
+    /// The `--algo` name: `bc` or `morvs`.
+    pub fn algo(self) -> &'static str {
+        match self {
+            PolicyKind::Bc => "bc",
+            PolicyKind::Rvs => "morvs",
+        }
+    }
+
+    /// The kind whose `--algo` name is `algo`.
+    pub fn from_algo(algo: &str) -> Option<Self> {
+        [PolicyKind::Bc, PolicyKind::Rvs]
+            .into_iter()
+            .find(|k| k.algo() == algo)
+    }
+
+    fn conditions_on_return(self) -> bool {
+        self == PolicyKind::Rvs
+    }
+}
 
 /// Hyper-parameters. Defaults (the `cpu` preset) use PEDA's network and optimiser (3 hidden
 /// layers of 512, ReLU, dropout 0.1, AdamW lr 1e-4, weight decay 1e-3, batch 64;
@@ -39,7 +83,7 @@ pub const ALGO: &str = "bc";
 /// 2 × 100 000 steps.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct BcConfig {
+pub struct MlpPolicyConfig {
     /// Hidden widths.
     pub hidden: Vec<usize>,
     /// Dropout after every hidden layer (training only).
@@ -64,7 +108,7 @@ pub struct BcConfig {
     pub seed: u64,
 }
 
-impl Default for BcConfig {
+impl Default for MlpPolicyConfig {
     fn default() -> Self {
         Self {
             hidden: vec![512, 512, 512],
@@ -82,7 +126,7 @@ impl Default for BcConfig {
     }
 }
 
-impl BcConfig {
+impl MlpPolicyConfig {
     /// `cpu` (the defaults) or `paper` (PEDA's 200 000 steps).
     pub fn preset(name: &str) -> Result<Self, BaselineError> {
         match name {
@@ -142,36 +186,60 @@ impl BcConfig {
     }
 }
 
-/// What a BC(P) checkpoint records besides its weights.
+/// What an MLP-policy checkpoint records besides its weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BcMeta {
-    /// Always [`ALGO`].
+pub struct MlpPolicyMeta {
+    /// `bc` or `morvs` ([`PolicyKind::algo`]).
     pub algo: String,
     /// The exact configuration of the run.
-    pub config: BcConfig,
+    pub config: MlpPolicyConfig,
+    /// Episode length T of the return condition (the longest trajectory of the data).
+    pub horizon: usize,
+    /// MORvS: per-objective range of the normalised ḡ labels seen in training; the
+    /// evaluation condition is clamped to it (a target beyond the data asks the network to
+    /// extrapolate its condition, which PEDA's decremented target does on tasks whose
+    /// rewards are not stationary).
+    #[serde(default)]
+    pub condition_range: (Vec<f64>, Vec<f64>),
     /// The training data.
     pub data: TrainingData,
 }
 
-fn build(cfg: &BcConfig, data: &TrainingData, vs: &nn::VarStore) -> Result<Mlp, BaselineError> {
-    let mlp_cfg = MlpConfig::new(
-        data.obs_dim + data.n_objectives,
-        cfg.hidden.clone(),
-        data.act_dim,
-    )
-    .with_activation(Activation::Relu)
-    .with_dropout(cfg.dropout)
-    .with_output_activation(Activation::Tanh);
+impl MlpPolicyMeta {
+    /// The baseline this run trained.
+    pub fn kind(&self) -> Result<PolicyKind, BaselineError> {
+        PolicyKind::from_algo(&self.algo).ok_or_else(|| {
+            BaselineError::Config(format!(
+                "a '{}' checkpoint, not an MLP-policy (bc, morvs) one",
+                self.algo
+            ))
+        })
+    }
+
+    fn input_dim(&self, kind: PolicyKind) -> usize {
+        let n = self.data.n_objectives;
+        self.data.obs_dim + n + if kind.conditions_on_return() { n } else { 0 }
+    }
+}
+
+fn build(meta: &MlpPolicyMeta, kind: PolicyKind, vs: &nn::VarStore) -> Result<Mlp, BaselineError> {
+    let cfg = &meta.config;
+    let mlp_cfg = MlpConfig::new(meta.input_dim(kind), cfg.hidden.clone(), meta.data.act_dim)
+        .with_activation(Activation::Relu)
+        .with_dropout(cfg.dropout)
+        .with_output_activation(Activation::Tanh);
     Ok(diffmorl_nets::with_seeded_init(
         splitmix64(cfg.seed),
         || Mlp::new(&vs.root(), &mlp_cfg),
     )?)
 }
 
-/// Trains BC(P) on `dataset` into `run_dir` (see the module docs for the directory and
-/// resuming; `dataset_name` is recorded for provenance).
+/// Trains the `kind` baseline on `dataset` into `run_dir` (see the module docs for the
+/// directory and resuming; `dataset_name` is recorded for provenance).
+#[allow(clippy::too_many_arguments)]
 pub fn train(
-    cfg: &BcConfig,
+    kind: PolicyKind,
+    cfg: &MlpPolicyConfig,
     dataset: &Dataset,
     dataset_name: &str,
     run_dir: &Path,
@@ -180,9 +248,17 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
     cfg.validate()?;
-    let previous: Option<Checkpoint<BcMeta>> = checkpoint::open_run(run_dir, resume)?;
+    let previous: Option<Checkpoint<MlpPolicyMeta>> = checkpoint::open_run(run_dir, resume)?;
     let meta = match &previous {
         Some(p) => {
+            if p.meta.algo != kind.algo() {
+                return Err(BaselineError::Config(format!(
+                    "--resume: {} holds a '{}' run, not '{}'",
+                    p.path.display(),
+                    p.meta.algo,
+                    kind.algo()
+                )));
+            }
             let mut same = p.meta.config.clone();
             same.train_steps = cfg.train_steps;
             if &same != cfg {
@@ -198,30 +274,47 @@ pub fn train(
                     p.meta.data.dataset_name
                 )));
             }
-            BcMeta {
+            MlpPolicyMeta {
                 config: cfg.clone(),
                 ..p.meta.clone()
             }
         }
-        None => BcMeta {
-            algo: ALGO.into(),
+        None => MlpPolicyMeta {
+            algo: kind.algo().into(),
             config: cfg.clone(),
+            horizon: dataset
+                .offsets()
+                .windows(2)
+                .map(|w| w[1] - w[0])
+                .max()
+                .unwrap_or(1),
+            condition_range: (Vec::new(), Vec::new()),
             data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
         },
     };
     checkpoint::write_config(run_dir, &meta.config)?;
     let (o, u, n) = (meta.data.obs_dim, meta.data.act_dim, meta.data.n_objectives);
-    // Horizon-1 fragments are single (s, a) rows with the trajectory's ω.
+    // Horizon-1 fragments are single (s, a) rows with the trajectory's ω and (MORvS) ḡ.
     let sampler = FragmentSampler::new(
         dataset,
         &meta.data.normaliser,
         FragmentConfig {
             horizon: 1,
-            return_label: ReturnLabel::Trajectory,
+            return_label: if kind.conditions_on_return() {
+                ReturnLabel::AverageToGo {
+                    horizon: meta.horizon,
+                }
+            } else {
+                ReturnLabel::Trajectory
+            },
         },
     )?;
+    let mut meta = meta;
+    if kind.conditions_on_return() {
+        meta.condition_range = sampler.label_range();
+    }
     let mut vs = nn::VarStore::new(device);
-    let mlp = build(cfg, &meta.data, &vs)?;
+    let mlp = build(&meta, kind, &vs)?;
     let mut params: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
     params.sort_by(|a, b| a.0.cmp(&b.0));
     let mut adam = Adam::new(params, cfg.learning_rate);
@@ -253,13 +346,21 @@ pub fn train(
             .to_device(device);
         let s = x.narrow(1, 0, o as i64);
         let a = x.narrow(1, o as i64, u as i64);
+        let input = if kind.conditions_on_return() {
+            let g = Tensor::from_slice(&b.ret)
+                .view([rows, n as i64])
+                .to_device(device);
+            Tensor::cat(&[s, w, g], 1)
+        } else {
+            Tensor::cat(&[s, w], 1)
+        };
         // Dropout draws from libtorch's global generator: seed it per step (under the
         // process-wide lock) so that a resumed run draws the same masks.
-        let loss =
-            diffmorl_nets::with_seeded_init(splitmix64(cfg.seed ^ splitmix64(step as u64)), || {
-                let pred = mlp.forward(&Tensor::cat(&[s, w], 1), true);
-                (pred - a).square().mean(Kind::Float)
-            });
+        let seed = splitmix64(cfg.seed ^ splitmix64(step as u64));
+        let loss = diffmorl_nets::with_seeded_init(seed, || {
+            let pred = mlp.forward(&input, true);
+            (pred - a).square().mean(Kind::Float)
+        });
         adam.zero_grad();
         loss.backward();
         adam.step();
@@ -311,49 +412,70 @@ pub fn train(
     })
 }
 
-/// A trained BC(P) policy.
-pub struct BehaviourCloning {
+/// A trained MLP-policy baseline (BC(P) or MORvS(P)) acting for a batch of preferences.
+pub struct MlpPolicy {
     _vs: nn::VarStore,
     mlp: Mlp,
-    meta: BcMeta,
+    meta: MlpPolicyMeta,
+    kind: PolicyKind,
     norm: Normaliser,
     device: Device,
     prefs: Vec<Vec<f64>>,
+    /// MORvS: Σ_{k<t} ω ⊙ r_k per environment.
+    earned: Vec<Vec<f64>>,
+    /// MORvS: steps taken per environment.
+    steps: Vec<usize>,
 }
 
-impl BehaviourCloning {
+impl MlpPolicy {
     /// Loads the policy of a run directory (or checkpoint file).
     pub fn load(run: &Path, device: Device) -> Result<Self, BaselineError> {
-        let ckpt: Checkpoint<BcMeta> = Checkpoint::load(run)?;
-        if ckpt.meta.algo != ALGO {
-            return Err(BaselineError::Config(format!(
-                "{}: a '{}' checkpoint, not a BC(P) one",
-                ckpt.path.display(),
-                ckpt.meta.algo
-            )));
-        }
+        let ckpt: Checkpoint<MlpPolicyMeta> = Checkpoint::load(run)?;
+        let kind = ckpt
+            .meta
+            .kind()
+            .map_err(|e| BaselineError::Config(format!("{}: {e}", ckpt.path.display())))?;
         let mut vs = nn::VarStore::new(device);
-        let mlp = build(&ckpt.meta.config, &ckpt.meta.data, &vs)?;
+        let mlp = build(&ckpt.meta, kind, &vs)?;
         ckpt.load_into("model", &mut vs)?;
         Ok(Self {
             _vs: vs,
             mlp,
+            kind,
             norm: ckpt.meta.data.normaliser.clone(),
             meta: ckpt.meta,
             device,
             prefs: Vec::new(),
+            earned: Vec::new(),
+            steps: Vec::new(),
         })
     }
 
     /// The run's metadata.
-    pub fn meta(&self) -> &BcMeta {
+    pub fn meta(&self) -> &MlpPolicyMeta {
         &self.meta
+    }
+
+    /// The return condition ḡ of environment `i` (raw units, per step): PEDA's
+    /// `use_max_rtg` target averaged over the remaining steps,
+    /// `(ω ⊙ R_max − Σ_{k<t} ω ⊙ r_k) / (T − t)`.
+    fn average_target(&self, i: usize) -> Vec<f64> {
+        let remaining = self.meta.horizon.saturating_sub(self.steps[i]).max(1) as f64;
+        self.prefs[i]
+            .iter()
+            .zip(&self.norm.r_max)
+            .zip(&self.earned[i])
+            .map(|((w, r), e)| (w * r - e) / remaining)
+            .collect()
     }
 }
 
-impl Agent for BehaviourCloning {
+impl Agent for MlpPolicy {
     fn reset(&mut self, prefs: &[Vec<f64>], _seed: u64) -> Result<(), AgentError> {
         self.prefs = prefs.to_vec();
+        let n = self.meta.data.n_objectives;
+        self.earned = vec![vec![0.0; n]; prefs.len()];
+        self.steps = vec![0; prefs.len()];
         Ok(())
     }
 
@@ -363,18 +485,32 @@ impl Agent for BehaviourCloning {
             self.meta.data.n_objectives,
             self.meta.data.act_dim,
         );
+        let d = self.meta.input_dim(self.kind);
         let b = active.len();
-        let mut input = vec![0f32; b * (o + n)];
+        let mut input = vec![0f32; b * d];
         for (k, &i) in active.iter().enumerate() {
-            let row = &mut input[k * (o + n)..(k + 1) * (o + n)];
+            let row = &mut input[k * d..(k + 1) * d];
             self.norm
                 .normalise_obs_into(&obs[k * o..(k + 1) * o], &mut row[..o]);
-            for (dst, &w) in row[o..].iter_mut().zip(&self.prefs[i]) {
+            for (dst, &w) in row[o..o + n].iter_mut().zip(&self.prefs[i]) {
                 *dst = w as f32;
+            }
+            if self.kind.conditions_on_return() {
+                let horizon = self.meta.horizon as f64;
+                let projected: Vec<f64> =
+                    self.average_target(i).iter().map(|g| g * horizon).collect();
+                let (lo, hi) = &self.meta.condition_range;
+                for (k, (dst, v)) in row[o + n..]
+                    .iter_mut()
+                    .zip(self.norm.normalise_return(&projected))
+                    .enumerate()
+                {
+                    *dst = v.clamp(lo[k], hi[k]) as f32;
+                }
             }
         }
         let x = Tensor::from_slice(&input)
-            .view([b as i64, (o + n) as i64])
+            .view([b as i64, d as i64])
             .to_device(self.device);
         let a = tch::no_grad(|| self.mlp.forward(&x, false))
             .to_device(Device::Cpu)
@@ -385,26 +521,86 @@ impl Agent for BehaviourCloning {
             .flat_map(|r| self.norm.denormalise_action(r))
             .collect())
     }
+
+    fn observe(&mut self, active: &[usize], rewards: &[f64]) {
+        let n = self.meta.data.n_objectives;
+        for (k, &i) in active.iter().enumerate() {
+            for j in 0..n {
+                self.earned[i][j] += self.prefs[i][j] * rewards[k * n + j];
+            }
+            self.steps[i] += 1;
+        }
+    }
 }
 
-/// Trains BC(P) in memory (no run directory) and returns the policy: for experiments
-/// that need a policy but no files, such as the grid case study.
+/// Trains the `kind` baseline in a temporary run directory and returns the policy: for
+/// experiments that need a policy but no files, such as the grid case study.
 pub fn train_in_memory(
-    cfg: &BcConfig,
+    kind: PolicyKind,
+    cfg: &MlpPolicyConfig,
     dataset: &Dataset,
     device: Device,
     progress: &mut dyn FnMut(usize, f64),
-) -> Result<BehaviourCloning, BaselineError> {
+) -> Result<MlpPolicy, BaselineError> {
     let dir = tempfile::tempdir().map_err(|e| BaselineError::Config(e.to_string()))?;
-    let run = dir.path().join("bc");
-    train(cfg, dataset, "in-memory", &run, false, device, &mut |p| {
-        progress(p.step, p.loss)
-    })?;
-    BehaviourCloning::load(&run, device)
+    let run = dir.path().join(kind.algo());
+    train(
+        kind,
+        cfg,
+        dataset,
+        "in-memory",
+        &run,
+        false,
+        device,
+        &mut |p| progress(p.step, p.loss),
+    )?;
+    MlpPolicy::load(&run, device)
 }
 
 impl From<DataError> for BaselineError {
     fn from(e: DataError) -> Self {
         BaselineError::Data(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
+
+    #[test]
+    fn morvs_condition_is_pedas_decremented_average_target_clamped_to_the_labels() {
+        let sampler =
+            PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
+        let policy = diffmorl_envs::behaviour_policy("MO-PointMass", 0.1).unwrap();
+        let data = diffmorl_data::collect(
+            &diffmorl_data::CollectConfig::new("MO-PointMass", 10, 0, sampler),
+            policy.as_ref(),
+            None,
+            &|_| {},
+        )
+        .unwrap();
+        let cfg = MlpPolicyConfig {
+            hidden: vec![8],
+            train_steps: 2,
+            ..MlpPolicyConfig::default()
+        };
+        let mut p =
+            train_in_memory(PolicyKind::Rvs, &cfg, &data, Device::Cpu, &mut |_, _| {}).unwrap();
+        assert_eq!(p.meta().horizon, 50);
+        let (lo, hi) = p.meta().condition_range.clone();
+        assert!(lo.iter().zip(&hi).all(|(l, h)| l <= h) && lo.len() == 2);
+        p.reset(&[vec![0.25, 0.75]], 0).unwrap();
+        let r_max = p.norm.r_max.clone();
+        let g0 = p.average_target(0);
+        for k in 0..2 {
+            let w = [0.25, 0.75][k];
+            assert!((g0[k] - w * r_max[k] / 50.0).abs() < 1e-12);
+        }
+        p.observe(&[0], &[0.4, 0.8]);
+        let g1 = p.average_target(0);
+        assert!((g1[0] - (0.25 * r_max[0] - 0.25 * 0.4) / 49.0).abs() < 1e-12);
+        assert!((g1[1] - (0.75 * r_max[1] - 0.75 * 0.8) / 49.0).abs() < 1e-12);
+        assert_eq!(p.steps[0], 1);
     }
 }
