@@ -28,7 +28,6 @@
 //! libtorch's dropout generator with `(seed, s)`.
 
 use std::path::Path;
-use std::time::Instant;
 
 use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
@@ -38,7 +37,9 @@ use diffmorl_data::fragments::{
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{DataError, Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
-use diffmorl_nets::checkpoint::{self, Checkpoint, CheckpointParts, TrainOutcome, TrainProgress};
+use diffmorl_nets::checkpoint::{
+    self, Checkpoint, CheckpointParts, LossLog, TrainOutcome, TrainProgress,
+};
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::{Activation, Mlp, MlpConfig};
 use serde::{Deserialize, Serialize};
@@ -319,7 +320,7 @@ pub fn train(
     params.sort_by(|a, b| a.0.cmp(&b.0));
     let mut adam = Adam::new(params, cfg.learning_rate);
     adam.weight_decay = cfg.weight_decay;
-    let (start, mut history) = match &previous {
+    let (start, history) = match &previous {
         Some(p) => {
             p.load_into("model", &mut vs)?;
             checkpoint::restore_adam(p, &mut adam, device)?;
@@ -328,10 +329,7 @@ pub fn train(
         None => (0, Vec::new()),
     };
     let stream = SeedStream::new(cfg.seed, "bc-batch");
-    let run_start = Instant::now();
-    let mut window_start = Instant::now();
-    let (mut window_loss, mut window_n) = (0.0, 0usize);
-    let mut last_loss = f64::NAN;
+    let mut log = LossLog::new(history, start, cfg.train_steps, cfg.log_every);
     for step in start..cfg.train_steps {
         let mut rng = stream.rng(step as u64);
         let b = cfg
@@ -370,22 +368,8 @@ pub fn train(
                 "loss is {l} at step {step}; lower learning_rate"
             )));
         }
-        window_loss += l;
-        window_n += 1;
         let done = step + 1;
-        if done % cfg.log_every == 0 || done == cfg.train_steps {
-            last_loss = window_loss / window_n as f64;
-            history.push((done, last_loss));
-            on_progress(&TrainProgress {
-                step: done,
-                total: cfg.train_steps,
-                loss: last_loss,
-                steps_per_sec: window_n as f64 / window_start.elapsed().as_secs_f64().max(1e-9),
-            });
-            window_loss = 0.0;
-            window_n = 0;
-            window_start = Instant::now();
-        }
+        log.record(done, l, on_progress);
         if done % cfg.checkpoint_every == 0 || done == cfg.train_steps {
             checkpoint::save(
                 run_dir,
@@ -397,19 +381,10 @@ pub fn train(
                     adam: &adam,
                 },
             )?;
-            checkpoint::write_log(run_dir, &history)?;
+            checkpoint::write_log(run_dir, log.history())?;
         }
     }
-    if start >= cfg.train_steps && previous.is_some() {
-        last_loss = history.last().map(|h| h.1).unwrap_or(f64::NAN);
-    }
-    let ran = cfg.train_steps.saturating_sub(start);
-    Ok(TrainOutcome {
-        step: cfg.train_steps.max(start),
-        final_loss: last_loss,
-        steps_per_sec: ran as f64 / run_start.elapsed().as_secs_f64().max(1e-9),
-        history,
-    })
+    Ok(log.finish())
 }
 
 /// A trained MLP-policy baseline (BC(P) or MORvS(P)) acting for a batch of preferences.

@@ -149,8 +149,8 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
             ENV,
             label,
             grid.points().to_vec(),
-            meta.region.clone(),
-            meta.dataset_front.clone(),
+            meta.data.region.clone(),
+            meta.data.dataset_front.clone(),
         )?
         .with_rm_reference("complete.safetensors", &complete)?;
         setup.settings = serde_json::json!({"sampling": planner.sampling(), "seeds": a.seeds});

@@ -242,7 +242,7 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
             (Some(other), _) => bail!("--sampler {other}: expected ddim or ddpm"),
         };
         planner.set_sampling(sampler, a.guidance, a.temperature)?;
-        let data = training_data(planner.meta());
+        let data = planner.meta().data.clone();
         let sampling = serde_json::to_value(planner.sampling())?;
         (Box::new(planner), data, sampling)
     };
@@ -280,23 +280,6 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
     print!("{}", report.to_markdown());
     eprintln!("results in {}", a.out.display());
     Ok(report)
-}
-
-/// A planner run's description of its training data (the planner's metadata predates
-/// the shared [`diffmorl_data::TrainingData`] and lists the same fields inline).
-fn training_data(m: &diffmorl_planner::PlannerMeta) -> diffmorl_data::TrainingData {
-    diffmorl_data::TrainingData {
-        env_id: m.env_id.clone(),
-        objective_names: m.objective_names.clone(),
-        obs_dim: m.obs_dim,
-        act_dim: m.act_dim,
-        n_objectives: m.n_objectives,
-        normaliser: m.normaliser.clone(),
-        region: m.region.clone(),
-        dataset_front: m.dataset_front.clone(),
-        dataset_fingerprint: m.dataset_fingerprint,
-        dataset_name: m.dataset_name.clone(),
-    }
 }
 
 /// Runs `seeds` evaluation seeds with a progress bar.

@@ -352,3 +352,73 @@ pub struct TrainOutcome {
     /// (step, loss) history of this run, including resumed parts.
     pub history: Vec<(usize, f64)>,
 }
+
+/// The loss bookkeeping of a training loop: the mean loss of every `log_every` steps (and
+/// of the last, shorter window), reported with its steps/s, and the `(step, loss)` history
+/// that goes into `train_log.csv`.
+pub struct LossLog {
+    history: Vec<(usize, f64)>,
+    total: usize,
+    log_every: usize,
+    started: std::time::Instant,
+    window_start: std::time::Instant,
+    window_sum: f64,
+    window_n: usize,
+    last: f64,
+    first_step: usize,
+}
+
+impl LossLog {
+    /// A log continuing `history` (empty for a new run) from step `start` of `total`.
+    pub fn new(history: Vec<(usize, f64)>, start: usize, total: usize, log_every: usize) -> Self {
+        let now = std::time::Instant::now();
+        Self {
+            last: history.last().map(|h| h.1).unwrap_or(f64::NAN),
+            history,
+            total,
+            log_every: log_every.max(1),
+            started: now,
+            window_start: now,
+            window_sum: 0.0,
+            window_n: 0,
+            first_step: start,
+        }
+    }
+
+    /// Records the loss of step `done − 1` (so `done` steps are complete); at the end of a
+    /// window, appends to the history and calls `on_progress`.
+    pub fn record(&mut self, done: usize, loss: f64, on_progress: &mut dyn FnMut(&TrainProgress)) {
+        self.window_sum += loss;
+        self.window_n += 1;
+        if done % self.log_every == 0 || done == self.total {
+            self.last = self.window_sum / self.window_n as f64;
+            self.history.push((done, self.last));
+            let secs = self.window_start.elapsed().as_secs_f64().max(1e-9);
+            on_progress(&TrainProgress {
+                step: done,
+                total: self.total,
+                loss: self.last,
+                steps_per_sec: self.window_n as f64 / secs,
+            });
+            self.window_sum = 0.0;
+            self.window_n = 0;
+            self.window_start = std::time::Instant::now();
+        }
+    }
+
+    /// The `(step, loss)` history so far.
+    pub fn history(&self) -> &[(usize, f64)] {
+        &self.history
+    }
+
+    /// What the run reports when its loop ends.
+    pub fn finish(self) -> TrainOutcome {
+        let ran = self.total.saturating_sub(self.first_step);
+        TrainOutcome {
+            step: self.total.max(self.first_step),
+            final_loss: self.last,
+            steps_per_sec: ran as f64 / self.started.elapsed().as_secs_f64().max(1e-9),
+            history: self.history,
+        }
+    }
+}

@@ -1,8 +1,7 @@
 //! The planner's checkpoint: the shared format of [`diffmorl_nets::checkpoint`] (model,
 //! EMA and Adam tensors plus JSON metadata) with [`PlannerMeta`] as its metadata.
 
-use diffmorl_core::PreferenceRegion;
-use diffmorl_data::fragments::Normaliser;
+use diffmorl_data::TrainingData;
 use serde::{Deserialize, Serialize};
 
 use crate::PlannerConfig;
@@ -15,31 +14,15 @@ pub use diffmorl_nets::checkpoint::{
 /// A planner checkpoint.
 pub type Checkpoint = diffmorl_nets::checkpoint::Checkpoint<PlannerMeta>;
 
-/// What a trained planner needs besides its weights.
+/// What a trained planner needs besides its weights. The training data's description is
+/// flattened into the same JSON object, so the metadata reads as one flat record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlannerMeta {
     /// Algorithm label (`diffmorl`).
     pub algo: String,
     /// The exact configuration of the run.
     pub config: PlannerConfig,
-    /// Environment id of the training data.
-    pub env_id: String,
-    /// Objective names.
-    pub objective_names: Vec<String>,
-    /// State dimension.
-    pub obs_dim: usize,
-    /// Action dimension.
-    pub act_dim: usize,
-    /// Objectives.
-    pub n_objectives: usize,
-    /// Normalisation of states, actions and returns.
-    pub normaliser: Normaliser,
-    /// Preference range and lacking regions of the training data.
-    pub region: PreferenceRegion,
-    /// Non-dominated returns of the training data (for plots).
-    pub dataset_front: Vec<Vec<f64>>,
-    /// Training data: (trajectories, steps, Σ of all returns) — resuming on other data is refused.
-    pub dataset_fingerprint: (usize, usize, f64),
-    /// Where the training data came from.
-    pub dataset_name: String,
+    /// Task, dimensions, normaliser, preference support and front of the training data.
+    #[serde(flatten)]
+    pub data: TrainingData,
 }

@@ -36,9 +36,9 @@ impl DiffmorlPlanner {
         let mut vs = VarStore::new(device);
         let (unet, diffusion) = build_model(
             &meta.config,
-            meta.obs_dim,
-            meta.act_dim,
-            meta.n_objectives,
+            meta.data.obs_dim,
+            meta.data.act_dim,
+            meta.data.n_objectives,
             &vs,
         )?;
         ckpt.load_into("ema", &mut vs)?;
@@ -104,7 +104,7 @@ impl DiffmorlPlanner {
     pub fn set_return_targets(&mut self, targets: Option<&[Vec<f64>]>) {
         self.targets = targets.map(|t| {
             t.iter()
-                .map(|g| self.meta.normaliser.normalise_return(g))
+                .map(|g| self.meta.data.normaliser.normalise_return(g))
                 .collect()
         });
     }
@@ -118,11 +118,16 @@ impl DiffmorlPlanner {
         prefs: &[&[f64]],
         targets: Option<&[&[f64]]>,
     ) -> Result<Vec<f64>, PlannerError> {
-        let (o, u, k) = (self.meta.obs_dim, self.meta.act_dim, self.meta.n_objectives);
+        let (o, u, k) = (
+            self.meta.data.obs_dim,
+            self.meta.data.act_dim,
+            self.meta.data.n_objectives,
+        );
         let b = prefs.len();
         let mut state = vec![0f32; b * o];
         for i in 0..b {
             self.meta
+                .data
                 .normaliser
                 .normalise_obs_into(&obs[i * o..(i + 1) * o], &mut state[i * o..(i + 1) * o]);
         }
@@ -169,7 +174,7 @@ impl DiffmorlPlanner {
         let a: Vec<f32> = Vec::<f32>::try_from(&first)?;
         let mut out = Vec::with_capacity(b * u);
         for row in a.chunks_exact(u) {
-            out.extend(self.meta.normaliser.denormalise_action(row));
+            out.extend(self.meta.data.normaliser.denormalise_action(row));
         }
         Ok(out)
     }

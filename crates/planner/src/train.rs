@@ -6,12 +6,11 @@
 //! at step s therefore continues exactly as if it had not stopped.
 
 use std::path::Path;
-use std::time::Instant;
 
 use diffmorl_core::seed::splitmix64;
-use diffmorl_core::{PreferenceRegion, SeedStream};
-use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, Normaliser};
-use diffmorl_data::Dataset;
+use diffmorl_core::SeedStream;
+use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler};
+use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_diffusion::{DiffusionConfig, Ema, GaussianDiffusion, NoiseRng};
 use diffmorl_nets::{Condition, TemporalUnet, UnetConfig};
 use tch::{nn::VarStore, Device, Kind, Tensor};
@@ -20,7 +19,7 @@ use crate::checkpoint::{self, Checkpoint, CheckpointParts, PlannerMeta};
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
 
-pub use diffmorl_nets::checkpoint::{TrainOutcome, TrainProgress};
+pub use diffmorl_nets::checkpoint::{LossLog, TrainOutcome, TrainProgress};
 
 /// The network and diffusion process of `cfg` for a task with these dimensions.
 pub fn build_model(
@@ -88,15 +87,6 @@ pub fn train(
     cfg.validate()?;
     let previous: Option<Checkpoint> = checkpoint::open_run(run_dir, resume)?;
     let m = dataset.meta();
-    let env_id = m.env_id.clone().ok_or_else(|| {
-        PlannerError::Config("the dataset records no environment id; cannot plan on it".into())
-    })?;
-    let (pref_min, pref_max) = dataset.preference_range();
-    let returns = dataset.returns();
-    let front: Vec<Vec<f64>> = diffmorl_metrics::non_dominated(&returns)
-        .into_iter()
-        .map(|i| returns[i].clone())
-        .collect();
     let meta = match &previous {
         Some(p) => {
             let mut same = p.meta.config.clone();
@@ -107,11 +97,11 @@ pub fn train(
                     p.path.display()
                 )));
             }
-            if p.meta.dataset_fingerprint != dataset.fingerprint() {
+            if p.meta.data.dataset_fingerprint != dataset.fingerprint() {
                 return Err(PlannerError::Checkpoint(format!(
                     "--resume: the dataset differs from the one {} was trained on ({})",
                     p.path.display(),
-                    p.meta.dataset_name
+                    p.meta.data.dataset_name
                 )));
             }
             PlannerMeta {
@@ -122,27 +112,14 @@ pub fn train(
         None => PlannerMeta {
             algo: "diffmorl".into(),
             config: cfg.clone(),
-            env_id,
-            objective_names: m.objective_names.clone(),
-            obs_dim: m.obs_dim,
-            act_dim: m.act_dim,
-            n_objectives: m.n_objectives,
-            normaliser: Normaliser::fit(dataset, cfg.state_scaling),
-            region: PreferenceRegion {
-                pref_min,
-                pref_max,
-                lacking: m.lacking.clone(),
-            },
-            dataset_front: front,
-            dataset_fingerprint: dataset.fingerprint(),
-            dataset_name: dataset_name.to_string(),
+            data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
         },
     };
     checkpoint::write_config(run_dir, &meta.config)?;
 
     let sampler = FragmentSampler::new(
         dataset,
-        &meta.normaliser,
+        &meta.data.normaliser,
         FragmentConfig {
             horizon: cfg.horizon,
             return_label: cfg.return_label,
@@ -159,7 +136,7 @@ pub fn train(
         .collect();
     params.sort_by(|a, b| a.0.cmp(&b.0));
     let mut adam = Adam::new(params, cfg.learning_rate);
-    let (mut ema, start, mut history) = match &previous {
+    let (mut ema, start, history) = match &previous {
         Some(p) => {
             // Build the EMA from the saved average, then restore the live weights.
             p.load_into("ema", &mut vs)?;
@@ -171,10 +148,7 @@ pub fn train(
         None => (Ema::new(&vs, cfg.ema.clone())?, 0, Vec::new()),
     };
     let batch_stream = SeedStream::new(cfg.seed, "batch");
-    let run_start = Instant::now();
-    let mut window_start = Instant::now();
-    let (mut window_loss, mut window_n) = (0.0, 0usize);
-    let mut last_loss = f64::NAN;
+    let mut log = LossLog::new(history, start, cfg.train_steps, cfg.log_every);
     for step in start..cfg.train_steps {
         let mut rng = batch_stream.rng(step as u64);
         let batch =
@@ -194,22 +168,8 @@ pub fn train(
                 "loss is {l} at step {step}; lower learning_rate"
             )));
         }
-        window_loss += l;
-        window_n += 1;
         let done = step + 1;
-        if done % cfg.log_every == 0 || done == cfg.train_steps {
-            last_loss = window_loss / window_n as f64;
-            history.push((done, last_loss));
-            on_progress(&TrainProgress {
-                step: done,
-                total: cfg.train_steps,
-                loss: last_loss,
-                steps_per_sec: window_n as f64 / window_start.elapsed().as_secs_f64().max(1e-9),
-            });
-            window_loss = 0.0;
-            window_n = 0;
-            window_start = Instant::now();
-        }
+        log.record(done, l, on_progress);
         if done % cfg.checkpoint_every == 0 || done == cfg.train_steps {
             checkpoint::save(
                 run_dir,
@@ -221,17 +181,8 @@ pub fn train(
                     adam: &adam,
                 },
             )?;
-            checkpoint::write_log(run_dir, &history)?;
+            checkpoint::write_log(run_dir, log.history())?;
         }
     }
-    if start >= cfg.train_steps && previous.is_some() {
-        last_loss = history.last().map(|h| h.1).unwrap_or(f64::NAN);
-    }
-    let ran = cfg.train_steps.saturating_sub(start);
-    Ok(TrainOutcome {
-        step: cfg.train_steps.max(start),
-        final_loss: last_loss,
-        steps_per_sec: ran as f64 / run_start.elapsed().as_secs_f64().max(1e-9),
-        history,
-    })
+    Ok(log.finish())
 }
