@@ -2,7 +2,7 @@
 //!
 //! - [`MoEnv`]: the environment trait (reset with a seed, step with a continuous action,
 //!   vector reward). Object safe, so the registry can hand out `Box<dyn MoEnv>` for the
-//!   built-in tasks here and for the MuJoCo tasks that a later feature adds.
+//!   built-in tasks and the MuJoCo tasks alike.
 //! - [`make_env`] / [`env_ids`]: the registry of environment ids.
 //! - [`VecEnv`]: many copies stepped in parallel (one per evaluated preference), with
 //!   per-environment undiscounted return vectors.
@@ -13,6 +13,8 @@
 //!   - [`point_mass`]: `MO-PointMass`, a small continuous-control task with a concave front.
 //! - [`policy`]: behaviour policies for dataset collection ([`Policy`], [`behaviour_policy`])
 //!   and a single-episode rollout helper.
+//! - `mujoco` (cargo feature `mujoco`): the six D4MORL MuJoCo tasks on MuJoCo 3.17 through
+//!   `mujoco-rs`, with the project's own MJCF models.
 //!
 //! Everything is deterministic given the seeds passed to [`MoEnv::reset`] and to the
 //! policies' generators; nothing reads global randomness.
