@@ -6,7 +6,7 @@
 //!   JSON header, memory-mapped on load),
 //! - read from and written to D4MORL pickles ([`d4morl`], through the data-only
 //!   [`pickle`] reader that never runs code),
-//! - collected from any behaviour policy on any environment ([`collect`]),
+//! - collected from any behaviour policy on any environment ([`collect()`]),
 //! - made incomplete by removing preference regions ([`incomplete`]),
 //! - summarised ([`stats`]: sizes, R_max, preference coverage, behaviour HV/SP).
 //!

@@ -10,7 +10,7 @@
 //! | `next_observations` | F32 | [N, obs_dim] |
 //! | `actions` | F32 | [N, act_dim] |
 //! | `raw_rewards` | F64 | [N, n] |
-//! | `terminals` | U8 | [N] (0 or 1) |
+//! | `terminals` | U8 | \[N\] (0 or 1) |
 //!
 //! `__metadata__` holds `format = "diffmorl-dataset"`, `version = "1"` and `meta`, the
 //! JSON of [`DatasetMeta`] (env id, dimensions, objective names, lacking region).

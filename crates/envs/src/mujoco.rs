@@ -11,15 +11,15 @@
 //!
 //! | id | dt (timestep × skip) | observation | action range | objectives per step | terminates |
 //! |---|---|---|---|---|---|
-//! | `MO-HalfCheetah-v2` | 0.01 × 5 | qpos[1:] ‖ qvel (17) | ±1 (6) | run = min(4, Δx/dt) + 1; energy = 5 − Σa² | \|qpos[2]\| ≥ 50° |
-//! | `MO-Hopper-v2` | 0.002 × 5 | qpos[1:] ‖ clip(qvel, ±10) (11) | ±2, ±2, ±4 | o = 1 − 2e-4·Σa²; run = 1.5·Δx/dt + o; jump = 12·(qpos[1] − 1.25) + o | unhealthy |
-//! | `MO-Hopper-v3` | as Hopper | 11 | as Hopper | run = 1.5·Δx/dt + 1; jump = 12·(qpos[1] − 1.25) + 1; energy = 5 − Σa² | unhealthy |
-//! | `MO-Walker2d-v2` | 0.002 × 4 | qpos[1:] ‖ clip(qvel, ±10) (17) | ±1 (6) | run = Δx/dt + 1; energy = 5 − Σa² | not (0.8 < qpos[1] < 2 and −1 < qpos[2] < 1) |
-//! | `MO-Ant-v2` | 0.01 × 5 | qpos[2:] ‖ qvel (27) | ±1 (8) | o = 1 − 0.5·Σa²; x = Δx/dt + o; y = Δy/dt + o | state not finite |
-//! | `MO-Swimmer-v2` | 0.01 × 4 | qpos[2:] ‖ qvel (8) | ±1 (2) | run = Δx/dt; energy = 0.3 − 0.15·Σa² | never |
+//! | `MO-HalfCheetah-v2` | 0.01 × 5 | qpos\[1:\] ‖ qvel (17) | ±1 (6) | run = min(4, Δx/dt) + 1; energy = 5 − Σa² | \|qpos\[2\]\| ≥ 50° |
+//! | `MO-Hopper-v2` | 0.002 × 5 | qpos\[1:\] ‖ clip(qvel, ±10) (11) | ±2, ±2, ±4 | o = 1 − 2e-4·Σa²; run = 1.5·Δx/dt + o; jump = 12·(qpos\[1\] − 1.25) + o | unhealthy |
+//! | `MO-Hopper-v3` | as Hopper | 11 | as Hopper | run = 1.5·Δx/dt + 1; jump = 12·(qpos\[1\] − 1.25) + 1; energy = 5 − Σa² | unhealthy |
+//! | `MO-Walker2d-v2` | 0.002 × 4 | qpos\[1:\] ‖ clip(qvel, ±10) (17) | ±1 (6) | run = Δx/dt + 1; energy = 5 − Σa² | not (0.8 < qpos\[1\] < 2 and −1 < qpos\[2\] < 1) |
+//! | `MO-Ant-v2` | 0.01 × 5 | qpos\[2:\] ‖ qvel (27) | ±1 (8) | o = 1 − 0.5·Σa²; x = Δx/dt + o; y = Δy/dt + o | state not finite |
+//! | `MO-Swimmer-v2` | 0.01 × 4 | qpos\[2:\] ‖ qvel (8) | ±1 (2) | run = Δx/dt; energy = 0.3 − 0.15·Σa² | never |
 //!
-//! Hopper is healthy iff `state[1] > 0.4` and `|state[2..6]| < π/2` element-wise, with
-//! `state = [qpos, qvel]`. `a` is the clipped action. Δx is the change of `qpos[0]` over
+//! Hopper is healthy iff `state\[1\] > 0.4` and `|state\[2..6\]| < π/2` element-wise, with
+//! `state = \[qpos, qvel\]`. `a` is the clipped action. Δx is the change of `qpos\[0\]` over
 //! one environment step; for the Ant it is the torso body's position as Gym's
 //! `get_body_com` reads it (`xpos`, which after `mj_step` still holds the kinematics of
 //! the last substep's start — the one-substep lag D4MORL's numbers were recorded with).
