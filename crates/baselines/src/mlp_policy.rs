@@ -262,19 +262,14 @@ pub fn train(
             }
             let mut same = p.meta.config.clone();
             same.train_steps = cfg.train_steps;
-            if &same != cfg {
-                return Err(BaselineError::Config(format!(
-                    "--resume: the configuration differs from the one {} was trained with (only train_steps may change)",
-                    p.path.display()
-                )));
-            }
-            if p.meta.data.dataset_fingerprint != dataset.fingerprint() {
-                return Err(BaselineError::Config(format!(
-                    "--resume: the dataset differs from the one {} was trained on ({})",
-                    p.path.display(),
-                    p.meta.data.dataset_name
-                )));
-            }
+            checkpoint::ensure_resumable(
+                &p.path,
+                &same,
+                cfg,
+                p.meta.data.dataset_fingerprint,
+                &p.meta.data.dataset_name,
+                dataset.fingerprint(),
+            )?;
             MlpPolicyMeta {
                 config: cfg.clone(),
                 ..p.meta.clone()

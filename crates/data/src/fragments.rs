@@ -315,7 +315,14 @@ impl FragmentSampler {
                 .flat_map(|g| norm.normalise_return(g))
                 .map(|v| v as f32)
                 .collect(),
-            ReturnLabel::ToGo { gamma } => {
+            ReturnLabel::ToGo { .. } | ReturnLabel::AverageToGo { .. } => {
+                // One backward pass per trajectory: the (discounted) sum to go, then, for
+                // the average, divided by the steps left and projected over the horizon.
+                let (gamma, average_over) = match cfg.return_label {
+                    ReturnLabel::ToGo { gamma } => (gamma, None),
+                    ReturnLabel::AverageToGo { horizon } => (1.0, Some(horizon as f64)),
+                    ReturnLabel::Trajectory => unreachable!("handled above"),
+                };
                 let mut out = vec![0f32; dataset.n_steps() * n];
                 let rew = dataset.raw_rewards();
                 for w in dataset.offsets().windows(2) {
@@ -324,26 +331,16 @@ impl FragmentSampler {
                         for k in 0..n {
                             acc[k] = rew[s * n + k] + gamma * acc[k];
                         }
-                        for (k, v) in norm.normalise_return(&acc).into_iter().enumerate() {
-                            out[s * n + k] = v as f32;
-                        }
-                    }
-                }
-                out
-            }
-            ReturnLabel::AverageToGo { horizon } => {
-                let mut out = vec![0f32; dataset.n_steps() * n];
-                let rew = dataset.raw_rewards();
-                for w in dataset.offsets().windows(2) {
-                    let mut acc = vec![0.0f64; n];
-                    for s in (w[0]..w[1]).rev() {
-                        for k in 0..n {
-                            acc[k] += rew[s * n + k];
-                        }
-                        let remaining = (w[1] - s) as f64;
-                        let projected: Vec<f64> =
-                            acc.iter().map(|g| g / remaining * horizon as f64).collect();
-                        for (k, v) in norm.normalise_return(&projected).into_iter().enumerate() {
+                        let label = match average_over {
+                            None => norm.normalise_return(&acc),
+                            Some(h) => {
+                                let remaining = (w[1] - s) as f64;
+                                let projected: Vec<f64> =
+                                    acc.iter().map(|g| g / remaining * h).collect();
+                                norm.normalise_return(&projected)
+                            }
+                        };
+                        for (k, v) in label.into_iter().enumerate() {
                             out[s * n + k] = v as f32;
                         }
                     }

@@ -277,6 +277,37 @@ impl PgmorlPolicies {
         best.1
     }
 
+    /// Checks that the policies act on `spec`'s task: the file's metadata names no other
+    /// environment, and observation, action and objective counts match.
+    ///
+    /// # Errors
+    /// A mismatch, naming both sides.
+    pub fn check_fits(&self, spec: &diffmorl_envs::EnvSpec) -> Result<(), DataError> {
+        if let Some(id) = &self.env_id {
+            if id != &spec.id {
+                return Err(DataError::Argument(format!(
+                    "the policy file is for {id}, not {}",
+                    spec.id
+                )));
+            }
+        }
+        if (self.obs_dim, self.act_dim, self.n_obj)
+            != (spec.obs_dim, spec.act_dim, spec.n_objectives)
+        {
+            return Err(DataError::Argument(format!(
+                "policies have obs {} act {} objectives {}, but {} has {} {} {}",
+                self.obs_dim,
+                self.act_dim,
+                self.n_obj,
+                spec.id,
+                spec.obs_dim,
+                spec.act_dim,
+                spec.n_objectives
+            )));
+        }
+        Ok(())
+    }
+
     /// Policy `p`'s deterministic action for observation `obs`, written into `out`.
     ///
     /// # Panics
@@ -413,28 +444,7 @@ impl<'a> D4morlBehaviour<'a> {
         spec: &diffmorl_envs::EnvSpec,
         quality: Quality,
     ) -> Result<Self, DataError> {
-        if let Some(id) = &policies.env_id {
-            if id != &spec.id {
-                return Err(DataError::Argument(format!(
-                    "the policy file is for {id}, not {}",
-                    spec.id
-                )));
-            }
-        }
-        if (policies.obs_dim, policies.act_dim, policies.n_obj)
-            != (spec.obs_dim, spec.act_dim, spec.n_objectives)
-        {
-            return Err(DataError::Argument(format!(
-                "policies have obs {} act {} objectives {}, but {} has {} {} {}",
-                policies.obs_dim,
-                policies.act_dim,
-                policies.n_obj,
-                spec.id,
-                spec.obs_dim,
-                spec.act_dim,
-                spec.n_objectives
-            )));
-        }
+        policies.check_fits(spec)?;
         Ok(Self {
             policies,
             quality,
@@ -576,7 +586,7 @@ pub fn replay(
 ) -> Result<Vec<ReplayRow>, DataError> {
     use rayon::prelude::*;
     let env = make_env().map_err(|e| DataError::Argument(e.to_string()))?;
-    D4morlBehaviour::new(policies, env.spec(), Quality::Expert)?;
+    policies.check_fits(env.spec())?;
     if episodes == 0 {
         return Err(DataError::Argument(
             "replay needs at least one episode per policy".into(),

@@ -490,24 +490,21 @@ impl MoEnv for MujocoEnv {
                 0.0
             }
         };
-        let qpos: Vec<f64> = self
-            .init_qpos
-            .iter()
-            .map(|q| q + uniform(&mut rng))
-            .collect();
-        let qvel: Vec<f64> = self
-            .init_qvel
-            .iter()
-            .map(|v| match self.task.velocity_noise() {
-                VelocityNoise::Uniform => v + uniform(&mut rng),
-                VelocityNoise::Gaussian => v + c * rng.sample::<f64, _>(StandardNormal),
-            })
-            .collect();
-        self.data.qpos_mut().copy_from_slice(&qpos);
+        // Noise is drawn for qpos first, then qvel, straight into MuJoCo's arrays.
+        for (q, q0) in self.data.qpos_mut().iter_mut().zip(&self.init_qpos) {
+            *q = q0 + uniform(&mut rng);
+        }
         if matches!(self.task, Task::Hopper | Task::Hopper3) {
             self.data.qpos_mut()[1] = self.init_qpos[1];
         }
-        self.data.qvel_mut().copy_from_slice(&qvel);
+        let gaussian = self.task.velocity_noise() == VelocityNoise::Gaussian;
+        for (v, v0) in self.data.qvel_mut().iter_mut().zip(&self.init_qvel) {
+            *v = if gaussian {
+                v0 + c * rng.sample::<f64, _>(StandardNormal)
+            } else {
+                v0 + uniform(&mut rng)
+            };
+        }
         self.data.forward();
         self.t = 0;
         self.write_obs(obs);

@@ -422,3 +422,29 @@ impl LossLog {
         }
     }
 }
+
+/// The checks of `--resume`: the configuration may differ from the checkpoint's only in
+/// its step count (`saved_with_new_steps` is the saved configuration with the new
+/// `train_steps` put in), and the training data must have the recorded fingerprint.
+pub fn ensure_resumable<C: PartialEq>(
+    checkpoint_path: &Path,
+    saved_with_new_steps: &C,
+    config: &C,
+    saved_fingerprint: (usize, usize, f64),
+    dataset_name: &str,
+    fingerprint: (usize, usize, f64),
+) -> Result<(), CheckpointError> {
+    if saved_with_new_steps != config {
+        return Err(CheckpointError(format!(
+            "--resume: the configuration differs from the one {} was trained with (only train_steps may change)",
+            checkpoint_path.display()
+        )));
+    }
+    if saved_fingerprint != fingerprint {
+        return Err(CheckpointError(format!(
+            "--resume: the dataset differs from the one {} was trained on ({dataset_name})",
+            checkpoint_path.display()
+        )));
+    }
+    Ok(())
+}

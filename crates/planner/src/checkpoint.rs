@@ -7,8 +7,8 @@ use serde::{Deserialize, Serialize};
 use crate::PlannerConfig;
 
 pub use diffmorl_nets::checkpoint::{
-    open_run, read_log, restore_adam, save, write_config, write_log, CheckpointParts,
-    CHECKPOINT_FILE, FORMAT_NAME, FORMAT_VERSION,
+    ensure_resumable, open_run, read_log, restore_adam, save, write_config, write_log,
+    CheckpointParts, CHECKPOINT_FILE, FORMAT_NAME, FORMAT_VERSION,
 };
 
 /// A planner checkpoint.
