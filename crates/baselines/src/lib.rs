@@ -7,7 +7,10 @@
 //! (MODT(P), CQL(P), MODULI) are a later milestone.
 #![warn(missing_docs)]
 
+pub mod cql;
 pub mod mlp_policy;
+pub mod modt;
+pub mod moduli;
 
 pub use mlp_policy::{MlpPolicy, MlpPolicyConfig, PolicyKind};
 

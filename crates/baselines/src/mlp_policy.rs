@@ -294,16 +294,16 @@ pub fn train(
     let sampler = FragmentSampler::new(
         dataset,
         &meta.data.normaliser,
-        FragmentConfig {
-            horizon: 1,
-            return_label: if kind.conditions_on_return() {
+        FragmentConfig::new(
+            1,
+            if kind.conditions_on_return() {
                 ReturnLabel::AverageToGo {
                     horizon: meta.horizon,
                 }
             } else {
                 ReturnLabel::Trajectory
             },
-        },
+        ),
     )?;
     let mut meta = meta;
     if kind.conditions_on_return() {

@@ -272,10 +272,7 @@ fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
         let sampler = FragmentSampler::new(
             &data,
             &norm,
-            FragmentConfig {
-                horizon: cfg.horizon,
-                return_label: cfg.return_label,
-            },
+            FragmentConfig::new(cfg.horizon, cfg.return_label),
         )?;
         let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
         named.sort_by(|x, y| x.0.cmp(&y.0));

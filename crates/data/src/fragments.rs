@@ -196,6 +196,30 @@ pub struct FragmentConfig {
     pub horizon: usize,
     /// Return label.
     pub return_label: ReturnLabel,
+    /// Also fill the per-row labels of [`Batch`] (`row_ret`, `reward`, `timestep`,
+    /// `done`), which sequence and value-based baselines need (MODT(P)'s return-to-go per
+    /// token, CQL(P)'s transitions). Off: those buffers stay empty.
+    #[serde(default)]
+    pub row_labels: bool,
+}
+
+impl FragmentConfig {
+    /// Fragments of `horizon` rows labelled by `return_label`, without per-row labels.
+    pub fn new(horizon: usize, return_label: ReturnLabel) -> Self {
+        Self {
+            horizon,
+            return_label,
+            row_labels: false,
+        }
+    }
+
+    /// The same with per-row labels on.
+    pub fn with_row_labels(self) -> Self {
+        Self {
+            row_labels: true,
+            ..self
+        }
+    }
 }
 
 /// A batch of samples, row-major f32 buffers ready to become tensors.
@@ -219,6 +243,22 @@ pub struct Batch {
     pub preference: Vec<f32>,
     /// Normalised return labels R `[size, n_objectives]` (the condition is ω ⊙ R).
     pub ret: Vec<f32>,
+    /// Per-row labels, filled only when the sampler's [`FragmentConfig::row_labels`] is on
+    /// (empty otherwise); padded rows repeat the last real row's values with reward 0.
+    ///
+    /// `row_ret` `[size, horizon, n_objectives]`: the return label of each row's own step
+    /// (for [`ReturnLabel::Trajectory`] the trajectory's return on every row).
+    pub row_ret: Vec<f32>,
+    /// `[size, horizon, n_objectives]`: the step's raw reward vector scaled by
+    /// T / (R_max − R_low) per objective (T the longest trajectory), so that a trajectory's
+    /// *average* scaled reward lies on the return labels' scale (1 = the best return).
+    pub reward: Vec<f32>,
+    /// `[size, horizon]`: the row's step index within its trajectory (0-based).
+    pub timestep: Vec<f32>,
+    /// `[size, horizon]`: 1 where the trajectory truly terminates after this row's step
+    /// (its terminal flag is set and it is shorter than the longest trajectory, so a
+    /// time-out is not a termination), else 0.
+    pub done: Vec<f32>,
 }
 
 impl Batch {
@@ -235,6 +275,10 @@ impl Batch {
             mask: Vec::new(),
             preference: Vec::new(),
             ret: Vec::new(),
+            row_ret: Vec::new(),
+            reward: Vec::new(),
+            timestep: Vec::new(),
+            done: Vec::new(),
             ..*self
         }
     }
@@ -252,6 +296,17 @@ impl Batch {
         self.preference
             .extend_from_slice(&other.preference[i * n..(i + 1) * n]);
         self.ret.extend_from_slice(&other.ret[i * n..(i + 1) * n]);
+        if !other.timestep.is_empty() {
+            let rn = hs * n;
+            self.row_ret
+                .extend_from_slice(&other.row_ret[i * rn..(i + 1) * rn]);
+            self.reward
+                .extend_from_slice(&other.reward[i * rn..(i + 1) * rn]);
+            self.timestep
+                .extend_from_slice(&other.timestep[i * hs..(i + 1) * hs]);
+            self.done
+                .extend_from_slice(&other.done[i * hs..(i + 1) * hs]);
+        }
         self.size += 1;
     }
 
@@ -281,6 +336,10 @@ pub struct FragmentSampler {
     preferences: Vec<f32>,
     /// Per trajectory (Trajectory label) or per step (ToGo label), normalised.
     labels: Vec<f32>,
+    /// Per step, when row labels are on: scaled rewards (see [`Batch::reward`]).
+    rewards: Vec<f32>,
+    /// Per step, when row labels are on: 1 at a true termination.
+    done: Vec<f32>,
 }
 
 impl FragmentSampler {
@@ -348,6 +407,38 @@ impl FragmentSampler {
                 out
             }
         };
+        let (rewards, done) = if cfg.row_labels {
+            let longest = dataset
+                .offsets()
+                .windows(2)
+                .map(|w| w[1] - w[0])
+                .max()
+                .unwrap_or(1);
+            let scale: Vec<f64> = (0..n)
+                .map(|k| {
+                    let span = norm.r_max[k] - norm.ret_low[k];
+                    if span.abs() > 1e-12 {
+                        longest as f64 / span
+                    } else {
+                        1.0
+                    }
+                })
+                .collect();
+            let rewards = dataset
+                .raw_rewards()
+                .chunks_exact(n)
+                .flat_map(|r| r.iter().zip(&scale).map(|(v, s)| (v * s) as f32))
+                .collect();
+            let mut done = vec![0f32; dataset.n_steps()];
+            for w in dataset.offsets().windows(2) {
+                if w[1] - w[0] < longest && dataset.terminals()[w[1] - 1] {
+                    done[w[1] - 1] = 1.0;
+                }
+            }
+            (rewards, done)
+        } else {
+            (Vec::new(), Vec::new())
+        };
         Ok(Self {
             cfg,
             obs_dim: o,
@@ -358,6 +449,8 @@ impl FragmentSampler {
             rows,
             preferences: dataset.preferences().iter().map(|&p| p as f32).collect(),
             labels,
+            rewards,
+            done,
         })
     }
 
@@ -409,6 +502,30 @@ impl FragmentSampler {
         batch
             .ret
             .extend_from_slice(&self.labels[label_row * n..(label_row + 1) * n]);
+        if self.cfg.row_labels {
+            let first = self.offsets[traj];
+            for r in 0..h {
+                // Padding repeats the last real step's labels, earning nothing.
+                let s = start + r.min(real - 1);
+                let row = match self.cfg.return_label {
+                    ReturnLabel::Trajectory => traj,
+                    _ => s,
+                };
+                batch
+                    .row_ret
+                    .extend_from_slice(&self.labels[row * n..(row + 1) * n]);
+                if r < real {
+                    batch
+                        .reward
+                        .extend_from_slice(&self.rewards[s * n..(s + 1) * n]);
+                    batch.done.push(self.done[s]);
+                } else {
+                    batch.reward.extend(std::iter::repeat_n(0f32, n));
+                    batch.done.push(0.0);
+                }
+                batch.timestep.push((s - first) as f32);
+            }
+        }
         batch.size += 1;
     }
 
@@ -424,6 +541,10 @@ impl FragmentSampler {
             mask: Vec::new(),
             preference: Vec::new(),
             ret: Vec::new(),
+            row_ret: Vec::new(),
+            reward: Vec::new(),
+            timestep: Vec::new(),
+            done: Vec::new(),
         }
     }
 
@@ -468,15 +589,8 @@ mod tests {
     fn fragments_pad_and_mask_at_the_end() {
         let d = toy(4); // lengths 1, 2, 3, 4
         let norm = Normaliser::fit(&d, StateScaling::MinMax);
-        let s = FragmentSampler::new(
-            &d,
-            &norm,
-            FragmentConfig {
-                horizon: 3,
-                return_label: ReturnLabel::Trajectory,
-            },
-        )
-        .unwrap();
+        let s = FragmentSampler::new(&d, &norm, FragmentConfig::new(3, ReturnLabel::Trajectory))
+            .unwrap();
         let mut b = s.empty_batch();
         // Global step 4 is trajectory 2, local step 1 (trajectory 2 = steps 3..6).
         s.push_fragment(4, &mut b);
@@ -501,10 +615,7 @@ mod tests {
         let s = FragmentSampler::new(
             &d,
             &norm,
-            FragmentConfig {
-                horizon: 2,
-                return_label: ReturnLabel::ToGo { gamma: 1.0 },
-            },
+            FragmentConfig::new(2, ReturnLabel::ToGo { gamma: 1.0 }),
         )
         .unwrap();
         let mut b = s.empty_batch();
@@ -525,10 +636,7 @@ mod tests {
         let s = FragmentSampler::new(
             &d,
             &norm,
-            FragmentConfig {
-                horizon: 1,
-                return_label: ReturnLabel::AverageToGo { horizon: 10 },
-            },
+            FragmentConfig::new(1, ReturnLabel::AverageToGo { horizon: 10 }),
         )
         .unwrap();
         let mut b = s.empty_batch();
@@ -544,18 +652,53 @@ mod tests {
     }
 
     #[test]
-    fn same_seed_same_batch_and_length_weighting() {
-        let d = toy(4);
+    fn row_labels_give_each_row_its_return_to_go_reward_timestep_and_termination() {
+        let d = toy(4); // lengths 1..4; trajectory i earns (i/3, 1 − i/3) per step
         let norm = Normaliser::fit(&d, StateScaling::MinMax);
+        assert!((norm.r_max[0] - 4.0).abs() < 1e-12 && (norm.r_max[1] - 4.0 / 3.0).abs() < 1e-12);
         let s = FragmentSampler::new(
             &d,
             &norm,
-            FragmentConfig {
-                horizon: 2,
-                return_label: ReturnLabel::Trajectory,
-            },
+            FragmentConfig::new(3, ReturnLabel::ToGo { gamma: 1.0 }).with_row_labels(),
         )
         .unwrap();
+        let mut b = s.empty_batch();
+        // Trajectory 2 (steps 3..6) from local step 1: two real rows, one padded.
+        s.push_fragment(4, &mut b);
+        assert_eq!(b.timestep, vec![1.0, 2.0, 2.0]);
+        // Trajectories of length 1..3 < 4 end in a termination; padding earns nothing.
+        assert_eq!(b.done, vec![0.0, 1.0, 0.0]);
+        // Rewards × T / R_max: (2/3 · 4/4, 1/3 · 4/(4/3)).
+        let want = [2.0 / 3.0, 1.0, 2.0 / 3.0, 1.0, 0.0, 0.0];
+        for (got, want) in b.reward.iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{:?}", b.reward);
+        }
+        // To-go from local steps 1, 2, 2: (4/3, 2/3) and (2/3, 1/3) over R_max.
+        let want = [1.0 / 3.0, 0.5, 1.0 / 6.0, 0.25, 1.0 / 6.0, 0.25];
+        for (got, want) in b.row_ret.iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{:?}", b.row_ret);
+        }
+        assert_eq!(&b.ret[..], &b.row_ret[..2], "the fragment label is row 0's");
+        // The longest trajectory times out: no termination anywhere in it.
+        let mut b = s.empty_batch();
+        s.push_fragment(6, &mut b);
+        assert_eq!(b.done, vec![0.0, 0.0, 0.0]);
+        // Off by default: the buffers stay empty, and cloning a sample keeps them.
+        let plain =
+            FragmentSampler::new(&d, &norm, FragmentConfig::new(3, ReturnLabel::Trajectory))
+                .unwrap()
+                .sample(4, &mut SeedStream::new(1, "b").rng(0));
+        assert!(plain.row_ret.is_empty() && plain.timestep.is_empty());
+        let big = s.sample(8, &mut SeedStream::new(1, "b").rng(0));
+        assert_eq!(big.clone_sample(3).timestep, big.timestep[9..12].to_vec());
+    }
+
+    #[test]
+    fn same_seed_same_batch_and_length_weighting() {
+        let d = toy(4);
+        let norm = Normaliser::fit(&d, StateScaling::MinMax);
+        let s = FragmentSampler::new(&d, &norm, FragmentConfig::new(2, ReturnLabel::Trajectory))
+            .unwrap();
         let a = s.sample(64, &mut SeedStream::new(1, "b").rng(0));
         let b = s.sample(64, &mut SeedStream::new(1, "b").rng(0));
         assert_eq!(a, b);

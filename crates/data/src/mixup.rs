@@ -135,6 +135,15 @@ fn mixup(mut batch: Batch, cfg: &MixupConfig, extra: usize, rng: &mut Rng) -> Ba
         mix(&mut batch.x, xs);
         mix(&mut batch.preference, n);
         mix(&mut batch.ret, n);
+        if !batch.timestep.is_empty() {
+            // Per-row labels mix with the same λ: one mechanism for every baseline's
+            // batches (MODT(P)'s returns-to-go and timesteps, CQL(P)'s rewards and
+            // termination flags, which become soft).
+            mix(&mut batch.row_ret, h * n);
+            mix(&mut batch.reward, h * n);
+            mix(&mut batch.timestep, h);
+            mix(&mut batch.done, h);
+        }
         for r in 0..h {
             let m = batch.mask[i * h + r] * batch.mask[j * h + r];
             batch.mask.push(m);
@@ -193,6 +202,10 @@ mod tests {
                 .flat_map(|i| [i as f32 / size as f32, 1.0 - i as f32 / size as f32])
                 .collect(),
             ret: (0..size).flat_map(|i| [i as f32, 2.0 * i as f32]).collect(),
+            row_ret: Vec::new(),
+            reward: Vec::new(),
+            timestep: Vec::new(),
+            done: Vec::new(),
         }
     }
 
@@ -257,6 +270,37 @@ mod tests {
         distinct.sort_by(f32::total_cmp);
         distinct.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
         assert!(distinct.len() <= 4, "{distinct:?}");
+    }
+
+    #[test]
+    fn per_row_labels_mix_with_the_same_lambda() {
+        let mut b = batch(16);
+        let h = b.horizon;
+        // Per-row values of sample k are the constant k, like its x.
+        b.row_ret = (0..16 * h * 2).map(|k| (k / (h * 2)) as f32).collect();
+        b.reward = b.row_ret.iter().map(|v| 3.0 * v).collect();
+        b.timestep = (0..16 * h).map(|k| (k / h) as f32).collect();
+        b.done = b.timestep.iter().map(|v| v / 10.0).collect();
+        let out = mixup(
+            b,
+            &MixupConfig::default(),
+            8,
+            &mut SeedStream::new(8, "m").rng(0),
+        );
+        assert_eq!(out.size, 24);
+        assert_eq!(out.row_ret.len(), 24 * h * 2);
+        assert_eq!(out.done.len(), 24 * h);
+        for s in 16..24 {
+            let x = out.x[s * 6];
+            for r in 0..h {
+                assert!((out.timestep[s * h + r] - x).abs() < 1e-4);
+                assert!((out.done[s * h + r] - x / 10.0).abs() < 1e-4);
+                for k in 0..2 {
+                    assert!((out.row_ret[(s * h + r) * 2 + k] - x).abs() < 1e-4);
+                    assert!((out.reward[(s * h + r) * 2 + k] - 3.0 * x).abs() < 1e-3);
+                }
+            }
+        }
     }
 
     #[test]

@@ -115,10 +115,7 @@ pub fn train(
     let sampler = FragmentSampler::new(
         dataset,
         &meta.data.normaliser,
-        FragmentConfig {
-            horizon: cfg.horizon,
-            return_label: cfg.return_label,
-        },
+        FragmentConfig::new(cfg.horizon, cfg.return_label),
     )?;
     let mut vs = VarStore::new(device);
     let (unet, diffusion) = diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {

@@ -1,0 +1,1 @@
+//! MODT(P): the Decision Transformer baseline (work in progress).

@@ -1,0 +1,1 @@
+//! MODULI: state-only diffusion planner with a DiT backbone (work in progress).
