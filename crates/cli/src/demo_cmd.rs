@@ -16,11 +16,11 @@ use diffmorl_core::{
     PreferenceSampler, SamplerKind,
 };
 use diffmorl_data::mixup::Augmentation;
-use diffmorl_eval::report::build_report;
-use diffmorl_eval::{write_results, EvalReport, EvalSetup};
-use diffmorl_planner::{train, DiffmorlPlanner, PlannerConfig};
+use diffmorl_eval::{write_results, EvalReport};
+use diffmorl_planner::{train, PlannerConfig};
 
-use crate::run_cmd::rollout_seeds;
+use crate::run_cmd::evaluate_with_progress;
+use diffmorl_experiments::runs::{self, EvalSpec, SamplingOverrides};
 
 /// Arguments of `diffmorl demo`.
 #[derive(Args)]
@@ -143,19 +143,17 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
             "demo: trained {name} in {train_secs:.0} s ({:.1} steps/s)",
             outcome.steps_per_sec
         );
-        let mut planner = DiffmorlPlanner::load(&run_dir, tch::Device::Cpu)?;
-        let meta = planner.meta().clone();
-        let mut setup = EvalSetup::for_task(
-            ENV,
-            label,
-            grid.points().to_vec(),
-            meta.data.region.clone(),
-            meta.data.dataset_front.clone(),
-        )?
-        .with_rm_reference("complete.safetensors", &complete)?;
-        setup.settings = serde_json::json!({"sampling": planner.sampling(), "seeds": a.seeds});
-        let runs = rollout_seeds(&mut planner, &setup, a.seed, a.seeds, 1)?;
-        let report = build_report(setup, runs)?;
+        let mut loaded =
+            runs::load_agent(&run_dir, tch::Device::Cpu, &SamplingOverrides::default())?;
+        let spec = EvalSpec {
+            prefs: Some(grid.len()),
+            seeds: a.seeds,
+            seed: a.seed,
+            reference: Some(complete_path.clone()),
+            label: Some(label.to_string()),
+            ..EvalSpec::default()
+        };
+        let report = evaluate_with_progress(&mut loaded, &run_dir, &spec, "cpu")?;
         write_results(&out.join(format!("eval-{name}")), &report, false)?;
         reports.push((label.to_string(), report, train_secs));
     }

@@ -636,11 +636,11 @@ fn train_and_eval_bc_through_the_same_commands() {
             "--dataset",
             &p("lqr.safetensors"),
             "--algo",
-            "modt",
+            "dqn",
             "--out",
             &p("m"),
         ],
-        &["modt", "diffmorl, bc or morvs"],
+        &["unknown algorithm 'dqn'", "modt, morvs, bc, cql, moduli, diffmorl"],
     );
     // MORvS(P) goes through the same commands.
     ok(&[

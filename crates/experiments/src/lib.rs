@@ -1,9 +1,14 @@
 //! The paper's experiments as functions a user (or the CLI) calls.
 //!
+//! - [`runs`]: one training run and one evaluation for every algorithm behind one
+//!   interface (what `diffmorl train` / `diffmorl eval` call);
 //! - [`grid`]: the grid case study (paper §5.2, Fig. 2).
 #![warn(missing_docs)]
 
 pub mod grid;
+pub mod runs;
+
+pub use runs::Algorithm;
 
 /// Errors of an experiment (each wraps the layer that failed).
 #[derive(Debug, thiserror::Error)]
@@ -23,6 +28,9 @@ pub enum ExperimentError {
     /// Environments.
     #[error(transparent)]
     Env(#[from] diffmorl_envs::EnvError),
+    /// Checkpoint or run directory (names the file).
+    #[error(transparent)]
+    Checkpoint(#[from] diffmorl_nets::checkpoint::CheckpointError),
     /// Plots.
     #[error(transparent)]
     Plot(#[from] diffmorl_plot::PlotError),
