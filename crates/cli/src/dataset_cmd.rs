@@ -29,7 +29,7 @@ pub enum DatasetCommand {
 }
 
 /// Where the policy files come from, for error messages and help texts.
-const POLICY_SOURCE: &str = "PGMORL's Pareto-set policies (the ones D4MORL used) are published in the PEDA repository's history (data_generation/Precomputed_Results/<Env>/final); diffmorl reads them converted to <env>.safetensors (format: README, 'Behaviour policies')";
+use diffmorl_data::pgmorl::POLICY_SOURCE;
 
 #[derive(Args)]
 pub struct GenerateArgs {

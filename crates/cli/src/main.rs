@@ -5,6 +5,7 @@ mod bench_cmd;
 mod case_study_cmd;
 mod dataset_cmd;
 mod demo_cmd;
+mod experiment_cmd;
 mod metrics_cmd;
 mod run_cmd;
 
@@ -39,6 +40,11 @@ enum Command {
     Train(run_cmd::TrainArgs),
     /// Evaluate a trained planner over a preference grid (HV, SP, RM, plots).
     Eval(run_cmd::EvalArgs),
+    /// Experiments: datasets × algorithms × seeds from one TOML file (run, prepare, list, slurm).
+    #[command(subcommand)]
+    Experiment(experiment_cmd::ExperimentCommand),
+    /// Tables (Markdown, CSV) and Pareto figures from finished experiment cells.
+    Report(experiment_cmd::ReportArgs),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -50,6 +56,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo_cmd::demo_cmd(a),
         Command::Train(a) => run_cmd::train_cmd(a),
         Command::Eval(a) => run_cmd::eval_cmd(a).map(|_| ()),
+        Command::Experiment(c) => experiment_cmd::run(c),
+        Command::Report(a) => experiment_cmd::report_cmd(a),
         Command::Envs => {
             for id in diffmorl_envs::env_ids() {
                 let env = diffmorl_envs::make_env(id)?;

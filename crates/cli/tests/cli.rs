@@ -640,7 +640,10 @@ fn train_and_eval_bc_through_the_same_commands() {
             "--out",
             &p("m"),
         ],
-        &["unknown algorithm 'dqn'", "modt, morvs, bc, cql, moduli, diffmorl"],
+        &[
+            "unknown algorithm 'dqn'",
+            "modt, morvs, bc, cql, moduli, diffmorl",
+        ],
     );
     // MORvS(P) goes through the same commands.
     ok(&[
@@ -697,5 +700,159 @@ fn train_and_eval_bc_through_the_same_commands() {
             &p("res2"),
         ],
         &["--guidance", "bc run"],
+    );
+}
+
+const TINY_EXPERIMENT: &str = r#"
+name = "tiny"
+seeds = [1, 2]
+
+[eval]
+prefs = 5
+seeds = 1
+
+[[dataset]]
+name = "lqr"
+env = "MO-LQR-2obj"
+source = { kind = "collect", trajectories = 40, seed = 3, noise = 0.1 }
+incomplete = { centres = [[0.5, 0.5]], radii = [0.1] }
+
+[[algorithm]]
+algo = "bc"
+overrides = ["train_steps=40", "hidden=[16]"]
+
+[[algorithm]]
+algo = "morvs"
+overrides = ["train_steps=40", "hidden=[16]"]
+"#;
+
+#[test]
+fn experiment_runs_every_cell_once_resumes_and_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    std::fs::write(dir.path().join("tiny.toml"), TINY_EXPERIMENT).unwrap();
+    let out = p("out");
+    let err = run(&[
+        "experiment",
+        "run",
+        &p("tiny.toml"),
+        "--out",
+        &out,
+        "--jobs",
+        "2",
+    ]);
+    assert!(
+        err.status.success(),
+        "{}",
+        String::from_utf8_lossy(&err.stderr)
+    );
+    let log = String::from_utf8_lossy(&err.stderr).to_string();
+    assert!(
+        log.contains("4 cells done now, 0 already finished"),
+        "{log}"
+    );
+    let cell = dir.path().join("out/cells/lqr/bc-p/seed-2");
+    assert!(cell.join("cell.json").exists() && cell.join("eval/results.json").exists());
+    // The incomplete variant trains, the complete data is the RM reference.
+    let r = json(&std::fs::read_to_string(cell.join("eval/results.json")).unwrap());
+    assert!(r["rm_interpolation"].is_object(), "{r}");
+    assert!(r["setup"]["agent"] == "BC(P)", "{}", r["setup"]["agent"]);
+    // Finished cells are never redone; a cell without cell.json is (and only it).
+    std::fs::remove_file(dir.path().join("out/cells/lqr/morvs-p/seed-1/cell.json")).unwrap();
+    let again = run(&["experiment", "run", &p("tiny.toml"), "--out", &out]);
+    let log = String::from_utf8_lossy(&again.stderr).to_string();
+    assert!(
+        log.contains("1 cells done now, 3 already finished"),
+        "{log}"
+    );
+    assert!(log.contains("resuming"), "its checkpoint is reused: {log}");
+    let list = ok(&["experiment", "list", &p("tiny.toml"), "--out", &out]);
+    assert_eq!(list.matches("finished").count(), 4, "{list}");
+    // A changed dataset specification is refused rather than mixed with old cells.
+    std::fs::write(
+        dir.path().join("changed.toml"),
+        TINY_EXPERIMENT.replace("seed = 3", "seed = 4"),
+    )
+    .unwrap();
+    std::fs::remove_file(dir.path().join("out/cells/lqr/bc-p/seed-1/cell.json")).unwrap();
+    // (The runner logs a header line first; the error is the last line.)
+    let last_error = |args: &[&str], needle: &str| {
+        let o = run(args);
+        assert!(!o.status.success(), "{args:?} should fail");
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        let last = err.lines().last().unwrap_or_default();
+        assert!(
+            last.starts_with("error: ") && last.contains(needle),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    };
+    last_error(
+        &["experiment", "run", &p("changed.toml"), "--out", &out],
+        "records a different specification of dataset 'lqr'",
+    );
+    last_error(
+        &[
+            "experiment",
+            "run",
+            &p("tiny.toml"),
+            "--out",
+            &out,
+            "--cell",
+            "9",
+        ],
+        "cell 9 does not exist",
+    );
+    // Report: the paper's layout, CSV, figures; no silent overwrite.
+    ok(&[
+        "experiment",
+        "run",
+        &p("tiny.toml"),
+        "--out",
+        &out,
+        "--cell",
+        "0",
+    ]);
+    let md = ok(&["report", &out, "--out", &p("report")]);
+    assert!(
+        md.contains("Best Count") && md.contains("MORvS(P)") && md.contains("BC(P)"),
+        "{md}"
+    );
+    assert!(md.contains("RM (lacking region)"), "{md}");
+    let csv = std::fs::read_to_string(dir.path().join("report/tables.csv")).unwrap();
+    assert!(csv.starts_with("env,dataset,algorithm,metric,mean,se,seeds,best\n"));
+    assert!(csv.contains("MO-LQR-2obj,lqr,BC(P),HV,"), "{csv}");
+    assert!(dir.path().join("report/figures/lqr__bc-p.png").exists());
+    assert!(dir.path().join("report/figures/lqr__morvs-p.svg").exists());
+    fails(
+        &["report", &out, "--out", &p("report")],
+        &["already exists"],
+    );
+    ok(&["report", &out, "--out", &p("report"), "--force"]);
+    // Slurm: one array task per cell, the same command per cell.
+    ok(&[
+        "experiment",
+        "slurm",
+        &p("tiny.toml"),
+        "--out",
+        &out,
+        "--sbatch",
+        "--time=01:00:00",
+    ]);
+    let script = std::fs::read_to_string(dir.path().join("out/slurm.sh")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-3"), "{script}");
+    assert!(script.contains("#SBATCH --time=01:00:00"), "{script}");
+    assert!(
+        script.contains("experiment run") && script.contains("--cell \"$SLURM_ARRAY_TASK_ID\"")
+    );
+    // Config errors name the problem before anything runs.
+    std::fs::write(
+        dir.path().join("bad.toml"),
+        TINY_EXPERIMENT.replace("hidden=[16]", "hiden=[16]"),
+    )
+    .unwrap();
+    fails(
+        &["experiment", "list", &p("bad.toml")],
+        &["bad.toml", "hiden"],
     );
 }

@@ -24,6 +24,9 @@
 //! the nearest policy to the trajectory's preference, expert (deterministic) or amateur
 //! (perturbed) actions.
 
+/// Where the policy files come from (for error messages of commands that need them).
+pub const POLICY_SOURCE: &str = "PGMORL's Pareto-set policies (the ones D4MORL used) are published in the PEDA repository's history (data_generation/Precomputed_Results/<Env>/final); diffmorl reads them converted to <env>.safetensors (format: README, 'Behaviour policies')";
+
 use std::path::{Path, PathBuf};
 
 use diffmorl_core::seed::Rng;

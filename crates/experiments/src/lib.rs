@@ -1,11 +1,16 @@
 //! The paper's experiments as functions a user (or the CLI) calls.
 //!
+//! - [`experiment`]: the experiment runner (a TOML file of datasets × algorithms × seeds);
+//! - [`report`]: the paper-layout tables (mean ± s.e., best marked, Best Count) and
+//!   figures from finished cells;
 //! - [`runs`]: one training run and one evaluation for every algorithm behind one
 //!   interface (what `diffmorl train` / `diffmorl eval` call);
 //! - [`grid`]: the grid case study (paper §5.2, Fig. 2).
 #![warn(missing_docs)]
 
+pub mod experiment;
 pub mod grid;
+pub mod report;
 pub mod runs;
 
 pub use runs::Algorithm;

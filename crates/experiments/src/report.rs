@@ -1,0 +1,469 @@
+//! Tables and figures from finished experiment cells, in the paper's layout.
+//!
+//! [`collect_cells`] finds every `cell.json` under the given directories (each next to its
+//! `eval/results.json`); [`build_tables`] groups the cells into rows (environment and
+//! dataset) and columns (algorithm labels) and summarises each metric over the training
+//! seeds as mean ± standard error, marking the best entry of each row and counting the
+//! marks per column ("Best Count", as the paper's tables do). [`write_report`] writes the
+//! tables as Markdown and CSV and one Pareto-front figure per (dataset, algorithm).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use diffmorl_core::OverwritePolicy;
+use diffmorl_eval::{EvalReport, MeanSe};
+use diffmorl_plot::{EvaluatedPoint, ParetoPlot, PlotOptions};
+use serde::{Deserialize, Serialize};
+
+use crate::experiment::{slug, CellRecord};
+use crate::runs::Algorithm;
+use crate::ExperimentError;
+
+/// One finished cell with its full evaluation.
+#[derive(Debug, Clone)]
+pub struct FinishedCell {
+    /// `cell.json`.
+    pub record: CellRecord,
+    /// `eval/results.json`.
+    pub report: EvalReport,
+    /// The cell's directory.
+    pub dir: PathBuf,
+}
+
+/// Every finished cell under `roots` (searched recursively), sorted by experiment,
+/// dataset, label and seed. A `cell.json` without a readable `eval/results.json` is an
+/// error naming the file.
+pub fn collect_cells(roots: &[PathBuf]) -> Result<Vec<FinishedCell>, ExperimentError> {
+    let mut found = Vec::new();
+    for root in roots {
+        if !root.is_dir() {
+            return Err(ExperimentError::Other(format!(
+                "{}: not a directory of experiment results",
+                root.display()
+            )));
+        }
+        walk(root, &mut found)?;
+    }
+    let mut cells = Vec::new();
+    for dir in found {
+        let read = |p: PathBuf| {
+            std::fs::read(&p).map_err(|e| ExperimentError::Other(format!("{}: {e}", p.display())))
+        };
+        let cell_path = dir.join("cell.json");
+        let record: CellRecord = serde_json::from_slice(&read(cell_path.clone())?)
+            .map_err(|e| ExperimentError::Other(format!("{}: {e}", cell_path.display())))?;
+        let results = dir.join("eval").join("results.json");
+        let report: EvalReport = serde_json::from_slice(&read(results.clone())?)
+            .map_err(|e| ExperimentError::Other(format!("{}: {e}", results.display())))?;
+        cells.push(FinishedCell {
+            record,
+            report,
+            dir,
+        });
+    }
+    cells.sort_by(|a, b| {
+        let k = |c: &FinishedCell| {
+            (
+                c.record.cell.experiment.clone(),
+                c.record.cell.dataset.clone(),
+                c.record.cell.label.clone(),
+                c.record.cell.seed,
+            )
+        };
+        k(a).cmp(&k(b))
+    });
+    Ok(cells)
+}
+
+fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), ExperimentError> {
+    if dir.join("cell.json").is_file() {
+        out.push(dir.to_path_buf());
+        return Ok(());
+    }
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| ExperimentError::Other(format!("{}: {e}", dir.display())))?;
+    let mut subdirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    subdirs.sort();
+    for d in subdirs {
+        walk(&d, out)?;
+    }
+    Ok(())
+}
+
+/// A metric of the tables.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Metric {
+    /// Hypervolume (higher is better).
+    Hv,
+    /// Sparsity (lower is better).
+    Sp,
+    /// Return Mismatch inside the lacking region (lower is better).
+    RmLacking,
+    /// Return Mismatch over all preferences (lower is better).
+    RmAll,
+}
+
+impl Metric {
+    /// All metrics in table order.
+    pub const ALL: [Metric; 4] = [Metric::Hv, Metric::Sp, Metric::RmLacking, Metric::RmAll];
+
+    /// Short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Metric::Hv => "HV",
+            Metric::Sp => "SP",
+            Metric::RmLacking => "RM (lacking region)",
+            Metric::RmAll => "RM (all)",
+        }
+    }
+
+    fn higher_is_better(self) -> bool {
+        self == Metric::Hv
+    }
+
+    /// The cell's value: the mean over its evaluation seeds.
+    pub fn of(self, r: &EvalReport) -> Option<f64> {
+        match self {
+            Metric::Hv => Some(r.hv.mean),
+            Metric::Sp => Some(r.sp.mean),
+            Metric::RmLacking => r.rm_interpolation.map(|m| m.mean),
+            Metric::RmAll => r.rm_all.map(|m| m.mean),
+        }
+    }
+}
+
+/// One row of a table: an (environment, dataset) pair.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    /// Environment id.
+    pub env: String,
+    /// Dataset name.
+    pub dataset: String,
+    /// The behaviour data's HV ("B" in the paper's tables).
+    pub behaviour_hv: f64,
+    /// Per column (same order as [`Table::columns`]): mean ± s.e. over seeds, and the seed count.
+    pub entries: Vec<Option<(MeanSe, usize)>>,
+    /// Indices of the best entries (several when tied).
+    pub best: Vec<usize>,
+}
+
+/// A table of one metric.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Table {
+    /// The metric.
+    pub metric: Metric,
+    /// Column labels (algorithms).
+    pub columns: Vec<String>,
+    /// Rows.
+    pub rows: Vec<Row>,
+    /// Per column, the number of rows it is best in.
+    pub best_count: Vec<usize>,
+}
+
+/// Column order: the paper's (baselines, then DiffMORL), labels of the same algorithm
+/// together in order of appearance.
+fn column_order(cells: &[FinishedCell]) -> Vec<String> {
+    let mut cols: Vec<(usize, usize, String)> = Vec::new();
+    for (i, c) in cells.iter().enumerate() {
+        if cols.iter().any(|(_, _, l)| *l == c.record.cell.label) {
+            continue;
+        }
+        let rank = Algorithm::ALL
+            .iter()
+            .position(|a| *a == c.record.cell.algo)
+            .unwrap_or(usize::MAX);
+        cols.push((rank, i, c.record.cell.label.clone()));
+    }
+    cols.sort();
+    cols.into_iter().map(|(_, _, l)| l).collect()
+}
+
+/// The tables of every metric that some cell has.
+pub fn build_tables(cells: &[FinishedCell]) -> Vec<Table> {
+    let columns = column_order(cells);
+    let mut row_keys: Vec<(String, String)> = Vec::new();
+    for c in cells {
+        let k = (c.record.cell.env.clone(), c.record.cell.dataset.clone());
+        if !row_keys.contains(&k) {
+            row_keys.push(k);
+        }
+    }
+    let mut tables = Vec::new();
+    for metric in Metric::ALL {
+        let mut rows = Vec::new();
+        let mut any = false;
+        for (env, dataset) in &row_keys {
+            let in_row: Vec<&FinishedCell> = cells
+                .iter()
+                .filter(|c| &c.record.cell.env == env && &c.record.cell.dataset == dataset)
+                .collect();
+            let entries: Vec<Option<(MeanSe, usize)>> = columns
+                .iter()
+                .map(|col| {
+                    let values: Vec<f64> = in_row
+                        .iter()
+                        .filter(|c| &c.record.cell.label == col)
+                        .filter_map(|c| metric.of(&c.report))
+                        .collect();
+                    MeanSe::of(&values).map(|m| (m, values.len()))
+                })
+                .collect();
+            any |= entries.iter().any(Option::is_some);
+            let values: Vec<(usize, f64)> = entries
+                .iter()
+                .enumerate()
+                .filter_map(|(i, e)| e.map(|(m, _)| (i, m.mean)))
+                .filter(|(_, v)| v.is_finite())
+                .collect();
+            let top = values
+                .iter()
+                .map(|&(_, v)| v)
+                .reduce(if metric.higher_is_better() {
+                    f64::max
+                } else {
+                    f64::min
+                });
+            // Ties (equal means) are all marked, and all counted.
+            let best: Vec<usize> = match top {
+                Some(t) => values
+                    .iter()
+                    .filter(|&&(_, v)| (v - t).abs() <= 1e-12 * t.abs().max(1e-300))
+                    .map(|&(i, _)| i)
+                    .collect(),
+                None => Vec::new(),
+            };
+            rows.push(Row {
+                env: env.clone(),
+                dataset: dataset.clone(),
+                behaviour_hv: in_row[0].report.hv_dataset,
+                entries,
+                best,
+            });
+        }
+        if !any {
+            continue;
+        }
+        let mut best_count = vec![0; columns.len()];
+        for r in &rows {
+            for &b in &r.best {
+                best_count[b] += 1;
+            }
+        }
+        tables.push(Table {
+            metric,
+            columns: columns.clone(),
+            rows,
+            best_count,
+        });
+    }
+    tables
+}
+
+/// `v` with 3 significant digits (scientific beyond 1e4 or below 1e-2, as HV and SP span
+/// many orders of magnitude across tasks).
+fn num(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if v.abs() >= 1e4 || v.abs() < 1e-2 {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+impl Table {
+    /// The table as Markdown: best entry per row in bold, a "Best Count" row last.
+    pub fn to_markdown(&self) -> String {
+        let hv = self.metric == Metric::Hv;
+        let mut s = format!(
+            "### {} ({})\n\n| Env | Dataset |{} {} |\n|---|---|{}{}\n",
+            self.metric.name(),
+            if self.metric.higher_is_better() {
+                "higher is better"
+            } else {
+                "lower is better"
+            },
+            if hv { " B |" } else { "" },
+            self.columns.join(" | "),
+            if hv { "---|" } else { "" },
+            "---|".repeat(self.columns.len())
+        );
+        for r in &self.rows {
+            s += &format!("| {} | {} |", r.env, r.dataset);
+            if hv {
+                s += &format!(" {} |", num(r.behaviour_hv));
+            }
+            for (i, e) in r.entries.iter().enumerate() {
+                let text = match e {
+                    Some((m, n)) => {
+                        let t = format!("{} ± {}", num(m.mean), num(m.se));
+                        let t = if *n < 2 { format!("{t} (1 seed)") } else { t };
+                        if r.best.contains(&i) {
+                            format!("**{t}**")
+                        } else {
+                            t
+                        }
+                    }
+                    None => "–".into(),
+                };
+                s += &format!(" {text} |");
+            }
+            s += "\n";
+        }
+        s += &format!("| Best Count | |{}", if hv { " |" } else { "" });
+        for c in &self.best_count {
+            s += &format!(" {c} |");
+        }
+        s + "\n"
+    }
+
+    /// The table in long CSV form: `env,dataset,algorithm,metric,mean,se,seeds,best`.
+    pub fn to_csv_rows(&self) -> String {
+        let mut s = String::new();
+        for r in &self.rows {
+            for (i, e) in r.entries.iter().enumerate() {
+                if let Some((m, n)) = e {
+                    s += &format!(
+                        "{},{},{},{},{},{},{},{}\n",
+                        r.env,
+                        r.dataset,
+                        self.columns[i],
+                        self.metric.name(),
+                        m.mean,
+                        m.se,
+                        n,
+                        r.best.contains(&i)
+                    );
+                }
+            }
+        }
+        s
+    }
+}
+
+fn write_text(path: &Path, text: &str, policy: OverwritePolicy) -> Result<(), ExperimentError> {
+    diffmorl_core::write_atomic(path, policy, |w| {
+        std::io::Write::write_all(w, text.as_bytes())
+    })
+    .map_err(|e: std::io::Error| ExperimentError::Other(format!("{}: {e}", path.display())))
+}
+
+/// What [`write_report`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WrittenReport {
+    /// `tables.md`.
+    pub markdown: PathBuf,
+    /// `tables.csv`.
+    pub csv: PathBuf,
+    /// The figures' PNG files.
+    pub figures: Vec<PathBuf>,
+}
+
+/// Writes `tables.md`, `tables.csv` and `figures/<dataset>__<label>.{png,svg}` (the
+/// cell of median HV among the seeds) into `out`. Refuses to replace files unless
+/// `force`.
+pub fn write_report(
+    cells: &[FinishedCell],
+    out: &Path,
+    force: bool,
+) -> Result<WrittenReport, ExperimentError> {
+    if cells.is_empty() {
+        return Err(ExperimentError::Other(
+            "no finished cells (no cell.json) under the given directories".into(),
+        ));
+    }
+    let policy = if force {
+        OverwritePolicy::Replace
+    } else {
+        OverwritePolicy::Refuse
+    };
+    std::fs::create_dir_all(out.join("figures"))
+        .map_err(|e| ExperimentError::Other(format!("{}: {e}", out.display())))?;
+    let tables = build_tables(cells);
+    let experiments: BTreeSet<&str> = cells
+        .iter()
+        .map(|c| c.record.cell.experiment.as_str())
+        .collect();
+    let mut md = format!(
+        "# Results: {}\n\n{} finished cells; entries are mean ± standard error over training seeds \
+         (each seed's value is the mean over its evaluation seeds); **bold** is the best of a row. \
+         B is the behaviour data's HV.\n\n",
+        experiments.into_iter().collect::<Vec<_>>().join(", "),
+        cells.len()
+    );
+    let mut csv = String::from("env,dataset,algorithm,metric,mean,se,seeds,best\n");
+    for t in &tables {
+        md += &t.to_markdown();
+        md += "\n";
+        csv += &t.to_csv_rows();
+    }
+    // Timing: what each column cost.
+    md += "### Cost\n\n| Env | Dataset | Algorithm | train steps | train steps/s | eval s |\n|---|---|---|---|---|---|\n";
+    let mut groups: BTreeMap<(String, String, String), Vec<&FinishedCell>> = BTreeMap::new();
+    for c in cells {
+        let k = &c.record.cell;
+        groups
+            .entry((k.env.clone(), k.dataset.clone(), k.label.clone()))
+            .or_default()
+            .push(c);
+    }
+    for ((env, dataset, label), g) in &groups {
+        let n = g.len() as f64;
+        md += &format!(
+            "| {env} | {dataset} | {label} | {} | {:.1} | {:.0} |\n",
+            g[0].record.train_steps,
+            g.iter().map(|c| c.record.train_steps_per_sec).sum::<f64>() / n,
+            g.iter().map(|c| c.record.eval_seconds).sum::<f64>() / n,
+        );
+    }
+    let mut figures = Vec::new();
+    for ((_, dataset, label), g) in &groups {
+        let mut by_hv = g.clone();
+        by_hv.sort_by(|a, b| a.report.hv.mean.total_cmp(&b.report.hv.mean));
+        let c = by_hv[by_hv.len() / 2];
+        let r = &c.report;
+        let mut plot = ParetoPlot::new(
+            format!(
+                "{} · {dataset} · {label} (seed {}, median HV)",
+                r.setup.env_id, c.record.cell.seed
+            ),
+            r.setup.objective_names.clone(),
+        );
+        plot.dataset_front = r.setup.dataset_front.clone();
+        plot.true_front = r.setup.optimal.clone();
+        plot.evaluated = r
+            .mean_returns()
+            .into_iter()
+            .zip(&r.kinds)
+            .map(|(v, &k)| EvaluatedPoint::new(v, k))
+            .collect();
+        let stem = out
+            .join("figures")
+            .join(format!("{dataset}__{}", slug(label)));
+        let written = plot.write(
+            &stem,
+            &PlotOptions {
+                overwrite: policy,
+                ..Default::default()
+            },
+        )?;
+        figures.push(written.png);
+    }
+    md += "\n### Figures\n\n";
+    for f in &figures {
+        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        md += &format!("![{name}](figures/{name})\n");
+    }
+    let markdown = out.join("tables.md");
+    let csv_path = out.join("tables.csv");
+    write_text(&markdown, &md, policy)?;
+    write_text(&csv_path, &csv, policy)?;
+    Ok(WrittenReport {
+        markdown,
+        csv: csv_path,
+        figures,
+    })
+}
