@@ -32,6 +32,14 @@ pub fn apply_overrides<T: Serialize + DeserializeOwned>(
             .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
         let parts: Vec<&str> = key.split('.').collect();
         set_path(&mut v, &parts, parsed).map_err(|m| format!("--set '{o}': {m}"))?;
+        if parts.last() == Some(&"kind") {
+            // A new variant starts with its defaults, so later overrides can name its
+            // fields (`augmentation.kind=mixup`, then `augmentation.extra=32`). Variants
+            // with required fields stay bare until those are set.
+            if let Ok(filled) = serde_json::from_value::<T>(v.clone()) {
+                v = serde_json::to_value(filled).expect("config serialises");
+            }
+        }
     }
     serde_json::from_value(v).map_err(|e| format!("--set: {e}"))
 }
@@ -45,7 +53,9 @@ fn set_path(
         .as_object_mut()
         .ok_or_else(|| "not a section".to_string())?;
     let (first, rest) = parts.split_first().ok_or_else(|| "empty key".to_string())?;
-    if !obj.contains_key(*first) {
+    // In a tagged object (an enum variant) any field may be named: a variant just chosen
+    // may not list its fields yet, and deserialising the result rejects unknown ones.
+    if !obj.contains_key(*first) && !(rest.is_empty() && obj.contains_key("kind")) {
         return Err(format!(
             "unknown key '{first}' (known here: {})",
             obj.keys().cloned().collect::<Vec<_>>().join(", ")

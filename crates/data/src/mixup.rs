@@ -52,7 +52,7 @@ pub enum NoiseKind {
 
 /// How training batches are augmented.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", tag = "kind")]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
 pub enum Augmentation {
     /// Conventional training (CT): the batch as drawn.
     #[default]

@@ -190,6 +190,42 @@ mod tests {
             .with_overrides(&["augmentation.kind=none".into()])
             .unwrap();
         assert_eq!(none.augmentation, Augmentation::None);
+        // A variant chosen by `kind` starts from its defaults; its fields can follow.
+        let back = none
+            .with_overrides(&[
+                "augmentation.kind=mixup".into(),
+                "augmentation.extra=32".into(),
+            ])
+            .unwrap();
+        match back.augmentation {
+            Augmentation::Mixup(m) => assert_eq!((m.extra, m.lambda0), (Some(32), 0.2)),
+            other => panic!("{other:?}"),
+        }
+        let noise = none
+            .with_overrides(&[
+                "augmentation.kind=noise".into(),
+                "augmentation.noise=additive".into(),
+            ])
+            .unwrap();
+        assert!(matches!(noise.augmentation, Augmentation::Noise { .. }));
+        // Typos inside a variant are still refused.
+        let typo = none
+            .with_overrides(&[
+                "augmentation.kind=mixup".into(),
+                "augmentation.lamda0=0.3".into(),
+            ])
+            .unwrap_err()
+            .to_string();
+        assert!(typo.contains("lamda0"), "{typo}");
+        let typo = none
+            .with_overrides(&[
+                "augmentation.kind=noise".into(),
+                "augmentation.noise=additive".into(),
+                "augmentation.extr=3".into(),
+            ])
+            .unwrap_err()
+            .to_string();
+        assert!(typo.contains("extr"), "{typo}");
         assert!(PlannerConfig::default()
             .with_overrides(&["trian_steps=1".into()])
             .unwrap_err()
