@@ -2,9 +2,17 @@
 //! directories and checkpoint format ([`diffmorl_nets::checkpoint`]) and evaluated
 //! through the same [`diffmorl_eval::Agent`] interface as the DiffMORL planner.
 //!
-//! So far: [`mlp_policy`], PEDA's MLP policies BC(P) (`train --algo bc`) and MORvS(P)
-//! (`train --algo morvs`), one mechanism with a parameter. The other baselines of SPEC §5
-//! (MODT(P), CQL(P), MODULI) are a later milestone.
+//! - [`mlp_policy`]: PEDA's MLP policies BC(P) (`--algo bc`) and MORvS(P) (`--algo morvs`),
+//!   one mechanism with a parameter;
+//! - [`modt`]: MODT(P), the Decision Transformer with ω on every token (`--algo modt`);
+//! - [`cql`]: CQL(P), conservative Q-learning on the scalarised reward (`--algo cql`);
+//! - [`moduli`]: MODULI, the state-only DiT diffusion planner with inverse dynamics and its
+//!   sliding guidance (`--algo moduli`).
+//!
+//! Every module has the same surface: a config with `cpu` / `paper` presets, file and
+//! `key=value` overrides; `train` into a resumable run directory; an agent type with
+//! `load`. Every baseline applies the same [`diffmorl_data::mixup::Augmentation`] to its
+//! batches (paper Fig. 5).
 #![warn(missing_docs)]
 
 pub mod cql;
@@ -12,7 +20,10 @@ pub mod mlp_policy;
 pub mod modt;
 pub mod moduli;
 
+pub use cql::{CqlConfig, CqlPolicy};
 pub use mlp_policy::{MlpPolicy, MlpPolicyConfig, PolicyKind};
+pub use modt::{Modt, ModtConfig};
+pub use moduli::{Moduli, ModuliConfig};
 
 /// Errors of the baselines.
 #[derive(Debug, thiserror::Error)]

@@ -856,3 +856,160 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
         &["bad.toml", "hiden"],
     );
 }
+
+/// Tiny settings per algorithm, so that every method goes through `train` and `eval`
+/// in seconds.
+fn tiny_overrides(algo: &str) -> Vec<&'static str> {
+    match algo {
+        "diffmorl" => vec![
+            "train_steps=20",
+            "dim=8",
+            "dim_mults=[1,2]",
+            "horizon=8",
+            "batch_size=16",
+        ],
+        "bc" | "morvs" => vec!["train_steps=20", "hidden=[16]"],
+        "modt" => vec![
+            "train_steps=20",
+            "embed_dim=16",
+            "n_layer=1",
+            "context_len=5",
+            "eval_context=5",
+            "batch_size=8",
+            "warmup_steps=5",
+        ],
+        "cql" => vec!["train_steps=20", "hidden=[16]", "batch_size=16"],
+        "moduli" => vec![
+            "train_steps=20",
+            "emb_dim=16",
+            "d_model=16",
+            "n_heads=2",
+            "depth=1",
+            "cond_hidden=16",
+            "invdyn_hidden=16",
+            "horizon=4",
+            "batch_size=16",
+            "slider.steps=5",
+            "slider.d_model=16",
+            "slider.n_heads=2",
+        ],
+        other => panic!("no tiny settings for {other}"),
+    }
+}
+
+const ALGOS: [&str; 6] = ["diffmorl", "bc", "morvs", "modt", "cql", "moduli"];
+
+/// Trains and evaluates every algorithm on `data` through the CLI; returns the HV of each.
+fn every_algorithm(env: &str, data: &str, dir: &Path, prefs: &str) {
+    for algo in ALGOS {
+        let run_dir = dir.join(format!("run-{algo}"));
+        let run_dir = run_dir.to_str().unwrap();
+        let mut args = vec![
+            "train",
+            "--env",
+            env,
+            "--dataset",
+            data,
+            "--algo",
+            algo,
+            "--out",
+            run_dir,
+        ];
+        for o in tiny_overrides(algo) {
+            args.push("--set");
+            args.push(o);
+        }
+        ok(&args);
+        let log = std::fs::read_to_string(Path::new(run_dir).join("train_log.csv")).unwrap();
+        assert!(log.lines().count() >= 2, "{algo}: {log}");
+        let res = dir.join(format!("eval-{algo}"));
+        ok(&[
+            "eval",
+            "--run",
+            run_dir,
+            "--prefs",
+            prefs,
+            "--seeds",
+            "1",
+            "--out",
+            res.to_str().unwrap(),
+        ]);
+        let r = json(&std::fs::read_to_string(res.join("results.json")).unwrap());
+        assert_eq!(r["setup"]["agent"], algo, "{algo}");
+        assert_eq!(r["setup"]["env_id"], env, "{algo}");
+        assert!(r["hv"]["mean"].as_f64().unwrap().is_finite(), "{algo}: {r}");
+        assert!(res.join("pareto.svg").exists(), "{algo}");
+    }
+}
+
+#[test]
+fn every_algorithm_trains_and_evaluates_on_a_built_in_task() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("lqr.safetensors");
+    ok(&[
+        "dataset",
+        "collect",
+        "--env",
+        "MO-LQR-2obj",
+        "--trajectories",
+        "20",
+        "--seed",
+        "1",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    every_algorithm("MO-LQR-2obj", data.to_str().unwrap(), dir.path(), "5");
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn every_algorithm_trains_and_evaluates_on_a_generated_mujoco_dataset() {
+    let Some(policies) = shared_pgmorl("MO-HalfCheetah-v2") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("hc.safetensors");
+    ok(&[
+        "dataset",
+        "generate",
+        "--env",
+        "MO-HalfCheetah-v2",
+        "--policies",
+        policies.to_str().unwrap(),
+        "--quality",
+        "expert",
+        "--trajectories",
+        "4",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    every_algorithm("MO-HalfCheetah-v2", data.to_str().unwrap(), dir.path(), "2");
+}
+
+#[cfg(feature = "mujoco")]
+#[test]
+fn shipped_experiment_configs_parse_and_list_their_cells() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments");
+    let mut n = 0;
+    for size in ["cpu", "paper"] {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(root.join(size))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .collect();
+        files.sort();
+        for f in files {
+            let out = tempfile::tempdir().unwrap();
+            let list = ok(&[
+                "experiment",
+                "list",
+                f.to_str().unwrap(),
+                "--out",
+                out.path().to_str().unwrap(),
+            ]);
+            assert!(list.contains("pending"), "{}: {list}", f.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 14, "{n} configs");
+}

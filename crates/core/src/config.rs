@@ -55,7 +55,8 @@ fn set_path(
     let (first, rest) = parts.split_first().ok_or_else(|| "empty key".to_string())?;
     // In a tagged object (an enum variant) any field may be named: a variant just chosen
     // may not list its fields yet, and deserialising the result rejects unknown ones.
-    if !obj.contains_key(*first) && !(rest.is_empty() && obj.contains_key("kind")) {
+    let variant_field = rest.is_empty() && obj.contains_key("kind");
+    if !obj.contains_key(*first) && !variant_field {
         return Err(format!(
             "unknown key '{first}' (known here: {})",
             obj.keys().cloned().collect::<Vec<_>>().join(", ")

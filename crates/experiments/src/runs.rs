@@ -133,11 +133,14 @@ pub fn resolve_config(
         Algorithm::Bc | Algorithm::Morvs => {
             serde_json::to_value(resolve!(diffmorl_baselines::MlpPolicyConfig, choice))
         }
-        Algorithm::Modt | Algorithm::Cql | Algorithm::Moduli => {
-            return Err(ExperimentError::Other(format!(
-                "{} is being wired",
-                algo.algo()
-            )))
+        Algorithm::Modt => {
+            serde_json::to_value(resolve!(diffmorl_baselines::modt::ModtConfig, choice))
+        }
+        Algorithm::Cql => {
+            serde_json::to_value(resolve!(diffmorl_baselines::cql::CqlConfig, choice))
+        }
+        Algorithm::Moduli => {
+            serde_json::to_value(resolve!(diffmorl_baselines::moduli::ModuliConfig, choice))
         }
     };
     v.map_err(|e| ExperimentError::Other(e.to_string()))
@@ -224,11 +227,41 @@ pub fn train_run(
                 on_progress,
             )?
         }
-        Algorithm::Modt | Algorithm::Cql | Algorithm::Moduli => {
-            return Err(ExperimentError::Other(format!(
-                "{} is being wired",
-                algo.algo()
-            )))
+        Algorithm::Modt => {
+            let cfg = resolve!(diffmorl_baselines::modt::ModtConfig, choice);
+            diffmorl_baselines::modt::train(
+                &cfg,
+                dataset,
+                dataset_name,
+                run_dir,
+                resume,
+                device,
+                on_progress,
+            )?
+        }
+        Algorithm::Cql => {
+            let cfg = resolve!(diffmorl_baselines::cql::CqlConfig, choice);
+            diffmorl_baselines::cql::train(
+                &cfg,
+                dataset,
+                dataset_name,
+                run_dir,
+                resume,
+                device,
+                on_progress,
+            )?
+        }
+        Algorithm::Moduli => {
+            let cfg = resolve!(diffmorl_baselines::moduli::ModuliConfig, choice);
+            diffmorl_baselines::moduli::train(
+                &cfg,
+                dataset,
+                dataset_name,
+                run_dir,
+                resume,
+                device,
+                on_progress,
+            )?
         }
     })
 }
@@ -313,11 +346,20 @@ pub fn load_agent(
             let data = p.meta().data.clone();
             (Box::new(p), data, serde_json::Value::Null)
         }
-        Algorithm::Modt | Algorithm::Cql | Algorithm::Moduli => {
-            return Err(ExperimentError::Other(format!(
-                "{} is being wired",
-                algo.algo()
-            )))
+        Algorithm::Modt => {
+            let p = diffmorl_baselines::modt::Modt::load(run, device)?;
+            let data = p.meta().data.clone();
+            (Box::new(p), data, serde_json::Value::Null)
+        }
+        Algorithm::Cql => {
+            let p = diffmorl_baselines::cql::CqlPolicy::load(run, device)?;
+            let data = p.meta().data.clone();
+            (Box::new(p), data, serde_json::Value::Null)
+        }
+        Algorithm::Moduli => {
+            let p = diffmorl_baselines::moduli::Moduli::load(run, device)?;
+            let data = p.meta().data.clone();
+            (Box::new(p), data, serde_json::Value::Null)
         }
     };
     Ok(LoadedAgent {
