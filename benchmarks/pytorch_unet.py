@@ -211,11 +211,84 @@ def bench(cfg, device, forward_batch=1002, train_batch=256, warmup=2, reps=5):
         opt.step()
 
     train_ms, train_min = time_ms(step, warmup, reps, device)
+
+    # The full training step of `diffmorl bench train`: batch 256 + 128 mixup rows, a quarter
+    # of the return conditions dropped, Adam and an EMA of the weights (no data pipeline).
+    big = random_inputs(cfg, train_batch + train_batch // 2, device)
+    big_target = torch.randn_like(big[0])
+    ema = [p.detach().clone() for p in net.parameters()]
+
+    def full_step():
+        loss = F.mse_loss(net(*big), big_target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(ema, [p.detach() for p in net.parameters()], 1.0 - 0.995)
+
+    full_ms, full_min = time_ms(full_step, warmup, reps, device)
+
+    # One plan for 501 preferences (`diffmorl bench planner`).
+    n = forward_batch // 2
+    w = torch.rand(n, cfg["n_objectives"], device=device)
+    w = w / w.sum(1, keepdim=True)
+    wr = w * 0.9
+    state = torch.rand(n, 17, device=device) * 2 - 1
+    with torch.no_grad():
+        plan_ms, plan_min = time_ms(lambda: plan(net, cfg, w, wr, state), 1, max(reps // 2, 1), device)
     return dict(impl="pytorch", dim=cfg["dim"], mults=cfg["dim_mults"], params=params,
+                full_train_step_ms=round(full_ms, 1), full_train_step_min_ms=round(full_min, 1),
+                plan_501_ms=round(plan_ms, 1), plan_501_min_ms=round(plan_min, 1),
                 forward_batch=forward_batch, forward_ms=round(forward_ms, 1),
                 forward_min_ms=round(forward_min, 1), train_batch=train_batch,
                 train_step_ms=round(train_ms, 1), train_step_min_ms=round(train_min, 1), threads=torch.get_num_threads(), device=str(device),
                 torch=torch.__version__)
+
+
+def cosine_alphas_cumprod(k=20, s=0.008, max_beta=0.999):
+    """The cosine schedule of crates/diffusion/src/schedule.rs (Diffuser's cosine_beta_schedule)."""
+    f = lambda u: math.cos((u + s) / (1 + s) * math.pi / 2) ** 2
+    out, ac = [], 1.0
+    for t in range(k):
+        ac *= 1.0 - min(max(1.0 - f((t + 1) / k) / f(t / k), 0.0), max_beta)
+        out.append(ac)
+    return out
+
+
+def ddim_coefficients(k=20, steps=8):
+    """(t, sqrt(1/ac), sqrt(1/ac - 1), a, b, last) per step, noisiest first: the trailing
+    spacing and eta = 0 update of crates/diffusion/src/sampler.rs."""
+    ac = cosine_alphas_cumprod(k)
+    taus = [round((j + 1) * k / steps) - 1 for j in range(steps)]
+    out = []
+    for i in reversed(range(len(taus))):
+        t = taus[i]
+        if i == 0:
+            a, b = 1.0, 0.0
+        else:
+            at, as_ = ac[t], ac[taus[i - 1]]
+            b = math.sqrt(max(1.0 - as_, 0.0)) / math.sqrt(1.0 - at)
+            a = math.sqrt(as_) - b * math.sqrt(at)
+        out.append((t, math.sqrt(1.0 / ac[t]), math.sqrt(1.0 / ac[t] - 1.0), a, b, i == 0))
+    return out
+
+
+def plan(net, cfg, w, wr, state, guidance=1.2, temperature=0.5, steps=8):
+    """One guided DDIM plan for len(w) preferences, as DiffmorlPlanner does: the network sees
+    [conditional; null] stacked (2B rows), x0 clipped to [-1, 1], s_0 inpainted after every step."""
+    b, obs = state.shape[0], state.shape[1]
+    x = torch.randn(b, cfg["horizon"], cfg["transition_dim"], device=state.device) * temperature
+    x[:, 0, :obs] = state
+    w2, wr2 = torch.cat([w, w]), torch.cat([wr, wr])
+    mask2 = torch.cat([torch.ones(b, device=state.device), torch.zeros(b, device=state.device)])
+    for t, c_xt, c_eps, a, bb, last in ddim_coefficients(steps=steps):
+        tt = torch.full((2 * b,), t, dtype=torch.int64, device=state.device)
+        e = net(torch.cat([x, x]), tt, w2, wr2, mask2)
+        eps = torch.lerp(e[b:], e[:b], guidance)
+        x0 = (x * c_xt - eps * c_eps).clamp_(-1.0, 1.0)
+        x = x0 if last else x0 * a + x * bb
+        x[:, 0, :obs] = state
+    return x[:, 0, obs:].cpu()
 
 
 def read_safetensors(path):

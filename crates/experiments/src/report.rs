@@ -265,12 +265,13 @@ pub fn build_tables(cells: &[FinishedCell]) -> Vec<Table> {
 /// `v` with 3 significant digits (scientific beyond 1e4 or below 1e-2, as HV and SP span
 /// many orders of magnitude across tasks).
 fn num(v: f64) -> String {
-    if v == 0.0 {
-        "0".into()
+    if v == 0.0 || !v.is_finite() {
+        format!("{v}")
     } else if v.abs() >= 1e4 || v.abs() < 1e-2 {
         format!("{v:.2e}")
     } else {
-        format!("{v:.3}")
+        let decimals = (2 - v.abs().log10().floor() as i32).max(0) as usize;
+        format!("{v:.decimals$}")
     }
 }
 
@@ -466,4 +467,19 @@ pub fn write_report(
         csv: csv_path,
         figures,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::num;
+
+    #[test]
+    fn numbers_keep_three_significant_digits() {
+        assert_eq!(num(360.323), "360");
+        assert_eq!(num(15.449), "15.4");
+        assert_eq!(num(0.023), "0.0230");
+        assert_eq!(num(4.2577e4), "4.26e4");
+        assert_eq!(num(7.76e-3), "7.76e-3");
+        assert_eq!(num(0.0), "0");
+    }
 }
