@@ -2,28 +2,13 @@
 //! bit-for-bit resume, and closeness to the exact optimum on expert MO-LQR data.
 
 use diffmorl_baselines::mlp_policy::{train as train_kind, MlpPolicy, MlpPolicyConfig, PolicyKind};
-use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
-use diffmorl_data::{collect, CollectConfig, Dataset};
-use diffmorl_eval::{known_front, run_episodes, Agent};
+use diffmorl_data::Dataset;
+use diffmorl_eval::Agent;
 use diffmorl_nets::checkpoint::TrainProgress;
 use tch::Device;
 
-const ENV: &str = "MO-LQR-2obj";
-
-fn lqr_data(n: usize, noise: f64, seed: u64) -> Dataset {
-    let sampler =
-        PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
-    let policy = diffmorl_envs::behaviour_policy(ENV, noise).unwrap();
-    collect(
-        &CollectConfig::new(ENV, n, seed, sampler),
-        policy.as_ref(),
-        None,
-        &|_| {},
-    )
-    .unwrap()
-}
-
-fn quiet(_: &TrainProgress) {}
+mod common;
+use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
 
 #[allow(clippy::too_many_arguments)]
 fn train(
@@ -45,10 +30,6 @@ fn train(
         device,
         progress,
     )
-}
-
-fn one_thread() {
-    tch::set_num_threads(1);
 }
 
 #[test]
@@ -185,23 +166,8 @@ fn expert_lqr(kind: PolicyKind) -> (f64, f64) {
     )
     .unwrap();
     let mut bc = MlpPolicy::load(dir.path(), Device::Cpu).unwrap();
-    let grid = PreferenceGrid::with_count(2, 21).unwrap();
-    let returns = run_episodes(&mut bc, ENV, grid.points(), 0, 1, &mut |_| {}).unwrap();
-    let optimal = known_front(ENV, grid.points()).unwrap();
-    // Scalarised regret per preference relative to the optimal scalarised return.
-    let mut worst: f64 = 0.0;
-    for ((w, g), o) in grid.points().iter().zip(&returns).zip(&optimal) {
-        let v: f64 = w.iter().zip(g).map(|(a, b)| a * b).sum();
-        let vo: f64 = w.iter().zip(o).map(|(a, b)| a * b).sum();
-        worst = worst.max((vo - v) / vo.abs());
-    }
-    let reference = diffmorl_envs::make_env(ENV)
-        .unwrap()
-        .spec()
-        .hv_reference
-        .clone();
-    let ratio = diffmorl_metrics::hypervolume(&returns, &reference).unwrap()
-        / diffmorl_metrics::hypervolume(&optimal, &reference).unwrap();
+    let score = score_on_lqr(&mut bc);
+    let (worst, ratio) = (score.worst_regret, score.hv_ratio);
     eprintln!("{kind:?} on expert LQR: worst scalarised regret {worst:.4}, HV ratio {ratio:.4}");
     (worst, ratio)
 }

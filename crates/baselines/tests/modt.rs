@@ -2,33 +2,13 @@
 //! resume, mixup batches, and closeness to the exact optimum on expert MO-LQR data.
 
 use diffmorl_baselines::modt::{self, train, Modt, ModtConfig};
-use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
-use diffmorl_data::{collect, CollectConfig, Dataset, TrainingData};
-use diffmorl_eval::{known_front, run_episodes, Agent};
-use diffmorl_nets::checkpoint::TrainProgress;
+use diffmorl_data::TrainingData;
+use diffmorl_eval::Agent;
 use tch::Device;
 
-const ENV: &str = "MO-LQR-2obj";
-
-fn lqr_data(n: usize, noise: f64, seed: u64) -> Dataset {
-    let sampler =
-        PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
-    let policy = diffmorl_envs::behaviour_policy(ENV, noise).unwrap();
-    collect(
-        &CollectConfig::new(ENV, n, seed, sampler),
-        policy.as_ref(),
-        None,
-        &|_| {},
-    )
-    .unwrap()
-}
-
-fn quiet(_: &TrainProgress) {}
-
-fn one_thread() {
-    tch::set_num_threads(1);
-}
+mod common;
+use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
 
 /// A small network for tests: d 32, 2 layers, 2 heads, context 10.
 fn small() -> ModtConfig {
@@ -294,22 +274,8 @@ fn expert_lqr_reaches_most_of_the_optimal_hypervolume() {
     .unwrap();
     let train_s = t0.elapsed().as_secs_f64();
     let mut agent = Modt::load(dir.path(), Device::Cpu).unwrap();
-    let grid = PreferenceGrid::with_count(2, 21).unwrap();
-    let returns = run_episodes(&mut agent, ENV, grid.points(), 0, 1, &mut |_| {}).unwrap();
-    let optimal = known_front(ENV, grid.points()).unwrap();
-    let mut worst: f64 = 0.0;
-    for ((w, g), o) in grid.points().iter().zip(&returns).zip(&optimal) {
-        let v: f64 = w.iter().zip(g).map(|(a, b)| a * b).sum();
-        let vo: f64 = w.iter().zip(o).map(|(a, b)| a * b).sum();
-        worst = worst.max((vo - v) / vo.abs());
-    }
-    let reference = diffmorl_envs::make_env(ENV)
-        .unwrap()
-        .spec()
-        .hv_reference
-        .clone();
-    let ratio = diffmorl_metrics::hypervolume(&returns, &reference).unwrap()
-        / diffmorl_metrics::hypervolume(&optimal, &reference).unwrap();
+    let score = score_on_lqr(&mut agent);
+    let (worst, ratio) = (score.worst_regret, score.hv_ratio);
     eprintln!(
         "MODT on expert LQR: worst scalarised regret {worst:.4}, HV ratio {ratio:.4} (training {train_s:.1} s)"
     );

@@ -4,33 +4,14 @@
 //! task whose next state is linear in the preference.
 
 use diffmorl_baselines::moduli::{train, training_batch, Moduli, ModuliConfig, SliderConfig, ALGO};
-use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
+use diffmorl_core::PreferenceGrid;
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
-use diffmorl_data::{collect, CollectConfig, Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
+use diffmorl_data::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
 use diffmorl_eval::{known_front, run_episodes, Agent};
-use diffmorl_nets::checkpoint::TrainProgress;
 use tch::Device;
 
-const ENV: &str = "MO-LQR-2obj";
-
-fn lqr_data(n: usize, noise: f64, seed: u64) -> Dataset {
-    let sampler =
-        PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
-    let policy = diffmorl_envs::behaviour_policy(ENV, noise).unwrap();
-    collect(
-        &CollectConfig::new(ENV, n, seed, sampler),
-        policy.as_ref(),
-        None,
-        &|_| {},
-    )
-    .unwrap()
-}
-
-fn quiet(_: &TrainProgress) {}
-
-fn one_thread() {
-    tch::set_num_threads(1);
-}
+mod common;
+use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
 
 /// A small network for tests.
 fn small(steps: usize) -> ModuliConfig {
@@ -120,27 +101,8 @@ fn expert_lqr_reaches_most_of_the_optimal_hypervolume() {
     .unwrap();
     let trained = t.elapsed().as_secs_f64();
     let mut agent = Moduli::load(dir.path(), Device::Cpu).unwrap();
-    let grid = PreferenceGrid::with_count(2, 21).unwrap();
-    let returns = run_episodes(&mut agent, ENV, grid.points(), 0, 1, &mut |_| {}).unwrap();
-    let optimal = known_front(ENV, grid.points()).unwrap();
-    let reference = diffmorl_envs::make_env(ENV)
-        .unwrap()
-        .spec()
-        .hv_reference
-        .clone();
-    let ratio = diffmorl_metrics::hypervolume(&returns, &reference).unwrap()
-        / diffmorl_metrics::hypervolume(&optimal, &reference).unwrap();
-    // The preference must steer the plans: objective 0's return rises with ω₀ (a planner
-    // ignoring ω would give one point, whose HV alone is a large share of the front's).
-    let w0: Vec<f64> = grid.points().iter().map(|w| w[0]).collect();
-    let g0: Vec<f64> = returns.iter().map(|g| g[0]).collect();
-    let corr = correlation(&w0, &g0);
-    let mut worst: f64 = 0.0;
-    for ((w, g), o) in grid.points().iter().zip(&returns).zip(&optimal) {
-        let v: f64 = w.iter().zip(g).map(|(a, b)| a * b).sum();
-        let vo: f64 = w.iter().zip(o).map(|(a, b)| a * b).sum();
-        worst = worst.max((vo - v) / vo.abs());
-    }
+    let score = score_on_lqr(&mut agent);
+    let (ratio, corr, worst) = (score.hv_ratio, score.corr_w0_g0, score.worst_regret);
     eprintln!(
         "MODULI on expert LQR: HV ratio {ratio:.4}, corr(ω₀, G₀) {corr:.3}, worst scalarised \
          regret {worst:.3} (train {trained:.1}s, eval {:.1}s)",
@@ -156,15 +118,6 @@ fn expert_lqr_reaches_most_of_the_optimal_hypervolume() {
 const LQR_HV: f64 = 0.95;
 const LQR_CORR: f64 = 0.8;
 const LQR_REGRET: f64 = 0.15;
-
-fn correlation(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len() as f64;
-    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
-    let cov: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
-    let vx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
-    let vy: f64 = y.iter().map(|b| (b - my).powi(2)).sum();
-    cov / (vx * vy).sqrt().max(1e-12)
-}
 
 #[test]
 fn checkpoint_round_trip_and_bit_for_bit_resume() {
