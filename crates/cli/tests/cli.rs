@@ -943,22 +943,24 @@ fn every_algorithm(env: &str, data: &str, dir: &Path, prefs: &str) {
 }
 
 #[test]
-fn every_algorithm_trains_and_evaluates_on_a_built_in_task() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("lqr.safetensors");
-    ok(&[
-        "dataset",
-        "collect",
-        "--env",
-        "MO-LQR-2obj",
-        "--trajectories",
-        "20",
-        "--seed",
-        "1",
-        "--out",
-        data.to_str().unwrap(),
-    ]);
-    every_algorithm("MO-LQR-2obj", data.to_str().unwrap(), dir.path(), "5");
+fn every_algorithm_trains_and_evaluates_on_the_built_in_tasks() {
+    for env in ["MO-LQR-2obj", "MO-PointMass"] {
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("data.safetensors");
+        ok(&[
+            "dataset",
+            "collect",
+            "--env",
+            env,
+            "--trajectories",
+            "20",
+            "--seed",
+            "1",
+            "--out",
+            data.to_str().unwrap(),
+        ]);
+        every_algorithm(env, data.to_str().unwrap(), dir.path(), "5");
+    }
 }
 
 #[cfg(feature = "mujoco")]
