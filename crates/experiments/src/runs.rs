@@ -332,41 +332,38 @@ pub fn load_agent(
             run.display()
         )));
     }
-    let (agent, data, sampling): (Box<dyn Agent>, TrainingData, serde_json::Value) = match algo {
+    // Only DiffMORL has sampler settings to record with the results.
+    let mut recorded = serde_json::Value::Null;
+    let (data, agent): (TrainingData, Box<dyn Agent>) = match algo {
         Algorithm::Diffmorl => {
             let mut planner = diffmorl_planner::DiffmorlPlanner::load(run, device)?;
             planner.set_sampling(sampling.sampler()?, sampling.guidance, sampling.temperature)?;
-            let data = planner.meta().data.clone();
-            let s = serde_json::to_value(planner.sampling())
+            recorded = serde_json::to_value(planner.sampling())
                 .map_err(|e| ExperimentError::Other(e.to_string()))?;
-            (Box::new(planner), data, s)
+            (planner.meta().data.clone(), Box::new(planner))
         }
         Algorithm::Bc | Algorithm::Morvs => {
             let p = diffmorl_baselines::MlpPolicy::load(run, device)?;
-            let data = p.meta().data.clone();
-            (Box::new(p), data, serde_json::Value::Null)
+            (p.meta().data.clone(), Box::new(p))
         }
         Algorithm::Modt => {
             let p = diffmorl_baselines::modt::Modt::load(run, device)?;
-            let data = p.meta().data.clone();
-            (Box::new(p), data, serde_json::Value::Null)
+            (p.meta().data.clone(), Box::new(p))
         }
         Algorithm::Cql => {
             let p = diffmorl_baselines::cql::CqlPolicy::load(run, device)?;
-            let data = p.meta().data.clone();
-            (Box::new(p), data, serde_json::Value::Null)
+            (p.meta().data.clone(), Box::new(p))
         }
         Algorithm::Moduli => {
             let p = diffmorl_baselines::moduli::Moduli::load(run, device)?;
-            let data = p.meta().data.clone();
-            (Box::new(p), data, serde_json::Value::Null)
+            (p.meta().data.clone(), Box::new(p))
         }
     };
     Ok(LoadedAgent {
         algo,
         agent,
         data,
-        sampling,
+        sampling: recorded,
     })
 }
 
