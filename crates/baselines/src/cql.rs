@@ -95,6 +95,7 @@ use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
+use diffmorl_core::config::RunConfig;
 
 /// The `--algo` name and checkpoint `algo` of CQL(P).
 pub const ALGO: &str = "cql";
@@ -175,12 +176,14 @@ impl Default for CqlConfig {
     }
 }
 
-impl CqlConfig {
+impl RunConfig for CqlConfig {
+    type Error = BaselineError;
+
     /// `cpu` (the defaults) or `paper` (the official CQL settings, 1 M steps).
-    pub fn preset(name: &str) -> Result<Self, BaselineError> {
+    fn named_preset(name: &str) -> Option<Self> {
         match name {
-            "cpu" => Ok(Self::default()),
-            "paper" => Ok(Self {
+            "cpu" => Some(Self::default()),
+            "paper" => Some(Self {
                 hidden: vec![256, 256, 256],
                 policy_lr: 1e-4,
                 critic_lr: 3e-4,
@@ -191,30 +194,12 @@ impl CqlConfig {
                 log_every: 1_000,
                 ..Self::default()
             }),
-            _ => Err(BaselineError::Config(format!(
-                "unknown preset '{name}' (expected cpu or paper)"
-            ))),
+            _ => None,
         }
     }
 
-    /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
-    pub fn from_file(path: &Path) -> Result<Self, BaselineError> {
-        let cfg: Self =
-            diffmorl_core::config::read_config_file(path).map_err(BaselineError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
-    /// Applies `key=value` overrides (see `diffmorl_core::config::apply_overrides`).
-    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, BaselineError> {
-        let cfg = diffmorl_core::config::apply_overrides(self, overrides)
-            .map_err(BaselineError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
     /// Checks ranges that serde cannot.
-    pub fn validate(&self) -> Result<(), BaselineError> {
+    fn validate(&self) -> Result<(), BaselineError> {
         let bad = |m: String| Err(BaselineError::Config(m));
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad(format!(

@@ -47,3 +47,9 @@ pub enum BaselineError {
     #[error("{0}")]
     Diverged(String),
 }
+
+impl From<diffmorl_core::config::ConfigError> for BaselineError {
+    fn from(e: diffmorl_core::config::ConfigError) -> Self {
+        Self::Config(e.0)
+    }
+}

@@ -47,6 +47,7 @@ use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
+use diffmorl_core::config::RunConfig;
 
 /// Which MLP-policy baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -127,40 +128,24 @@ impl Default for MlpPolicyConfig {
     }
 }
 
-impl MlpPolicyConfig {
+impl RunConfig for MlpPolicyConfig {
+    type Error = BaselineError;
+
     /// `cpu` (the defaults) or `paper` (PEDA's 200 000 steps).
-    pub fn preset(name: &str) -> Result<Self, BaselineError> {
+    fn named_preset(name: &str) -> Option<Self> {
         match name {
-            "cpu" => Ok(Self::default()),
-            "paper" => Ok(Self {
+            "cpu" => Some(Self::default()),
+            "paper" => Some(Self {
                 train_steps: 200_000,
                 checkpoint_every: 10_000,
                 ..Self::default()
             }),
-            _ => Err(BaselineError::Config(format!(
-                "unknown preset '{name}' (expected cpu or paper)"
-            ))),
+            _ => None,
         }
     }
 
-    /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
-    pub fn from_file(path: &Path) -> Result<Self, BaselineError> {
-        let cfg: Self =
-            diffmorl_core::config::read_config_file(path).map_err(BaselineError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
-    /// Applies `key=value` overrides (see `diffmorl_core::config::apply_overrides`).
-    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, BaselineError> {
-        let cfg = diffmorl_core::config::apply_overrides(self, overrides)
-            .map_err(BaselineError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
     /// Checks ranges that serde cannot.
-    pub fn validate(&self) -> Result<(), BaselineError> {
+    fn validate(&self) -> Result<(), BaselineError> {
         let bad = |m: String| Err(BaselineError::Config(m));
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad(format!(

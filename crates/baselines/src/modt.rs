@@ -134,6 +134,7 @@ use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
+use diffmorl_core::config::RunConfig;
 
 /// The `--algo` name and checkpoint `algo` of this baseline.
 pub const ALGO: &str = "modt";
@@ -208,41 +209,32 @@ impl Default for ModtConfig {
 }
 
 impl ModtConfig {
+    /// The learning rate of training step `step` (0-based) after warm-up.
+    pub fn learning_rate_at(&self, step: usize) -> f64 {
+        self.learning_rate * ((step + 1) as f64 / self.warmup_steps as f64).min(1.0)
+    }
+}
+
+impl RunConfig for ModtConfig {
+    type Error = BaselineError;
+
     /// `cpu` (the defaults) or `paper` (PEDA's d = 512, warm-up 10 000, 200 000 steps).
-    pub fn preset(name: &str) -> Result<Self, BaselineError> {
+    fn named_preset(name: &str) -> Option<Self> {
         match name {
-            "cpu" => Ok(Self::default()),
-            "paper" => Ok(Self {
+            "cpu" => Some(Self::default()),
+            "paper" => Some(Self {
                 embed_dim: 512,
                 warmup_steps: 10_000,
                 train_steps: 200_000,
                 checkpoint_every: 10_000,
                 ..Self::default()
             }),
-            _ => Err(BaselineError::Config(format!(
-                "unknown preset '{name}' (expected cpu or paper)"
-            ))),
+            _ => None,
         }
     }
 
-    /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
-    pub fn from_file(path: &Path) -> Result<Self, BaselineError> {
-        let cfg: Self =
-            diffmorl_core::config::read_config_file(path).map_err(BaselineError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
-    /// Applies `key=value` overrides (see `diffmorl_core::config::apply_overrides`).
-    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, BaselineError> {
-        let cfg = diffmorl_core::config::apply_overrides(self, overrides)
-            .map_err(BaselineError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
     /// Checks ranges that serde cannot.
-    pub fn validate(&self) -> Result<(), BaselineError> {
+    fn validate(&self) -> Result<(), BaselineError> {
         let bad = |m: String| Err(BaselineError::Config(m));
         if self.context_len == 0 {
             return bad("context_len must be at least 1".into());
@@ -287,11 +279,6 @@ impl ModtConfig {
             return bad("batch_size, checkpoint_every and log_every must be at least 1".into());
         }
         Ok(())
-    }
-
-    /// The learning rate of training step `step` (0-based) after warm-up.
-    pub fn learning_rate_at(&self, step: usize) -> f64 {
-        self.learning_rate * ((step + 1) as f64 / self.warmup_steps as f64).min(1.0)
     }
 }
 

@@ -12,6 +12,7 @@ use tch::Device;
 
 mod common;
 use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
+use diffmorl_core::config::RunConfig;
 
 /// A small network for tests.
 fn small(steps: usize) -> ModuliConfig {

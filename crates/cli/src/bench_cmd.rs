@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
+use diffmorl_core::config::RunConfig;
 use diffmorl_core::OverwritePolicy;
 use diffmorl_data::fragments::{FragmentConfig, FragmentSampler, Normaliser, StateScaling};
 use diffmorl_diffusion::{NoiseRng, SampleOptions};

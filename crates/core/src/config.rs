@@ -1,8 +1,56 @@
 //! Configuration files and `--set key=value` overrides, shared by every algorithm's
-//! config struct (any `Serialize + DeserializeOwned` type).
+//! config struct (any `Serialize + DeserializeOwned` type), and the [`RunConfig`] trait
+//! that gives each of them presets, files and overrides from one implementation.
 
 use serde::de::DeserializeOwned;
 use serde::Serialize;
+
+/// A bad preset name, config file or override; the message names the file or key.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct ConfigError(pub String);
+
+/// An algorithm's configuration: named presets, a config file, `key=value` overrides and
+/// range checks. An implementation names its presets and checks; loading, overriding and
+/// the error messages are shared, so every algorithm accepts the same inputs the same way.
+pub trait RunConfig: Serialize + DeserializeOwned + Sized {
+    /// The algorithm's error type; configuration errors become its `Config` variant.
+    type Error: From<ConfigError>;
+
+    /// The preset names [`RunConfig::named_preset`] knows, for error messages.
+    const PRESETS: &'static [&'static str] = &["cpu", "paper"];
+
+    /// The preset called `name`, if there is one.
+    fn named_preset(name: &str) -> Option<Self>;
+
+    /// Checks ranges that serde cannot; the error names the field and what was expected.
+    fn validate(&self) -> Result<(), Self::Error>;
+
+    /// A named preset (see [`RunConfig::PRESETS`]).
+    fn preset(name: &str) -> Result<Self, Self::Error> {
+        Self::named_preset(name).ok_or_else(|| {
+            ConfigError(format!(
+                "unknown preset '{name}' (expected {})",
+                Self::PRESETS.join(" or ")
+            ))
+            .into()
+        })
+    }
+
+    /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
+    fn from_file(path: &std::path::Path) -> Result<Self, Self::Error> {
+        let cfg: Self = read_config_file(path).map_err(ConfigError)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Applies `key=value` overrides (see [`apply_overrides`]) and checks the result.
+    fn with_overrides(&self, overrides: &[String]) -> Result<Self, Self::Error> {
+        let cfg = apply_overrides(self, overrides).map_err(ConfigError)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
 
 /// Reads a config file (`.json`, else TOML); keys it does not set take the type's serde
 /// defaults. Errors name the file.
@@ -72,5 +120,79 @@ fn set_path(
     } else {
         set_path(obj.get_mut(*first).expect("checked"), rest, value)
             .map_err(|e| format!("{first}.{e}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    struct Toy {
+        steps: usize,
+        lr: f64,
+    }
+
+    impl Default for Toy {
+        fn default() -> Self {
+            Self { steps: 10, lr: 0.1 }
+        }
+    }
+
+    impl RunConfig for Toy {
+        type Error = ConfigError;
+        const PRESETS: &'static [&'static str] = &["small", "big"];
+
+        fn named_preset(name: &str) -> Option<Self> {
+            match name {
+                "small" => Some(Self::default()),
+                "big" => Some(Self {
+                    steps: 1000,
+                    ..Self::default()
+                }),
+                _ => None,
+            }
+        }
+
+        fn validate(&self) -> Result<(), ConfigError> {
+            if self.lr > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError(format!("lr = {} must be > 0", self.lr)))
+            }
+        }
+    }
+
+    #[test]
+    fn presets_files_and_overrides_share_one_path_with_its_checks() {
+        assert_eq!(Toy::preset("big").unwrap().steps, 1000);
+        let err = Toy::preset("huge").unwrap_err().0;
+        assert_eq!(err, "unknown preset 'huge' (expected small or big)");
+
+        let cfg = Toy::default().with_overrides(&["steps=7".into()]).unwrap();
+        assert_eq!(cfg, Toy { steps: 7, lr: 0.1 });
+        // The override is applied and then checked, typos included.
+        let err = Toy::default()
+            .with_overrides(&["lr=0".into()])
+            .unwrap_err()
+            .0;
+        assert!(err.contains("lr = 0 must be > 0"), "{err}");
+        assert!(Toy::default().with_overrides(&["stpes=7".into()]).is_err());
+
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
+        let good = dir.join("good.toml");
+        std::fs::write(&good, "steps = 3\n").unwrap();
+        assert_eq!(Toy::from_file(&good).unwrap(), Toy { steps: 3, lr: 0.1 });
+        let bad = dir.join("bad.json");
+        std::fs::write(&bad, r#"{"lr": -1.0}"#).unwrap();
+        let err = Toy::from_file(&bad).unwrap_err().0;
+        assert!(err.contains("lr = -1 must be > 0"), "{err}");
+        let typo = dir.join("typo.toml");
+        std::fs::write(&typo, "step = 3\n").unwrap();
+        let err = Toy::from_file(&typo).unwrap_err().0;
+        assert!(err.contains("typo.toml"), "names the file: {err}");
     }
 }

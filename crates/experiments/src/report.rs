@@ -300,8 +300,12 @@ impl Table {
             for (i, e) in r.entries.iter().enumerate() {
                 let text = match e {
                     Some((m, n)) => {
-                        let t = format!("{} ± {}", num(m.mean), num(m.se));
-                        let t = if *n < 2 { format!("{t} (1 seed)") } else { t };
+                        // One seed has no standard error: say so instead of printing ± 0.
+                        let t = if *n < 2 {
+                            format!("{} (1 seed)", num(m.mean))
+                        } else {
+                            format!("{} ± {}", num(m.mean), num(m.se))
+                        };
                         if r.best.contains(&i) {
                             format!("**{t}**")
                         } else {
@@ -471,7 +475,26 @@ pub fn write_report(
 
 #[cfg(test)]
 mod tests {
-    use super::num;
+    use super::*;
+
+    #[test]
+    fn a_single_seed_shows_no_standard_error() {
+        let entry = |values: &[f64]| Some((MeanSe::of(values).unwrap(), values.len()));
+        let table = Table {
+            metric: Metric::Sp,
+            columns: vec!["BC(P)".into(), "DiffMORL".into()],
+            rows: vec![Row {
+                env: "MO-LQR".into(),
+                dataset: "d".into(),
+                behaviour_hv: 1.0,
+                entries: vec![entry(&[2.0]), entry(&[1.0, 3.0])],
+                best: vec![0],
+            }],
+            best_count: vec![1, 0],
+        };
+        let md = table.to_markdown();
+        assert!(md.contains("| **2.00 (1 seed)** | 2.00 ± 1.00 |"), "{md}");
+    }
 
     #[test]
     fn numbers_keep_three_significant_digits() {

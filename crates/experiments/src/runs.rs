@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use tch::Device;
 
 use crate::ExperimentError;
+use diffmorl_core::config::RunConfig;
 
 /// A method this toolkit trains and evaluates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

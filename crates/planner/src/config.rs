@@ -7,6 +7,7 @@ use diffmorl_nets::ConditionMode;
 use serde::{Deserialize, Serialize};
 
 use crate::PlannerError;
+use diffmorl_core::config::RunConfig;
 
 /// Hyper-parameters of training and planning. Defaults are CPU-sized; [`Self::paper`]
 /// gives the paper's network. Unknown keys are rejected (typos fail loudly).
@@ -100,38 +101,22 @@ impl PlannerConfig {
             ..Self::default()
         }
     }
+}
+
+impl RunConfig for PlannerConfig {
+    type Error = PlannerError;
 
     /// A named preset: `cpu` (the default) or `paper`.
-    pub fn preset(name: &str) -> Result<Self, PlannerError> {
+    fn named_preset(name: &str) -> Option<Self> {
         match name {
-            "cpu" => Ok(Self::default()),
-            "paper" => Ok(Self::paper()),
-            _ => Err(PlannerError::Config(format!(
-                "unknown preset '{name}' (expected cpu or paper)"
-            ))),
+            "cpu" => Some(Self::default()),
+            "paper" => Some(Self::paper()),
+            _ => None,
         }
     }
 
-    /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
-    pub fn from_file(path: &std::path::Path) -> Result<Self, PlannerError> {
-        let cfg: Self =
-            diffmorl_core::config::read_config_file(path).map_err(PlannerError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
-    /// Applies `key=value` overrides (dotted keys reach nested fields, e.g.
-    /// `augmentation.lambda0=0.5`, `ema.decay=0.999`, `sampler.steps=4`); see
-    /// [`diffmorl_core::config::apply_overrides`].
-    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, PlannerError> {
-        let cfg = diffmorl_core::config::apply_overrides(self, overrides)
-            .map_err(PlannerError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
     /// Checks ranges that serde cannot.
-    pub fn validate(&self) -> Result<(), PlannerError> {
+    fn validate(&self) -> Result<(), PlannerError> {
         let bad = |m: String| Err(PlannerError::Config(m));
         if self.horizon == 0 || self.batch_size == 0 || self.diffusion_steps == 0 {
             return bad("horizon, batch_size and diffusion_steps must be at least 1".into());

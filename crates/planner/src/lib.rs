@@ -48,6 +48,12 @@ pub enum PlannerError {
     Diverged(String),
 }
 
+impl From<diffmorl_core::config::ConfigError> for PlannerError {
+    fn from(e: diffmorl_core::config::ConfigError) -> Self {
+        Self::Config(e.0)
+    }
+}
+
 impl From<diffmorl_nets::checkpoint::CheckpointError> for PlannerError {
     fn from(e: diffmorl_nets::checkpoint::CheckpointError) -> Self {
         PlannerError::Checkpoint(e.0)

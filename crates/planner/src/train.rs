@@ -18,6 +18,7 @@ use tch::{nn::VarStore, Device, Kind, Tensor};
 use crate::checkpoint::{self, Checkpoint, CheckpointParts, PlannerMeta};
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
+use diffmorl_core::config::RunConfig;
 
 pub use diffmorl_nets::checkpoint::{LossLog, TrainOutcome, TrainProgress};
 

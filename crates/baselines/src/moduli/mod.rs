@@ -103,6 +103,7 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
+use diffmorl_core::config::RunConfig;
 use dit::{DitConfig, InvDynamics, PlannerNet, X0Denoiser, X0Param};
 use slider::{SlideTarget, SliderNet, SlidingDenoiser};
 
@@ -250,11 +251,25 @@ impl Default for ModuliConfig {
 }
 
 impl ModuliConfig {
+    fn resolved_horizon(&self, env_id: &str) -> usize {
+        self.horizon.unwrap_or(
+            if env_id.contains("Hopper") || env_id.contains("Walker2d") {
+                32
+            } else {
+                4
+            },
+        )
+    }
+}
+
+impl RunConfig for ModuliConfig {
+    type Error = BaselineError;
+
     /// `cpu` (the defaults) or `paper` (MODULI's sizes and 200 000 steps).
-    pub fn preset(name: &str) -> Result<Self, BaselineError> {
+    fn named_preset(name: &str) -> Option<Self> {
         match name {
-            "cpu" => Ok(Self::default()),
-            "paper" => Ok(Self {
+            "cpu" => Some(Self::default()),
+            "paper" => Some(Self {
                 horizon: None,
                 emb_dim: 128,
                 d_model: 384,
@@ -272,32 +287,14 @@ impl ModuliConfig {
                 },
                 ..Self::default()
             }),
-            _ => Err(BaselineError::Config(format!(
-                "unknown preset '{name}' (expected cpu or paper)"
-            ))),
+            _ => None,
         }
-    }
-
-    /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
-    pub fn from_file(path: &Path) -> Result<Self, BaselineError> {
-        let cfg: Self =
-            diffmorl_core::config::read_config_file(path).map_err(BaselineError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
-    }
-
-    /// Applies `key=value` overrides (dotted keys reach `slider.*` and `augmentation.*`).
-    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, BaselineError> {
-        let cfg = diffmorl_core::config::apply_overrides(self, overrides)
-            .map_err(BaselineError::Config)?;
-        cfg.validate()?;
-        Ok(cfg)
     }
 
     /// Checks ranges that serde cannot.
     // `usize::is_multiple_of` needs Rust 1.87; the workspace declares 1.85.
     #[allow(clippy::manual_is_multiple_of)]
-    pub fn validate(&self) -> Result<(), BaselineError> {
+    fn validate(&self) -> Result<(), BaselineError> {
         let bad = |m: String| Err(BaselineError::Config(m));
         if self.horizon.is_some_and(|h| h < 2) {
             return bad(format!(
@@ -382,16 +379,6 @@ impl ModuliConfig {
             ));
         }
         Ok(())
-    }
-
-    fn resolved_horizon(&self, env_id: &str) -> usize {
-        self.horizon.unwrap_or(
-            if env_id.contains("Hopper") || env_id.contains("Walker2d") {
-                32
-            } else {
-                4
-            },
-        )
     }
 }
 
