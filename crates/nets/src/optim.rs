@@ -1,7 +1,7 @@
 //! Adam with state we can save: tch's optimiser does not expose its moments, and a
 //! checkpoint that drops them does not resume to the same numbers.
 
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
 /// Adam (Kingma & Ba) over named parameters.
 #[derive(Debug)]
@@ -71,7 +71,11 @@ impl Adam {
         let _guard = tch::no_grad_guard();
         self.t += 1;
         let bc1 = 1.0 - self.beta1.powi(self.t as i32);
-        let bc2 = 1.0 - self.beta2.powi(self.t as i32);
+        let bc2_sqrt = (1.0 - self.beta2.powi(self.t as i32)).sqrt();
+        // p −= lr/bc1 · m / (√v/√bc2 + ε) as one addcdiv, with the step size folded into the
+        // denominator, and the moments updated in place: each pass over a large parameter
+        // costs memory bandwidth, and this makes 7 passes where the plain formula makes 13.
+        let denom_scale = -bc1 / (self.lr * bc2_sqrt);
         for ((p, m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
             let g = p.grad();
             if !g.defined() {
@@ -80,15 +84,13 @@ impl Adam {
             if self.weight_decay > 0.0 {
                 let _ = p.g_mul_scalar_(1.0 - self.lr * self.weight_decay);
             }
-            let _ = m
-                .g_mul_scalar_(self.beta1)
-                .g_add_(&(&g * (1.0 - self.beta1)));
-            let _ = v
-                .g_mul_scalar_(self.beta2)
-                .g_add_(&(g.square() * (1.0 - self.beta2)));
-            let denom = (v.sqrt() / bc2.sqrt()).g_add_scalar(self.eps);
-            let update = (&*m / denom) * (self.lr / bc1);
-            let _ = p.g_sub_(&update.to_kind(Kind::Float));
+            let _ = m.lerp_(&g, 1.0 - self.beta1);
+            let _ = v.lerp_(&g.square(), 1.0 - self.beta2);
+            let mut denom = v.sqrt();
+            let _ = denom
+                .g_add_scalar_(self.eps * bc2_sqrt)
+                .g_mul_scalar_(denom_scale);
+            let _ = p.addcdiv_(m, &denom);
         }
     }
 }
@@ -96,6 +98,7 @@ impl Adam {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tch::Kind;
 
     #[test]
     fn matches_the_adam_formula_and_minimises() {
@@ -118,11 +121,47 @@ mod tests {
         assert!((x.double_value(&[0]) - 3.0).abs() < 0.05);
         assert_eq!(opt.t, 501);
     }
+
+    #[test]
+    fn follows_the_textbook_update_over_many_steps_with_weight_decay() {
+        // Per-coordinate gradients of very different sizes (and a zero one), 30 steps,
+        // against Adam written out in f64.
+        let scale = [1e-4, 0.5, 3.0, 0.0, 40.0];
+        let start = [0.3f32, -1.0, 2.0, 0.7, -0.2];
+        let x = Tensor::from_slice(&start).set_requires_grad(true);
+        let c = Tensor::from_slice(&scale.map(|v| v as f32));
+        let mut opt = Adam::new(vec![("x".into(), x.shallow_clone())], 0.01);
+        opt.weight_decay = 0.1;
+        let (b1, b2, eps, lr, wd) = (0.9f64, 0.999f64, 1e-8f64, 0.01f64, 0.1f64);
+        let mut p: Vec<f64> = start.iter().map(|&v| v as f64).collect();
+        let (mut m, mut v) = (vec![0.0; 5], vec![0.0; 5]);
+        for t in 1..=30 {
+            // loss = Σ c_i (x_i − 1)² → g_i = 2 c_i (x_i − 1)
+            let loss = (&c * (&x - 1.0).square()).sum(Kind::Float);
+            opt.zero_grad();
+            loss.backward();
+            opt.step();
+            for i in 0..5 {
+                let g = 2.0 * scale[i] * (p[i] - 1.0);
+                p[i] *= 1.0 - lr * wd;
+                m[i] = b1 * m[i] + (1.0 - b1) * g;
+                v[i] = b2 * v[i] + (1.0 - b2) * g * g;
+                let m_hat = m[i] / (1.0 - b1.powi(t));
+                let v_hat = v[i] / (1.0 - b2.powi(t));
+                p[i] -= lr * m_hat / (v_hat.sqrt() + eps);
+            }
+        }
+        for (i, want) in p.iter().enumerate() {
+            let got = x.double_value(&[i as i64]);
+            assert!((got - want).abs() < 1e-5, "x[{i}] = {got}, textbook {want}");
+        }
+    }
 }
 
 #[cfg(test)]
 mod weight_decay_tests {
     use super::*;
+    use tch::Kind;
 
     #[test]
     fn decoupled_weight_decay_shrinks_parameters_without_a_gradient_signal() {
