@@ -30,6 +30,31 @@ pub enum BenchCommand {
     Env(EnvBench),
     /// D4MORL generation speed (trajectories/s) next to the Python loop.
     Generate(GenerateBench),
+    /// The cost of a full evaluation: a trained planner plans for every preference at once
+    /// and the environments step, for a fixed number of decisions; an episode that ends is
+    /// restarted so the batch stays full (the cost an agent whose episodes all last
+    /// `--steps` would have).
+    Eval(EvalBench),
+}
+
+/// Options of `bench eval`.
+#[derive(Args)]
+pub struct EvalBench {
+    /// Run directory of a trained DiffMORL planner (its task is the one stepped).
+    #[arg(long)]
+    run: PathBuf,
+    /// Preferences planned together (one environment each).
+    #[arg(long, default_value_t = 501)]
+    prefs: usize,
+    /// Decisions per environment (D4MORL episodes: 500).
+    #[arg(long, default_value_t = 500)]
+    steps: usize,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// libtorch intra-op threads (default: libtorch's choice).
+    #[arg(long)]
+    threads: Option<i32>,
 }
 
 /// Options of `bench env`.
@@ -127,6 +152,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Planner(a) => net(a, false),
         BenchCommand::Env(a) => env(a),
         BenchCommand::Generate(a) => generate(a),
+        BenchCommand::Eval(a) => full_eval(a),
     }
 }
 
@@ -640,5 +666,79 @@ fn generate(a: GenerateBench) -> anyhow::Result<()> {
             ours / p
         );
     }
+    Ok(())
+}
+
+fn full_eval(a: EvalBench) -> anyhow::Result<()> {
+    use diffmorl_eval::Agent;
+    use rayon::prelude::*;
+    if let Some(t) = a.threads {
+        tch::set_num_threads(t);
+    }
+    let device = parse_device(&a.device)?;
+    let mut planner = diffmorl_planner::DiffmorlPlanner::load(&a.run, device)
+        .with_context(|| format!("loading the planner of {}", a.run.display()))?;
+    let env_id = planner.meta().data.env_id.clone();
+    let n_obj = planner.meta().data.n_objectives;
+    let prefs = diffmorl_core::PreferenceGrid::with_count(n_obj, a.prefs)?
+        .points()
+        .to_vec();
+    let n = prefs.len();
+    let mut envs = (0..n)
+        .map(|_| diffmorl_envs::make_env(&env_id))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (o, u) = (envs[0].spec().obs_dim, envs[0].spec().act_dim);
+    let stream = diffmorl_core::SeedStream::new(0, "bench-eval");
+    let mut resets = 0u64;
+    let mut obs = vec![0.0; n * o];
+    for (i, (e, ob)) in envs.iter_mut().zip(obs.chunks_exact_mut(o)).enumerate() {
+        e.reset_into(stream.seed(i as u64), ob);
+    }
+    planner.reset(&prefs, 0).map_err(|e| anyhow::anyhow!(e))?;
+    let active: Vec<usize> = (0..n).collect();
+    let (mut plan_s, mut env_s) = (0.0, 0.0);
+    let start = Instant::now();
+    for step in 0..a.steps {
+        let t0 = Instant::now();
+        let actions = planner.act(&active, &obs).map_err(|e| anyhow::anyhow!(e))?;
+        plan_s += t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let ended: Vec<bool> = envs
+            .par_iter_mut()
+            .zip(obs.par_chunks_exact_mut(o))
+            .zip(actions.par_chunks_exact(u))
+            .map(|((e, ob), act)| {
+                let mut r = vec![0.0; n_obj];
+                e.step_into(act, ob, &mut r).done()
+            })
+            .collect();
+        for (i, _) in ended.iter().enumerate().filter(|(_, d)| **d) {
+            resets += 1;
+            envs[i].reset_into(stream.seed(n as u64 + resets), &mut obs[i * o..(i + 1) * o]);
+        }
+        env_s += t1.elapsed().as_secs_f64();
+        if (step + 1) % 50 == 0 {
+            let el = start.elapsed().as_secs_f64();
+            eprintln!(
+                "step {}/{} | {:.1} s | {:.0} decisions/s | ETA {:.0} s",
+                step + 1,
+                a.steps,
+                el,
+                ((step + 1) * n) as f64 / el,
+                el / (step + 1) as f64 * (a.steps - step - 1) as f64
+            );
+        }
+    }
+    let total = start.elapsed().as_secs_f64();
+    println!(
+        "full evaluation | {env_id} | {n} preferences × {} decisions | {:.1} s ({:.1} min): planning {:.1} s, environments {:.1} s | {:.0} decisions/s | {resets} episodes restarted | device {}",
+        a.steps,
+        total,
+        total / 60.0,
+        plan_s,
+        env_s,
+        (n * a.steps) as f64 / total,
+        a.device
+    );
     Ok(())
 }

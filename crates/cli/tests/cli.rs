@@ -1015,3 +1015,51 @@ fn shipped_experiment_configs_parse_and_list_their_cells() {
     }
     assert!(n >= 14, "{n} configs");
 }
+
+#[test]
+fn bench_eval_keeps_the_batch_full_for_the_requested_decisions() {
+    // MO-LQR episodes last 50 steps and never terminate early: 60 decisions for 3
+    // preferences restart each episode exactly once.
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data.safetensors");
+    let run_dir = dir.path().join("run");
+    ok(&[
+        "dataset",
+        "collect",
+        "--env",
+        "MO-LQR-2obj",
+        "--trajectories",
+        "10",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    let mut args = vec![
+        "train",
+        "--env",
+        "MO-LQR-2obj",
+        "--dataset",
+        data.to_str().unwrap(),
+        "--out",
+        run_dir.to_str().unwrap(),
+    ];
+    for o in tiny_overrides("diffmorl") {
+        args.push("--set");
+        args.push(o);
+    }
+    ok(&args);
+    let out = ok(&[
+        "bench",
+        "eval",
+        "--run",
+        run_dir.to_str().unwrap(),
+        "--prefs",
+        "3",
+        "--steps",
+        "60",
+    ]);
+    assert!(
+        out.contains("MO-LQR-2obj | 3 preferences × 60 decisions"),
+        "{out}"
+    );
+    assert!(out.contains("| 3 episodes restarted |"), "{out}");
+}
