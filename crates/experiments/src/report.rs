@@ -181,6 +181,34 @@ fn column_order(cells: &[FinishedCell]) -> Vec<String> {
     cols.into_iter().map(|(_, _, l)| l).collect()
 }
 
+/// The best entries of a row (several when their means tie). A sparsity of 0 is a front of
+/// one point, not a dense one: the paper omits such entries, so they are never the best.
+fn best_entries(metric: Metric, entries: &[Option<(MeanSe, usize)>]) -> Vec<usize> {
+    let values: Vec<(usize, f64)> = entries
+        .iter()
+        .enumerate()
+        .filter_map(|(i, e)| e.map(|(m, _)| (i, m.mean)))
+        .filter(|(_, v)| v.is_finite())
+        .filter(|(_, v)| !(metric == Metric::Sp && *v == 0.0))
+        .collect();
+    let top = values
+        .iter()
+        .map(|&(_, v)| v)
+        .reduce(if metric.higher_is_better() {
+            f64::max
+        } else {
+            f64::min
+        });
+    match top {
+        Some(t) => values
+            .iter()
+            .filter(|&&(_, v)| (v - t).abs() <= 1e-12 * t.abs().max(1e-300))
+            .map(|&(i, _)| i)
+            .collect(),
+        None => Vec::new(),
+    }
+}
+
 /// The tables of every metric that some cell has.
 pub fn build_tables(cells: &[FinishedCell]) -> Vec<Table> {
     let columns = column_order(cells);
@@ -212,29 +240,7 @@ pub fn build_tables(cells: &[FinishedCell]) -> Vec<Table> {
                 })
                 .collect();
             any |= entries.iter().any(Option::is_some);
-            let values: Vec<(usize, f64)> = entries
-                .iter()
-                .enumerate()
-                .filter_map(|(i, e)| e.map(|(m, _)| (i, m.mean)))
-                .filter(|(_, v)| v.is_finite())
-                .collect();
-            let top = values
-                .iter()
-                .map(|&(_, v)| v)
-                .reduce(if metric.higher_is_better() {
-                    f64::max
-                } else {
-                    f64::min
-                });
-            // Ties (equal means) are all marked, and all counted.
-            let best: Vec<usize> = match top {
-                Some(t) => values
-                    .iter()
-                    .filter(|&&(_, v)| (v - t).abs() <= 1e-12 * t.abs().max(1e-300))
-                    .map(|&(i, _)| i)
-                    .collect(),
-                None => Vec::new(),
-            };
+            let best = best_entries(metric, &entries);
             rows.push(Row {
                 env: env.clone(),
                 dataset: dataset.clone(),
@@ -395,6 +401,7 @@ pub fn write_report(
     let mut md = format!(
         "# Results: {}\n\n{} finished cells; entries are mean ± standard error over training seeds \
          (each seed's value is the mean over its evaluation seeds); **bold** is the best of a row. \
+         An SP of 0 (a front of one point) is never marked best; the paper omits such entries. \
          B is the behaviour data's HV.\n\n",
         experiments.into_iter().collect::<Vec<_>>().join(", "),
         cells.len()
@@ -476,6 +483,17 @@ pub fn write_report(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn best_entries_share_ties_and_skip_one_point_fronts() {
+        let e = |v: f64| Some((MeanSe::of(&[v]).unwrap(), 1));
+        let row = [e(2.0), None, e(5.0), e(5.0), e(0.0)];
+        assert_eq!(best_entries(Metric::Hv, &row), vec![2, 3]);
+        // SP: lower is better, but 0 (one point) does not count.
+        assert_eq!(best_entries(Metric::Sp, &row), vec![0]);
+        assert_eq!(best_entries(Metric::RmAll, &row), vec![4]);
+        assert!(best_entries(Metric::Sp, &[e(0.0), None]).is_empty());
+    }
 
     #[test]
     fn a_single_seed_shows_no_standard_error() {
