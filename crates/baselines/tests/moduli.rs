@@ -4,10 +4,9 @@
 //! task whose next state is linear in the preference.
 
 use diffmorl_baselines::moduli::{train, training_batch, Moduli, ModuliConfig, SliderConfig, ALGO};
-use diffmorl_core::PreferenceGrid;
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
 use diffmorl_data::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
-use diffmorl_eval::{known_front, run_episodes, Agent};
+use diffmorl_eval::Agent;
 use tch::Device;
 
 mod common;
@@ -458,17 +457,8 @@ fn cpu_preset_on_expert_lqr() {
         out.history.iter().step_by(5).collect::<Vec<_>>()
     );
     let mut agent = Moduli::load(dir.path(), Device::Cpu).unwrap();
-    let grid = PreferenceGrid::with_count(2, 21).unwrap();
     let t = std::time::Instant::now();
-    let returns = run_episodes(&mut agent, ENV, grid.points(), 0, 1, &mut |_| {}).unwrap();
-    let optimal = known_front(ENV, grid.points()).unwrap();
-    let reference = diffmorl_envs::make_env(ENV)
-        .unwrap()
-        .spec()
-        .hv_reference
-        .clone();
-    let ratio = diffmorl_metrics::hypervolume(&returns, &reference).unwrap()
-        / diffmorl_metrics::hypervolume(&optimal, &reference).unwrap();
+    let ratio = score_on_lqr(&mut agent).hv_ratio;
     eprintln!(
         "cpu preset HV ratio {ratio:.4}, eval {:.1}s",
         t.elapsed().as_secs_f64()

@@ -691,6 +691,7 @@ fn full_eval(a: EvalBench) -> anyhow::Result<()> {
     let stream = diffmorl_core::SeedStream::new(0, "bench-eval");
     let mut resets = 0u64;
     let mut obs = vec![0.0; n * o];
+    let mut rewards = vec![0.0; n * n_obj];
     for (i, (e, ob)) in envs.iter_mut().zip(obs.chunks_exact_mut(o)).enumerate() {
         e.reset_into(stream.seed(i as u64), ob);
     }
@@ -707,10 +708,8 @@ fn full_eval(a: EvalBench) -> anyhow::Result<()> {
             .par_iter_mut()
             .zip(obs.par_chunks_exact_mut(o))
             .zip(actions.par_chunks_exact(u))
-            .map(|((e, ob), act)| {
-                let mut r = vec![0.0; n_obj];
-                e.step_into(act, ob, &mut r).done()
-            })
+            .zip(rewards.par_chunks_exact_mut(n_obj))
+            .map(|(((e, ob), act), r)| e.step_into(act, ob, r).done())
             .collect();
         for (i, _) in ended.iter().enumerate().filter(|(_, d)| **d) {
             resets += 1;

@@ -899,27 +899,48 @@ fn tiny_overrides(algo: &str) -> Vec<&'static str> {
 
 const ALGOS: [&str; 6] = ["diffmorl", "bc", "morvs", "modt", "cql", "moduli"];
 
+/// `dataset collect` of `trajectories` from `env`'s built-in behaviour policy.
+fn collect_data(env: &str, trajectories: usize, seed: u64, out: &Path) {
+    ok(&[
+        "dataset",
+        "collect",
+        "--env",
+        env,
+        "--trajectories",
+        &trajectories.to_string(),
+        "--seed",
+        &seed.to_string(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+}
+
+/// `train --algo algo` on `data` with the tiny settings of [`tiny_overrides`].
+fn train_tiny(env: &str, data: &str, algo: &str, run_dir: &str) {
+    let mut args = vec![
+        "train",
+        "--env",
+        env,
+        "--dataset",
+        data,
+        "--algo",
+        algo,
+        "--out",
+        run_dir,
+    ];
+    for o in tiny_overrides(algo) {
+        args.push("--set");
+        args.push(o);
+    }
+    ok(&args);
+}
+
 /// Trains and evaluates every algorithm on `data` through the CLI; returns the HV of each.
 fn every_algorithm(env: &str, data: &str, dir: &Path, prefs: &str) {
     for algo in ALGOS {
         let run_dir = dir.join(format!("run-{algo}"));
         let run_dir = run_dir.to_str().unwrap();
-        let mut args = vec![
-            "train",
-            "--env",
-            env,
-            "--dataset",
-            data,
-            "--algo",
-            algo,
-            "--out",
-            run_dir,
-        ];
-        for o in tiny_overrides(algo) {
-            args.push("--set");
-            args.push(o);
-        }
-        ok(&args);
+        train_tiny(env, data, algo, run_dir);
         let log = std::fs::read_to_string(Path::new(run_dir).join("train_log.csv")).unwrap();
         assert!(log.lines().count() >= 2, "{algo}: {log}");
         let res = dir.join(format!("eval-{algo}"));
@@ -947,18 +968,7 @@ fn every_algorithm_trains_and_evaluates_on_the_built_in_tasks() {
     for env in ["MO-LQR-2obj", "MO-PointMass"] {
         let dir = tempfile::tempdir().unwrap();
         let data = dir.path().join("data.safetensors");
-        ok(&[
-            "dataset",
-            "collect",
-            "--env",
-            env,
-            "--trajectories",
-            "20",
-            "--seed",
-            "1",
-            "--out",
-            data.to_str().unwrap(),
-        ]);
+        collect_data(env, 20, 1, &data);
         every_algorithm(env, data.to_str().unwrap(), dir.path(), "5");
     }
 }
@@ -1023,30 +1033,13 @@ fn bench_eval_keeps_the_batch_full_for_the_requested_decisions() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data.safetensors");
     let run_dir = dir.path().join("run");
-    ok(&[
-        "dataset",
-        "collect",
-        "--env",
+    collect_data("MO-LQR-2obj", 10, 0, &data);
+    train_tiny(
         "MO-LQR-2obj",
-        "--trajectories",
-        "10",
-        "--out",
         data.to_str().unwrap(),
-    ]);
-    let mut args = vec![
-        "train",
-        "--env",
-        "MO-LQR-2obj",
-        "--dataset",
-        data.to_str().unwrap(),
-        "--out",
+        "diffmorl",
         run_dir.to_str().unwrap(),
-    ];
-    for o in tiny_overrides("diffmorl") {
-        args.push("--set");
-        args.push(o);
-    }
-    ok(&args);
+    );
     let out = ok(&[
         "bench",
         "eval",
