@@ -153,16 +153,18 @@ pub fn run(cmd: ExperimentCommand) -> anyhow::Result<()> {
             let (cfg, out) = load(&a)?;
             println!("index  state     dataset / algorithm / seed");
             for c in cfg.cells() {
-                let state = if c.is_finished(&out) {
-                    "finished"
-                } else if c.dir(&out).join("run/checkpoint.safetensors").exists() {
-                    "started"
-                } else {
-                    "pending"
+                let state = cfg.cell_state(&c, &out)?;
+                let why = match &state {
+                    experiment::CellState::Changed(what) => format!("  ({what})"),
+                    _ => String::new(),
                 };
                 println!(
-                    "{:>5}  {state:<8}  {} / {} / {}",
-                    c.index, c.dataset, c.label, c.seed
+                    "{:>5}  {:<8}  {} / {} / {}{why}",
+                    c.index,
+                    state.word(),
+                    c.dataset,
+                    c.label,
+                    c.seed
                 );
             }
             Ok(())

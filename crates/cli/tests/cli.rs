@@ -803,6 +803,40 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
         ],
         "cell 9 does not exist",
     );
+    // A finished cell whose algorithm settings have changed since is refused, not reused.
+    std::fs::write(
+        dir.path().join("edited.toml"),
+        TINY_EXPERIMENT.replace(
+            "algo = \"morvs\"\noverrides = [\"train_steps=40\"",
+            "algo = \"morvs\"\noverrides = [\"train_steps=41\"",
+        ),
+    )
+    .unwrap();
+    let list = ok(&["experiment", "list", &p("edited.toml"), "--out", &out]);
+    assert_eq!(list.matches("changed").count(), 2, "{list}");
+    assert!(
+        list.contains("train_steps: 40 in the run, 41 now"),
+        "{list}"
+    );
+    let edited = run(&[
+        "experiment",
+        "run",
+        &p("edited.toml"),
+        "--out",
+        &out,
+        "--cell",
+        "2",
+    ]);
+    let log = String::from_utf8_lossy(&edited.stderr).to_string();
+    assert!(!edited.status.success(), "{log}");
+    assert!(
+        log.contains("finished with another configuration (train_steps: 40 in the run, 41 now)"),
+        "{log}"
+    );
+    assert!(dir
+        .path()
+        .join("out/cells/lqr/morvs-p/seed-1/cell.json")
+        .exists());
     // Report: the paper's layout, CSV, figures; no silent overwrite.
     ok(&[
         "experiment",

@@ -332,6 +332,60 @@ impl ExperimentConfig {
             .expect("cells name configured datasets")
     }
 
+    /// Where `cell` stands under `out`. A finished cell whose run was made with a
+    /// configuration other than the one this file now gives is [`CellState::Changed`]:
+    /// its results are neither reused as if they answered the new question nor
+    /// overwritten.
+    pub fn cell_state(&self, cell: &Cell, out: &Path) -> Result<CellState, ExperimentError> {
+        let dir = cell.dir(out);
+        if !cell.is_finished(out) {
+            return Ok(if dir.join("run/checkpoint.safetensors").exists() {
+                CellState::Started
+            } else {
+                CellState::Pending
+            });
+        }
+        let recorded_path = dir.join("run/config.json");
+        let recorded: serde_json::Value = match std::fs::read(&recorded_path) {
+            Ok(bytes) => serde_json::from_slice(&bytes)
+                .map_err(|e| ExperimentError::Other(format!("{}: {e}", recorded_path.display())))?,
+            Err(e) => {
+                return Ok(CellState::Changed(format!(
+                    "{} cannot be read ({e})",
+                    recorded_path.display()
+                )))
+            }
+        };
+        let wanted = runs::resolve_config(cell.algo, &self.cell_config(cell))?;
+        let differing: Vec<String> = match (&wanted, &recorded) {
+            (serde_json::Value::Object(w), serde_json::Value::Object(r)) => w
+                .keys()
+                .chain(r.keys().filter(|k| !w.contains_key(*k)))
+                .filter(|k| w.get(*k) != r.get(*k))
+                .map(|k| {
+                    let show = |v: Option<&serde_json::Value>| {
+                        v.map_or("(unset)".to_string(), |v| v.to_string())
+                    };
+                    format!("{k}: {} in the run, {} now", show(r.get(k)), show(w.get(k)))
+                })
+                .collect(),
+            _ if wanted == recorded => Vec::new(),
+            _ => vec!["the whole configuration".into()],
+        };
+        Ok(if differing.is_empty() {
+            CellState::Finished
+        } else {
+            CellState::Changed(differing.join("; "))
+        })
+    }
+
+    /// The configuration choice a cell trains with: its algorithm's, seeded.
+    fn cell_config(&self, cell: &Cell) -> runs::ConfigChoice {
+        let mut choice = self.algorithm(&cell.label).config.clone();
+        choice.overrides.push(format!("seed={}", cell.seed));
+        choice
+    }
+
     fn algorithm(&self, label: &str) -> &AlgorithmSpec {
         self.algorithms
             .iter()
@@ -489,6 +543,31 @@ fn generate(
     Ok(diffmorl_data::pgmorl::generate(&cfg, &policies, &|_| {})?)
 }
 
+/// Where a cell stands (see [`ExperimentConfig::cell_state`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CellState {
+    /// Nothing trained yet.
+    Pending,
+    /// A checkpoint but no evaluation: the next run resumes it.
+    Started,
+    /// Evaluated with the configuration the experiment file gives now.
+    Finished,
+    /// Evaluated, but with another configuration (what differs); the runner refuses it.
+    Changed(String),
+}
+
+impl CellState {
+    /// One word for listings.
+    pub fn word(&self) -> &'static str {
+        match self {
+            CellState::Pending => "pending",
+            CellState::Started => "started",
+            CellState::Finished => "finished",
+            CellState::Changed(_) => "changed",
+        }
+    }
+}
+
 /// What happened to a cell in [`run`].
 #[derive(Debug)]
 pub enum CellOutcome {
@@ -568,8 +647,25 @@ pub fn run(
             scope.spawn(|| loop {
                 let k = next.fetch_add(1, Ordering::SeqCst);
                 let Some(cell) = selected.get(k) else { break };
-                let outcome = if cell.is_finished(out) {
+                let state = cfg.cell_state(cell, out);
+                let outcome = if let Ok(CellState::Finished) = state {
                     CellOutcome::AlreadyDone
+                } else if let Err(e) = state {
+                    log(&format!("cell {} failed: {e}", cell.index));
+                    CellOutcome::Failed(e)
+                } else if let Ok(CellState::Changed(what)) = state {
+                    let e = ExperimentError::Other(format!(
+                        "cell {} ({} / {} / seed {}) finished with another configuration \
+                         ({what}); its results in {} are kept. Move that directory away to \
+                         rerun the cell, or restore the settings it was run with",
+                        cell.index,
+                        cell.dataset,
+                        cell.label,
+                        cell.seed,
+                        cell.dir(out).display()
+                    ));
+                    log(&format!("cell {} failed: {e}", cell.index));
+                    CellOutcome::Failed(e)
                 } else {
                     let start = std::time::Instant::now();
                     match run_cell(cfg, cell, &prepared[&cell.dataset], out, opts, log) {
@@ -604,8 +700,7 @@ fn run_cell(
     let dir = cell.dir(out);
     let run_dir = dir.join("run");
     let alg = cfg.algorithm(&cell.label);
-    let mut choice = alg.config.clone();
-    choice.overrides.push(format!("seed={}", cell.seed));
+    let choice = cfg.cell_config(cell);
     let dataset = runs::load_dataset(&cell.env, &data.train)?;
     let resume = run_dir.join("checkpoint.safetensors").exists();
     log(&format!(

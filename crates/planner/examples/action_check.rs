@@ -1,5 +1,6 @@
 //! Diagnostic: how close are a trained planner's first actions to the dataset's actions on
 //! dataset states? `cargo run --release -p diffmorl-planner --example action_check -- RUN DATA [N]`
+use diffmorl_diffusion::Sampler;
 use diffmorl_planner::DiffmorlPlanner;
 use std::path::PathBuf;
 
@@ -35,8 +36,18 @@ fn main() {
         .map(|(i, &a)| (a as f64 - mean[i % u]).powi(2))
         .sum::<f64>()
         / acts.len() as f64;
-    for w in [0.0, 1.0, 1.2] {
-        planner.set_sampling(None, Some(w), None).unwrap();
+    let samplers = [
+        ("ddim8", Sampler::ddim(8)),
+        ("ddim20", Sampler::ddim(20)),
+        ("ddpm", Sampler::Ddpm),
+    ];
+    for (name, sampler, temp, w) in samplers
+        .iter()
+        .flat_map(|&(n, s)| [(n, s, 0.5, 1.2), (n, s, 1.0, 1.2), (n, s, 0.5, 0.0)])
+    {
+        planner
+            .set_sampling(Some(sampler), Some(w), Some(temp))
+            .unwrap();
         let p: Vec<&[f64]> = prefs.iter().map(|v| v.as_slice()).collect();
         let a = planner.plan(&obs, &p, None).unwrap();
         let mse: f64 = a
@@ -45,6 +56,6 @@ fn main() {
             .map(|(x, y)| (x - *y as f64).powi(2))
             .sum::<f64>()
             / acts.len() as f64;
-        println!("guidance {w}: action MSE {mse:.4} (predicting the mean action: {base:.4}); first planned {:?} data {:?}", &a[..u.min(6)], &acts[..u.min(6)]);
+        println!("{name} temperature {temp} guidance {w}: action MSE {mse:.4} (predicting the mean action: {base:.4}); first planned {:?} data {:?}", &a[..u.min(6)], &acts[..u.min(6)]);
     }
 }
