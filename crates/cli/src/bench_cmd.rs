@@ -711,7 +711,10 @@ fn full_eval(a: EvalBench) -> anyhow::Result<()> {
             .zip(rewards.par_chunks_exact_mut(n_obj))
             .map(|(((e, ob), act), r)| e.step_into(act, ob, r).done())
             .collect();
-        for (i, _) in ended.iter().enumerate().filter(|(_, d)| **d) {
+        // After the last decision nothing follows: an episode that ends there (at its time
+        // limit, typically) is complete, not restarted.
+        let last = step + 1 == a.steps;
+        for (i, _) in ended.iter().enumerate().filter(|(_, d)| **d && !last) {
             resets += 1;
             envs[i].reset_into(stream.seed(n as u64 + resets), &mut obs[i * o..(i + 1) * o]);
         }

@@ -1089,4 +1089,16 @@ fn bench_eval_keeps_the_batch_full_for_the_requested_decisions() {
         "{out}"
     );
     assert!(out.contains("| 3 episodes restarted |"), "{out}");
+    // Episodes that end with the last decision are complete, not restarted.
+    let out = ok(&[
+        "bench",
+        "eval",
+        "--run",
+        run_dir.to_str().unwrap(),
+        "--prefs",
+        "3",
+        "--steps",
+        "50",
+    ]);
+    assert!(out.contains("| 0 episodes restarted |"), "{out}");
 }

@@ -35,7 +35,9 @@
 //! `cell.json` is written last: a cell that has it is finished and is never redone; a cell
 //! with a checkpoint but no `cell.json` resumes its training. Nothing is overwritten: a
 //! prepared dataset made from a different source is an error, and so is a changed
-//! algorithm configuration (the checkpoint's resume check).
+//! algorithm configuration: for a started cell, the checkpoint's resume check; for a
+//! finished one, a comparison of its `run/config.json` with the configuration the file gives
+//! now ([`ExperimentConfig::cell_state`], shown as `changed` by `experiment list`).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -50,8 +50,8 @@ fn main() {
             .double_value(&[]);
         println!("row {r}: max|s| {so:.3} max|a| {sa:.3} std(a) {sd:.3}");
     }
-    println!("t  alpha_bar  eps_mse(all)  eps_mse(a_t)  x0_mse(a_t)  x0_mse(a_t, eps=0 baseline)");
-    for t in 0..diffusion.n_steps() {
+    println!("t  alpha_bar  eps_mse(actions, all rows)  eps_mse(a_t)  x0_mse(a_t)  x0_mse(a_t, eps=0 baseline)");
+    for (t, &a) in ac.iter().enumerate() {
         let tt = Tensor::full([bi], t as i64, (Kind::Int64, Device::Cpu));
         let eps = noise.normal(&x0.size());
         let mut xt = diffusion.q_sample(&x0, &tt, &eps);
@@ -66,7 +66,6 @@ fn main() {
             .mean(Kind::Float);
         let d = (&e - &eps).narrow(1, 0, 1).narrow(2, o as i64, u as i64);
         let ea = d.square().mean(Kind::Float).double_value(&[]);
-        let a = ac[t];
         let x0a = ea * (1.0 - a) / a;
         // x̂0 from ε̂ = 0 (i.e. x_t/√ᾱ): what a network that ignores its input gets.
         let e0 = eps
