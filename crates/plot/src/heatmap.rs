@@ -8,7 +8,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::render::{render_png, render_svg, write_figure, Figure};
-use crate::style::{font, scale_for, tick_label, TickAxis};
+use crate::style::{below_title, font, scale_for, tick_label, TickAxis};
 use crate::{PlotError, PlotOptions, RenderError, WrittenFiles};
 
 /// A heatmap of `values[row][col]`: row 0 is drawn at the top (matrix convention), column
@@ -177,11 +177,7 @@ impl Figure for Heatmap {
         root.fill(&WHITE)?;
         let (w, h) = root.dim_in_pixel();
         let s = scale_for(h.min(w));
-        let body = if self.title.is_empty() {
-            root.clone()
-        } else {
-            root.titled(&self.title, font(26.0 * s))?
-        };
+        let body = below_title(root, &self.title, s)?;
         let (rows, cols) = self.shape();
         let (k, m) = (rows as f64, cols as f64);
         let bounds = self.bounds();

@@ -9,8 +9,8 @@ use plotters::prelude::*;
 
 use crate::render::{render_png, render_svg, write_figure, Figure};
 use crate::style::{
-    draw_chart_markers, draw_legend, font, legend_height, padded_range, scale_for, tick_label,
-    LegendEntry, Marker, TickAxis, PALETTE,
+    below_title, draw_chart_markers, draw_legend, font, legend_height, padded_range, scale_for,
+    tick_label, LegendEntry, Marker, TickAxis, PALETTE,
 };
 use crate::{PlotError, PlotOptions, RenderError, WrittenFiles};
 
@@ -117,11 +117,7 @@ impl Figure for LinePlot {
         root.fill(&WHITE)?;
         let (w, h) = root.dim_in_pixel();
         let s = scale_for(h);
-        let body = if self.title.is_empty() {
-            root.clone()
-        } else {
-            root.titled(&self.title, font(26.0 * s))?
-        };
+        let body = below_title(root, &self.title, s)?;
         let entries: Vec<LegendEntry> = self
             .series
             .iter()

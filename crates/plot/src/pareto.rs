@@ -10,8 +10,8 @@ use plotters::prelude::*;
 
 use crate::render::{render_png, render_svg, write_figure, Figure};
 use crate::style::{
-    draw_chart_markers, draw_legend, font, legend_height, padded_range, scale_for, tick_label,
-    LegendEntry, Marker, DATASET_GREY, EXTRAP_COLOR, INTERP_COLOR, IN_DIST_COLOR,
+    below_title, draw_chart_markers, draw_legend, font, legend_height, padded_range, scale_for,
+    tick_label, LegendEntry, Marker, DATASET_GREY, EXTRAP_COLOR, INTERP_COLOR, IN_DIST_COLOR,
 };
 use crate::{PlotError, PlotOptions, RenderError, WrittenFiles};
 
@@ -238,11 +238,7 @@ impl Figure for ParetoPlot {
         root.fill(&WHITE)?;
         let (w, h) = root.dim_in_pixel();
         let s = scale_for(h);
-        let body = if self.title.is_empty() {
-            root.clone()
-        } else {
-            root.titled(&self.title, font(26.0 * s))?
-        };
+        let body = below_title(root, &self.title, s)?;
         let entries = self.legend_entries();
         let (_, body_h) = body.dim_in_pixel();
         let legend_h = legend_height(&body, &entries, s, w as i32)?.min(body_h / 2);

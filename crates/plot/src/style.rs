@@ -21,6 +21,27 @@ pub(crate) fn font(px: f64) -> TextStyle<'static> {
     TextStyle::from((FONT_FAMILY, px).into_font()).color(&BLACK)
 }
 
+/// `root` below `title` (all of `root` when the title is empty). The title is set at
+/// 26·`s` pixels, or smaller when that would be wider than the figure (long task and dataset
+/// names), so it is never clipped at the edges; it keeps at least 12 pixels to stay legible.
+pub(crate) fn below_title<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    s: f64,
+) -> Result<DrawingArea<DB, Shift>, RenderError> {
+    if title.is_empty() {
+        return Ok(root.clone());
+    }
+    let (w, _) = root.dim_in_pixel();
+    let room = 0.96 * f64::from(w);
+    let mut px = 26.0 * s;
+    let (text_w, _) = root.estimate_text_size(title, &font(px))?;
+    if f64::from(text_w) > room {
+        px = (px * room / f64::from(text_w)).max(12.0);
+    }
+    Ok(root.titled(title, font(px))?)
+}
+
 /// Scale factor for text and markers, so a larger image does not get tiny text; the
 /// sizes below were chosen for a 700-pixel-high figure. Small images keep at least 70 %
 /// of that, since text below about 10 pixels stops being readable.

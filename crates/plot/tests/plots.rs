@@ -138,6 +138,43 @@ fn pareto_two_objectives_writes_png_and_svg() {
     assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 2);
 }
 
+/// RGB pixels of a PNG file with its width.
+fn png_pixels(path: &Path) -> (Vec<u8>, usize) {
+    let bytes = fs::read(path).unwrap();
+    let mut reader = png::Decoder::new(Cursor::new(bytes)).read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    (buf, info.width as usize)
+}
+
+#[test]
+fn a_long_title_shrinks_to_fit_instead_of_being_clipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = lqr2();
+    p.title =
+        "MO-HalfCheetah-v2 · hc-expert-uniform-incomplete · DiffMORL (seed 1, median HV)".into();
+    let files = pareto_plot(&dir.path().join("long"), &p, &PlotOptions::default()).unwrap();
+    let (px, w) = png_pixels(&files.png);
+    // The title band is the top 40 rows; clipped text would darken its first or last column.
+    let dark = |x: usize| {
+        (0..40).any(|y| {
+            px[(y * w + x) * 3..(y * w + x) * 3 + 3]
+                .iter()
+                .all(|&c| c < 160)
+        })
+    };
+    let title_ink = (0..w).filter(|&x| dark(x)).count();
+    assert!(
+        title_ink > w / 3,
+        "the title is drawn ({title_ink} dark columns of {w})"
+    );
+    assert!(
+        !dark(0) && !dark(1) && !dark(w - 1) && !dark(w - 2),
+        "the title touches an edge"
+    );
+}
+
 #[test]
 fn pareto_three_objectives_has_three_panels() {
     let dir = tempfile::tempdir().unwrap();
