@@ -1074,31 +1074,25 @@ fn bench_eval_keeps_the_batch_full_for_the_requested_decisions() {
         "diffmorl",
         run_dir.to_str().unwrap(),
     );
-    let out = ok(&[
-        "bench",
-        "eval",
-        "--run",
-        run_dir.to_str().unwrap(),
-        "--prefs",
-        "3",
-        "--steps",
-        "60",
-    ]);
+    let bench_eval = |steps: &str| {
+        ok(&[
+            "bench",
+            "eval",
+            "--run",
+            run_dir.to_str().unwrap(),
+            "--prefs",
+            "3",
+            "--steps",
+            steps,
+        ])
+    };
+    let out = bench_eval("60");
     assert!(
         out.contains("MO-LQR-2obj | 3 preferences × 60 decisions"),
         "{out}"
     );
     assert!(out.contains("| 3 episodes restarted |"), "{out}");
     // Episodes that end with the last decision are complete, not restarted.
-    let out = ok(&[
-        "bench",
-        "eval",
-        "--run",
-        run_dir.to_str().unwrap(),
-        "--prefs",
-        "3",
-        "--steps",
-        "50",
-    ]);
+    let out = bench_eval("50");
     assert!(out.contains("| 0 episodes restarted |"), "{out}");
 }

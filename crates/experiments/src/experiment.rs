@@ -649,14 +649,10 @@ pub fn run(
             scope.spawn(|| loop {
                 let k = next.fetch_add(1, Ordering::SeqCst);
                 let Some(cell) = selected.get(k) else { break };
-                let state = cfg.cell_state(cell, out);
-                let outcome = if let Ok(CellState::Finished) = state {
-                    CellOutcome::AlreadyDone
-                } else if let Err(e) = state {
-                    log(&format!("cell {} failed: {e}", cell.index));
-                    CellOutcome::Failed(e)
-                } else if let Ok(CellState::Changed(what)) = state {
-                    let e = ExperimentError::Other(format!(
+                let start = std::time::Instant::now();
+                let attempt = match cfg.cell_state(cell, out) {
+                    Ok(CellState::Finished) => None,
+                    Ok(CellState::Changed(what)) => Some(Err(ExperimentError::Other(format!(
                         "cell {} ({} / {} / seed {}) finished with another configuration \
                          ({what}); its results in {} are kept. Move that directory away to \
                          rerun the cell, or restore the settings it was run with",
@@ -665,17 +661,23 @@ pub fn run(
                         cell.label,
                         cell.seed,
                         cell.dir(out).display()
-                    ));
-                    log(&format!("cell {} failed: {e}", cell.index));
-                    CellOutcome::Failed(e)
-                } else {
-                    let start = std::time::Instant::now();
-                    match run_cell(cfg, cell, &prepared[&cell.dataset], out, opts, log) {
-                        Ok(()) => CellOutcome::Done(start.elapsed().as_secs_f64()),
-                        Err(e) => {
-                            log(&format!("cell {} failed: {e}", cell.index));
-                            CellOutcome::Failed(e)
-                        }
+                    )))),
+                    Ok(CellState::Pending | CellState::Started) => Some(run_cell(
+                        cfg,
+                        cell,
+                        &prepared[&cell.dataset],
+                        out,
+                        opts,
+                        log,
+                    )),
+                    Err(e) => Some(Err(e)),
+                };
+                let outcome = match attempt {
+                    None => CellOutcome::AlreadyDone,
+                    Some(Ok(())) => CellOutcome::Done(start.elapsed().as_secs_f64()),
+                    Some(Err(e)) => {
+                        log(&format!("cell {} failed: {e}", cell.index));
+                        CellOutcome::Failed(e)
                     }
                 };
                 results.lock().unwrap_or_else(|e| e.into_inner())[k] = Some(outcome);

@@ -59,13 +59,10 @@ fn main() {
             &mut xt,
             &x0.narrow(1, 0, 1).narrow(2, 0, o as i64).squeeze_dim(1),
         );
-        let e = unet.predict_eps(&xt, &tt, &cond, false);
-        let all = (&e - &eps)
-            .narrow(2, o as i64, u as i64)
-            .square()
-            .mean(Kind::Float);
-        let d = (&e - &eps).narrow(1, 0, 1).narrow(2, o as i64, u as i64);
-        let ea = d.square().mean(Kind::Float).double_value(&[]);
+        let err = unet.predict_eps(&xt, &tt, &cond, false) - &eps;
+        let act_sq = err.narrow(2, o as i64, u as i64).square();
+        let all = act_sq.mean(Kind::Float).double_value(&[]);
+        let ea = act_sq.narrow(1, 0, 1).mean(Kind::Float).double_value(&[]);
         let x0a = ea * (1.0 - a) / a;
         // x̂0 from ε̂ = 0 (i.e. x_t/√ᾱ): what a network that ignores its input gets.
         let e0 = eps
@@ -76,21 +73,13 @@ fn main() {
             .double_value(&[]);
         let per_row: Vec<String> = (0..meta.config.horizon as i64)
             .map(|r| {
-                format!(
-                    "{:.3}",
-                    (&e - &eps)
-                        .narrow(1, r, 1)
-                        .narrow(2, o as i64, u as i64)
-                        .square()
-                        .mean(Kind::Float)
-                        .double_value(&[])
-                )
+                let v = act_sq.narrow(1, r, 1).mean(Kind::Float).double_value(&[]);
+                format!("{v:.3}")
             })
             .collect();
         println!("   per-row action eps mse {}", per_row.join(" "));
         println!(
-            "{t:2} {a:.5} {:.4} {ea:.4} {x0a:.4} {:.4}",
-            all.double_value(&[]),
+            "{t:2} {a:.5} {all:.4} {ea:.4} {x0a:.4} {:.4}",
             e0 * (1.0 - a) / a
         );
     }

@@ -13,8 +13,8 @@ use diffmorl_plot::{
 
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A];
 
-/// Decodes the PNG fully (so a corrupt stream fails) and returns its dimensions.
-fn png_dims(path: &Path) -> (u32, u32) {
+/// Decodes the PNG fully (so a corrupt stream fails): RGB pixels, width and height.
+fn png_pixels(path: &Path) -> (Vec<u8>, u32, u32) {
     let bytes = fs::read(path).unwrap();
     assert!(
         bytes.len() > 1000,
@@ -25,9 +25,16 @@ fn png_dims(path: &Path) -> (u32, u32) {
     let mut reader = png::Decoder::new(Cursor::new(bytes)).read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size().unwrap()];
     let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    (buf, info.width, info.height)
+}
+
+/// Decodes the PNG fully and returns its dimensions.
+fn png_dims(path: &Path) -> (u32, u32) {
+    let (buf, w, h) = png_pixels(path);
     // A figure is never a single colour: axes, text and markers are drawn on white.
     assert!(buf.iter().any(|&b| b < 128), "{} is blank", path.display());
-    (info.width, info.height)
+    (w, h)
 }
 
 fn svg_text(path: &Path) -> String {
@@ -138,16 +145,6 @@ fn pareto_two_objectives_writes_png_and_svg() {
     assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 2);
 }
 
-/// RGB pixels of a PNG file with its width.
-fn png_pixels(path: &Path) -> (Vec<u8>, usize) {
-    let bytes = fs::read(path).unwrap();
-    let mut reader = png::Decoder::new(Cursor::new(bytes)).read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    assert_eq!(info.color_type, png::ColorType::Rgb);
-    (buf, info.width as usize)
-}
-
 #[test]
 fn a_long_title_shrinks_to_fit_instead_of_being_clipped() {
     let dir = tempfile::tempdir().unwrap();
@@ -155,7 +152,8 @@ fn a_long_title_shrinks_to_fit_instead_of_being_clipped() {
     p.title =
         "MO-HalfCheetah-v2 · hc-expert-uniform-incomplete · DiffMORL (seed 1, median HV)".into();
     let files = pareto_plot(&dir.path().join("long"), &p, &PlotOptions::default()).unwrap();
-    let (px, w) = png_pixels(&files.png);
+    let (px, w, _) = png_pixels(&files.png);
+    let w = w as usize;
     // The title band is the top 40 rows; clipped text would darken its first or last column.
     let dark = |x: usize| {
         (0..40).any(|y| {
