@@ -40,6 +40,41 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 
+def mish_aten(x):
+    return F.mish(x)
+
+
+def mish_formula(x):
+    """Mish as x * (n / (n + 2)) with n = e^min(x,20) (e^min(x,20) + 2): the formula of diffmorl's
+    fused inference Mish (crates/nets/src/activation.rs), here as eager ops (in place under
+    no_grad), i.e. what plain PyTorch gets from the same idea without a custom kernel."""
+    if torch.is_grad_enabled():
+        e = torch.exp(x.clamp(max=20.0))
+        n = e * (e + 2.0)
+        return x * (n / (n + 2.0))
+    e = x.clamp(max=20.0).exp_()
+    n = e.add(2.0).mul_(e)
+    return n.div_(n + 2.0).mul_(x)
+
+
+mish = mish_aten
+TRIM_PADDING = False
+
+
+def same_conv1d(conv, x):
+    """diffmorl's `same_conv1d` (crates/nets/src/unet.rs): the padded stride-1 convolution without
+    the taps that only meet padding on a sequence shorter than k/2 + 1 (a matrix product at
+    length 1)."""
+    length, pad = x.shape[-1], conv.kernel_size[0] // 2
+    if length > pad:
+        return conv(x)
+    reach = length - 1
+    taps = conv.weight[:, :, pad - reach: pad + reach + 1]
+    if reach == 0:
+        return F.linear(x.squeeze(-1), taps.squeeze(-1), conv.bias).unsqueeze(-1)
+    return F.conv1d(x, taps, conv.bias, padding=reach)
+
+
 class Mlp2(nn.Module):
     """Linear -> Mish -> Linear (every condition encoder)."""
 
@@ -49,7 +84,7 @@ class Mlp2(nn.Module):
         self.lin1 = nn.Linear(hidden, o)
 
     def forward(self, x):
-        return self.lin1(F.mish(self.lin0(x)))
+        return self.lin1(mish(self.lin0(x)))
 
 
 class Conv1dBlock(nn.Module):
@@ -59,7 +94,7 @@ class Conv1dBlock(nn.Module):
         self.norm = nn.GroupNorm(groups, o)
 
     def forward(self, x):
-        return F.mish(self.norm(self.conv(x)))
+        return mish(self.norm(same_conv1d(self.conv, x) if TRIM_PADDING else self.conv(x)))
 
 
 class ResBlock(nn.Module):
@@ -149,7 +184,7 @@ class TemporalUnet(nn.Module):
         if self.ret_enc is not None:
             r = self.ret_enc(weighted_return)
             parts.append(torch.where(return_mask.gt(0.5)[:, None], r, self.ret_null[None, :]))
-        emb_act = F.mish(self.cond_mlp(torch.cat(parts, dim=1)))
+        emb_act = mish(self.cond_mlp(torch.cat(parts, dim=1)))
         skips = []
         for level in self.down:
             h = level.res1(level.res0(h, emb_act), emb_act)
@@ -164,8 +199,8 @@ class TemporalUnet(nn.Module):
         return self.final_conv(self.final_block(h)).permute(0, 2, 1)
 
 
-def config(dim, mults, mode="ipe"):
-    return dict(horizon=32, transition_dim=23, n_objectives=2, dim=dim, dim_mults=list(mults),
+def config(dim, mults, mode="ipe", horizon=32):
+    return dict(horizon=horizon, transition_dim=23, n_objectives=2, dim=dim, dim_mults=list(mults),
                 kernel_size=5, norm_groups=8, condition_mode=mode, return_condition=True)
 
 
@@ -242,7 +277,7 @@ def bench(cfg, device, forward_batch=1002, train_batch=256, warmup=2, reps=5):
                 forward_batch=forward_batch, forward_ms=round(forward_ms, 1),
                 forward_min_ms=round(forward_min, 1), train_batch=train_batch,
                 train_step_ms=round(train_ms, 1), train_step_min_ms=round(train_min, 1), threads=torch.get_num_threads(), device=str(device),
-                torch=torch.__version__)
+                horizon=cfg["horizon"], mish=mish.__name__, trim_padding=TRIM_PADDING, torch=torch.__version__)
 
 
 def cosine_alphas_cumprod(k=20, s=0.008, max_beta=0.999):
@@ -336,8 +371,14 @@ def main():
     ap.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
     ap.add_argument("--only", choices=["small", "paper"], default=None)
     ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--horizon", type=int, default=32, help="planning horizon (the MuJoCo cpu configs use 4)")
+    ap.add_argument("--mish", choices=["aten", "formula"], default="aten",
+                    help="aten: F.mish (as Decision Diffuser); formula: x*(n/(n+2)), n=e^x(e^x+2), "
+                         "the formula diffmorl's fused inference Mish uses, as eager PyTorch ops")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--check", metavar="FILE.safetensors", help="compare with a Rust export instead of timing")
+    ap.add_argument("--trim-padding", action="store_true",
+                    help="drop the kernel taps that only meet padding, as diffmorl's same_conv1d does")
     args = ap.parse_args()
     if args.check:
         sys.exit(0 if check(args.check) else 1)
@@ -346,10 +387,14 @@ def main():
     torch.manual_seed(0)
     device = torch.device(args.device)
     configs = []
+    global mish, TRIM_PADDING
+    if args.mish == "formula":
+        mish = mish_formula
+    TRIM_PADDING = args.trim_padding
     if args.only != "paper":
-        configs.append(config(32, (1, 2, 4)))
+        configs.append(config(32, (1, 2, 4), horizon=args.horizon))
     if args.only != "small":
-        configs.append(config(128, (1, 4, 8)))
+        configs.append(config(128, (1, 4, 8), horizon=args.horizon))
     for cfg in configs:
         print(json.dumps(bench(cfg, device, reps=args.reps)), flush=True)
 

@@ -128,6 +128,9 @@ pub struct NetBench {
     /// Batch: training batch before mixup (default 256) or preferences planned (default 501).
     #[arg(long)]
     batch: Option<usize>,
+    /// Planning horizon (default: the size's preset, 32; the shipped MuJoCo cpu configs use 4).
+    #[arg(long)]
+    horizon: Option<usize>,
     /// Timed repetitions (after one warm-up).
     #[arg(long, default_value_t = 5)]
     reps: usize,
@@ -286,7 +289,10 @@ fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
         tch::set_num_threads(t);
     }
     let device = parse_device(&a.device)?;
-    let cfg = PlannerConfig::preset(&a.size)?;
+    let mut cfg = PlannerConfig::preset(&a.size)?;
+    if let Some(h) = a.horizon {
+        cfg.horizon = h;
+    }
     let (o, u, n) = (17usize, 6usize, 2usize);
     let vs = VarStore::new(device);
     let (unet, diffusion) = build_model(&cfg, o, u, n, &vs)?;
@@ -367,9 +373,10 @@ fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
         }
         let t = median(times);
         println!(
-            "planner | size {} ({params} params) | {b} preferences (batch {} with guidance) × {:?} | {:.1} ms/plan | {:.0} decisions/s | device {}",
+            "planner | size {} ({params} params) | {b} preferences (batch {} with guidance) × horizon {} × {:?} | {:.1} ms/plan | {:.0} decisions/s | device {}",
             a.size,
             2 * b,
+            cfg.horizon,
             cfg.sampler,
             t * 1e3,
             b as f64 / t,

@@ -36,6 +36,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod activation;
 pub mod bench;
 pub mod checkpoint;
 pub mod condition;

@@ -53,6 +53,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
+use crate::activation::mish_owned;
 use crate::condition::{Condition, Denoiser};
 use crate::error::NetError;
 use crate::layers;
@@ -257,11 +258,11 @@ impl Mlp2 {
     }
 
     fn forward(&self, x: &Tensor) -> Tensor {
-        x.apply(&self.lin0).mish().apply(&self.lin1)
+        mish_owned(x.apply(&self.lin0)).apply(&self.lin1)
     }
 }
 
-/// Conv1d → GroupNorm → Mish.
+/// Conv1d (stride 1, padding k/2) → GroupNorm → Mish.
 #[derive(Debug)]
 struct Conv1dBlock {
     conv: nn::Conv1D,
@@ -277,7 +278,35 @@ impl Conv1dBlock {
     }
 
     fn forward(&self, x: &Tensor) -> Tensor {
-        x.apply(&self.conv).apply(&self.norm).mish()
+        mish_owned(same_conv1d(&self.conv, x).apply(&self.norm))
+    }
+}
+
+/// A stride-1 convolution with `k/2` zero padding on each side, computed without the kernel taps
+/// that can only ever meet padding.
+///
+/// On a sequence of length L < k/2 + 1, output position j sees input j + d only for
+/// |d| ≤ L − 1, so the outer taps multiply zeros everywhere. The U-Net's coarsest levels are that
+/// short at small horizons (horizon 4 gives lengths 4, 2 and 1), where those taps were most of the
+/// network's arithmetic: at length 1 the convolution is a matrix product with the centre tap, at
+/// length 2 a 3-tap convolution. The result is the same sum without its zero terms (libtorch may
+/// add the remaining terms in another order, so it agrees to float rounding), and the gradient
+/// of a dropped tap is zero either way, so training uses it too.
+fn same_conv1d(conv: &nn::Conv1D, x: &Tensor) -> Tensor {
+    let len = x.size()[2];
+    let k = conv.ws.size()[2];
+    let pad = k / 2;
+    if len > pad {
+        return x.apply(conv);
+    }
+    let reach = len - 1;
+    let taps = conv.ws.narrow(2, pad - reach, 2 * reach + 1);
+    if reach == 0 {
+        x.squeeze_dim(2)
+            .linear(&taps.squeeze_dim(2), conv.bs.as_ref())
+            .unsqueeze(2)
+    } else {
+        x.conv1d(&taps, conv.bs.as_ref(), [1], [reach], [1], 1)
     }
 }
 
@@ -516,7 +545,7 @@ impl TemporalUnet {
         };
         // Convolutions run over the horizon: [B, H, C] → [B, C, H].
         let mut h = x.permute([0, 2, 1]);
-        let emb_act = self.embedding(t, cond).mish();
+        let emb_act = mish_owned(self.embedding(t, cond));
 
         let mut skips = Vec::with_capacity(self.down.len());
         for level in &self.down {
@@ -598,4 +627,43 @@ pub fn sinusoidal_embedding(t: &Tensor, dim: i64, kind: Kind) -> Tensor {
     let freqs = (Tensor::arange(half, (Kind::Float, t.device())) * -scale).exp();
     let args = t.to_kind(Kind::Float).unsqueeze(1) * freqs.unsqueeze(0);
     Tensor::cat(&[args.sin(), args.cos()], 1).to_kind(kind)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::Device;
+
+    /// The trimmed convolution against libtorch's full one, values and weight gradients, for
+    /// every short length and a few kernel sizes (and one length where nothing is trimmed).
+    #[test]
+    fn same_conv1d_equals_the_padded_convolution() {
+        tch::manual_seed(3);
+        for k in [3i64, 5, 7] {
+            for len in 1..=(k / 2 + 1) {
+                let vs = nn::VarStore::new(Device::Cpu);
+                let conv = layers::conv1d(vs.root() / "c", 6, 4, k, 1, k / 2);
+                let x = Tensor::randn([5, 6, len], (Kind::Float, Device::Cpu));
+                let full = x.apply(&conv);
+                let trimmed = same_conv1d(&conv, &x);
+                assert_eq!(trimmed.size(), full.size(), "k {k} len {len}");
+                assert!(
+                    trimmed.allclose(&full, 1e-5, 1e-6, false),
+                    "k {k} len {len}: max |Δ| {}",
+                    (&trimmed - &full).abs().max().double_value(&[])
+                );
+                // Gradient of a random projection of the output.
+                let r = full.randn_like();
+                let grad = |y: Tensor| {
+                    let loss = (y * &r).sum(Kind::Float);
+                    Tensor::run_backward(&[loss], &[&conv.ws], false, false).remove(0)
+                };
+                let (gf, gt) = (grad(full.shallow_clone()), grad(trimmed));
+                assert!(
+                    gt.allclose(&gf, 1e-5, 1e-5, false),
+                    "k {k} len {len}: weight gradients differ"
+                );
+            }
+        }
+    }
 }
