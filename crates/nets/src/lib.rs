@@ -5,6 +5,8 @@
 //!   implementing [`Denoiser`] for the diffusion crate.
 //! * [`Mlp`] (built from an [`MlpConfig`]): the plain Linear/activation/dropout stack the baselines
 //!   (BC, MORvS) and the inverse-dynamics model use.
+//! * [`activation`]: Mish in one fused in-place pass for inference (planning), where libtorch's
+//!   would evaluate three transcendental functions per element.
 //! * [`bench`](mod@bench): timing of forward and training steps, shared by the `diffmorl bench` command and the
 //!   `bench_unet` example so that Rust and `benchmarks/pytorch_unet.py` measure the same thing.
 //!

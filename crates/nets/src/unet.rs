@@ -3,7 +3,9 @@
 //!
 //! # Architecture
 //! Following DD (`code/diffuser/models/temporal.py`), with `dims = [C_in, dim·m_0, dim·m_1, …]`:
-//! * **Conv1dBlock** = Conv1d(k, padding k/2) → GroupNorm(8) → Mish.
+//! * **Conv1dBlock** = Conv1d(k, padding k/2) → GroupNorm(8) → Mish. On a level shorter than
+//!   k/2 + 1 the convolution skips the taps that only meet padding (same result; see
+//!   `same_conv1d`), and without gradients Mish is the fused [`mish_owned`].
 //! * **ResidualTemporalBlock**(in, out): `h = block0(x) + Linear(Mish(emb))[:, :, None]`,
 //!   `h = block1(h)`, `return h + res_conv(x)` (1×1 conv when `in ≠ out`, identity otherwise).
 //! * **Down path**, per level: res block (in→out), res block (out→out), skip saved, then Downsample1d
