@@ -570,6 +570,39 @@ fn bench_env_runs_on_a_builtin_task() {
 }
 
 #[test]
+fn bench_planner_and_train_take_the_horizon() {
+    for (what, extra) in [("planner", "--batch"), ("train", "--batch")] {
+        let line = ok(&[
+            "bench",
+            what,
+            "--size",
+            "cpu",
+            "--horizon",
+            "4",
+            "--reps",
+            "1",
+            extra,
+            "4",
+        ]);
+        assert!(line.contains("horizon 4"), "{what}: {line}");
+    }
+    // A horizon the U-Net cannot halve twice is refused with the reason, not a libtorch panic.
+    fails(
+        &[
+            "bench",
+            "planner",
+            "--horizon",
+            "6",
+            "--reps",
+            "1",
+            "--batch",
+            "2",
+        ],
+        &["horizon", "6"],
+    );
+}
+
+#[test]
 fn train_and_eval_bc_through_the_same_commands() {
     let dir = tempfile::tempdir().unwrap();
     let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
