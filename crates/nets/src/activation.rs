@@ -16,7 +16,8 @@ use tch::{Device, Kind, Tensor};
 /// tensor that needs no gradient); otherwise libtorch's `mish`.
 ///
 /// Takes `x` by value because it may overwrite it: pass a tensor that nothing else reads, such as
-/// the fresh output of a layer. (A `shallow_clone` elsewhere would see the overwrite.)
+/// the fresh output of a layer. (A `shallow_clone` elsewhere would see the overwrite, as it would
+/// after libtorch's in-place `mish_`.)
 pub fn mish_owned(x: Tensor) -> Tensor {
     if x.requires_grad()
         || x.kind() != Kind::Float
