@@ -53,7 +53,7 @@ fn special_values_behave_as_libtorch() {
 
 #[test]
 fn fused_path_is_in_place_and_the_others_are_not() {
-    // Large enough to be split over threads.
+    // Large enough to be a realistic layer output (120 000 elements).
     let x = Tensor::randn([300, 400], (Kind::Float, Device::Cpu)) * 5.0;
     let reference = x.mish();
     let ptr = x.data_ptr();
