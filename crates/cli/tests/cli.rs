@@ -870,6 +870,16 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
         .path()
         .join("out/cells/lqr/morvs-p/seed-1/cell.json")
         .exists());
+    // experiment.json follows the configuration of the latest run and keeps the earlier one;
+    // the refused dataset change above was not recorded.
+    let read = |n: &str| std::fs::read_to_string(dir.path().join("out").join(n)).unwrap();
+    assert!(read("experiment.json").contains("train_steps=41"));
+    let first = read("experiment.previous-1.json");
+    assert!(
+        first.contains("train_steps=40") && first.contains("\"seed\": 3"),
+        "{first}"
+    );
+    assert!(!dir.path().join("out/experiment.previous-2.json").exists());
     // Report: the paper's layout, CSV, figures; no silent overwrite.
     ok(&[
         "experiment",
@@ -880,6 +890,8 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
         "--cell",
         "0",
     ]);
+    assert!(read("experiment.previous-2.json").contains("train_steps=41"));
+    assert!(read("experiment.json").contains("train_steps=40"));
     let md = ok(&["report", &out, "--out", &p("report")]);
     assert!(
         md.contains("Best Count") && md.contains("MORvS(P)") && md.contains("BC(P)"),

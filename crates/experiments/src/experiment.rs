@@ -619,14 +619,6 @@ pub fn run(
         .collect();
     std::fs::create_dir_all(out)
         .map_err(|e| ExperimentError::Other(format!("{}: {e}", out.display())))?;
-    let config_copy = out.join("experiment.json");
-    if !config_copy.exists() {
-        let json = serde_json::to_vec_pretty(cfg).expect("plain data");
-        diffmorl_core::write_atomic(&config_copy, OverwritePolicy::Refuse, |w| {
-            std::io::Write::write_all(w, &json)
-        })
-        .map_err(|e: std::io::Error| ExperimentError::Other(e.to_string()))?;
-    }
     // Data first, once per dataset that a pending cell needs.
     let mut prepared = std::collections::BTreeMap::new();
     for c in &selected {
@@ -635,6 +627,9 @@ pub fn run(
             prepared.insert(c.dataset.clone(), p);
         }
     }
+    // After the data: a configuration whose datasets conflict with the prepared ones is refused
+    // there and not recorded.
+    record_config(cfg, out, log)?;
     let jobs = opts.jobs.max(1);
     if jobs > 1 {
         // One libtorch pool is shared by all cells: split the cores between them.
@@ -690,6 +685,52 @@ pub fn run(
         .zip(results)
         .map(|(c, r)| (c, r.expect("every cell ran")))
         .collect())
+}
+
+/// Writes `cfg` to `out/experiment.json`, the configuration that the directory's cells were
+/// last run with. When the file holds another configuration (the TOML was edited between runs:
+/// a seed or an algorithm added, say), the earlier one is first kept as
+/// `experiment.previous-<k>.json` with the first free `k`, so that the history of a results
+/// directory stays readable. The cells themselves are protected separately: each one checks its
+/// own configuration ([`ExperimentConfig::cell_state`]).
+pub fn record_config(
+    cfg: &ExperimentConfig,
+    out: &Path,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<(), ExperimentError> {
+    let path = out.join("experiment.json");
+    let io_err =
+        |p: &Path, e: std::io::Error| ExperimentError::Other(format!("{}: {e}", p.display()));
+    let json = serde_json::to_vec_pretty(cfg).expect("plain data");
+    match std::fs::read(&path) {
+        Ok(old) if old == json => return Ok(()),
+        Ok(old) => {
+            let mut k = 1;
+            let kept = loop {
+                let candidate = out.join(format!("experiment.previous-{k}.json"));
+                match diffmorl_core::io::write_bytes_atomic(
+                    &candidate,
+                    OverwritePolicy::Refuse,
+                    &old,
+                ) {
+                    Ok(()) => break candidate,
+                    Err(_) if candidate.exists() => k += 1,
+                    Err(e) => return Err(io_err(&candidate, e)),
+                }
+            };
+            log(&format!(
+                "the configuration of {} changed since {} was written; the earlier one is kept \
+                 as {}",
+                cfg.name,
+                path.display(),
+                kept.display()
+            ));
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io_err(&path, e)),
+    }
+    diffmorl_core::io::write_bytes_atomic(&path, OverwritePolicy::Replace, &json)
+        .map_err(|e| io_err(&path, e))
 }
 
 /// Trains (resuming a checkpoint if one is there) and evaluates one cell.

@@ -1,7 +1,7 @@
 //! Adam with state we can save: tch's optimiser does not expose its moments, and a
 //! checkpoint that drops them does not resume to the same numbers.
 
-use tch::Tensor;
+use tch::{Device, Kind, Tensor};
 
 /// Adam (Kingma & Ba) over named parameters.
 #[derive(Debug)]
@@ -67,31 +67,162 @@ impl Adam {
     }
 
     /// One update from the current gradients.
+    ///
+    /// Contiguous float32 CPU parameters (all of ours) take [`fused_update`]: one pass over
+    /// p, g, m and v per element instead of 7 libtorch kernels (18 passes over memory). At the
+    /// paper size (61 M parameters) the update is memory-bound, and those passes were a
+    /// measurable part of a training step. Other tensors (CUDA, non-contiguous, other dtypes)
+    /// take the same formula in libtorch operations.
     pub fn step(&mut self) {
         let _guard = tch::no_grad_guard();
         self.t += 1;
         let bc1 = 1.0 - self.beta1.powi(self.t as i32);
         let bc2_sqrt = (1.0 - self.beta2.powi(self.t as i32)).sqrt();
-        // p −= lr/bc1 · m / (√v/√bc2 + ε) as one addcdiv, with the step size folded into the
-        // denominator, and the moments updated in place: each pass over a large parameter
-        // costs memory bandwidth, and this makes 7 passes where the plain formula makes 13.
-        let denom_scale = -bc1 / (self.lr * bc2_sqrt);
+        // p −= lr/bc1 · m / (√v/√bc2 + ε), written as p −= m / ((√v + ε√bc2) · bc1/(lr√bc2)).
+        let k = AdamStep {
+            decay: (1.0 - self.lr * self.weight_decay) as f32,
+            w1: (1.0 - self.beta1) as f32,
+            w2: (1.0 - self.beta2) as f32,
+            eps: (self.eps * bc2_sqrt) as f32,
+            scale: (bc1 / (self.lr * bc2_sqrt)) as f32,
+            weight_decay: self.weight_decay > 0.0,
+        };
+        let mut seen = std::collections::HashSet::new();
+        let mut fused = Vec::new();
         for ((p, m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
             let g = p.grad();
             if !g.defined() {
                 continue;
             }
-            if self.weight_decay > 0.0 {
-                let _ = p.g_mul_scalar_(1.0 - self.lr * self.weight_decay);
+            let n = p.numel();
+            let fusable = [&*p, &g, &*m, &*v].iter().all(|t| {
+                t.kind() == Kind::Float && t.device() == Device::Cpu && t.is_contiguous()
+            }) && g.numel() == n
+                && m.numel() == n
+                && v.numel() == n
+                // A parameter listed twice (tied weights) is updated twice, in order: that
+                // needs the sequential path.
+                && seen.insert(p.data_ptr() as usize);
+            if fusable {
+                if n > 0 {
+                    fused.push(AdamSlices {
+                        p: p.data_ptr() as *mut f32,
+                        g: g.data_ptr() as *const f32,
+                        m: m.data_ptr() as *mut f32,
+                        v: v.data_ptr() as *mut f32,
+                        n,
+                        _grad: g,
+                    });
+                }
+                continue;
             }
-            let _ = m.lerp_(&g, 1.0 - self.beta1);
-            let _ = v.lerp_(&g.square(), 1.0 - self.beta2);
-            let mut denom = v.sqrt();
-            let _ = denom
-                .g_add_scalar_(self.eps * bc2_sqrt)
-                .g_mul_scalar_(denom_scale);
-            let _ = p.addcdiv_(m, &denom);
+            tensor_update(p, &g, m, v, &k);
         }
+        for s in &fused {
+            // SAFETY: each entry's four pointers address `n` initialised f32s of contiguous
+            // float32 CPU tensors that outlive this loop (the parameter, moment and gradient
+            // tensors are held by `self` and by `s._grad`). p, m and v are distinct
+            // allocations (the moments were made with zeros_like; p is not a gradient), no
+            // parameter storage appears twice (checked above), and this thread is the only
+            // one touching them while autograd is off.
+            let (p, g, m, v) = unsafe {
+                (
+                    std::slice::from_raw_parts_mut(s.p, s.n),
+                    std::slice::from_raw_parts(s.g, s.n),
+                    std::slice::from_raw_parts_mut(s.m, s.n),
+                    std::slice::from_raw_parts_mut(s.v, s.n),
+                )
+            };
+            fused_update(p, g, m, v, &k);
+        }
+    }
+}
+
+/// The scalars of one Adam step, in float32 as libtorch uses them for float32 tensors.
+#[derive(Debug, Clone, Copy)]
+pub struct AdamStep {
+    /// `1 − lr·weight_decay`, applied to p first when `weight_decay` is set.
+    pub decay: f32,
+    /// `1 − β₁`, the weight of the gradient in the first moment.
+    pub w1: f32,
+    /// `1 − β₂`, the weight of the squared gradient in the second moment.
+    pub w2: f32,
+    /// `ε·√(1 − β₂ᵗ)`.
+    pub eps: f32,
+    /// `(1 − β₁ᵗ) / (lr·√(1 − β₂ᵗ))`.
+    pub scale: f32,
+    /// Whether to apply `decay`.
+    pub weight_decay: bool,
+}
+
+/// One parameter's buffers for the fused update; `_grad` keeps the gradient alive.
+struct AdamSlices {
+    p: *mut f32,
+    g: *const f32,
+    m: *mut f32,
+    v: *mut f32,
+    n: usize,
+    _grad: Tensor,
+}
+
+/// The update of [`fused_update`] in libtorch operations, for any tensor: 7 kernels, the moments
+/// updated in place and the step size folded into the denominator of one `addcdiv_`. The
+/// scalars are the float32 values of `k`, as libtorch rounds them for float32 tensors anyway.
+pub fn tensor_update(p: &mut Tensor, g: &Tensor, m: &mut Tensor, v: &mut Tensor, k: &AdamStep) {
+    let _guard = tch::no_grad_guard();
+    if k.weight_decay {
+        let _ = p.g_mul_scalar_(f64::from(k.decay));
+    }
+    let _ = m.lerp_(g, f64::from(k.w1));
+    let _ = v.lerp_(&g.square(), f64::from(k.w2));
+    let mut denom = v.sqrt();
+    let _ = denom
+        .g_add_scalar_(f64::from(k.eps))
+        .g_mul_scalar_(-f64::from(k.scale));
+    let _ = p.addcdiv_(m, &denom);
+}
+
+/// The Adam update of one parameter in one pass, in place:
+/// `m ← m + w1(g − m)`, `v ← v + w2(g² − v)`, `p ← p − m / ((√v + eps)·scale)` (libtorch's
+/// `lerp` for weights below ½, which both moment weights are).
+///
+/// # Panics
+/// If the four slices differ in length.
+pub fn fused_update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &AdamStep) {
+    assert!(
+        g.len() == p.len() && m.len() == p.len() && v.len() == p.len(),
+        "fused_update: slices of {}, {}, {} and {} elements",
+        p.len(),
+        g.len(),
+        m.len(),
+        v.len()
+    );
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        unsafe { fused_update_avx2(p, g, m, v, k) };
+        return;
+    }
+    fused_update_plain(p, g, m, v, k);
+}
+
+/// The same loop compiled for AVX2, so that LLVM vectorises it 8 lanes wide. No FMA is
+/// enabled, so both paths round the same way.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn fused_update_avx2(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &AdamStep) {
+    fused_update_plain(p, g, m, v, k)
+}
+
+#[inline(always)]
+fn fused_update_plain(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &AdamStep) {
+    for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+        if k.weight_decay {
+            *p *= k.decay;
+        }
+        *m += k.w1 * (g - *m);
+        *v += k.w2 * (g * g - *v);
+        *p -= *m / ((v.sqrt() + k.eps) * k.scale);
     }
 }
 
@@ -154,6 +285,125 @@ mod tests {
         for (i, want) in p.iter().enumerate() {
             let got = x.double_value(&[i as i64]);
             assert!((got - want).abs() < 1e-5, "x[{i}] = {got}, textbook {want}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod fused_tests {
+    use super::*;
+
+    fn step_constants(t: i32, weight_decay: f64) -> AdamStep {
+        let (lr, b1, b2, eps) = (3e-4f64, 0.9f64, 0.999f64, 1e-8f64);
+        let bc1 = 1.0 - b1.powi(t);
+        let bc2_sqrt = (1.0 - b2.powi(t)).sqrt();
+        AdamStep {
+            decay: (1.0 - lr * weight_decay) as f32,
+            w1: (1.0 - b1) as f32,
+            w2: (1.0 - b2) as f32,
+            eps: (eps * bc2_sqrt) as f32,
+            scale: (bc1 / (lr * bc2_sqrt)) as f32,
+            weight_decay: weight_decay > 0.0,
+        }
+    }
+
+    /// The fused loop and the libtorch kernels compute the same update: 20 steps with fresh
+    /// gradients spanning 12 orders of magnitude (and exact zeros), with and without weight decay.
+    #[test]
+    fn fused_update_matches_the_libtorch_kernels() {
+        tch::manual_seed(7);
+        for wd in [0.0, 0.01] {
+            let n = 10_007;
+            let p0 = Tensor::randn([n], (Kind::Float, Device::Cpu));
+            let (mut p_t, mut m_t, mut v_t) = (p0.copy(), p0.zeros_like(), p0.zeros_like());
+            let mut p_f: Vec<f32> = Vec::<f32>::try_from(&p0).unwrap();
+            let (mut m_f, mut v_f) = (vec![0f32; n as usize], vec![0f32; n as usize]);
+            // Largest |g| seen per element: the moments' rounding errors scale with it, not
+            // with the moment itself, which can be small after cancellation.
+            let mut g_max = vec![0f32; n as usize];
+            for t in 1..=20 {
+                let mag = (Tensor::rand([n], (Kind::Float, Device::Cpu)) * 12.0 - 9.0)
+                    * std::f64::consts::LN_10;
+                let g = Tensor::randn([n], (Kind::Float, Device::Cpu)) * mag.exp();
+                let _ = g.narrow(0, 0, 100).zero_();
+                let k = step_constants(t, wd);
+                tensor_update(&mut p_t, &g, &mut m_t, &mut v_t, &k);
+                let g_f: Vec<f32> = Vec::<f32>::try_from(&g).unwrap();
+                for (mx, g) in g_max.iter_mut().zip(&g_f) {
+                    *mx = mx.max(g.abs());
+                }
+                fused_update(&mut p_f, &g_f, &mut m_f, &mut v_f, &k);
+            }
+            // libtorch's vectorised lerp uses fused multiply-adds, the loop does not: the two
+            // differ by rounding only. Each step moves p by at most about lr.
+            let lr_steps = 3e-4 * 20.0;
+            for (name, t, f) in [("p", &p_t, &p_f), ("m", &m_t, &m_f), ("v", &v_t, &v_f)] {
+                let t: Vec<f32> = Vec::<f32>::try_from(t).unwrap();
+                for (i, (a, b)) in t.iter().zip(f.iter()).enumerate() {
+                    let scale = match name {
+                        "p" => a.abs() + lr_steps,
+                        "m" => a.abs() + g_max[i],
+                        _ => a.abs() + g_max[i] * g_max[i],
+                    };
+                    assert!(
+                        (a - b).abs() <= 4e-6 * scale,
+                        "wd {wd}: {name}[{i}] kernels {a}, fused {b}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Machines without AVX2 take the plain loop: it must give the same bits.
+    #[test]
+    fn vector_and_plain_loops_agree_bit_for_bit() {
+        let n = 4_099;
+        let init = |i: usize, s: f32| (i as f32 * 0.37 + s).sin() * 3.0;
+        let g: Vec<f32> = (0..n)
+            .map(|i| init(i, 1.0) * 10f32.powi(i as i32 % 9 - 5))
+            .collect();
+        let mut a = [
+            (0..n).map(|i| init(i, 0.0)).collect::<Vec<_>>(),
+            vec![0.0; n],
+            vec![0.0; n],
+        ];
+        let mut b = a.clone();
+        for t in 1..=5 {
+            let k = step_constants(t, 0.1);
+            let [p, m, v] = &mut a;
+            fused_update(p, &g, m, v, &k);
+            let [p, m, v] = &mut b;
+            fused_update_plain(p, &g, m, v, &k);
+        }
+        for (x, y) in a.iter().zip(&b) {
+            assert!(x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+    }
+
+    /// `step` takes the fused path for ordinary parameters and the kernels for the others: a
+    /// float64 parameter beside a float32 one gives the same trajectory as each would alone.
+    #[test]
+    fn step_handles_parameters_the_fused_loop_cannot_take() {
+        let x32 = Tensor::from_slice(&[0.5f32, -2.0]).set_requires_grad(true);
+        let x64 = Tensor::from_slice(&[0.5f64, -2.0]).set_requires_grad(true);
+        let mut opt = Adam::new(
+            vec![
+                ("a".into(), x32.shallow_clone()),
+                ("b".into(), x64.shallow_clone()),
+            ],
+            0.05,
+        );
+        for _ in 0..300 {
+            let loss =
+                (&x32 - 1.0).square().sum(Kind::Float) + (&x64 - 1.0).square().sum(Kind::Float);
+            opt.zero_grad();
+            loss.backward();
+            opt.step();
+        }
+        for i in 0..2 {
+            let (a, b) = (x32.double_value(&[i]), x64.double_value(&[i]));
+            assert!((a - b).abs() < 1e-4, "[{i}]: float32 {a}, float64 {b}");
+            assert!((a - 1.0).abs() < 0.1, "[{i}] = {a} did not reach 1");
         }
     }
 }
