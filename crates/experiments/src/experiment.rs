@@ -32,6 +32,8 @@
 //!
 //! Layout under the output directory: `data/<dataset>.safetensors` (and
 //! `<dataset>-complete.safetensors`), `cells/<dataset>/<label>/seed-<s>/{run,eval,cell.json}`.
+//! `experiment.json` holds the configuration of the latest run (earlier ones are kept as
+//! `experiment.previous-<k>.json`, see [`record_config`]).
 //! `cell.json` is written last: a cell that has it is finished and is never redone; a cell
 //! with a checkpoint but no `cell.json` resumes its training. Nothing is overwritten: a
 //! prepared dataset made from a different source is an error, and so is a changed
