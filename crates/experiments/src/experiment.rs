@@ -25,7 +25,7 @@
 //!
 //! Sources: `generate` (PGMORL behaviour policies, [`diffmorl_data::pgmorl::generate`];
 //! the policy file comes from `policies = PATH` or `$DIFFMORL_PGMORL`), `collect` (a
-//! built-in task's behaviour policy, [`diffmorl_data::collect`]) or `file` (a
+//! built-in task's behaviour policy, [`diffmorl_data::collect()`]) or `file` (a
 //! `.safetensors` or D4MORL `.pkl` file). Relative paths are relative to the config file.
 //! With `incomplete`, cells train on the data without the lacking region and Return
 //! Mismatch is measured against the complete data (paper §4.1).
