@@ -1077,6 +1077,72 @@ fn every_algorithm_trains_and_evaluates_on_a_generated_mujoco_dataset() {
     every_algorithm("MO-HalfCheetah-v2", data.to_str().unwrap(), dir.path(), "2");
 }
 
+/// Datasets that differ only in their lacking region (Fig. 4's radii) share one generated or
+/// collected set: the second is cut from the first's data, which is what collecting again
+/// would give.
+#[test]
+fn experiment_prepare_reuses_the_data_of_a_dataset_with_the_same_source() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let second = r#"
+[[dataset]]
+name = "lqr-wide-gap"
+env = "MO-LQR-2obj"
+source = { kind = "collect", trajectories = 40, seed = 3, noise = 0.1 }
+incomplete = { centres = [[0.5, 0.5]], radii = [0.2] }
+"#;
+    let (head, algorithms) =
+        TINY_EXPERIMENT.split_at(TINY_EXPERIMENT.find("[[algorithm]]").unwrap());
+    std::fs::write(p("two.toml"), format!("{head}{second}\n{algorithms}")).unwrap();
+    let o = run(&["experiment", "prepare", &p("two.toml"), "--out", &p("both")]);
+    let log = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{log}");
+    assert_eq!(
+        log.matches("collecting 40 trajectories").count(),
+        1,
+        "{log}"
+    );
+    assert!(
+        log.contains("dataset lqr-wide-gap: the same source as dataset lqr, so its data is reused"),
+        "{log}"
+    );
+    // The same dataset prepared alone, with its own collection.
+    let alone = TINY_EXPERIMENT
+        .replace("name = \"lqr\"", "name = \"lqr-wide-gap\"")
+        .replace("radii = [0.1]", "radii = [0.2]");
+    std::fs::write(p("alone.toml"), alone).unwrap();
+    let log = ok_log(&[
+        "experiment",
+        "prepare",
+        &p("alone.toml"),
+        "--out",
+        &p("alone"),
+    ]);
+    assert!(log.contains("collecting 40 trajectories"), "{log}");
+    for f in [
+        "lqr-wide-gap.safetensors",
+        "lqr-wide-gap-complete.safetensors",
+    ] {
+        let a = std::fs::read(dir.path().join("both/data").join(f)).unwrap();
+        let b = std::fs::read(dir.path().join("alone/data").join(f)).unwrap();
+        assert!(a == b, "{f} differs from a fresh preparation");
+    }
+    // The wider gap keeps fewer trajectories than the narrow one.
+    let kept = |f: &str| {
+        std::fs::metadata(dir.path().join("both/data").join(f))
+            .unwrap()
+            .len()
+    };
+    assert!(kept("lqr-wide-gap.safetensors") < kept("lqr.safetensors"));
+}
+
+fn ok_log(args: &[&str]) -> String {
+    let o = run(args);
+    let log = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{args:?} failed: {log}");
+    log
+}
+
 #[cfg(feature = "mujoco")]
 #[test]
 fn shipped_experiment_configs_parse_and_list_their_cells() {

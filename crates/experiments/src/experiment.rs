@@ -441,15 +441,26 @@ pub fn prepare_dataset(
             return Ok(prepared);
         }
     }
-    let complete = match &spec.source {
-        DataSource::File { path } => runs::load_dataset(&spec.env, path)?,
-        DataSource::Generate {
-            quality,
-            preferences,
-            trajectories,
-            seed,
-            policies,
-        } => generate(
+    let complete = match (&spec.source, same_source_data(spec, &dir)) {
+        (_, Some((other, path))) => {
+            log(&format!(
+                "dataset {}: the same source as dataset {other}, so its data is reused ({})",
+                spec.name,
+                path.display()
+            ));
+            runs::load_dataset(&spec.env, &path)?
+        }
+        (DataSource::File { path }, None) => runs::load_dataset(&spec.env, path)?,
+        (
+            DataSource::Generate {
+                quality,
+                preferences,
+                trajectories,
+                seed,
+                policies,
+            },
+            None,
+        ) => generate(
             &spec.env,
             quality,
             preferences,
@@ -458,12 +469,15 @@ pub fn prepare_dataset(
             policies,
             log,
         )?,
-        DataSource::Collect {
-            trajectories,
-            seed,
-            noise,
-            preferences,
-        } => {
+        (
+            DataSource::Collect {
+                trajectories,
+                seed,
+                noise,
+                preferences,
+            },
+            None,
+        ) => {
             let n = diffmorl_envs::make_env(&spec.env)?.spec().n_objectives;
             let kind = preferences
                 .parse()
@@ -511,6 +525,35 @@ pub fn prepare_dataset(
     })
     .map_err(|e: std::io::Error| ExperimentError::Other(format!("{}: {e}", record.display())))?;
     Ok(prepared)
+}
+
+/// The complete data of another dataset already prepared in `dir` from the same environment
+/// and generated or collected source as `spec` (they differ only in their lacking region):
+/// its name and file. Generation and collection are deterministic given their seed, so this
+/// is the data `spec` would make, without making it again (Fig. 4's four radii share one
+/// MO-Walker2d set). File sources are read anyway, so they are not matched.
+fn same_source_data(spec: &DatasetSpec, dir: &Path) -> Option<(String, PathBuf)> {
+    if matches!(spec.source, DataSource::File { .. }) {
+        return None;
+    }
+    let mut records: Vec<PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    records.sort();
+    records.into_iter().find_map(|record| {
+        let other: DatasetSpec = serde_json::from_slice(&std::fs::read(&record).ok()?).ok()?;
+        if other.name == spec.name || other.env != spec.env || other.source != spec.source {
+            return None;
+        }
+        // The record is written after the data, so the file is whole if the record exists.
+        let file = match other.incomplete {
+            Some(_) => dir.join(format!("{}-complete.safetensors", other.name)),
+            None => dir.join(format!("{}.safetensors", other.name)),
+        };
+        file.exists().then_some((other.name, file))
+    })
 }
 
 fn generate(
