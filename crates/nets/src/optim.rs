@@ -76,64 +76,44 @@ impl Adam {
     pub fn step(&mut self) {
         let _guard = tch::no_grad_guard();
         self.t += 1;
-        let bc1 = 1.0 - self.beta1.powi(self.t as i32);
-        let bc2_sqrt = (1.0 - self.beta2.powi(self.t as i32)).sqrt();
-        // p −= lr/bc1 · m / (√v/√bc2 + ε), written as p −= m / ((√v + ε√bc2) · bc1/(lr√bc2)).
-        let k = AdamStep {
-            decay: (1.0 - self.lr * self.weight_decay) as f32,
-            w1: (1.0 - self.beta1) as f32,
-            w2: (1.0 - self.beta2) as f32,
-            eps: (self.eps * bc2_sqrt) as f32,
-            scale: (bc1 / (self.lr * bc2_sqrt)) as f32,
-            weight_decay: self.weight_decay > 0.0,
-        };
-        let mut seen = std::collections::HashSet::new();
-        let mut fused = Vec::new();
+        let k = AdamStep::new(
+            self.lr,
+            self.beta1,
+            self.beta2,
+            self.eps,
+            self.weight_decay,
+            self.t,
+        );
         for ((p, m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
             let g = p.grad();
             if !g.defined() {
                 continue;
             }
             let n = p.numel();
-            let fusable = [&*p, &g, &*m, &*v].iter().all(|t| {
-                t.kind() == Kind::Float && t.device() == Device::Cpu && t.is_contiguous()
-            }) && g.numel() == n
+            let fusable = [&*p, &g, &*m, &*v]
+                .iter()
+                .all(|t| t.kind() == Kind::Float && t.device() == Device::Cpu && t.is_contiguous())
+                && g.numel() == n
                 && m.numel() == n
-                && v.numel() == n
-                // A parameter listed twice (tied weights) is updated twice, in order: that
-                // needs the sequential path.
-                && seen.insert(p.data_ptr() as usize);
-            if fusable {
-                if n > 0 {
-                    fused.push(AdamSlices {
-                        p: p.data_ptr() as *mut f32,
-                        g: g.data_ptr() as *const f32,
-                        m: m.data_ptr() as *mut f32,
-                        v: v.data_ptr() as *mut f32,
-                        n,
-                        _grad: g,
-                    });
-                }
-                continue;
+                && v.numel() == n;
+            if !fusable {
+                tensor_update(p, &g, m, v, &k);
+            } else if n > 0 {
+                // SAFETY: the four tensors are contiguous float32 CPU tensors of `n` elements,
+                // alive for this call. They are distinct allocations (the moments were made with
+                // zeros_like, g is p's gradient), and nothing else touches them while autograd
+                // is off. A parameter listed twice (tied weights) is simply updated twice, in
+                // order, as the kernels would.
+                let (ps, gs, ms, vs) = unsafe {
+                    (
+                        std::slice::from_raw_parts_mut(p.data_ptr() as *mut f32, n),
+                        std::slice::from_raw_parts(g.data_ptr() as *const f32, n),
+                        std::slice::from_raw_parts_mut(m.data_ptr() as *mut f32, n),
+                        std::slice::from_raw_parts_mut(v.data_ptr() as *mut f32, n),
+                    )
+                };
+                fused_update(ps, gs, ms, vs, &k);
             }
-            tensor_update(p, &g, m, v, &k);
-        }
-        for s in &fused {
-            // SAFETY: each entry's four pointers address `n` initialised f32s of contiguous
-            // float32 CPU tensors that outlive this loop (the parameter, moment and gradient
-            // tensors are held by `self` and by `s._grad`). p, m and v are distinct
-            // allocations (the moments were made with zeros_like; p is not a gradient), no
-            // parameter storage appears twice (checked above), and this thread is the only
-            // one touching them while autograd is off.
-            let (p, g, m, v) = unsafe {
-                (
-                    std::slice::from_raw_parts_mut(s.p, s.n),
-                    std::slice::from_raw_parts(s.g, s.n),
-                    std::slice::from_raw_parts_mut(s.m, s.n),
-                    std::slice::from_raw_parts_mut(s.v, s.n),
-                )
-            };
-            fused_update(p, g, m, v, &k);
         }
     }
 }
@@ -141,7 +121,7 @@ impl Adam {
 /// The scalars of one Adam step, in float32 as libtorch uses them for float32 tensors.
 #[derive(Debug, Clone, Copy)]
 pub struct AdamStep {
-    /// `1 − lr·weight_decay`, applied to p first when `weight_decay` is set.
+    /// `1 − lr·weight_decay`, applied to p first (1 for plain Adam, which skips it).
     pub decay: f32,
     /// `1 − β₁`, the weight of the gradient in the first moment.
     pub w1: f32,
@@ -151,18 +131,22 @@ pub struct AdamStep {
     pub eps: f32,
     /// `(1 − β₁ᵗ) / (lr·√(1 − β₂ᵗ))`.
     pub scale: f32,
-    /// Whether to apply `decay`.
-    pub weight_decay: bool,
 }
 
-/// One parameter's buffers for the fused update; `_grad` keeps the gradient alive.
-struct AdamSlices {
-    p: *mut f32,
-    g: *const f32,
-    m: *mut f32,
-    v: *mut f32,
-    n: usize,
-    _grad: Tensor,
+impl AdamStep {
+    /// The scalars of update number `t` (from 1):
+    /// p −= lr/bc1 · m / (√v/√bc2 + ε), written as p −= m / ((√v + ε√bc2) · bc1/(lr√bc2)).
+    pub fn new(lr: f64, beta1: f64, beta2: f64, eps: f64, weight_decay: f64, t: i64) -> Self {
+        let bc1 = 1.0 - beta1.powi(t as i32);
+        let bc2_sqrt = (1.0 - beta2.powi(t as i32)).sqrt();
+        Self {
+            decay: (1.0 - lr * weight_decay) as f32,
+            w1: (1.0 - beta1) as f32,
+            w2: (1.0 - beta2) as f32,
+            eps: (eps * bc2_sqrt) as f32,
+            scale: (bc1 / (lr * bc2_sqrt)) as f32,
+        }
+    }
 }
 
 /// The update of [`fused_update`] in libtorch operations, for any tensor: 7 kernels, the moments
@@ -170,7 +154,7 @@ struct AdamSlices {
 /// scalars are the float32 values of `k`, as libtorch rounds them for float32 tensors anyway.
 pub fn tensor_update(p: &mut Tensor, g: &Tensor, m: &mut Tensor, v: &mut Tensor, k: &AdamStep) {
     let _guard = tch::no_grad_guard();
-    if k.weight_decay {
+    if k.decay != 1.0 {
         let _ = p.g_mul_scalar_(f64::from(k.decay));
     }
     let _ = m.lerp_(g, f64::from(k.w1));
@@ -217,7 +201,7 @@ unsafe fn fused_update_avx2(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f3
 #[inline(always)]
 fn fused_update_plain(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: &AdamStep) {
     for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-        if k.weight_decay {
+        if k.decay != 1.0 {
             *p *= k.decay;
         }
         *m += k.w1 * (g - *m);
@@ -293,18 +277,8 @@ mod tests {
 mod fused_tests {
     use super::*;
 
-    fn step_constants(t: i32, weight_decay: f64) -> AdamStep {
-        let (lr, b1, b2, eps) = (3e-4f64, 0.9f64, 0.999f64, 1e-8f64);
-        let bc1 = 1.0 - b1.powi(t);
-        let bc2_sqrt = (1.0 - b2.powi(t)).sqrt();
-        AdamStep {
-            decay: (1.0 - lr * weight_decay) as f32,
-            w1: (1.0 - b1) as f32,
-            w2: (1.0 - b2) as f32,
-            eps: (eps * bc2_sqrt) as f32,
-            scale: (bc1 / (lr * bc2_sqrt)) as f32,
-            weight_decay: weight_decay > 0.0,
-        }
+    fn step_constants(t: i64, weight_decay: f64) -> AdamStep {
+        AdamStep::new(3e-4, 0.9, 0.999, 1e-8, weight_decay, t)
     }
 
     /// The fused loop and the libtorch kernels compute the same update: 20 steps with fresh
