@@ -1,5 +1,6 @@
-//! The Gaussian diffusion process: forward noising q(x_t | x_0), the ε-prediction
-//! training loss of eq. 7 and classifier-free condition dropout. The network is any
+//! The Gaussian diffusion process: forward noising q(x_t | x_0), the training loss of
+//! eq. 7 (ε-prediction, or x_0-prediction as Diffuser trains its locomotion planners) and
+//! classifier-free condition dropout. The network is any
 //! [`Denoiser`]; sampling lives in [`crate::sampler`].
 
 use crate::error::{DiffusionError, Result};
@@ -23,6 +24,24 @@ fn default_cond_drop_prob() -> f64 {
     0.25
 }
 
+/// What the network's output is trained to be.
+///
+/// Both parameterisations describe the same reverse process: for a fixed x_t,
+/// x̂_0 = (x_t − √(1−ᾱ_t) ε̂)/√ᾱ_t is affine in ε̂, so guidance (a linear combination of
+/// two outputs) and the samplers work on either. They differ in the training loss: the
+/// x_0 target weights the noisiest steps, where x̂_0 is close to a regression of the
+/// fragment on the state and the condition, far more than the ε target does.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Prediction {
+    /// The network predicts the noise ε (paper eq. 7, Decision Diffuser).
+    #[default]
+    Epsilon,
+    /// The network predicts the clean fragment x_0 (Diffuser's `predict_epsilon=False`,
+    /// its choice for the D4RL locomotion tasks).
+    Sample,
+}
+
 /// Configuration of the diffusion process (not of the network or the sampler).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DiffusionConfig {
@@ -43,6 +62,9 @@ pub struct DiffusionConfig {
     /// training (classifier-free guidance; the preference is never dropped).
     #[serde(default = "default_cond_drop_prob")]
     pub cond_drop_prob: f64,
+    /// What the network predicts (ε by default).
+    #[serde(default)]
+    pub prediction: Prediction,
 }
 
 impl DiffusionConfig {
@@ -56,6 +78,7 @@ impl DiffusionConfig {
             act_dim,
             action_weight: default_action_weight(),
             cond_drop_prob: default_cond_drop_prob(),
+            prediction: Prediction::Epsilon,
         }
     }
 
@@ -89,7 +112,7 @@ impl DiffusionConfig {
 }
 
 /// A DDPM-style Gaussian diffusion over trajectory fragments `[B, H, obs_dim + act_dim]`
-/// with ε-prediction and inpainting of the current state.
+/// with ε- or x_0-prediction ([`Prediction`]) and inpainting of the current state.
 #[derive(Debug)]
 pub struct GaussianDiffusion {
     config: DiffusionConfig,
@@ -187,11 +210,12 @@ impl GaussianDiffusion {
 
     /// Loss of eq. 7 for given step indices `t` (`[B]` int64) and noise `eps`
     /// (`[B, H, C]`): x_t = q_sample(x0, t, ε) with its first state replaced by x0's
-    /// (inpainting, as at planning time), ε̂ = model(x_t, t, cond, train = true) and
+    /// (inpainting, as at planning time), y = model(x_t, t, cond, train = true) and
     ///
-    /// loss = Σ_{b,h,c} m_{bh} w_{hc} (ε̂ − ε)² / (C · Σ_{b,h} m_{bh}),
+    /// loss = Σ_{b,h,c} m_{bh} w_{hc} (y − y*)² / (C · Σ_{b,h} m_{bh}),
     ///
-    /// where `row_mask` m (`[B, H]`, 1 = real row, 0 = padding past the end of a
+    /// where the target y* is ε or x_0 as `config.prediction` says,
+    /// `row_mask` m (`[B, H]`, 1 = real row, 0 = padding past the end of a
     /// trajectory) removes padded rows and w is [`InpaintMask::loss_weights`] (0 on the
     /// inpainted state, `action_weight` on a_t). The denominator counts every entry of
     /// the valid rows, the inpainted ones included, as Diffuser's and CleanDiffuser's
@@ -235,14 +259,18 @@ impl GaussianDiffusion {
                 .squeeze_dim(1);
             self.inpaint.apply(&mut x_t, &state);
         }
-        let eps_hat = model.predict_eps(&x_t, t, cond, true);
+        let out = model.predict_eps(&x_t, t, cond, true);
+        let target = match self.config.prediction {
+            Prediction::Epsilon => eps,
+            Prediction::Sample => x0,
+        };
         let row_mask = row_mask.to_kind(Kind::Float);
         let weights = self
             .inpaint
             .loss_weights(h, c, self.config.action_weight, x0.device())
             .unsqueeze(0)
             * row_mask.unsqueeze(-1);
-        let sq = (eps_hat - eps).square();
+        let sq = (out - target).square();
         let denom = (row_mask.sum(Kind::Float) * c as f64).clamp_min(1.0);
         Ok((sq * weights).sum(Kind::Float) / denom)
     }
@@ -377,6 +405,29 @@ mod tests {
         // Control: the same change on the first action does count.
         let _ = region(&out, (0, 1), (OBS, ACT)).g_add_scalar_(1.0);
         assert!(loss_of(&d, out, &x0, &cond, &mask, &t, &eps) > 0.1);
+    }
+
+    #[test]
+    fn sample_prediction_is_trained_towards_x0() {
+        let (d, x0, cond, eps, t) = setup(10.0);
+        let mut cfg = d.config().clone();
+        cfg.prediction = Prediction::Sample;
+        let dx = GaussianDiffusion::new(cfg, Device::Cpu).unwrap();
+        let mask = Tensor::ones([B, H], (Kind::Float, Device::Cpu));
+        // Predicting x0 exactly costs nothing under the x0 target, and predicting ε
+        // does not (and the other way round under the ε target).
+        assert!(loss_of(&dx, x0.copy(), &x0, &cond, &mask, &t, &eps).abs() < 1e-12);
+        assert!(loss_of(&dx, eps.copy(), &x0, &cond, &mask, &t, &eps) > 0.1);
+        assert!(loss_of(&d, x0.copy(), &x0, &cond, &mask, &t, &eps) > 0.1);
+        // The same weighting as the ε loss: an error δ on x0 costs what δ on ε costs there.
+        let mut rng = NoiseRng::new(8, Device::Cpu);
+        let delta = rng.normal(&[B, H, OBS + ACT]);
+        let lx = loss_of(&dx, &x0 + &delta, &x0, &cond, &mask, &t, &eps);
+        let le = loss_of(&d, &eps + &delta, &x0, &cond, &mask, &t, &eps);
+        assert!((lx - le).abs() < 1e-5 * le, "{lx} vs {le}");
+        // The prediction defaults to ε in configs written before it existed.
+        let old: DiffusionConfig = serde_json::from_str(r#"{"obs_dim": 2, "act_dim": 2}"#).unwrap();
+        assert_eq!(old.prediction, Prediction::Epsilon);
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //! as in CleanDiffuser:
 //!
 //! - [`NoiseSchedule`]: cosine β schedule (s = 0.008) and the DDPM coefficients;
-//! - [`GaussianDiffusion`]: forward noising, the ε-prediction loss of paper eq. 7 with
+//! - [`GaussianDiffusion`]: forward noising, the loss of paper eq. 7 (ε- or
+//!   x_0-prediction, [`Prediction`]) with
 //!   the inpainted state excluded, an optional first-action weight and padded rows
 //!   masked, and classifier-free condition dropout;
 //! - [`Sampler`] / [`SampleOptions`]: DDPM and DDIM reverse processes with
@@ -24,7 +25,7 @@ pub mod rng;
 pub mod sampler;
 pub mod schedule;
 
-pub use diffusion::{DiffusionConfig, GaussianDiffusion};
+pub use diffusion::{DiffusionConfig, GaussianDiffusion, Prediction};
 pub use ema::{Ema, EmaAction, EmaConfig};
 pub use error::{DiffusionError, Result};
 pub use inpaint::InpaintMask;

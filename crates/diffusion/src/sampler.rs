@@ -2,7 +2,8 @@
 //! guidance (paper eq. 8) and state inpainting (Alg. 2).
 //!
 //! Both samplers are written as one loop over precomputed host-side coefficients:
-//! every step predicts ε, recovers x̂_0 = (x_t − √(1−ᾱ_t) ε)/√ᾱ_t, optionally clips it
+//! every step predicts ε and recovers x̂_0 = (x_t − √(1−ᾱ_t) ε)/√ᾱ_t (or, for an
+//! x_0-predicting network, takes its output as x̂_0), optionally clips it
 //! to [−1, 1], and moves to the next noise level with
 //!
 //! x_next = a·x̂_0 + b·x_t + c·z,  z ~ N(0, I),
@@ -19,7 +20,7 @@
 //! plain f64 scalars, the guided condition is built once per call, and the network runs
 //! once per step on the stacked batch [conditional; null] of size 2B.
 
-use crate::diffusion::GaussianDiffusion;
+use crate::diffusion::{GaussianDiffusion, Prediction};
 use crate::error::{DiffusionError, Result};
 use crate::rng::NoiseRng;
 use diffmorl_nets::{Condition, Denoiser};
@@ -263,6 +264,7 @@ impl GaussianDiffusion {
         }
         let _no_grad = tch::no_grad_guard();
         let inpaint = self.inpaint();
+        let prediction = self.config().prediction;
         let state = state.to_kind(x_init.kind());
 
         // The network sees [conditional; null] stacked: built once, reused every step.
@@ -286,7 +288,9 @@ impl GaussianDiffusion {
         }
         for step in &steps {
             let t = Tensor::full([net_batch], step.t as i64, (Kind::Int64, device));
-            let eps = match (opts.guidance, &guided_cond) {
+            // ε̂ or x̂_0 (guided): both are affine in the output for a fixed x_t, so
+            // guidance combines either the same way.
+            let out = match (opts.guidance, &guided_cond) {
                 (Some(w), Some(gc)) => {
                     let e = model.predict_eps(&Tensor::cat(&[&x, &x], 0), &t, gc, false);
                     // torch's lerp is exact at both ends (w = 0 gives ε_∅ and w = 1
@@ -295,7 +299,10 @@ impl GaussianDiffusion {
                 }
                 _ => model.predict_eps(&x, &t, cond, false),
             };
-            let mut x0 = &x * step.x0_from_xt - eps * step.x0_from_eps;
+            let mut x0 = match prediction {
+                Prediction::Epsilon => &x * step.x0_from_xt - out * step.x0_from_eps,
+                Prediction::Sample => out,
+            };
             if opts.clip_denoised {
                 let _ = x0.clamp_(-1.0, 1.0);
             }
@@ -541,6 +548,52 @@ mod tests {
             assert!(!x.narrow(1, 1, 15).equal(&x_k.narrow(1, 1, 15)));
             // Clipped x̂0 is returned.
             assert!(x.abs().max().double_value(&[]) <= 1.0);
+        }
+    }
+
+    /// The toy ε-network turned into an x0-network through x̂0 = (x_t − √(1−ᾱ_t) ε̂)/√ᾱ_t.
+    struct ToyX0<'a> {
+        eps: Toy,
+        d: &'a GaussianDiffusion,
+    }
+    impl Denoiser for ToyX0<'_> {
+        fn predict_eps(&self, x: &Tensor, t: &Tensor, c: &Condition, train: bool) -> Tensor {
+            let s = self.d.schedule();
+            let pick = |v: &[f64]| {
+                let idx = Vec::<i64>::try_from(t).unwrap();
+                let vals: Vec<f32> = idx.iter().map(|&i| v[i as usize] as f32).collect();
+                Tensor::from_slice(&vals).view([-1, 1, 1])
+            };
+            let a = pick(s.sqrt_recip_alphas_cumprod());
+            let b = pick(s.sqrt_recipm1_alphas_cumprod());
+            x * a - self.eps.predict_eps(x, t, c, train) * b
+        }
+    }
+
+    #[test]
+    fn x0_prediction_samples_like_the_equivalent_eps_network() {
+        let (d, cond, state, x_k) = setup(5);
+        let mut cfg = d.config().clone();
+        cfg.prediction = crate::diffusion::Prediction::Sample;
+        let dx = GaussianDiffusion::new(cfg, Device::Cpu).unwrap();
+        let model_x0 = ToyX0 { eps: Toy::new(), d: &d };
+        let model_eps = Toy::new();
+        for sampler in [Sampler::ddim(8), Sampler::Ddpm] {
+            for guidance in [None, Some(1.2)] {
+                let opts = SampleOptions {
+                    sampler,
+                    guidance,
+                    clip_denoised: true,
+                    temperature: 1.0,
+                };
+                let a = run(&d, &model_eps, &cond, &state, &x_k, &opts, 4);
+                let b = run(&dx, &model_x0, &cond, &state, &x_k, &opts, 4);
+                let diff = (&a - &b).abs().max().double_value(&[]);
+                assert!(diff < 1e-4, "{sampler:?} {guidance:?}: {diff}");
+                // Control: reading the x0-network's output as ε gives another sample.
+                let c = run(&d, &model_x0, &cond, &state, &x_k, &opts, 4);
+                assert!((&a - &c).abs().max().double_value(&[]) > 1e-2);
+            }
         }
     }
 

@@ -37,10 +37,12 @@ impl Condition {
     }
 }
 
-/// A network that predicts the noise ε in a noisy trajectory.
+/// A network that denoises a noisy trajectory: it predicts the noise ε in it, or the
+/// clean trajectory x_0 where the diffusion process is configured for x_0-prediction
+/// (`diffmorl_diffusion::Prediction`); the network itself is the same either way.
 pub trait Denoiser {
-    /// Predicts ε for `x_t` (shape `[B, H, C]`: batch, horizon, channels) at diffusion
-    /// step indices `t` (shape `[B]`, int64, 0-based) under `cond`. `train` switches
-    /// dropout and similar layers.
+    /// Predicts ε (or x_0) for `x_t` (shape `[B, H, C]`: batch, horizon, channels) at
+    /// diffusion step indices `t` (shape `[B]`, int64, 0-based) under `cond`. `train`
+    /// switches dropout and similar layers.
     fn predict_eps(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, train: bool) -> Tensor;
 }

@@ -2,7 +2,7 @@
 
 use diffmorl_data::fragments::{ReturnLabel, StateScaling};
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
-use diffmorl_diffusion::{EmaConfig, Sampler};
+use diffmorl_diffusion::{EmaConfig, Prediction, Sampler};
 use diffmorl_nets::ConditionMode;
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +30,9 @@ pub struct PlannerConfig {
     pub action_weight: f64,
     /// Probability p of replacing the return condition by the null condition.
     pub cond_drop_prob: f64,
+    /// What the network predicts: `epsilon` (the paper's eq. 7) or `sample` (x_0, as
+    /// Diffuser trains its locomotion planners).
+    pub prediction: Prediction,
     /// Batch size b (before augmentation).
     pub batch_size: usize,
     /// Training steps N.
@@ -72,6 +75,7 @@ impl Default for PlannerConfig {
             diffusion_steps: 20,
             action_weight: 1.0,
             cond_drop_prob: 0.25,
+            prediction: Prediction::Epsilon,
             batch_size: 256,
             train_steps: 20_000,
             learning_rate: 2e-4,

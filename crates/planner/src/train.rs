@@ -45,6 +45,7 @@ pub fn build_model(
     dcfg.n_steps = cfg.diffusion_steps;
     dcfg.action_weight = cfg.action_weight;
     dcfg.cond_drop_prob = cfg.cond_drop_prob;
+    dcfg.prediction = cfg.prediction;
     let diffusion = GaussianDiffusion::new(dcfg, vs.device())?;
     Ok((unet, diffusion))
 }
