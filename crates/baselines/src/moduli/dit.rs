@@ -36,7 +36,6 @@
 //! [`ConditionMlp`]: `mlp.0.*`, `mlp.2.*`; [`InvDynamics`]: `mlp.0.*`, `mlp.2.*`, `mlp.4.*`
 //! (indices of a flat `Sequential` of linear layers and activations).
 
-use diffmorl_diffusion::{GaussianDiffusion, NoiseSchedule};
 use diffmorl_nets::{Condition, Denoiser};
 use serde::{Deserialize, Serialize};
 use tch::nn;
@@ -279,8 +278,7 @@ impl ConditionMlp {
 }
 
 /// The planner: condition MLP + DiT1d over state sequences, predicting the clean
-/// fragment x₀ as MODULI does (`predict_noise=False`); [`X0Denoiser`] presents it to the
-/// ε-based sampler.
+/// fragment x₀ as MODULI does (`predict_noise=False`).
 #[derive(Debug)]
 pub struct PlannerNet {
     /// `condition.*`.
@@ -311,45 +309,11 @@ impl PlannerNet {
     }
 }
 
-/// √ᾱ_t and √(1 − ᾱ_t) per diffusion step, to turn an x₀-prediction into the ε the
-/// shared sampler expects: ε = (x_t − √ᾱ_t x̂₀)/√(1 − ᾱ_t), from which the sampler's
-/// x̂₀ = (x_t − √(1 − ᾱ_t) ε)/√ᾱ_t is the network's x̂₀ again.
-#[derive(Debug)]
-pub struct X0Param {
-    sqrt_ac: Tensor,
-    sqrt_1m: Tensor,
-}
-
-impl X0Param {
-    /// The coefficients of `diffusion`'s schedule, on its device.
-    pub fn new(diffusion: &GaussianDiffusion) -> Self {
-        let s = diffusion.schedule();
-        let device = diffusion.device();
-        Self {
-            sqrt_ac: NoiseSchedule::to_tensor(s.sqrt_alphas_cumprod(), device),
-            sqrt_1m: NoiseSchedule::to_tensor(s.sqrt_one_minus_alphas_cumprod(), device),
-        }
-    }
-
-    /// ε implied by `x0` at `x_t` and steps `t` (`[B]`).
-    pub fn eps(&self, x_t: &Tensor, t: &Tensor, x0: &Tensor) -> Tensor {
-        let a = self.sqrt_ac.index_select(0, t).view([-1, 1, 1]);
-        let s = self.sqrt_1m.index_select(0, t).view([-1, 1, 1]);
-        (x_t - x0 * a) / s
-    }
-}
-
-/// The planner as the sampler's [`Denoiser`].
-pub struct X0Denoiser<'a> {
-    /// The network.
-    pub net: &'a PlannerNet,
-    /// The schedule's coefficients.
-    pub param: &'a X0Param,
-}
-
-impl Denoiser for X0Denoiser<'_> {
+/// The planner as the sampler's [`Denoiser`]: its output is x̂₀, which the MODULI
+/// diffusion process ([`Prediction::Sample`](diffmorl_diffusion::Prediction)) takes as is.
+impl Denoiser for PlannerNet {
     fn predict_eps(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, _train: bool) -> Tensor {
-        self.param.eps(x_t, t, &self.net.predict_x0(x_t, t, cond))
+        self.predict_x0(x_t, t, cond)
     }
 }
 
@@ -454,25 +418,6 @@ mod tests {
         let y1 = net.forward(&x2, &t, None);
         let d = (y1.narrow(1, 0, 1) - y0.narrow(1, 0, 1)).abs().max();
         assert!(d.double_value(&[]) > 1e-4);
-    }
-
-    #[test]
-    fn x0_param_round_trips_through_the_sampler_s_x0() {
-        use diffmorl_diffusion::DiffusionConfig;
-        let d = GaussianDiffusion::new(DiffusionConfig::new(3, 0), Device::Cpu).unwrap();
-        let p = X0Param::new(&d);
-        let s = d.schedule();
-        let x_t = Tensor::randn([4, 2, 3], (Kind::Float, Device::Cpu));
-        let x0 = Tensor::randn([4, 2, 3], (Kind::Float, Device::Cpu));
-        let t = Tensor::from_slice(&[0i64, 5, 12, 19]);
-        let eps = p.eps(&x_t, &t, &x0);
-        // The sampler's x̂₀ = x_t/√ᾱ − √(1/ᾱ − 1)·ε, per sample.
-        for (k, &ti) in [0usize, 5, 12, 19].iter().enumerate() {
-            let back = x_t.get(k as i64) * s.sqrt_recip_alphas_cumprod()[ti]
-                - eps.get(k as i64) * s.sqrt_recipm1_alphas_cumprod()[ti];
-            let err = (back - x0.get(k as i64)).abs().max().double_value(&[]);
-            assert!(err < 1e-4, "step {ti}: {err}");
-        }
     }
 
     #[test]

@@ -12,8 +12,8 @@
 //! 2. **Planner** ([`dit`]): CleanDiffuser's DiT1d over normalised state fragments
 //!    `[B, H, obs_dim]` (our [`GaussianDiffusion`] with `act_dim` = 0), conditioned by
 //!    adding MLP([ω, v]) to the diffusion-step embedding. As in MODULI it predicts the
-//!    clean fragment x₀ (`predict_noise=False`) with the loss ‖x̂₀ − x₀‖²;
-//!    [`dit::X0Denoiser`] turns x̂₀ into the ε that the shared DDIM sampler expects.
+//!    clean fragment x₀ (`predict_noise=False`) with the loss ‖x̂₀ − x₀‖², and the shared
+//!    DDIM sampler reads it so ([`Prediction::Sample`]).
 //!    Row 0 is inpainted with the current state (excluded from the loss); row 1, the
 //!    next state, has loss weight 10.
 //!    Classifier-free training replaces the whole condition embedding by zeros with
@@ -90,7 +90,8 @@ use diffmorl_data::fragments::{
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_diffusion::{
-    DiffusionConfig, Ema, EmaConfig, GaussianDiffusion, NoiseRng, SampleOptions, Sampler,
+    DiffusionConfig, Ema, EmaConfig, GaussianDiffusion, NoiseRng, Prediction, SampleOptions,
+    Sampler,
 };
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::checkpoint::{
@@ -104,7 +105,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
-use dit::{DitConfig, InvDynamics, PlannerNet, X0Denoiser, X0Param};
+use dit::{DitConfig, InvDynamics, PlannerNet};
 use slider::{SlideTarget, SliderNet, SlidingDenoiser};
 
 /// The `--algo` name and the checkpoint's `algo`.
@@ -444,6 +445,7 @@ fn diffusion_of(meta: &ModuliMeta, device: Device) -> Result<GaussianDiffusion, 
     let mut dcfg = DiffusionConfig::new(meta.data.obs_dim as i64, 0);
     dcfg.n_steps = meta.config.diffusion_steps;
     dcfg.cond_drop_prob = meta.config.cond_drop_prob;
+    dcfg.prediction = Prediction::Sample;
     GaussianDiffusion::new(dcfg, device)
         .map_err(|e| BaselineError::Config(format!("diffusion: {e}")))
 }
@@ -917,7 +919,6 @@ pub struct Moduli {
     _vs: VarStore,
     nets: Nets,
     diffusion: GaussianDiffusion,
-    param: X0Param,
     opts: SampleOptions,
     meta: ModuliMeta,
     device: Device,
@@ -958,7 +959,6 @@ impl Moduli {
         };
         let diffusion = diffusion_of(&ckpt.meta, device)?;
         Ok(Self {
-            param: X0Param::new(&diffusion),
             diffusion,
             use_slider: nets.slider.is_some(),
             _vs: vs,
@@ -1061,7 +1061,6 @@ impl Moduli {
                     slider,
                     delta: Tensor::from_slice(&flat(&|t: &SlideTarget| vec![t.delta]))
                         .to_device(dev),
-                    param: &self.param,
                     direction: Tensor::from_slice(&flat(&|t: &SlideTarget| t.direction.clone()))
                         .view([bi, ni])
                         .to_device(dev),
@@ -1070,10 +1069,7 @@ impl Moduli {
                     .sample(&model, &cond, &s0, horizon, &self.opts, &mut self.rng)
             }
             _ => self.diffusion.sample(
-                &X0Denoiser {
-                    net: &self.nets.planner,
-                    param: &self.param,
-                },
+                &self.nets.planner,
                 &cond,
                 &s0,
                 horizon,

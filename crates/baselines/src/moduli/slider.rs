@@ -27,7 +27,7 @@
 //! and Δ·slider(x_t, t, [p*, v], d) is added to its x̂₀, where ω − p* = Δ·d (two
 //! objectives: d = (1, −1), Δ = ω₀ − p*₀, MODULI's `w_controlnet`); otherwise ω is used
 //! as is and nothing is added. [`SlidingDenoiser`] wraps base + slider as one
-//! [`Denoiser`] (x̂₀ + Δ·slider, turned into ε by [`X0Param`]), so the shared sampler
+//! [`Denoiser`] (its output x̂₀ + Δ·slider is an x₀-prediction), so the shared sampler
 //! runs it unchanged: under classifier-free guidance it sees the stacked
 //! batch [conditional; null] and the guided combination becomes
 //! `f_∅ + w(f_c − f_∅) + Δ·(s_∅ + w(s_c − s_∅))`, MODULI's CFG-mixed controlnet output
@@ -41,7 +41,7 @@ use diffmorl_nets::{Condition, Denoiser};
 use tch::nn;
 use tch::{Kind, Tensor};
 
-use super::dit::{Dit1d, DitConfig, PlannerNet, X0Param};
+use super::dit::{Dit1d, DitConfig, PlannerNet};
 
 /// The slider network: a DiT1d on the base's condition embedding plus a direction
 /// embedding (`diffusion.*`, `dir_proj.weight`).
@@ -251,8 +251,6 @@ pub struct SlidingDenoiser<'a> {
     pub delta: Tensor,
     /// d per row.
     pub direction: Tensor,
-    /// The schedule's coefficients.
-    pub param: &'a X0Param,
 }
 
 impl Denoiser for SlidingDenoiser<'_> {
@@ -263,9 +261,8 @@ impl Denoiser for SlidingDenoiser<'_> {
         let delta = self.delta.repeat([reps]);
         let dir = self.direction.repeat([reps, 1]);
         let emb = self.base.condition.embed(cond);
-        let x0 = self.base.diffusion.forward(x_t, t, Some(&emb))
-            + self.slider.forward(x_t, t, &emb, &dir) * delta.view([-1, 1, 1]);
-        self.param.eps(x_t, t, &x0)
+        self.base.diffusion.forward(x_t, t, Some(&emb))
+            + self.slider.forward(x_t, t, &emb, &dir) * delta.view([-1, 1, 1])
     }
 }
 
