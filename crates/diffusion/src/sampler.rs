@@ -576,7 +576,10 @@ mod tests {
         let mut cfg = d.config().clone();
         cfg.prediction = crate::diffusion::Prediction::Sample;
         let dx = GaussianDiffusion::new(cfg, Device::Cpu).unwrap();
-        let model_x0 = ToyX0 { eps: Toy::new(), d: &d };
+        let model_x0 = ToyX0 {
+            eps: Toy::new(),
+            d: &d,
+        };
         let model_eps = Toy::new();
         for sampler in [Sampler::ddim(8), Sampler::Ddpm] {
             for guidance in [None, Some(1.2)] {
