@@ -693,9 +693,9 @@ pub fn train(
         }
         let done = step + 1;
         log.record(done, l.bellman, on_progress);
-        if done % cfg.checkpoint_every == 0 || done == cfg.train_steps {
+        if log.checkpoint_due(done, cfg.checkpoint_every) {
             let adam = merged_adam(&[&opt.actor, &opt.critic, &opt.alpha]);
-            checkpoint::save(
+            log.save_checkpoint(
                 run_dir,
                 &CheckpointParts {
                     step: done,
@@ -705,7 +705,6 @@ pub fn train(
                     adam: &adam,
                 },
             )?;
-            checkpoint::write_log(run_dir, log.history())?;
         }
     }
     Ok(log.finish())

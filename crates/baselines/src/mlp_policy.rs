@@ -350,8 +350,8 @@ pub fn train(
         }
         let done = step + 1;
         log.record(done, l, on_progress);
-        if done % cfg.checkpoint_every == 0 || done == cfg.train_steps {
-            checkpoint::save(
+        if log.checkpoint_due(done, cfg.checkpoint_every) {
+            log.save_checkpoint(
                 run_dir,
                 &CheckpointParts {
                     step: done,
@@ -361,7 +361,6 @@ pub fn train(
                     adam: &adam,
                 },
             )?;
-            checkpoint::write_log(run_dir, log.history())?;
         }
     }
     Ok(log.finish())

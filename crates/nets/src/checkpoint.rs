@@ -411,6 +411,23 @@ impl LossLog {
         &self.history
     }
 
+    /// Whether a loop with `done` steps complete writes its checkpoint now: every
+    /// `every` steps and after the last, so that a finished run always has one.
+    pub fn checkpoint_due(&self, done: usize, every: usize) -> bool {
+        done % every.max(1) == 0 || done == self.total
+    }
+
+    /// Writes the checkpoint and, beside it, `train_log.csv` with the history so far, so
+    /// that a resumed run continues both from the same step.
+    pub fn save_checkpoint<M: Serialize>(
+        &self,
+        run_dir: &Path,
+        parts: &CheckpointParts<'_, M>,
+    ) -> Result<(), CheckpointError> {
+        save(run_dir, parts)?;
+        write_log(run_dir, &self.history)
+    }
+
     /// What the run reports when its loop ends.
     pub fn finish(self) -> TrainOutcome {
         let ran = self.total.saturating_sub(self.first_step);
@@ -447,4 +464,47 @@ pub fn ensure_resumable<C: PartialEq>(
         )));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checkpoints_fall_on_multiples_of_every_and_on_the_last_step() {
+        let log = LossLog::new(Vec::new(), 0, 25, 5);
+        let due: Vec<usize> = (1..=25).filter(|&d| log.checkpoint_due(d, 10)).collect();
+        assert_eq!(due, vec![10, 20, 25]);
+        // A resumed log keeps its total, so the last step is still due.
+        let resumed = LossLog::new(vec![(20, 1.0)], 20, 25, 5);
+        assert!(resumed.checkpoint_due(25, 10) && !resumed.checkpoint_due(23, 10));
+    }
+
+    #[test]
+    fn a_checkpoint_is_written_with_its_loss_log() {
+        let dir = std::env::temp_dir().join(format!("diffmorl-ckpt-log-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let vs = VarStore::new(Device::Cpu);
+        let w = vs.root().zeros("w", &[2, 3]);
+        let adam = crate::optim::Adam::new(vec![("w".to_string(), w)], 1e-3);
+        let mut log = LossLog::new(Vec::new(), 0, 4, 2);
+        for done in 1..=4 {
+            log.record(done, done as f64, &mut |_| {});
+        }
+        let meta = serde_json::json!({"algo": "test"});
+        log.save_checkpoint(
+            &dir,
+            &CheckpointParts {
+                step: 4,
+                meta: &meta,
+                model: &vs,
+                ema: None,
+                adam: &adam,
+            },
+        )
+        .unwrap();
+        assert_eq!(read_log(&dir, 4), vec![(2, 1.5), (4, 3.5)]);
+        assert_eq!(read_meta_json(&dir).unwrap(), meta);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

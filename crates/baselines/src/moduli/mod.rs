@@ -896,9 +896,9 @@ pub fn train(
         }
         let done = step + 1;
         log.record(done, l, on_progress);
-        if done % cfg.checkpoint_every == 0 || done == total {
+        if log.checkpoint_due(done, cfg.checkpoint_every) {
             let all = combined_adam(&vs, &[&adam_p, &adam_i, &adam_s], adam_p.t);
-            checkpoint::save(
+            log.save_checkpoint(
                 run_dir,
                 &CheckpointParts {
                     step: done,
@@ -908,7 +908,6 @@ pub fn train(
                     adam: &all,
                 },
             )?;
-            checkpoint::write_log(run_dir, log.history())?;
         }
     }
     Ok(log.finish())
