@@ -37,7 +37,7 @@ pub enum Prediction {
     /// The network predicts the noise ε (paper eq. 7, Decision Diffuser).
     #[default]
     Epsilon,
-    /// The network predicts the clean fragment x_0 (Diffuser's `predict_epsilon=False`,
+    /// The network predicts the clean fragment x_0 (Diffuser's `denoiseilon=False`,
     /// its choice for the D4RL locomotion tasks).
     Sample,
 }
@@ -259,7 +259,7 @@ impl GaussianDiffusion {
                 .squeeze_dim(1);
             self.inpaint.apply(&mut x_t, &state);
         }
-        let out = model.predict_eps(&x_t, t, cond, true);
+        let out = model.denoise(&x_t, t, cond, true);
         let target = match self.config.prediction {
             Prediction::Epsilon => eps,
             Prediction::Sample => x0,
@@ -305,7 +305,7 @@ mod tests {
         seen: RefCell<Option<Tensor>>,
     }
     impl Denoiser for Offset {
-        fn predict_eps(&self, x_t: &Tensor, _t: &Tensor, _c: &Condition, train: bool) -> Tensor {
+        fn denoise(&self, x_t: &Tensor, _t: &Tensor, _c: &Condition, train: bool) -> Tensor {
             assert!(train, "the loss must call the model in training mode");
             *self.seen.borrow_mut() = Some(x_t.copy());
             self.out.shallow_clone()

@@ -292,12 +292,12 @@ impl GaussianDiffusion {
             // guidance combines either the same way.
             let out = match (opts.guidance, &guided_cond) {
                 (Some(w), Some(gc)) => {
-                    let e = model.predict_eps(&Tensor::cat(&[&x, &x], 0), &t, gc, false);
+                    let e = model.denoise(&Tensor::cat(&[&x, &x], 0), &t, gc, false);
                     // torch's lerp is exact at both ends (w = 0 gives ε_∅ and w = 1
                     // gives ε_c bit for bit), and fuses eq. 8 into one kernel.
                     e.narrow(0, b, b).lerp(&e.narrow(0, 0, b), w)
                 }
-                _ => model.predict_eps(&x, &t, cond, false),
+                _ => model.denoise(&x, &t, cond, false),
             };
             let mut x0 = match prediction {
                 Prediction::Epsilon => &x * step.x0_from_xt - out * step.x0_from_eps,
@@ -351,7 +351,7 @@ mod tests {
         }
     }
     impl Denoiser for Toy {
-        fn predict_eps(&self, x: &Tensor, t: &Tensor, c: &Condition, train: bool) -> Tensor {
+        fn denoise(&self, x: &Tensor, t: &Tensor, c: &Condition, train: bool) -> Tensor {
             assert!(!train);
             assert!(!x.requires_grad());
             self.calls.borrow_mut().push((
@@ -557,7 +557,7 @@ mod tests {
         d: &'a GaussianDiffusion,
     }
     impl Denoiser for ToyX0<'_> {
-        fn predict_eps(&self, x: &Tensor, t: &Tensor, c: &Condition, train: bool) -> Tensor {
+        fn denoise(&self, x: &Tensor, t: &Tensor, c: &Condition, train: bool) -> Tensor {
             let s = self.d.schedule();
             let pick = |v: &[f64]| {
                 let idx = Vec::<i64>::try_from(t).unwrap();
@@ -566,7 +566,7 @@ mod tests {
             };
             let a = pick(s.sqrt_recip_alphas_cumprod());
             let b = pick(s.sqrt_recipm1_alphas_cumprod());
-            x * a - self.eps.predict_eps(x, t, c, train) * b
+            x * a - self.eps.denoise(x, t, c, train) * b
         }
     }
 

@@ -29,7 +29,7 @@ impl GaussianOracle {
 }
 
 impl Denoiser for GaussianOracle {
-    fn predict_eps(&self, x_t: &Tensor, t: &Tensor, _c: &Condition, _train: bool) -> Tensor {
+    fn denoise(&self, x_t: &Tensor, t: &Tensor, _c: &Condition, _train: bool) -> Tensor {
         let ac = self.alphas_cumprod.index_select(0, t).view([-1, 1, 1]);
         let one_m = ac.ones_like() - &ac;
         let num = (x_t.to_kind(Kind::Double) - ac.sqrt() * &self.mu) * one_m.sqrt();
@@ -208,7 +208,7 @@ impl Mlp {
 }
 
 impl Denoiser for Mlp {
-    fn predict_eps(&self, x_t: &Tensor, t: &Tensor, _c: &Condition, _train: bool) -> Tensor {
+    fn denoise(&self, x_t: &Tensor, t: &Tensor, _c: &Condition, _train: bool) -> Tensor {
         let size = x_t.size();
         let freqs = Tensor::arange(8, (Kind::Float, Device::Cpu)).exp2();
         let phase = (t.to_kind(Kind::Float) / self.k as f64).unsqueeze(1) * freqs.unsqueeze(0);

@@ -41,8 +41,9 @@ impl Condition {
 /// clean trajectory x_0 where the diffusion process is configured for x_0-prediction
 /// (`diffmorl_diffusion::Prediction`); the network itself is the same either way.
 pub trait Denoiser {
-    /// Predicts ε (or x_0) for `x_t` (shape `[B, H, C]`: batch, horizon, channels) at
-    /// diffusion step indices `t` (shape `[B]`, int64, 0-based) under `cond`. `train`
-    /// switches dropout and similar layers.
-    fn predict_eps(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, train: bool) -> Tensor;
+    /// The network's output for `x_t` (shape `[B, H, C]`: batch, horizon, channels) at
+    /// diffusion step indices `t` (shape `[B]`, int64, 0-based) under `cond`: the
+    /// predicted ε, or x_0 under x_0-prediction. `train` switches dropout and similar
+    /// layers.
+    fn denoise(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, train: bool) -> Tensor;
 }

@@ -32,7 +32,7 @@
 //!     preference,
 //!     return_mask: Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0]), // last two: null condition
 //! };
-//! let eps = net.predict_eps(&x_t, &t, &cond, false);
+//! let eps = net.denoise(&x_t, &t, &cond, false);
 //! assert_eq!(eps.size(), [4, 32, 23]);
 //! # Ok::<(), diffmorl_nets::NetError>(())
 //! ```

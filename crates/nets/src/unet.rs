@@ -615,9 +615,9 @@ impl Denoiser for TemporalUnet {
     /// # Panics
     /// If the inputs do not match the network (see [`TemporalUnet::check_inputs`]); the message
     /// says which input is wrong.
-    fn predict_eps(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, _train: bool) -> Tensor {
+    fn denoise(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, _train: bool) -> Tensor {
         self.try_forward(x_t, t, cond)
-            .unwrap_or_else(|e| panic!("TemporalUnet::predict_eps: {e}"))
+            .unwrap_or_else(|e| panic!("TemporalUnet::denoise: {e}"))
     }
 }
 

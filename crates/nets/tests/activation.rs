@@ -96,9 +96,9 @@ fn unet_plans_with_the_function_it_trains_with() {
         preference,
         return_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),
     };
-    let trained = net.predict_eps(&x, &t, &cond, true);
+    let trained = net.denoise(&x, &t, &cond, true);
     assert!(trained.requires_grad());
-    let planned = tch::no_grad(|| net.predict_eps(&x, &t, &cond, false));
+    let planned = tch::no_grad(|| net.denoise(&x, &t, &cond, false));
     let diff = (&trained - &planned).abs().max().double_value(&[]);
     let scale = trained.abs().max().double_value(&[]);
     assert!(

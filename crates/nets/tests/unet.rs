@@ -95,7 +95,7 @@ fn output_shape_equals_input_shape() {
     for cfg in &configs {
         let (_vs, net) = build(cfg);
         let (x, t, cond) = inputs(cfg, 3);
-        let eps = net.predict_eps(&x, &t, &cond, true);
+        let eps = net.denoise(&x, &t, &cond, true);
         assert_eq!(eps.size(), x.size(), "{cfg:?}");
         assert_eq!(eps.kind(), Kind::Float);
         assert!(eps.isfinite().all().int64_value(&[]) == 1, "{cfg:?}");
@@ -137,7 +137,7 @@ fn paper_size_runs_and_has_about_60m_parameters() {
     // setup-notes.md: the condition-less probe has ≈60 M; the encoders and cond_mlp add ≈0.5 M.
     assert!((59_000_000..62_000_000).contains(&n), "{n}");
     let (x, t, cond) = inputs(&cfg, 2);
-    let eps = tch::no_grad(|| net.predict_eps(&x, &t, &cond, false));
+    let eps = tch::no_grad(|| net.denoise(&x, &t, &cond, false));
     assert_eq!(eps.size(), x.size());
 }
 
@@ -172,7 +172,7 @@ fn gradients_reach_every_parameter() {
         let (x, t, cond) = inputs(&cfg, 4);
         let target = Tensor::randn_like(&x);
         let loss = net
-            .predict_eps(&x, &t, &cond, true)
+            .denoise(&x, &t, &cond, true)
             .mse_loss(&target, tch::Reduction::Mean);
         loss.backward();
         let mut names: Vec<_> = vs.variables().into_iter().collect();
@@ -432,15 +432,15 @@ fn input_checks() {
 }
 
 #[test]
-#[should_panic(expected = "TemporalUnet::predict_eps")]
-fn predict_eps_panics_with_a_clear_message() {
+#[should_panic(expected = "TemporalUnet::denoise")]
+fn denoise_panics_with_a_clear_message() {
     let _g = rng_lock();
     let cfg = UnetConfig::default();
     let (_vs, net) = build(&cfg);
     let (_x, t, cond) = inputs(&cfg, 3);
     let x = Tensor::randn([3, 32, 5], (Kind::Float, Device::Cpu));
     let denoiser: &dyn Denoiser = &net;
-    let _ = denoiser.predict_eps(&x, &t, &cond, false);
+    let _ = denoiser.denoise(&x, &t, &cond, false);
 }
 
 #[test]
@@ -587,6 +587,6 @@ fn crate_doc_example() {
         preference,
         return_mask: Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0]),
     };
-    let eps = net.predict_eps(&x_t, &t, &cond, false);
+    let eps = net.denoise(&x_t, &t, &cond, false);
     assert_eq!(eps.size(), [4, 32, 23]);
 }

@@ -59,7 +59,7 @@ fn main() {
             &mut xt,
             &x0.narrow(1, 0, 1).narrow(2, 0, o as i64).squeeze_dim(1),
         );
-        let err = unet.predict_eps(&xt, &tt, &cond, false) - &eps;
+        let err = unet.denoise(&xt, &tt, &cond, false) - &eps;
         let act_sq = err.narrow(2, o as i64, u as i64).square();
         let all = act_sq.mean(Kind::Float).double_value(&[]);
         let ea = act_sq.narrow(1, 0, 1).mean(Kind::Float).double_value(&[]);

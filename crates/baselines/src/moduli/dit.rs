@@ -312,7 +312,7 @@ impl PlannerNet {
 /// The planner as the sampler's [`Denoiser`]: its output is x̂₀, which the MODULI
 /// diffusion process ([`Prediction::Sample`](diffmorl_diffusion::Prediction)) takes as is.
 impl Denoiser for PlannerNet {
-    fn predict_eps(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, _train: bool) -> Tensor {
+    fn denoise(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, _train: bool) -> Tensor {
         self.predict_x0(x_t, t, cond)
     }
 }

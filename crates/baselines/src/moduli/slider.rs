@@ -254,7 +254,7 @@ pub struct SlidingDenoiser<'a> {
 }
 
 impl Denoiser for SlidingDenoiser<'_> {
-    fn predict_eps(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, _train: bool) -> Tensor {
+    fn denoise(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, _train: bool) -> Tensor {
         let rows = x_t.size()[0];
         let b = self.delta.size()[0].max(1);
         let reps = (rows / b).max(1);
