@@ -76,7 +76,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// Output piped into a reader that stops early (`diffmorl experiment list … | head`) ends
+/// the process quietly, as for other Unix tools, instead of panicking in `println!`: Rust
+/// ignores SIGPIPE by default, which turns the closed pipe into a write error.
+fn exit_quietly_on_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: restores the default disposition of one signal before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() {
+    exit_quietly_on_closed_pipe();
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
         // One line: the cause chain joined, as the issue asks for.

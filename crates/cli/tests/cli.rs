@@ -1207,3 +1207,23 @@ fn bench_eval_keeps_the_batch_full_for_the_requested_decisions() {
     let out = bench_eval("50");
     assert!(out.contains("| 0 episodes restarted |"), "{out}");
 }
+
+/// `diffmorl envs | head -0`: the reader is gone before the first line is written. The
+/// process must end without a panic message (killed by SIGPIPE, as `cat` would be).
+#[cfg(unix)]
+#[test]
+fn output_into_a_closed_pipe_ends_without_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = bin()
+        .arg("envs")
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    const SIGPIPE: i32 = 13; // on Linux and the BSDs
+    assert_eq!(out.status.signal(), Some(SIGPIPE), "{:?}", out.status);
+}
