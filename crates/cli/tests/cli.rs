@@ -1224,6 +1224,5 @@ fn output_into_a_closed_pipe_ends_without_a_panic() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "{err}");
-    const SIGPIPE: i32 = 13; // on Linux and the BSDs
-    assert_eq!(out.status.signal(), Some(SIGPIPE), "{:?}", out.status);
+    assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
 }

@@ -37,7 +37,7 @@ pub enum Prediction {
     /// The network predicts the noise ε (paper eq. 7, Decision Diffuser).
     #[default]
     Epsilon,
-    /// The network predicts the clean fragment x_0 (Diffuser's `denoiseilon=False`,
+    /// The network predicts the clean fragment x_0 (Diffuser's `predict_epsilon=False`,
     /// its choice for the D4RL locomotion tasks).
     Sample,
 }
