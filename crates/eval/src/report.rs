@@ -4,7 +4,8 @@ use std::collections::BTreeMap;
 
 use diffmorl_core::{PreferenceKind, PreferenceRegion};
 use diffmorl_metrics::{
-    hypervolume, non_dominated, return_mismatch_per_preference, sparsity_with_reference,
+    end_distances, hypervolume, non_dominated, return_mismatch_per_preference,
+    sparsity_with_reference, spearman_per_objective,
 };
 use serde::{Deserialize, Serialize};
 
@@ -153,6 +154,15 @@ pub struct SeedResult {
     pub mean_optimal_distance: Option<f64>,
     /// Hypervolume of the returns per preference kind.
     pub hv_by_kind: BTreeMap<String, f64>,
+    /// Per objective i, Spearman's rank correlation of ω_i and G_i over the preference
+    /// grid (`None` where ω_i does not vary); see [`diffmorl_metrics::spearman`].
+    #[serde(default)]
+    pub spearman: Vec<Option<f64>>,
+    /// Per objective i (known front only): at the grid preference closest to e_i, the
+    /// distance ‖G − G*‖₂ to the optimal return as a fraction of the optimal front's
+    /// span; see [`diffmorl_metrics::end_distances`].
+    #[serde(default)]
+    pub end_distance: Option<Vec<Option<f64>>>,
 }
 
 /// A complete evaluation: setup, per-seed results and the summary over seeds.
@@ -180,6 +190,20 @@ pub struct EvalReport {
     pub mean_optimal_distance: Option<MeanSe>,
     /// HV of the training data's returns.
     pub hv_dataset: f64,
+    /// Per objective, Spearman(ω_i, G_i) over seeds (seeds where it is defined).
+    #[serde(default)]
+    pub spearman: Vec<Option<MeanSe>>,
+    /// Per objective, the end preference's distance to the optimum over seeds (known
+    /// front only).
+    #[serde(default)]
+    pub end_distance: Option<Vec<Option<MeanSe>>>,
+}
+
+fn mean_of_defined(v: &[Option<MeanSe>]) -> Option<f64> {
+    let means: Option<Vec<f64>> = v.iter().map(|m| m.map(|m| m.mean)).collect();
+    means
+        .filter(|m| !m.is_empty())
+        .map(|m| m.iter().sum::<f64>() / m.len() as f64)
 }
 
 fn l1(a: &[f64], b: &[f64]) -> f64 {
@@ -294,6 +318,8 @@ pub fn build_report(
             rm_per_preference: rm,
             hv_by_kind,
             returns,
+            spearman: Vec::new(),
+            end_distance: None,
         });
     }
     let collect = |f: &dyn Fn(&SeedResult) -> Option<f64>| -> Option<MeanSe> {
@@ -309,7 +335,7 @@ pub fn build_report(
         None => None,
     };
     let hv_dataset = hypervolume(&setup.dataset_front, reference)?;
-    Ok(EvalReport {
+    let mut report = EvalReport {
         hv: collect(&|s| Some(s.hv)).expect("non-empty"),
         sp: collect(&|s| Some(s.sp)).expect("non-empty"),
         rm_interpolation: collect(&|s| s.rm_interpolation),
@@ -321,10 +347,70 @@ pub fn build_report(
         kind_counts,
         seeds,
         setup,
-    })
+        spearman: Vec::new(),
+        end_distance: None,
+    };
+    report.score_preference_following()?;
+    Ok(report)
+}
+
+/// Mean ± s.e. per objective over the seeds where the value is defined.
+fn per_objective_summary(values: &[&[Option<f64>]]) -> Vec<Option<MeanSe>> {
+    let d = values.iter().map(|v| v.len()).max().unwrap_or(0);
+    (0..d)
+        .map(|i| {
+            let v: Vec<f64> = values
+                .iter()
+                .filter_map(|s| s.get(i).copied().flatten())
+                .collect();
+            MeanSe::of(&v)
+        })
+        .collect()
 }
 
 impl EvalReport {
+    /// (Re)computes the preference-following measures of every seed and their summary
+    /// from the stored returns: Spearman(ω_i, G_i) per objective and, where the optimum
+    /// is known, the end preferences' distance to it. Results files written before these
+    /// measures existed get them when read back through this.
+    pub fn score_preference_following(&mut self) -> Result<(), EvalError> {
+        let prefs = &self.setup.prefs;
+        for s in &mut self.seeds {
+            s.spearman = spearman_per_objective(prefs, &s.returns)?;
+            s.end_distance = match &self.setup.optimal {
+                Some(opt) => Some(
+                    end_distances(prefs, &s.returns, opt)?
+                        .into_iter()
+                        .map(|(_, d)| d)
+                        .collect(),
+                ),
+                None => None,
+            };
+        }
+        let rho: Vec<&[Option<f64>]> = self.seeds.iter().map(|s| s.spearman.as_slice()).collect();
+        self.spearman = per_objective_summary(&rho);
+        self.end_distance = self.setup.optimal.as_ref().map(|_| {
+            let ends: Vec<&[Option<f64>]> = self
+                .seeds
+                .iter()
+                .filter_map(|s| s.end_distance.as_deref())
+                .collect();
+            per_objective_summary(&ends)
+        });
+        Ok(())
+    }
+
+    /// Spearman(ω_i, G_i) averaged over objectives (the mean of the per-seed means), or
+    /// `None` if undefined for some objective.
+    pub fn mean_spearman(&self) -> Option<f64> {
+        mean_of_defined(&self.spearman)
+    }
+
+    /// The end preferences' distance to the optimum, averaged over objectives.
+    pub fn mean_end_distance(&self) -> Option<f64> {
+        self.end_distance.as_deref().and_then(mean_of_defined)
+    }
+
     /// Per preference, the return vector averaged over seeds.
     pub fn mean_returns(&self) -> Vec<Vec<f64>> {
         let n_seeds = self.seeds.len() as f64;
@@ -385,6 +471,21 @@ impl EvalReport {
         }
         if let Some(d) = &self.mean_optimal_distance {
             md += &format!("| mean ‖G_opt − G‖₁ | {} |\n", d.display());
+        }
+        let names = &s.objective_names;
+        let name = |i: usize| names.get(i).cloned().unwrap_or_else(|| format!("{i}"));
+        for (i, rho) in self.spearman.iter().enumerate() {
+            md += &format!(
+                "| Spearman(ω{i}, G{i}) ({}) ↑ | {} |\n",
+                name(i),
+                rho.map_or("n/a".into(), |m| format!("{:.3} ± {:.3}", m.mean, m.se))
+            );
+        }
+        for (i, d) in self.end_distance.iter().flatten().enumerate() {
+            md += &format!(
+                "| end ω = e{i}: ‖G − G_opt‖₂ / span ↓ | {} |\n",
+                d.map_or("n/a".into(), |m| format!("{:.3} ± {:.3}", m.mean, m.se))
+            );
         }
         if let Some(name) = &s.rm_reference_name {
             md += &format!("\nRM reference: `{name}`.\n");
@@ -452,6 +553,30 @@ mod tests {
         let md = rep.to_markdown();
         assert!(md.contains("HV / optimal"), "{md}");
         assert_eq!(rep.mean_returns()[1], vec![2.5, 2.5]);
+        // Both seeds' returns rise with ω0 and fall with ω1 (objective 1 rises with ω1).
+        assert_eq!(rep.seeds[0].spearman, vec![Some(1.0), Some(1.0)]);
+        assert_eq!(rep.mean_spearman(), Some(1.0));
+        // The end preferences are on the optimum in both seeds.
+        assert_eq!(rep.mean_end_distance(), Some(0.0));
+        assert!(md.contains("Spearman(ω0, G0)"), "{md}");
+        // A planner that ignores ω: constant returns → ρ = 0, ends a fraction of the span off.
+        let flat = vec![vec![2.0, 2.0]; 3];
+        let rep = build_report(
+            setup(vec![vec![0.0, 1.0], vec![0.5, 0.5], vec![1.0, 0.0]]),
+            vec![(0, flat)],
+        )
+        .unwrap();
+        assert_eq!(rep.mean_spearman(), Some(0.0));
+        // (0,4) vs (2,2): √8 over the span diagonal √32 = 0.5.
+        assert!((rep.mean_end_distance().unwrap() - 0.5).abs() < 1e-12);
+        // An old results file (no following fields) is rescored when read back.
+        let mut json = serde_json::to_value(&rep).unwrap();
+        json.as_object_mut().unwrap().remove("spearman");
+        json["seeds"][0].as_object_mut().unwrap().remove("spearman");
+        let mut back: EvalReport = serde_json::from_value(json).unwrap();
+        assert!(back.spearman.is_empty());
+        back.score_preference_following().unwrap();
+        assert_eq!(back.mean_spearman(), Some(0.0));
     }
 
     #[test]

@@ -53,7 +53,11 @@ pub fn collect_cells(roots: &[PathBuf]) -> Result<Vec<FinishedCell>, ExperimentE
         let record: CellRecord = serde_json::from_slice(&read(cell_path.clone())?)
             .map_err(|e| ExperimentError::Other(format!("{}: {e}", cell_path.display())))?;
         let results = dir.join("eval").join("results.json");
-        let report: EvalReport = serde_json::from_slice(&read(results.clone())?)
+        let mut report: EvalReport = serde_json::from_slice(&read(results.clone())?)
+            .map_err(|e| ExperimentError::Other(format!("{}: {e}", results.display())))?;
+        // Results written before the preference-following measures existed get them here.
+        report
+            .score_preference_following()
             .map_err(|e| ExperimentError::Other(format!("{}: {e}", results.display())))?;
         cells.push(FinishedCell {
             record,
@@ -104,11 +108,27 @@ pub enum Metric {
     RmLacking,
     /// Return Mismatch over all preferences (lower is better).
     RmAll,
+    /// Spearman(ω_i, G_i) over the preference grid, averaged over objectives (higher is
+    /// better: the return follows the preference).
+    Spearman,
+    /// The end preferences' distance to the known optimum as a fraction of the front's
+    /// span, averaged over objectives (MO-LQR; lower is better).
+    EndDistance,
+    /// Mean ‖G_opt − G‖₁ over the grid (MO-LQR; lower is better).
+    OptimalDistance,
 }
 
 impl Metric {
     /// All metrics in table order.
-    pub const ALL: [Metric; 4] = [Metric::Hv, Metric::Sp, Metric::RmLacking, Metric::RmAll];
+    pub const ALL: [Metric; 7] = [
+        Metric::Hv,
+        Metric::Sp,
+        Metric::RmLacking,
+        Metric::RmAll,
+        Metric::Spearman,
+        Metric::EndDistance,
+        Metric::OptimalDistance,
+    ];
 
     /// Short name.
     pub fn name(self) -> &'static str {
@@ -117,11 +137,14 @@ impl Metric {
             Metric::Sp => "SP",
             Metric::RmLacking => "RM (lacking region)",
             Metric::RmAll => "RM (all)",
+            Metric::Spearman => "Spearman(ω_i, G_i), mean over objectives",
+            Metric::EndDistance => "end preferences: ‖G − G_opt‖₂ / span, mean over objectives",
+            Metric::OptimalDistance => "mean ‖G_opt − G‖₁",
         }
     }
 
     fn higher_is_better(self) -> bool {
-        self == Metric::Hv
+        matches!(self, Metric::Hv | Metric::Spearman)
     }
 
     /// The cell's value: the mean over its evaluation seeds.
@@ -131,6 +154,9 @@ impl Metric {
             Metric::Sp => Some(r.sp.mean),
             Metric::RmLacking => r.rm_interpolation.map(|m| m.mean),
             Metric::RmAll => r.rm_all.map(|m| m.mean),
+            Metric::Spearman => r.mean_spearman(),
+            Metric::EndDistance => r.mean_end_distance(),
+            Metric::OptimalDistance => r.mean_optimal_distance.map(|m| m.mean),
         }
     }
 }

@@ -9,6 +9,8 @@
 //! * [`return_mismatch_per_preference`] (RM): L1 distance between each
 //!   evaluated return and its target return from the complete expert dataset,
 //!   with [`mean_over`] to report it inside a lacking region and over all;
+//! * [`spearman_per_objective`] and [`end_distances`]: whether the achieved return
+//!   follows the preference, and how far the end preferences land from a known optimum;
 //! * [`summarize`]: HV, SP and counts in one serialisable [`FrontSummary`].
 //!
 //! Point sets are slices of anything `AsRef<[f64]>` (`Vec<Vec<f64>>`,
@@ -20,6 +22,7 @@
 
 mod error;
 mod flat;
+mod following;
 mod hypervolume;
 mod mismatch;
 mod pareto;
@@ -27,6 +30,7 @@ pub mod sparsity;
 mod summary;
 
 pub use error::MetricsError;
+pub use following::{end_distances, spearman, spearman_per_objective};
 pub use hypervolume::hypervolume;
 pub use mismatch::{
     match_reference, mean, mean_over, return_mismatch_per_preference, PREFERENCE_TIE_TOLERANCE,
