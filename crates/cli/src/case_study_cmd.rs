@@ -40,7 +40,6 @@ pub fn run(c: CaseStudy) -> anyhow::Result<()> {
             };
             cfg.planner.train_steps = a.steps;
             cfg.planner.checkpoint_every = a.steps.max(1);
-            cfg.planner.ema.start_step = a.steps / 5;
             cfg.bc.train_steps = a.steps;
             run_grid_case_study(&cfg, &a.out, &mut |l| eprintln!("{l}"))?;
             eprintln!("case study written to {}", a.out.display());

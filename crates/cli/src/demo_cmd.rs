@@ -59,7 +59,7 @@ fn free_dir(base: &Path) -> PathBuf {
 
 /// The demo's network and training settings: CPU-sized for a 2-core machine.
 pub fn demo_config(steps: usize, seed: u64, mixup: bool) -> PlannerConfig {
-    let base = PlannerConfig {
+    let mut cfg = PlannerConfig {
         horizon: 8,
         dim: 32,
         dim_mults: vec![1, 2],
@@ -71,8 +71,6 @@ pub fn demo_config(steps: usize, seed: u64, mixup: bool) -> PlannerConfig {
         seed,
         ..PlannerConfig::default()
     };
-    let mut cfg = base;
-    cfg.ema.start_step = steps / 5;
     if !mixup {
         cfg.augmentation = Augmentation::None;
     }
@@ -178,23 +176,40 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
     };
     let hv_opt = reports[0].1.hv_optimal.expect("known front");
     let mut md = format!(
-        "# diffmorl demo: {ENV}, incomplete data (ω0 ∈ [0.4, 0.6] removed)\n\n{} trajectories collected ({} kept), {} training steps per model, {} preferences × {} seeds.\n\n| method | HV ↑ | HV / optimal | SP ↓ | RM lacking region ↓ | RM all ↓ | ‖G_opt − G‖₁ in lacking region ↓ | train s |\n|---|---|---|---|---|---|---|---|\n",
+        "# diffmorl demo: {ENV}, incomplete data (ω0 ∈ [0.4, 0.6] removed)\n\n{} trajectories collected ({} kept), {} training steps per model, {} preferences × {} seeds.\n\n| method | HV ↑ | HV / optimal | SP ↓ | RM lacking region ↓ | RM all ↓ | ‖G_opt − G‖₁ in lacking region ↓ | Spearman(ω_i, G_i) ↑ | ends: ‖G − G_opt‖₂ / span ↓ | train s |\n|---|---|---|---|---|---|---|---|---|---|\n",
         complete.len(), incomplete.len(), a.steps, grid.len(), a.seeds
     );
+    // Per objective, joined by " / ": ω0's and ω1's value.
+    let per_objective = |v: &[Option<diffmorl_eval::MeanSe>]| -> String {
+        v.iter()
+            .map(|m| m.map_or("n/a".into(), |m| format!("{:.3}", m.mean)))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
     for (label, r, secs) in &reports {
         md += &format!(
-            "| {label} | {} | {:.3} | {} | {} | {} | {:.2} | {secs:.0} |\n",
+            "| {label} | {} | {:.3} | {} | {} | {} | {:.2} | {} | {} | {secs:.0} |\n",
             r.hv.display(),
             r.hv.mean / hv_opt,
             r.sp.display(),
             r.rm_interpolation.map(|m| m.display()).unwrap_or_default(),
             r.rm_all.map(|m| m.display()).unwrap_or_default(),
             interp(r),
+            per_objective(&r.spearman),
+            per_objective(r.end_distance.as_deref().unwrap_or_default()),
         );
     }
-    md += &format!("| Riccati optimum (exact) | {hv_opt:.4e} | 1.000 | | | | 0 | |\n");
+    let optimum = reports[0].1.setup.optimal.as_deref().expect("known front");
+    let optimum_rho = diffmorl_metrics::spearman_per_objective(&reports[0].1.setup.prefs, optimum)?
+        .iter()
+        .map(|r| r.map_or("n/a".into(), |r| format!("{r:.3}")))
+        .collect::<Vec<_>>()
+        .join(" / ");
     md += &format!(
-        "| behaviour data (incomplete) | {:.4e} | {:.3} | | | | | |\n",
+        "| Riccati optimum (exact) | {hv_opt:.4e} | 1.000 | | | | 0 | {optimum_rho} | 0 / 0 | |\n"
+    );
+    md += &format!(
+        "| behaviour data (incomplete) | {:.4e} | {:.3} | | | | | | | |\n",
         reports[0].1.hv_dataset,
         reports[0].1.hv_dataset / hv_opt
     );

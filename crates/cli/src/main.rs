@@ -5,6 +5,7 @@ mod bench_cmd;
 mod case_study_cmd;
 mod dataset_cmd;
 mod demo_cmd;
+mod diagnose_cmd;
 mod experiment_cmd;
 mod metrics_cmd;
 mod run_cmd;
@@ -45,6 +46,9 @@ enum Command {
     Experiment(experiment_cmd::ExperimentCommand),
     /// Tables (Markdown, CSV) and Pareto figures from finished experiment cells.
     Report(experiment_cmd::ReportArgs),
+    /// Diagnostics of a trained agent (MO-LQR: first action against the optimum).
+    #[command(subcommand)]
+    Diagnose(diagnose_cmd::DiagnoseCommand),
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -58,6 +62,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => run_cmd::eval_cmd(a).map(|_| ()),
         Command::Experiment(c) => experiment_cmd::run(c),
         Command::Report(a) => experiment_cmd::report_cmd(a),
+        Command::Diagnose(c) => diagnose_cmd::run(c),
         Command::Envs => {
             for id in diffmorl_envs::env_ids() {
                 let env = diffmorl_envs::make_env(id)?;

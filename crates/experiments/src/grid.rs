@@ -44,7 +44,7 @@ pub struct GridStudyConfig {
 
 impl Default for GridStudyConfig {
     fn default() -> Self {
-        let mut planner = PlannerConfig {
+        let planner = PlannerConfig {
             horizon: 4,
             dim: 32,
             dim_mults: vec![1, 2],
@@ -54,7 +54,6 @@ impl Default for GridStudyConfig {
             log_every: 200,
             ..PlannerConfig::default()
         };
-        planner.ema.start_step = 400;
         let bc = MlpPolicyConfig {
             train_steps: 2000,
             batch_size: 256,

@@ -8,6 +8,7 @@
 //! - [`grid`]: the grid case study (paper §5.2, Fig. 2).
 #![warn(missing_docs)]
 
+pub mod diagnose;
 pub mod experiment;
 pub mod grid;
 pub mod report;

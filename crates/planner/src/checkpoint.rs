@@ -21,8 +21,40 @@ pub struct PlannerMeta {
     /// Algorithm label (`diffmorl`).
     pub algo: String,
     /// The exact configuration of the run.
+    #[serde(deserialize_with = "config_of_checkpoint")]
     pub config: PlannerConfig,
     /// Task, dimensions, normaliser, preference support and front of the training data.
     #[serde(flatten)]
     pub data: TrainingData,
+}
+
+/// Reads a checkpoint's configuration. Checkpoints written before `prediction` existed
+/// trained ε-networks; a missing key must not take today's default (x₀), so it reads as
+/// `epsilon`. Every other key has been written since the format's first version.
+fn config_of_checkpoint<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PlannerConfig, D::Error> {
+    let mut v = serde_json::Value::deserialize(d)?;
+    if let Some(o) = v.as_object_mut() {
+        o.entry("prediction").or_insert_with(|| "epsilon".into());
+    }
+    serde_json::from_value(v).map_err(serde::de::Error::custom)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_checkpoint_config_without_prediction_reads_as_epsilon() {
+        let mut v = serde_json::to_value(PlannerConfig::default()).unwrap();
+        assert_eq!(v["prediction"], "sample");
+        v.as_object_mut().unwrap().remove("prediction");
+        let meta = serde_json::json!({ "config": v });
+        let cfg = config_of_checkpoint(meta["config"].clone()).unwrap();
+        assert_eq!(cfg.prediction, diffmorl_diffusion::Prediction::Epsilon);
+        let full = serde_json::to_value(PlannerConfig::default()).unwrap();
+        assert_eq!(
+            config_of_checkpoint(full).unwrap().prediction,
+            diffmorl_diffusion::Prediction::Sample
+        );
+    }
 }

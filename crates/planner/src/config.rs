@@ -30,8 +30,10 @@ pub struct PlannerConfig {
     pub action_weight: f64,
     /// Probability p of replacing the return condition by the null condition.
     pub cond_drop_prob: f64,
-    /// What the network predicts: `epsilon` (the paper's eq. 7) or `sample` (x_0, as
-    /// Diffuser trains its locomotion planners).
+    /// What the network predicts: `sample` (x_0, as Diffuser trains its locomotion
+    /// planners and MODULI all of its; the default) or `epsilon` (the paper's eq. 7, the
+    /// `paper` preset). At a few thousand steps ε-prediction plans nearly the same
+    /// fragment for every ω (docs/results/diffmorl-diagnosis.md).
     pub prediction: Prediction,
     /// Batch size b (before augmentation).
     pub batch_size: usize,
@@ -39,7 +41,10 @@ pub struct PlannerConfig {
     pub train_steps: usize,
     /// Adam learning rate.
     pub learning_rate: f64,
-    /// EMA of the weights used for planning.
+    /// EMA of the weights used for planning. Default: decay 0.995 after every step from
+    /// step 0 (MODULI's schedule, an average over the last ~200 steps); the `paper` preset
+    /// keeps Decision Diffuser's (every 10 steps from step 2000), whose lag is negligible at
+    /// 4·10⁵ steps but holds weights from thousands of steps back in a short run.
     pub ema: EmaConfig,
     /// Batch augmentation: mixup (MT, the default), none (CT) or noise.
     pub augmentation: Augmentation,
@@ -75,11 +80,15 @@ impl Default for PlannerConfig {
             diffusion_steps: 20,
             action_weight: 1.0,
             cond_drop_prob: 0.25,
-            prediction: Prediction::Epsilon,
+            prediction: Prediction::Sample,
             batch_size: 256,
             train_steps: 20_000,
             learning_rate: 2e-4,
-            ema: EmaConfig::default(),
+            ema: EmaConfig {
+                decay: 0.995,
+                start_step: 0,
+                update_every: 1,
+            },
             augmentation: Augmentation::Mixup(MixupConfig::default()),
             state_scaling: StateScaling::MinMax,
             return_label: ReturnLabel::Trajectory,
@@ -95,13 +104,16 @@ impl Default for PlannerConfig {
 }
 
 impl PlannerConfig {
-    /// The paper-sized network (dim 128, mults 1,4,8) and 4·10⁵ steps; meant for a GPU.
+    /// The paper's setting: its network (dim 128, mults 1,4,8), 4·10⁵ steps, ε-prediction
+    /// (eq. 7) and Decision Diffuser's EMA schedule; meant for a GPU.
     pub fn paper() -> Self {
         Self {
             dim: 128,
             dim_mults: vec![1, 4, 8],
             train_steps: 400_000,
             checkpoint_every: 10_000,
+            prediction: Prediction::Epsilon,
+            ema: EmaConfig::default(),
             ..Self::default()
         }
     }

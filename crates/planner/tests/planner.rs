@@ -31,7 +31,7 @@ fn lqr_data(
 }
 
 fn small_config(steps: usize) -> PlannerConfig {
-    let mut c = PlannerConfig {
+    PlannerConfig {
         horizon: 8,
         dim: 32,
         dim_mults: vec![1, 2],
@@ -41,9 +41,7 @@ fn small_config(steps: usize) -> PlannerConfig {
         checkpoint_every: steps,
         log_every: steps,
         ..PlannerConfig::default()
-    };
-    c.ema.start_step = steps / 5;
-    c
+    }
 }
 
 fn quiet(_: &diffmorl_planner::TrainProgress) {}
@@ -126,8 +124,13 @@ fn tiny_planner_overfits_one_trajectory_and_replays_it() {
     );
 }
 
+/// The release test of DiffMORL's defaults: at a CI-sized budget (the demo's network, 3 000
+/// steps) on complete MO-LQR-2obj data it must follow the preference (Spearman(ω_i, G_i)
+/// ≥ 0.9 on both objectives) and come within 3 % of the optimal front's hypervolume. With
+/// the earlier defaults (ε-prediction, an EMA that lagged by thousands of steps) Spearman
+/// was about 0.2 and HV / optimal 0.89 (docs/results/diffmorl-diagnosis.md).
 #[test]
-fn planner_reaches_most_of_the_optimal_hypervolume_on_complete_data() {
+fn planner_follows_the_preference_and_reaches_the_optimal_front_on_complete_data() {
     one_thread();
     let data = lqr_data(
         1000,
@@ -160,9 +163,17 @@ fn planner_reaches_most_of_the_optimal_hypervolume_on_complete_data() {
     let opt = diffmorl_metrics::hypervolume(&known_front(ENV, grid.points()).unwrap(), &reference)
         .unwrap();
     let ratio = hv / opt;
-    eprintln!("HV {hv:.1} / optimal {opt:.1} = {ratio:.4}");
+    let rho = diffmorl_metrics::spearman_per_objective(grid.points(), &returns).unwrap();
+    eprintln!("HV {hv:.1} / optimal {opt:.1} = {ratio:.4}; Spearman {rho:?}");
+    for (i, r) in rho.iter().enumerate() {
+        let r = r.expect("ω_i varies over the grid");
+        assert!(
+            r >= 0.9,
+            "Spearman(ω{i}, G{i}) = {r:.3}: the planner ignores ω"
+        );
+    }
     assert!(
-        ratio >= 0.9,
+        ratio >= 0.97,
         "DiffMORL reached {ratio:.4} of the optimal front's hypervolume"
     );
     assert!(Path::new(&dir.path().join("train_log.csv")).exists());

@@ -1,0 +1,68 @@
+//! `diffmorl diagnose`: diagnostics of a trained agent (docs/results/diffmorl-diagnosis.md).
+
+use std::path::PathBuf;
+
+use clap::{Args, Subcommand};
+use diffmorl_core::PreferenceGrid;
+use diffmorl_experiments::diagnose::first_actions;
+use diffmorl_experiments::runs::{self, SamplingOverrides};
+
+/// The diagnostics.
+#[derive(Subcommand)]
+pub enum DiagnoseCommand {
+    /// MO-LQR: the agent's first action at the initial state per ω against the Riccati optimum.
+    FirstAction(FirstActionArgs),
+}
+
+/// Arguments of `diffmorl diagnose first-action`.
+#[derive(Args)]
+pub struct FirstActionArgs {
+    /// Run directory written by `diffmorl train`.
+    #[arg(long)]
+    run: PathBuf,
+    /// Number of preferences (a linspace grid for 2 objectives).
+    #[arg(long, default_value_t = 11)]
+    prefs: usize,
+    /// Seed of the reset and the sampler.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// ddim or ddpm (DiffMORL; default: the run's).
+    #[arg(long)]
+    sampler: Option<String>,
+    /// DDIM steps (default: the run's).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Guidance scale w (default: the run's).
+    #[arg(long)]
+    guidance: Option<f64>,
+    /// Sampler noise scale (default: the run's).
+    #[arg(long)]
+    temperature: Option<f64>,
+    /// Print JSON instead of Markdown.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs a diagnostic.
+pub fn run(c: DiagnoseCommand) -> anyhow::Result<()> {
+    match c {
+        DiagnoseCommand::FirstAction(a) => {
+            let sampling = SamplingOverrides {
+                sampler: a.sampler,
+                steps: a.steps,
+                guidance: a.guidance,
+                temperature: a.temperature,
+            };
+            let mut loaded = runs::load_agent(&a.run, tch::Device::Cpu, &sampling)?;
+            let env = loaded.data.env_id.clone();
+            let grid = PreferenceGrid::with_count(loaded.data.n_objectives, a.prefs)?;
+            let s = first_actions(loaded.agent.as_mut(), &env, grid.points(), a.seed)?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&s)?);
+            } else {
+                println!("{}", s.to_markdown());
+            }
+            Ok(())
+        }
+    }
+}
