@@ -30,7 +30,11 @@ while IFS= read -r setting; do
     dir="$out/s$i/$tag"
     if [ ! -f "$dir/results.json" ]; then
       # shellcheck disable=SC2086
-      "$bin" eval --run "$run" --prefs "$prefs" --seeds 1 $setting --out "$dir" >/dev/null 2>&1
+      if ! "$bin" eval --run "$run" --prefs "$prefs" --seeds 1 $setting --out "$dir" >"$out/eval.log" 2>&1; then
+        echo "sampling-sweep: diffmorl eval --run $run $setting failed:" >&2
+        tail -3 "$out/eval.log" >&2
+        exit 1
+      fi
     fi
     echo "$setting" > "$out/s$i/setting.txt"
   done
@@ -40,7 +44,7 @@ import json, os, sys, statistics as st
 out = sys.argv[1]
 print("| setting | runs | HV / optimal | Spearman ω0–G0 / ω1–G1 | ends ‖G − G_opt‖₂ / span (e0 / e1) |")
 print("|---|---|---|---|---|")
-for s in sorted(os.listdir(out), key=lambda x: int(x[1:])):
+for s in sorted((x for x in os.listdir(out) if x[1:].isdigit()), key=lambda x: int(x[1:])):
     d = os.path.join(out, s)
     setting = open(os.path.join(d, "setting.txt")).read().strip() or "(the run's own)"
     hv, rho, ends = [], [], []

@@ -12,6 +12,28 @@ use diffmorl_experiments::runs::{self, SamplingOverrides};
 pub enum DiagnoseCommand {
     /// MO-LQR: the agent's first action at the initial state per ω against the Riccati optimum.
     FirstAction(FirstActionArgs),
+    /// DiffMORL: per diffusion step, the first-action error of x̂0 and how much it moves with ω.
+    NoiseLevels(NoiseLevelsArgs),
+}
+
+/// Arguments of `diffmorl diagnose noise-levels`.
+#[derive(Args)]
+pub struct NoiseLevelsArgs {
+    /// Run directory of a DiffMORL run.
+    #[arg(long)]
+    run: PathBuf,
+    /// Dataset to draw fragments from (normally the run's training data).
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Fragments in the batch.
+    #[arg(long, default_value_t = 2048)]
+    batch: usize,
+    /// Seed of the batch and the noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print JSON instead of Markdown.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `diffmorl diagnose first-action`.
@@ -61,6 +83,21 @@ pub fn run(c: DiagnoseCommand) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string_pretty(&s)?);
             } else {
                 println!("{}", s.to_markdown());
+            }
+            Ok(())
+        }
+        DiagnoseCommand::NoiseLevels(a) => {
+            let planner = diffmorl_planner::DiffmorlPlanner::load(&a.run, tch::Device::Cpu)?;
+            let env = planner.meta().data.env_id.clone();
+            let dataset = runs::load_dataset(&env, &a.dataset)?;
+            let levels = planner.noise_level_profile(&dataset, a.batch, a.seed)?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&levels)?);
+            } else {
+                println!(
+                    "{}",
+                    diffmorl_planner::diagnose::noise_levels_markdown(&levels)
+                );
             }
             Ok(())
         }

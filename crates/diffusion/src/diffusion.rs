@@ -186,6 +186,28 @@ impl GaussianDiffusion {
         x0 * a + eps * b
     }
 
+    /// The network's estimate x̂_0 of the clean fragment from x_t (`t`: `[B]` int64), in
+    /// evaluation mode: its output itself under x_0-prediction, and
+    /// (x_t − √(1 − ᾱ_t) ε̂) / √ᾱ_t under ε-prediction. Used by diagnostics that compare
+    /// what the two parameterisations have learned at each noise level.
+    pub fn predict_x0(
+        &self,
+        model: &dyn Denoiser,
+        x_t: &Tensor,
+        t: &Tensor,
+        cond: &Condition,
+    ) -> Tensor {
+        let out = model.denoise(x_t, t, cond, false);
+        match self.config.prediction {
+            Prediction::Sample => out,
+            Prediction::Epsilon => {
+                let a = self.sqrt_ac.index_select(0, t).view([-1, 1, 1]);
+                let b = self.sqrt_one_minus_ac.index_select(0, t).view([-1, 1, 1]);
+                (x_t - out * b) / a
+            }
+        }
+    }
+
     /// Loss of eq. 7 with t ~ U{0, …, K−1} and ε ~ N(0, I) drawn from `rng`; see
     /// [`Self::loss_with_noise`]. The condition is used as given: apply
     /// [`Self::drop_return_condition`] first for classifier-free training.
@@ -349,6 +371,38 @@ mod tests {
         d.loss_with_noise(&model, x0, c, m, t, e)
             .unwrap()
             .double_value(&[])
+    }
+
+    /// A network that outputs a fixed tensor in evaluation mode.
+    struct Fixed(Tensor);
+    impl Denoiser for Fixed {
+        fn denoise(&self, _x: &Tensor, _t: &Tensor, _c: &Condition, train: bool) -> Tensor {
+            assert!(!train, "predict_x0 evaluates the network");
+            self.0.shallow_clone()
+        }
+    }
+
+    #[test]
+    fn predict_x0_recovers_the_clean_fragment_from_a_perfect_network_either_way() {
+        let (d_eps, x0, cond, eps, t) = setup(1.0);
+        let x_t = d_eps.q_sample(&x0, &t, &eps);
+        // ε-prediction: a network that outputs the true noise gives x0 back (up to
+        // float rounding, amplified by 1/√ᾱ at the noisiest of the three steps).
+        let got = d_eps.predict_x0(&Fixed(eps.shallow_clone()), &x_t, &t, &cond);
+        let err = (&got - &x0).abs().max().double_value(&[]);
+        assert!(err < 1e-3, "ε: max error {err}");
+        let mut cfg = DiffusionConfig::new(OBS, ACT);
+        cfg.prediction = Prediction::Sample;
+        let d_x0 = GaussianDiffusion::new(cfg, Device::Cpu).unwrap();
+        let got = d_x0.predict_x0(&Fixed(x0.shallow_clone()), &x_t, &t, &cond);
+        assert!(got.equal(&x0));
+        // A wrong ε is amplified by √(1 − ᾱ)/√ᾱ, most at the noisiest step.
+        let off = d_eps.predict_x0(&Fixed(&eps + 0.01), &x_t, &t, &cond);
+        let per_step = (&off - &x0)
+            .abs()
+            .mean_dim(&[1i64, 2][..], false, Kind::Float);
+        let v: Vec<f64> = Vec::<f64>::try_from(per_step.to_kind(Kind::Double)).unwrap();
+        assert!(v[0] < v[1] && v[1] < v[2], "{v:?}");
     }
 
     fn region(x: &Tensor, rows: (i64, i64), chans: (i64, i64)) -> Tensor {

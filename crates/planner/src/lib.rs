@@ -12,6 +12,7 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod diagnose;
 /// The optimiser (moved to `diffmorl-nets`, shared with the baselines).
 pub use diffmorl_nets::optim;
 pub mod plan;

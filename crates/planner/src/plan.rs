@@ -15,13 +15,13 @@ use crate::PlannerError;
 
 /// A trained DiffMORL planner (EMA weights), usable as an evaluation [`Agent`].
 pub struct DiffmorlPlanner {
-    meta: PlannerMeta,
+    pub(crate) meta: PlannerMeta,
     _vs: VarStore,
-    unet: TemporalUnet,
-    diffusion: GaussianDiffusion,
+    pub(crate) unet: TemporalUnet,
+    pub(crate) diffusion: GaussianDiffusion,
     opts: SampleOptions,
     target_return: f64,
-    device: Device,
+    pub(crate) device: Device,
     prefs: Vec<Vec<f64>>,
     /// Optional normalised return target per environment of the batch.
     targets: Option<Vec<Vec<f64>>>,

@@ -82,6 +82,14 @@ fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
     let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
     let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
     assert!(a == b, "resumed run differs from the uninterrupted one");
+    // The noise-level diagnostic: one row per diffusion step, ᾱ falling, finite numbers.
+    let planner = DiffmorlPlanner::load(&straight, Device::Cpu).unwrap();
+    let levels = planner.noise_level_profile(&data, 64, 0).unwrap();
+    assert_eq!(levels.len(), cfg.diffusion_steps);
+    assert!(levels.windows(2).all(|w| w[1].alpha_bar < w[0].alpha_bar));
+    assert!(levels
+        .iter()
+        .all(|l| l.action_error.is_finite() && l.condition_effect.is_finite()));
     // Resuming with another configuration is refused.
     let mut other = cfg.clone();
     other.learning_rate = 1e-3;
