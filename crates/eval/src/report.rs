@@ -406,6 +406,22 @@ impl EvalReport {
         mean_of_defined(&self.spearman)
     }
 
+    /// Mean ‖G_opt − G‖₁ over the preferences of kind `kind`, averaged over seeds (known
+    /// front and at least one such preference only).
+    pub fn mean_optimal_distance_where(&self, kind: PreferenceKind) -> Option<f64> {
+        let per_seed: Option<Vec<f64>> = self
+            .seeds
+            .iter()
+            .map(|s| {
+                let d = s.optimal_distance.as_ref()?;
+                mean_where(d, |i| self.kinds[i] == kind)
+            })
+            .collect();
+        per_seed
+            .filter(|v| !v.is_empty())
+            .map(|v| v.iter().sum::<f64>() / v.len() as f64)
+    }
+
     /// The end preferences' distance to the optimum, averaged over objectives.
     pub fn mean_end_distance(&self) -> Option<f64> {
         self.end_distance.as_deref().and_then(mean_of_defined)
@@ -549,6 +565,15 @@ mod tests {
         assert_eq!(rep.seeds[1].rm_all, Some(0.0));
         assert_eq!(rep.hv_optimal, Some(9.0));
         assert!((rep.mean_optimal_distance.unwrap().mean - 1.0 / 3.0).abs() < 1e-12);
+        // Only ω = (0.5, 0.5) is in the lacking region: seed 0 misses (3,3) by 2, seed 1 by 0.
+        assert_eq!(
+            rep.mean_optimal_distance_where(PreferenceKind::Interpolation),
+            Some(1.0)
+        );
+        assert_eq!(
+            rep.mean_optimal_distance_where(PreferenceKind::Extrapolation),
+            Some(0.0)
+        );
         assert_eq!(rep.kind_counts["interpolation"], 1);
         let md = rep.to_markdown();
         assert!(md.contains("HV / optimal"), "{md}");

@@ -10,7 +10,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use diffmorl_core::OverwritePolicy;
+use diffmorl_core::{OverwritePolicy, PreferenceKind};
 use diffmorl_eval::{EvalReport, MeanSe};
 use diffmorl_plot::{EvaluatedPoint, ParetoPlot, PlotOptions};
 use serde::{Deserialize, Serialize};
@@ -116,11 +116,14 @@ pub enum Metric {
     EndDistance,
     /// Mean ‖G_opt − G‖₁ over the grid (MO-LQR; lower is better).
     OptimalDistance,
+    /// Mean ‖G_opt − G‖₁ over the preferences inside the lacking region (MO-LQR; lower
+    /// is better).
+    OptimalDistanceLacking,
 }
 
 impl Metric {
     /// All metrics in table order.
-    pub const ALL: [Metric; 7] = [
+    pub const ALL: [Metric; 8] = [
         Metric::Hv,
         Metric::Sp,
         Metric::RmLacking,
@@ -128,6 +131,7 @@ impl Metric {
         Metric::Spearman,
         Metric::EndDistance,
         Metric::OptimalDistance,
+        Metric::OptimalDistanceLacking,
     ];
 
     /// Short name.
@@ -140,6 +144,7 @@ impl Metric {
             Metric::Spearman => "Spearman(ω_i, G_i), mean over objectives",
             Metric::EndDistance => "end preferences: ‖G − G_opt‖₂ / span, mean over objectives",
             Metric::OptimalDistance => "mean ‖G_opt − G‖₁",
+            Metric::OptimalDistanceLacking => "mean ‖G_opt − G‖₁ in the lacking region",
         }
     }
 
@@ -157,6 +162,9 @@ impl Metric {
             Metric::Spearman => r.mean_spearman(),
             Metric::EndDistance => r.mean_end_distance(),
             Metric::OptimalDistance => r.mean_optimal_distance.map(|m| m.mean),
+            Metric::OptimalDistanceLacking => {
+                r.mean_optimal_distance_where(PreferenceKind::Interpolation)
+            }
         }
     }
 }
