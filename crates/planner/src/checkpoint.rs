@@ -30,7 +30,9 @@ pub struct PlannerMeta {
 
 /// Reads a checkpoint's configuration. Checkpoints written before `prediction` existed
 /// trained ε-networks; a missing key must not take today's default (x₀), so it reads as
-/// `epsilon`. Every other key has been written since the format's first version.
+/// `epsilon`. `prediction` is the only key whose default changed that decides how a saved
+/// planner samples; the EMA schedule (whose default changed too) matters for training
+/// only, and resuming with another schedule is refused by the resume check.
 fn config_of_checkpoint<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PlannerConfig, D::Error> {
     let mut v = serde_json::Value::deserialize(d)?;
     if let Some(o) = v.as_object_mut() {
