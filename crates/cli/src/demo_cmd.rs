@@ -157,22 +157,10 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
     }
 
     // 5. Compare.
+    // Mean ‖G_opt − G‖₁ over the lacking region (every seed has the same preferences).
     let interp = |r: &EvalReport| -> f64 {
-        let d: Vec<f64> = r
-            .seeds
-            .iter()
-            .flat_map(|s| {
-                s.optimal_distance
-                    .as_ref()
-                    .expect("known front")
-                    .iter()
-                    .zip(&r.kinds)
-                    .filter(|(_, k)| **k == PreferenceKind::Interpolation)
-                    .map(|(d, _)| *d)
-                    .collect::<Vec<_>>()
-            })
-            .collect();
-        d.iter().sum::<f64>() / d.len().max(1) as f64
+        r.mean_optimal_distance_where(PreferenceKind::Interpolation)
+            .unwrap_or(f64::NAN)
     };
     let hv_opt = reports[0].1.hv_optimal.expect("known front");
     let mut md = format!(
