@@ -79,9 +79,9 @@
 //!   instead of PEDA's fixed `g/1000`: the same role, but free of the task's reward scale
 //!   (MO-LQR's returns are negative).
 //! - **Weighted return token in training.** The token is ω ⊙ g in training *and*
-//!   evaluation (SPEC §5). PEDA trains on the unweighted return-to-go but conditions and
+//!   evaluation (the paper's §5.1 baselines). PEDA trains on the unweighted return-to-go but conditions and
 //!   decrements the weighted one at evaluation (`evaluator_dt.py`), an inconsistency of
-//!   its public code (anchors §1.8).
+//!   its public code.
 //! - **True return-to-go.** PEDA's `loader.py` sums the rewards of the K-step window only
 //!   (`discount_cumsum(raw_rewards[start:start+K])`), so its training label is a 20-step
 //!   partial return while its evaluation target is a whole return; we label each row with

@@ -15,12 +15,11 @@ use diffmorl_core::{
     LackingRegion, OverwritePolicy, PreferenceBounds, PreferenceGrid, PreferenceKind,
     PreferenceSampler, SamplerKind,
 };
-use diffmorl_data::mixup::Augmentation;
 use diffmorl_eval::{write_results, EvalReport};
-use diffmorl_planner::{train, PlannerConfig};
 
 use crate::run_cmd::evaluate_with_progress;
-use diffmorl_experiments::runs::{self, EvalSpec, SamplingOverrides};
+use diffmorl_experiments::runs::{self, ConfigChoice, EvalSpec, SamplingOverrides};
+use diffmorl_experiments::Algorithm;
 
 /// Arguments of `diffmorl demo`.
 #[derive(Args)]
@@ -57,24 +56,28 @@ fn free_dir(base: &Path) -> PathBuf {
         .expect("some free name")
 }
 
-/// The demo's network and training settings: CPU-sized for a 2-core machine.
-pub fn demo_config(steps: usize, seed: u64, mixup: bool) -> PlannerConfig {
-    let mut cfg = PlannerConfig {
-        horizon: 8,
-        dim: 32,
-        dim_mults: vec![1, 2],
-        train_steps: steps,
-        batch_size: 256,
-        action_weight: 10.0,
-        checkpoint_every: steps.max(1),
-        log_every: (steps / 10).max(1),
-        seed,
-        ..PlannerConfig::default()
-    };
+/// The demo's network and training settings, as the cpu preset and overrides: CPU-sized
+/// for a 2-core machine.
+pub fn demo_config(steps: usize, seed: u64, mixup: bool) -> ConfigChoice {
+    let mut overrides = vec![
+        "horizon=8".to_string(),
+        "dim=32".into(),
+        "dim_mults=[1,2]".into(),
+        format!("train_steps={steps}"),
+        "batch_size=256".into(),
+        "action_weight=10".into(),
+        format!("checkpoint_every={}", steps.max(1)),
+        format!("log_every={}", (steps / 10).max(1)),
+        format!("seed={seed}"),
+    ];
     if !mixup {
-        cfg.augmentation = Augmentation::None;
+        overrides.push("augmentation.kind=none".into());
     }
-    cfg
+    ConfigChoice {
+        preset: Some("cpu".into()),
+        file: None,
+        overrides,
+    }
 }
 
 /// Runs the demo.
@@ -112,6 +115,7 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
     );
 
     // 3–4. Train and evaluate MT and CT.
+    let diffmorl = Algorithm::parse("diffmorl")?;
     let grid = PreferenceGrid::with_count(2, a.prefs)?;
     let mut reports: Vec<(String, EvalReport, f64)> = Vec::new();
     for (label, mixup) in [
@@ -122,20 +126,20 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
         let cfg = demo_config(a.steps, a.seed, mixup);
         let run_dir = out.join(format!("run-{name}"));
         let t0 = std::time::Instant::now();
-        let outcome = train(
-            &cfg,
-            &incomplete,
-            "incomplete.safetensors",
-            &run_dir,
-            false,
-            tch::Device::Cpu,
-            &mut |p| {
-                eprintln!(
-                    "train {name} step {}/{} loss {:.5} {:.1} steps/s",
-                    p.step, p.total, p.loss, p.steps_per_sec
-                );
-            },
-        )?;
+        let request = runs::TrainRequest {
+            config: &cfg,
+            dataset: &incomplete,
+            dataset_name: "incomplete.safetensors",
+            run_dir: &run_dir,
+            resume: false,
+            device: tch::Device::Cpu,
+        };
+        let outcome = runs::train_run(diffmorl, &request, &mut |p| {
+            eprintln!(
+                "train {name} step {}/{} loss {:.5} {:.1} steps/s",
+                p.step, p.total, p.loss, p.steps_per_sec
+            );
+        })?;
         let train_secs = t0.elapsed().as_secs_f64();
         eprintln!(
             "demo: trained {name} in {train_secs:.0} s ({:.1} steps/s)",
@@ -223,4 +227,46 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
     diffmorl_core::io::write_bytes_atomic(&p, OverwritePolicy::Refuse, md.as_bytes())?;
     println!("{md}");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use diffmorl_data::mixup::Augmentation;
+    use diffmorl_planner::PlannerConfig;
+
+    /// The demo's settings as they were written before the demo trained through the
+    /// method registry: the overrides must resolve to exactly these, or the README's
+    /// demo numbers would change.
+    fn demo_config_as_a_struct(steps: usize, seed: u64, mixup: bool) -> PlannerConfig {
+        let mut cfg = PlannerConfig {
+            horizon: 8,
+            dim: 32,
+            dim_mults: vec![1, 2],
+            train_steps: steps,
+            batch_size: 256,
+            action_weight: 10.0,
+            checkpoint_every: steps.max(1),
+            log_every: (steps / 10).max(1),
+            seed,
+            ..PlannerConfig::default()
+        };
+        if !mixup {
+            cfg.augmentation = Augmentation::None;
+        }
+        cfg
+    }
+
+    #[test]
+    fn the_demo_overrides_resolve_to_the_demo_settings() {
+        for (steps, seed, mixup) in [(3000, 0, true), (3000, 0, false), (7, 5, true)] {
+            let got: PlannerConfig =
+                diffmorl_experiments::method::resolve(&demo_config(steps, seed, mixup)).unwrap();
+            let want = demo_config_as_a_struct(steps, seed, mixup);
+            assert_eq!(
+                serde_json::to_value(&got).unwrap(),
+                serde_json::to_value(&want).unwrap()
+            );
+        }
+    }
 }

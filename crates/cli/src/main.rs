@@ -29,6 +29,8 @@ enum Command {
     Dataset(dataset_cmd::DatasetCommand),
     /// List the environment ids.
     Envs,
+    /// List the methods `train --algo` knows, with their names in the tables.
+    Methods,
     /// The end-to-end demo: collect → make incomplete → train (mixup vs none) → evaluate → compare.
     Demo(demo_cmd::DemoArgs),
     /// Throughput benchmarks (dataset loading, training, planning, environments).
@@ -63,6 +65,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Experiment(c) => experiment_cmd::run(c),
         Command::Report(a) => experiment_cmd::report_cmd(a),
         Command::Diagnose(c) => diagnose_cmd::run(c),
+        Command::Methods => {
+            for a in diffmorl_experiments::Algorithm::all() {
+                println!("{:<10} {}", a.algo(), a.label());
+            }
+            Ok(())
+        }
         Command::Envs => {
             for id in diffmorl_envs::env_ids() {
                 let env = diffmorl_envs::make_env(id)?;

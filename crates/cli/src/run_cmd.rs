@@ -19,8 +19,7 @@ pub struct TrainArgs {
     /// Training data (.safetensors or D4MORL .pkl).
     #[arg(long)]
     pub dataset: PathBuf,
-    /// Algorithm: diffmorl, bc (BC(P)), morvs (MORvS(P)), modt (MODT(P)), cql (CQL(P)) or
-    /// moduli (MODULI).
+    /// Algorithm: a registered method's name (`diffmorl methods` lists them).
     #[arg(long, default_value = "diffmorl")]
     pub algo: String,
     /// Config file (.toml or .json); unset keys take the preset's values.
@@ -75,16 +74,15 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
             p.step, p.total, p.loss, p.steps_per_sec
         );
     };
-    let outcome = runs::train_run(
-        algo,
-        &choice,
-        &dataset,
-        &name,
-        &a.out,
-        a.resume,
+    let request = runs::TrainRequest {
+        config: &choice,
+        dataset: &dataset,
+        dataset_name: &name,
+        run_dir: &a.out,
+        resume: a.resume,
         device,
-        &mut report,
-    )?;
+    };
+    let outcome = runs::train_run(algo, &request, &mut report)?;
     bar.finish_and_clear();
     eprintln!(
         "trained {} {} steps (final loss {:.5}, {:.1} steps/s); run directory {}",

@@ -1,4 +1,4 @@
-//! Evaluation grids over the preference simplex (SPEC §6).
+//! Evaluation grids over the preference simplex (the paper's §5.1).
 //!
 //! The field evaluates a whole Pareto front by running one episode per preference of a
 //! fixed grid: 501 points for two objectives (ω0 = linspace(0, 1, 501)) and 325 points for
@@ -54,7 +54,7 @@ fn lattice_size(n: usize, levels: usize) -> usize {
 }
 
 impl PreferenceGrid {
-    /// The default grid of SPEC §6: 501 points for 2 objectives, 325 for 3; for other
+    /// The default grid of PEDA's and MODULI's evaluations: 501 points for 2 objectives, 325 for 3; for other
     /// counts a lattice of comparable density (1 objective: the single point [1]).
     pub fn default_for(n_objectives: usize) -> Self {
         match n_objectives {

@@ -5,7 +5,7 @@
 //! later stage needs: deterministic seed streams and safe file output.
 //!
 //! - [`preference`]: validation of preference vectors ω (finite, non-negative, sum to 1).
-//! - [`grid`]: the evaluation grids of SPEC §6 ([`PreferenceGrid`]).
+//! - [`grid`]: the evaluation grids of the paper's §5.1 ([`PreferenceGrid`]).
 //! - [`sampler`]: the D4MORL preference samplers uniform / wide / narrow ([`PreferenceSampler`]).
 //! - [`region`]: preference-lacking regions (unions of L1 balls) and the
 //!   in-distribution / interpolation / extrapolation classification ([`PreferenceRegion`]).

@@ -1,4 +1,4 @@
-//! The D4MORL preference samplers (SPEC §3; PEDA `data_generation/collect_env_new.py`).
+//! The D4MORL preference samplers (the paper's §5.1; PEDA `data_generation/collect_env_new.py`).
 //!
 //! D4MORL names three preference distributions after how much of the simplex they cover:
 //! `uniform` (the paper's High-H), `wide` (Med-H) and `narrow` (Low-H). All three live

@@ -1,5 +1,5 @@
 //! D4MORL pickles: `{env}_50000_{quality}_{preferences}.pkl`, a Python list with one
-//! dict per trajectory holding numpy arrays (SPEC §3, PEDA `collect_env_new.py`):
+//! dict per trajectory holding numpy arrays (the paper's §5.1, PEDA `collect_env_new.py`):
 //!
 //! | key | shape | notes |
 //! |---|---|---|

@@ -1,4 +1,4 @@
-//! From trajectories to training samples (SPEC §4 "Sample"): normalisation and
+//! From trajectories to training samples (the fragments x(τ) and conditions y(τ) of the paper's §4.1, eq. 2–3): normalisation and
 //! horizon-H fragments with their conditions.
 //!
 //! A sample is `(ω, x, R)`: the trajectory's preference, a fragment
@@ -94,7 +94,7 @@ fn to_unit(lo: &[f64], hi: &[f64]) -> (Vec<f64>, Vec<f64>) {
 impl Normaliser {
     /// Fits the maps on `dataset`.
     ///
-    /// Returns are divided by R_max per objective (SPEC §4) when every trajectory return
+    /// Returns are divided by R_max per objective (as in Decision Diffuser's return normalisation) when every trajectory return
     /// of that objective is ≥ 0; tasks with negative returns (MO-LQR) instead map
     /// [min return, R_max] to [0, 1], so that 1 still means "the best return in the data"
     /// (the planner's target ω ⊙ 1) and the label keeps its direction.

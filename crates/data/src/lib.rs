@@ -1,7 +1,7 @@
 //! Offline multi-objective datasets.
 //!
 //! A [`Dataset`] is a set of trajectories, each with one preference ω, states,
-//! actions, vector rewards and terminal flags (SPEC §3). It can be
+//! actions, vector rewards and terminal flags (the D4MORL layout of the paper's §5.1). It can be
 //! - read and written in the project's native format ([`native`], safetensors with a
 //!   JSON header, memory-mapped on load),
 //! - read from and written to D4MORL pickles ([`d4morl`], through the data-only

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::fragments::Batch;
 use diffmorl_core::seed::Rng;
 
-/// Mixup settings (SPEC §4 defaults: λ0 = 0.2, b′ = b/2).
+/// Mixup settings (the paper's §4.2; defaults λ0 = 0.2, b′ = b/2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MixupConfig {

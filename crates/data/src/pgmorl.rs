@@ -1,4 +1,4 @@
-//! PGMORL's Pareto-set policies, the behaviour policies of D4MORL (SPEC §3).
+//! PGMORL's Pareto-set policies, the behaviour policies of D4MORL (the paper's §5.1).
 //!
 //! A policy file `<env>.safetensors` stacks P small MLP policies (D4MORL used PGMORL's
 //! precomputed Pareto sets, published in the PEDA repository's history under
@@ -504,7 +504,7 @@ impl Policy for SinglePolicy<'_> {
     }
 }
 
-/// What to generate: D4MORL's recipe (SPEC §3) for one task, quality and preference
+/// What to generate: D4MORL's recipe (PEDA `collect_env_new.py`) for one task, quality and preference
 /// distribution.
 #[derive(Debug, Clone)]
 pub struct GenerateConfig {

@@ -64,7 +64,7 @@ fn recorded_objectives_have_the_papers_dataset_hypervolume() {
     };
     // Paper Table 1, "Dataset" column (the behaviour policies' HV estimated from the
     // dataset), its scale and the relative tolerance: 0.2 % (the paper prints three
-    // digits), 2 % for Hopper-3obj, whose value SPEC §3 documents 1.6 % away.
+    // digits), 2 % for Hopper-3obj, whose generated data is 1.6 % away from the paper's value.
     let paper = [
         ("MO-Ant-v2", 6.39, 1e6, 0.002),
         ("MO-HalfCheetah-v2", 5.79, 1e6, 0.002),

@@ -1,5 +1,5 @@
-//! Exponential moving average of a model's weights, used for planning (SPEC §4: EMA
-//! 0.995), with Decision Diffuser's schedule.
+//! Exponential moving average of a model's weights, used for planning (decay 0.995, Decision
+//! Diffuser's value), with Decision Diffuser's schedule.
 //!
 //! Decision Diffuser (`code/diffuser/utils/training.py`) calls `step_ema` every
 //! `update_ema_every` = 10 optimizer steps; before `step_start_ema` = 2000 it copies the

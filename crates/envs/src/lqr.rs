@@ -1,12 +1,12 @@
 //! MO-LQR: multi-objective linear-quadratic regulator with an exactly known Pareto front.
 //!
-//! # Task (SPEC §2.2)
+//! # Task
 //! State `x ∈ Rⁿ`, action `u ∈ Rⁿ`, `n` = number of objectives, dynamics `x' = x + u`.
 //! Reward of objective `i` on the step from `x_t` with action `u_t`:
 //! `r_i = −x_tᵀ Q_i x_t − u_tᵀ R_i u_t` with
 //! `Q_i = diag(0.1, …, 0.9 at i, …, 0.1)` and `R_i = diag(0.9, …, 0.1 at i, …, 0.9)`.
 //! The state cost uses the state *before* the step (`x_0` is always paid); this is the
-//! convention under which the 2-objective front spans −272.17 … −134.50 as SPEC states.
+//! convention under which the 2-objective front spans −272.17 … −134.50 (checked against the Riccati solve in the tests).
 //! `x_0 = x0_scale · 1` (default 10) plus optional Gaussian reset noise (default std 0),
 //! horizon 50, no terminal states (episodes end by truncation).
 //!
@@ -815,7 +815,7 @@ mod tests {
             .flatten()
             .copied()
             .fold(f64::NEG_INFINITY, f64::max);
-        // SPEC: "about −272 … −134 per objective".
+        // The front spans about −272 … −134 per objective.
         assert!((lo - -272.1744).abs() < 1e-3, "lo {lo}");
         assert!((hi - -134.4971).abs() < 1e-3, "hi {hi}");
         // Corners: ω = (1, 0) optimises objective 0 fully.

@@ -7,7 +7,7 @@
 //! Gym's); a parity test (`tests/mujoco.rs`) compiles each one next to the published
 //! reference model and checks bit-identical trajectories.
 //!
-//! Every task follows SPEC §2.1 (the PGMORL / PEDA environment code):
+//! Every task follows the paper's App. B.1 (Table 5) and the PGMORL / PEDA environment code:
 //!
 //! | id | dt (timestep × skip) | observation | action range | objectives per step | terminates |
 //! |---|---|---|---|---|---|

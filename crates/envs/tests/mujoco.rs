@@ -1,5 +1,5 @@
 //! The D4MORL MuJoCo tasks: model parity against the published reference models and the
-//! task semantics of SPEC §2.1. Needs the cargo feature `mujoco`.
+//! task semantics of the paper's App. B.1 (PGMORL / PEDA environment code). Needs the cargo feature `mujoco`.
 //!
 //! The reference models live in the read-only `shared/reference/mujoco-models/` folder
 //! next to the checkout (present in CI, not on users' machines); `DIFFMORL_SHARED`

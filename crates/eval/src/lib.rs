@@ -1,4 +1,4 @@
-//! Evaluation of multi-objective agents (SPEC §6).
+//! Evaluation of multi-objective agents (the paper's §5.1).
 //!
 //! An [`Agent`] (the DiffMORL planner, a baseline, or an analytic policy) is run for one
 //! episode per preference of a [`diffmorl_core::PreferenceGrid`], all preferences as one

@@ -134,7 +134,7 @@ fn uniform() -> String {
     "uniform".into()
 }
 
-/// A preference-lacking region: L1 balls (SPEC §3: radius r means ε = r · n_objectives).
+/// A preference-lacking region: L1 balls (the paper's App. B.2: radius r means ε = r · n_objectives).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IncompleteSpec {
@@ -803,24 +803,24 @@ fn run_cell(
         cell.algo.label()
     ));
     let mut last_report = std::time::Instant::now();
-    let outcome = runs::train_run(
-        cell.algo,
-        &choice,
-        &dataset,
-        &data.train.display().to_string(),
-        &run_dir,
+    let dataset_name = data.train.display().to_string();
+    let request = runs::TrainRequest {
+        config: &choice,
+        dataset: &dataset,
+        dataset_name: &dataset_name,
+        run_dir: &run_dir,
         resume,
-        opts.device,
-        &mut |p| {
-            if last_report.elapsed().as_secs_f64() >= 30.0 || p.step == p.total {
-                last_report = std::time::Instant::now();
-                log(&format!(
-                    "cell {}: step {}/{} loss {:.5} {:.1} steps/s",
-                    cell.index, p.step, p.total, p.loss, p.steps_per_sec
-                ));
-            }
-        },
-    )?;
+        device: opts.device,
+    };
+    let outcome = runs::train_run(cell.algo, &request, &mut |p| {
+        if last_report.elapsed().as_secs_f64() >= 30.0 || p.step == p.total {
+            last_report = std::time::Instant::now();
+            log(&format!(
+                "cell {}: step {}/{} loss {:.5} {:.1} steps/s",
+                cell.index, p.step, p.total, p.loss, p.steps_per_sec
+            ));
+        }
+    })?;
     let mut spec = cfg.eval.clone();
     spec.seed = cell.seed;
     spec.label = Some(cell.label.clone());

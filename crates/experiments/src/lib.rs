@@ -11,10 +11,12 @@
 pub mod diagnose;
 pub mod experiment;
 pub mod grid;
+pub mod method;
+pub mod methods;
 pub mod report;
 pub mod runs;
 
-pub use runs::Algorithm;
+pub use method::{Algorithm, Method};
 
 /// Errors of an experiment (each wraps the layer that failed).
 #[derive(Debug, thiserror::Error)]

@@ -205,9 +205,8 @@ fn column_order(cells: &[FinishedCell]) -> Vec<String> {
         if cols.iter().any(|(_, _, l)| *l == c.record.cell.label) {
             continue;
         }
-        let rank = Algorithm::ALL
-            .iter()
-            .position(|a| *a == c.record.cell.algo)
+        let rank = Algorithm::all()
+            .position(|a| a == c.record.cell.algo)
             .unwrap_or(usize::MAX);
         cols.push((rank, i, c.record.cell.label.clone()));
     }

@@ -2,8 +2,9 @@
 //! `diffmorl train`, `diffmorl eval` and the experiment runner all call, so that every
 //! method is trained on the same data and evaluated by the same code.
 //!
-//! [`Algorithm`] names the method (`--algo`); [`train_run`] resolves its configuration
-//! (preset, file, `key=value` overrides) and trains it into a run directory;
+//! [`Algorithm`] names a registered method (`--algo`, see [`crate::methods`]);
+//! [`train_run`] resolves its configuration (preset, file, `key=value` overrides) and
+//! trains it into a run directory;
 //! [`load_agent`] opens any run directory by the `algo` its checkpoint records;
 //! [`evaluate`] rolls the agent out over a preference grid for several seeds and builds
 //! the report (HV, SP, RM, per-kind breakdown).
@@ -20,75 +21,8 @@ use diffmorl_nets::checkpoint::{TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::Device;
 
+pub use crate::method::{Algorithm, TrainRequest};
 use crate::ExperimentError;
-use diffmorl_core::config::RunConfig;
-
-/// A method this toolkit trains and evaluates.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Algorithm {
-    /// DiffMORL (the paper's planner).
-    Diffmorl,
-    /// BC(P).
-    Bc,
-    /// MORvS(P).
-    Morvs,
-    /// MODT(P).
-    Modt,
-    /// CQL(P).
-    Cql,
-    /// MODULI.
-    Moduli,
-}
-
-impl Algorithm {
-    /// Every algorithm, in the order of the paper's tables (baselines, then DiffMORL).
-    pub const ALL: [Algorithm; 6] = [
-        Algorithm::Modt,
-        Algorithm::Morvs,
-        Algorithm::Bc,
-        Algorithm::Cql,
-        Algorithm::Moduli,
-        Algorithm::Diffmorl,
-    ];
-
-    /// The `--algo` name (also the `algo` of its checkpoints).
-    pub fn algo(self) -> &'static str {
-        match self {
-            Algorithm::Diffmorl => "diffmorl",
-            Algorithm::Bc => "bc",
-            Algorithm::Morvs => "morvs",
-            Algorithm::Modt => "modt",
-            Algorithm::Cql => "cql",
-            Algorithm::Moduli => "moduli",
-        }
-    }
-
-    /// The name of the paper's tables.
-    pub fn label(self) -> &'static str {
-        match self {
-            Algorithm::Diffmorl => "DiffMORL",
-            Algorithm::Bc => "BC(P)",
-            Algorithm::Morvs => "MORvS(P)",
-            Algorithm::Modt => "MODT(P)",
-            Algorithm::Cql => "CQL(P)",
-            Algorithm::Moduli => "MODULI",
-        }
-    }
-
-    /// The algorithm called `name`, or an error listing the valid names.
-    pub fn parse(name: &str) -> Result<Self, ExperimentError> {
-        Self::ALL
-            .into_iter()
-            .find(|a| a.algo() == name)
-            .ok_or_else(|| {
-                ExperimentError::Other(format!(
-                    "unknown algorithm '{name}' (expected one of {})",
-                    Self::ALL.map(|a| a.algo()).join(", ")
-                ))
-            })
-    }
-}
 
 /// How a run's configuration is chosen: a preset, optionally replaced by a config file,
 /// then `key=value` overrides.
@@ -103,48 +37,12 @@ pub struct ConfigChoice {
     pub overrides: Vec<String>,
 }
 
-impl ConfigChoice {
-    fn preset(&self) -> &str {
-        self.preset.as_deref().unwrap_or("cpu")
-    }
-}
-
-/// Resolves a configuration type's preset / file / overrides (every algorithm's config
-/// has the same three constructors).
-macro_rules! resolve {
-    ($cfg:ty, $choice:expr) => {{
-        let choice: &ConfigChoice = $choice;
-        let base = match &choice.file {
-            Some(f) => <$cfg>::from_file(f)?,
-            None => <$cfg>::preset(choice.preset())?,
-        };
-        base.with_overrides(&choice.overrides)?
-    }};
-}
-
 /// The resolved configuration of `algo` as JSON (what its run's `config.json` will hold).
 pub fn resolve_config(
     algo: Algorithm,
     choice: &ConfigChoice,
 ) -> Result<serde_json::Value, ExperimentError> {
-    let v = match algo {
-        Algorithm::Diffmorl => {
-            serde_json::to_value(resolve!(diffmorl_planner::PlannerConfig, choice))
-        }
-        Algorithm::Bc | Algorithm::Morvs => {
-            serde_json::to_value(resolve!(diffmorl_baselines::MlpPolicyConfig, choice))
-        }
-        Algorithm::Modt => {
-            serde_json::to_value(resolve!(diffmorl_baselines::modt::ModtConfig, choice))
-        }
-        Algorithm::Cql => {
-            serde_json::to_value(resolve!(diffmorl_baselines::cql::CqlConfig, choice))
-        }
-        Algorithm::Moduli => {
-            serde_json::to_value(resolve!(diffmorl_baselines::moduli::ModuliConfig, choice))
-        }
-    };
-    v.map_err(|e| ExperimentError::Other(e.to_string()))
+    algo.method().resolve_config(choice)
 }
 
 /// Loads a dataset for `env_id`: its recorded environment must be `env_id`; a dataset
@@ -183,88 +81,14 @@ pub fn load_dataset(env_id: &str, path: &Path) -> Result<Dataset, ExperimentErro
     Ok(dataset)
 }
 
-/// Trains `algo` on `dataset` into `run_dir` (see each algorithm's module for the
-/// directory layout and resuming; `dataset_name` is recorded for provenance).
-#[allow(clippy::too_many_arguments)]
+/// Trains `algo` as `request` asks (see each method's crate for the run directory's
+/// layout and resuming).
 pub fn train_run(
     algo: Algorithm,
-    choice: &ConfigChoice,
-    dataset: &Dataset,
-    dataset_name: &str,
-    run_dir: &Path,
-    resume: bool,
-    device: Device,
+    request: &TrainRequest<'_>,
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, ExperimentError> {
-    use diffmorl_baselines::mlp_policy::{self, PolicyKind};
-    Ok(match algo {
-        Algorithm::Diffmorl => {
-            let cfg = resolve!(diffmorl_planner::PlannerConfig, choice);
-            diffmorl_planner::train(
-                &cfg,
-                dataset,
-                dataset_name,
-                run_dir,
-                resume,
-                device,
-                on_progress,
-            )?
-        }
-        Algorithm::Bc | Algorithm::Morvs => {
-            let cfg = resolve!(diffmorl_baselines::MlpPolicyConfig, choice);
-            let kind = if algo == Algorithm::Bc {
-                PolicyKind::Bc
-            } else {
-                PolicyKind::Rvs
-            };
-            mlp_policy::train(
-                kind,
-                &cfg,
-                dataset,
-                dataset_name,
-                run_dir,
-                resume,
-                device,
-                on_progress,
-            )?
-        }
-        Algorithm::Modt => {
-            let cfg = resolve!(diffmorl_baselines::modt::ModtConfig, choice);
-            diffmorl_baselines::modt::train(
-                &cfg,
-                dataset,
-                dataset_name,
-                run_dir,
-                resume,
-                device,
-                on_progress,
-            )?
-        }
-        Algorithm::Cql => {
-            let cfg = resolve!(diffmorl_baselines::cql::CqlConfig, choice);
-            diffmorl_baselines::cql::train(
-                &cfg,
-                dataset,
-                dataset_name,
-                run_dir,
-                resume,
-                device,
-                on_progress,
-            )?
-        }
-        Algorithm::Moduli => {
-            let cfg = resolve!(diffmorl_baselines::moduli::ModuliConfig, choice);
-            diffmorl_baselines::moduli::train(
-                &cfg,
-                dataset,
-                dataset_name,
-                run_dir,
-                resume,
-                device,
-                on_progress,
-            )?
-        }
-    })
+    algo.method().train(request, on_progress)
 }
 
 /// Sampler settings that replace a DiffMORL run's own at evaluation (all optional; other
@@ -283,11 +107,8 @@ pub struct SamplingOverrides {
 }
 
 impl SamplingOverrides {
-    fn is_empty(&self) -> bool {
-        *self == Self::default()
-    }
-
-    fn sampler(&self) -> Result<Option<Sampler>, ExperimentError> {
+    /// The sampler these settings select (`None`: the run's own).
+    pub fn sampler(&self) -> Result<Option<Sampler>, ExperimentError> {
         let bad = |m: &str| Err(ExperimentError::Other(m.to_string()));
         match (self.sampler.as_deref(), self.steps) {
             (None, None) => Ok(None),
@@ -327,44 +148,12 @@ pub fn load_agent(
         .to_string();
     let algo = Algorithm::parse(&name)
         .map_err(|e| ExperimentError::Other(format!("{}: {e}", run.display())))?;
-    if algo != Algorithm::Diffmorl && !sampling.is_empty() {
-        return Err(ExperimentError::Other(format!(
-            "--sampler, --steps, --guidance and --temperature apply to diffmorl runs; {} is a {name} run",
-            run.display()
-        )));
-    }
-    // Only DiffMORL has sampler settings to record with the results.
-    let mut recorded = serde_json::Value::Null;
-    let (data, agent): (TrainingData, Box<dyn Agent>) = match algo {
-        Algorithm::Diffmorl => {
-            let mut planner = diffmorl_planner::DiffmorlPlanner::load(run, device)?;
-            planner.set_sampling(sampling.sampler()?, sampling.guidance, sampling.temperature)?;
-            recorded = serde_json::to_value(planner.sampling())
-                .map_err(|e| ExperimentError::Other(e.to_string()))?;
-            (planner.meta().data.clone(), Box::new(planner))
-        }
-        Algorithm::Bc | Algorithm::Morvs => {
-            let p = diffmorl_baselines::MlpPolicy::load(run, device)?;
-            (p.meta().data.clone(), Box::new(p))
-        }
-        Algorithm::Modt => {
-            let p = diffmorl_baselines::modt::Modt::load(run, device)?;
-            (p.meta().data.clone(), Box::new(p))
-        }
-        Algorithm::Cql => {
-            let p = diffmorl_baselines::cql::CqlPolicy::load(run, device)?;
-            (p.meta().data.clone(), Box::new(p))
-        }
-        Algorithm::Moduli => {
-            let p = diffmorl_baselines::moduli::Moduli::load(run, device)?;
-            (p.meta().data.clone(), Box::new(p))
-        }
-    };
+    let opened = algo.method().load(run, device, sampling)?;
     Ok(LoadedAgent {
         algo,
-        agent,
-        data,
-        sampling: recorded,
+        agent: opened.agent,
+        data: opened.data,
+        sampling: opened.sampling,
     })
 }
 
@@ -372,7 +161,7 @@ pub fn load_agent(
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EvalSpec {
-    /// Number of preferences (default: SPEC's 501 / 325).
+    /// Number of preferences (default: 501 / 325, the grids of PEDA's and MODULI's evaluations).
     pub prefs: Option<usize>,
     /// Evaluation seeds (seed i is `seed + i`).
     pub seeds: usize,

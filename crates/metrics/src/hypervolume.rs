@@ -2,8 +2,8 @@
 //!
 //! The hypervolume of a set is the Lebesgue measure of the union of the boxes
 //! `[reference, p]` over its points. Points with any coordinate below the
-//! reference are dropped first (SPEC §6: reference 0, negative points
-//! dropped). PEDA (`modt/utils.py::compute_hypervolume`) calls
+//! reference are dropped first (PEDA's convention: reference 0, negative
+//! points dropped). PEDA (`modt/utils.py::compute_hypervolume`) calls
 //! `InnerHyperVolume(np.zeros(n)).compute(all returns)`; that class is Simon
 //! Wessing's Fonseca et al. code as shipped in PGMORL (`morl/hypervolume.py`):
 //! it negates the points and keeps exactly those that weakly dominate the

@@ -1,8 +1,8 @@
-//! Multi-objective metrics for diffmorl (SPEC §6), all for **maximisation**:
+//! Multi-objective metrics for diffmorl (the paper's §5.1), all for **maximisation**:
 //!
 //! * [`non_dominated`]: indices of the strictly non-dominated points,
 //!   O(n log n) sweeps for 2 and 3 objectives;
-//! * [`hypervolume`] (HV): exact, w.r.t. a reference point (SPEC: the
+//! * [`hypervolume`] (HV): exact, w.r.t. a reference point (PEDA's: the
 //!   origin), points below it dropped; sweeps for 2-D / 3-D, slicing above;
 //! * [`sparsity()`] (SP): PGMORL/PEDA sparsity of the strictly non-dominated
 //!   points (see the [`sparsity`](mod@sparsity) module for how we follow PEDA);

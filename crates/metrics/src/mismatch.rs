@@ -1,6 +1,6 @@
 //! Return mismatch (RM).
 //!
-//! The paper defines RM := Σ_p ‖Ĝ*(ω(p)) − p‖₁; SPEC §6 reports its mean over
+//! The paper defines RM := Σ_p ‖Ĝ*(ω(p)) − p‖₁; this toolkit reports its mean over
 //! the evaluated preferences, separately inside the lacking region (headline)
 //! and over all. For an evaluated preference ω with achieved return G(ω), the
 //! target G*(ω) is the return of the trajectory of the *complete* expert
@@ -131,7 +131,7 @@ where
 /// `eval_prefs`), with G*(ω) chosen as in [`match_reference`] and G(ω) the
 /// matching row of `eval_returns`.
 ///
-/// The RM of SPEC §6 is the mean of these values; use [`mean_over`] to take it
+/// The RM this toolkit reports is the mean of these values; use [`mean_over`] to take it
 /// over a region.
 ///
 /// # Errors

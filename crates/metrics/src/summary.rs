@@ -21,7 +21,7 @@ pub struct FrontSummary {
 }
 
 /// Computes a [`FrontSummary`] of `points` with respect to `reference`
-/// (SPEC §6 uses the origin).
+/// (PEDA's evaluation, which the paper's §5.1 follows, uses the origin).
 ///
 /// # Errors
 /// As [`hypervolume`]: ragged, zero-dimensional or non-finite points, or a bad

@@ -303,7 +303,7 @@ fn large_fronts_are_not_quadratic() {
     assert!(hv < std::f64::consts::PI / 6.0 && hv > 0.45, "{hv}");
 }
 
-/// SPEC sizes: 501 evaluated preferences against a 50 000-trajectory dataset.
+/// The paper's sizes: 501 evaluated preferences against a 50 000-trajectory dataset.
 /// One linear scan per preference; no timing assertion.
 #[test]
 fn return_mismatch_at_spec_size() {

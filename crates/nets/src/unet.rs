@@ -135,7 +135,7 @@ impl UnetConfig {
     }
 
     /// Decision Diffuser's locomotion size (dim 128, mults [1, 4, 8]; ≈60 M parameters), other fields
-    /// as in [`Default`]. Too slow for CPU planning (see `setup-notes.md`); meant for a GPU.
+    /// as in [`Default`]. Too slow for CPU planning (see BENCHMARKS.md); meant for a GPU.
     pub fn paper() -> Self {
         Self {
             dim: 128,

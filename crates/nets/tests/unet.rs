@@ -134,7 +134,7 @@ fn paper_size_runs_and_has_about_60m_parameters() {
     let (vs, net) = build(&cfg);
     let n = num_parameters(&vs);
     println!("paper-size U-Net (dim 128, mults [1,4,8], 23 channels, H 32, IPE): {n} parameters");
-    // setup-notes.md: the condition-less probe has ≈60 M; the encoders and cond_mlp add ≈0.5 M.
+    // Decision Diffuser's U-Net at this size without conditions has ≈60 M; the encoders and cond_mlp add ≈0.5 M.
     assert!((59_000_000..62_000_000).contains(&n), "{n}");
     let (x, t, cond) = inputs(&cfg, 2);
     let eps = tch::no_grad(|| net.denoise(&x, &t, &cond, false));
@@ -147,7 +147,7 @@ fn parameter_counts() {
     let (vs, _net) = build(&UnetConfig::default());
     let n = num_parameters(&vs);
     println!("default U-Net (dim 32, mults [1,2,4], 23 channels, IPE): {n} parameters");
-    // setup-notes.md: 1.05 M for the probe (same trunk, no condition encoders).
+    // The same trunk without condition encoders has 1.05 M.
     assert!((1_050_000..1_150_000).contains(&n), "{n}");
     let (vs, _net) = build(&pc());
     let n_pc = num_parameters(&vs);

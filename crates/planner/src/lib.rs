@@ -1,4 +1,4 @@
-//! The DiffMORL planner (paper §4, SPEC §4), readable top to bottom:
+//! The DiffMORL planner (the paper's §4 and App. A), readable top to bottom:
 //!
 //! - [`config`]: every hyper-parameter in one serialisable struct ([`PlannerConfig`]),
 //!   with `key=value` overrides;

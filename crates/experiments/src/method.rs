@@ -1,0 +1,243 @@
+//! The interface every trainable method implements, and the handle ([`Algorithm`]) by
+//! which the command line, the experiment runner, the demo and the report name one.
+//!
+//! A method is one type implementing [`Method`]: its `--algo` name, its label in the
+//! tables, how its configuration resolves, how it trains into a run directory and how a
+//! run directory opens as an [`Agent`]. The methods are listed once, in
+//! [`crate::methods::REGISTRY`]; nothing else matches on the method, so adding one is its
+//! own file plus one registry line (the checklist is in `ARCHITECTURE.md`).
+
+use std::fmt;
+use std::hash::{Hash, Hasher};
+use std::path::Path;
+
+use diffmorl_core::config::RunConfig;
+use diffmorl_data::{Dataset, TrainingData};
+use diffmorl_eval::Agent;
+use diffmorl_nets::checkpoint::{TrainOutcome, TrainProgress};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use tch::Device;
+
+use crate::runs::{ConfigChoice, SamplingOverrides};
+use crate::ExperimentError;
+
+/// What a method is asked to train: the configuration choice, the data and the run
+/// directory (replaces the seven positional arguments of the per-method `train`s).
+pub struct TrainRequest<'a> {
+    /// Preset, config file and `key=value` overrides.
+    pub config: &'a ConfigChoice,
+    /// The training data.
+    pub dataset: &'a Dataset,
+    /// The dataset's name or path, recorded in the checkpoint for provenance.
+    pub dataset_name: &'a str,
+    /// The run directory (created, or resumed when `resume`).
+    pub run_dir: &'a Path,
+    /// Continue the run in `run_dir` from its checkpoint.
+    pub resume: bool,
+    /// Where the networks live.
+    pub device: Device,
+}
+
+/// A run directory opened for evaluation by its method.
+pub struct OpenedRun {
+    /// The policy or planner.
+    pub agent: Box<dyn Agent>,
+    /// Its training data's description (task, lacking region, behaviour front).
+    pub data: TrainingData,
+    /// The sampler settings in use, recorded with the results (`null` for methods
+    /// without a sampler).
+    pub sampling: serde_json::Value,
+}
+
+/// A method this toolkit trains and evaluates.
+pub trait Method: Send + Sync + 'static {
+    /// The `--algo` name, also the `algo` its checkpoints record.
+    fn name(&self) -> &'static str;
+
+    /// The name of the paper's tables (`BC(P)`, `DiffMORL`, …).
+    fn label(&self) -> &'static str;
+
+    /// The resolved configuration as JSON (what the run's `config.json` will hold); the
+    /// experiment runner compares it with a finished cell's to tell whether it changed.
+    fn resolve_config(&self, choice: &ConfigChoice) -> Result<serde_json::Value, ExperimentError>;
+
+    /// Trains into `request.run_dir`, reporting progress.
+    fn train(
+        &self,
+        request: &TrainRequest<'_>,
+        on_progress: &mut dyn FnMut(&TrainProgress),
+    ) -> Result<TrainOutcome, ExperimentError>;
+
+    /// Opens a run directory (or checkpoint file) this method wrote. `sampling` replaces
+    /// sampler settings; methods without a sampler refuse a non-empty one (see
+    /// [`refuse_sampling`]).
+    fn load(
+        &self,
+        run: &Path,
+        device: Device,
+        sampling: &SamplingOverrides,
+    ) -> Result<OpenedRun, ExperimentError>;
+}
+
+/// Resolves configuration type `C` from a preset (or file) and overrides: the same three
+/// steps for every method.
+pub fn resolve<C: RunConfig>(choice: &ConfigChoice) -> Result<C, ExperimentError>
+where
+    ExperimentError: From<C::Error>,
+{
+    let base = match &choice.file {
+        Some(f) => C::from_file(f)?,
+        None => C::preset(choice.preset.as_deref().unwrap_or("cpu"))?,
+    };
+    Ok(base.with_overrides(&choice.overrides)?)
+}
+
+/// [`resolve`], as the JSON that [`Method::resolve_config`] returns.
+pub fn resolve_json<C: RunConfig>(
+    choice: &ConfigChoice,
+) -> Result<serde_json::Value, ExperimentError>
+where
+    ExperimentError: From<C::Error>,
+{
+    serde_json::to_value(resolve::<C>(choice)?).map_err(|e| ExperimentError::Other(e.to_string()))
+}
+
+/// The error of a method without a sampler that was given sampler settings.
+pub fn refuse_sampling(
+    method: &dyn Method,
+    run: &Path,
+    sampling: &SamplingOverrides,
+) -> Result<(), ExperimentError> {
+    if *sampling == SamplingOverrides::default() {
+        return Ok(());
+    }
+    Err(ExperimentError::Other(format!(
+        "--sampler, --steps, --guidance and --temperature apply to diffmorl runs; {} is a {} run",
+        run.display(),
+        method.name()
+    )))
+}
+
+/// A registered method, by handle: compares, hashes and serialises as its `--algo` name
+/// (the strings experiment files and `cell.json` hold).
+#[derive(Clone, Copy)]
+pub struct Algorithm(&'static dyn Method);
+
+impl Algorithm {
+    /// Every registered method, in the order of the paper's tables (baselines, then
+    /// DiffMORL).
+    pub fn all() -> impl Iterator<Item = Algorithm> {
+        crate::methods::REGISTRY.iter().map(|m| Algorithm(*m))
+    }
+
+    /// The `--algo` names of every registered method.
+    pub fn names() -> Vec<&'static str> {
+        Self::all().map(Algorithm::algo).collect()
+    }
+
+    /// The method called `name`, or an error listing the valid names.
+    pub fn parse(name: &str) -> Result<Self, ExperimentError> {
+        Self::all().find(|a| a.algo() == name).ok_or_else(|| {
+            ExperimentError::Other(format!(
+                "unknown algorithm '{name}' (expected one of {})",
+                Self::names().join(", ")
+            ))
+        })
+    }
+
+    /// The `--algo` name (also the `algo` of its checkpoints).
+    pub fn algo(self) -> &'static str {
+        self.0.name()
+    }
+
+    /// The name of the paper's tables.
+    pub fn label(self) -> &'static str {
+        self.0.label()
+    }
+
+    /// The method itself.
+    pub fn method(self) -> &'static dyn Method {
+        self.0
+    }
+}
+
+impl PartialEq for Algorithm {
+    fn eq(&self, other: &Self) -> bool {
+        self.algo() == other.algo()
+    }
+}
+
+impl Eq for Algorithm {}
+
+impl Hash for Algorithm {
+    fn hash<H: Hasher>(&self, state: &mut H) {
+        self.algo().hash(state);
+    }
+}
+
+impl fmt::Debug for Algorithm {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Algorithm({})", self.algo())
+    }
+}
+
+impl Serialize for Algorithm {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.algo())
+    }
+}
+
+impl<'de> Deserialize<'de> for Algorithm {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        Algorithm::parse(&name).map_err(serde::de::Error::custom)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_registered_method_has_a_unique_name_and_label_and_round_trips() {
+        let names = Algorithm::names();
+        let mut unique = names.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(
+            unique.len(),
+            names.len(),
+            "duplicate --algo names: {names:?}"
+        );
+        let labels: std::collections::HashSet<_> = Algorithm::all().map(|a| a.label()).collect();
+        assert_eq!(labels.len(), names.len());
+        for a in Algorithm::all() {
+            let json = serde_json::to_string(&a).unwrap();
+            assert_eq!(json, format!("\"{}\"", a.algo()));
+            let back: Algorithm = serde_json::from_str(&json).unwrap();
+            assert_eq!(back, a);
+            assert_eq!(Algorithm::parse(a.algo()).unwrap(), a);
+        }
+    }
+
+    #[test]
+    fn an_unknown_name_is_refused_with_the_valid_ones() {
+        let e = Algorithm::parse("ppo").unwrap_err().to_string();
+        assert!(e.contains("unknown algorithm 'ppo'"), "{e}");
+        for n in Algorithm::names() {
+            assert!(e.contains(n), "{e} lacks {n}");
+        }
+        let e = serde_json::from_str::<Algorithm>("\"ppo\"")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown algorithm 'ppo'"), "{e}");
+    }
+
+    #[test]
+    fn the_table_order_is_the_papers() {
+        assert_eq!(
+            Algorithm::names(),
+            ["modt", "morvs", "bc", "cql", "moduli", "diffmorl"]
+        );
+    }
+}
