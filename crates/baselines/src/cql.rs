@@ -85,17 +85,16 @@ use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_diffusion::NoiseRng;
 use diffmorl_eval::{Agent, AgentError};
-use diffmorl_nets::checkpoint::{
-    self, Checkpoint, CheckpointParts, LossLog, TrainOutcome, TrainProgress,
-};
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::{Activation, Mlp, MlpConfig};
+use diffmorl_train::checkpoint::{self, Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
+use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
 
 /// The `--algo` name and checkpoint `algo` of CQL(P).
 pub const ALGO: &str = "cql";
@@ -671,43 +670,82 @@ pub fn train(
         critic: adam_over(&vs, &["q1.", "q2."], cfg.critic_lr),
         alpha: adam_over(&vs, &["log_alpha"], cfg.policy_lr),
     };
-    let (start, history) = match &previous {
-        Some(p) => {
-            p.load_into("model", &mut vs)?;
-            for adam in [&mut opt.actor, &mut opt.critic, &mut opt.alpha] {
-                checkpoint::restore_adam(p, adam, device)?;
-            }
-            (p.step, checkpoint::read_log(run_dir, p.step))
-        }
-        None => (0, Vec::new()),
+    let (start, history) = diffmorl_train::restore(
+        previous.as_ref(),
+        run_dir,
+        &mut vs,
+        &mut [&mut opt.actor, &mut opt.critic, &mut opt.alpha],
+        device,
+    )?;
+    let mut learner = CqlStep {
+        cfg,
+        sampler,
+        nets,
+        vs,
+        opt,
+        dims,
+        device,
     };
-    let mut log = LossLog::new(history, start, cfg.train_steps, cfg.log_every);
-    for step in start..cfg.train_steps {
-        let b = training_batch(cfg, &sampler, step);
-        let l = train_step(&nets, &mut opt, cfg, &b, step, dims, device);
+    let schedule = Schedule {
+        start,
+        total: cfg.train_steps,
+        log_every: cfg.log_every,
+        checkpoint_every: cfg.checkpoint_every,
+        history,
+    };
+    diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
+}
+
+/// CQL(P)'s optimisation step ([`train_step`]); it logs the Bellman error and checks the
+/// critic and actor losses itself.
+struct CqlStep<'a> {
+    cfg: &'a CqlConfig,
+    sampler: FragmentSampler,
+    nets: Nets,
+    vs: nn::VarStore,
+    opt: Optimisers,
+    dims: (usize, usize, usize),
+    device: Device,
+}
+
+impl TrainStep for CqlStep<'_> {
+    type Error = BaselineError;
+
+    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+        let b = training_batch(self.cfg, &self.sampler, step);
+        let l = train_step(
+            &self.nets,
+            &mut self.opt,
+            self.cfg,
+            &b,
+            step,
+            self.dims,
+            self.device,
+        );
         if !(l.critic.is_finite() && l.actor.is_finite()) {
             return Err(BaselineError::Diverged(format!(
                 "CQL losses are critic {} and actor {} at step {step}; lower critic_lr or policy_lr",
                 l.critic, l.actor
             )));
         }
-        let done = step + 1;
-        log.record(done, l.bellman, on_progress);
-        if log.checkpoint_due(done, cfg.checkpoint_every) {
-            let adam = merged_adam(&[&opt.actor, &opt.critic, &opt.alpha]);
-            log.save_checkpoint(
-                run_dir,
-                &CheckpointParts {
-                    step: done,
-                    meta: &meta,
-                    model: &vs,
-                    ema: None,
-                    adam: &adam,
-                },
-            )?;
+        Ok(l.bellman)
+    }
+
+    fn diverged(&self, message: String) -> BaselineError {
+        BaselineError::Diverged(message)
+    }
+
+    fn weights(&self) -> Weights<'_> {
+        Weights {
+            model: &self.vs,
+            ema: None,
+            adam: AdamRef::Owned(merged_adam(&[
+                &self.opt.actor,
+                &self.opt.critic,
+                &self.opt.alpha,
+            ])),
         }
     }
-    Ok(log.finish())
 }
 
 /// A trained CQL(P) actor acting deterministically (a = tanh(mean)) for a batch of

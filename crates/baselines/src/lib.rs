@@ -1,5 +1,5 @@
 //! Baselines trained on the same [`diffmorl_data::Dataset`], written to the same run
-//! directories and checkpoint format ([`diffmorl_nets::checkpoint`]) and evaluated
+//! directories and checkpoint format ([`diffmorl_train::checkpoint`]) and evaluated
 //! through the same [`diffmorl_eval::Agent`] interface as the DiffMORL planner.
 //!
 //! - [`mlp_policy`]: PEDA's MLP policies BC(P) (`--algo bc`) and MORvS(P) (`--algo morvs`),
@@ -39,7 +39,7 @@ pub enum BaselineError {
     Net(#[from] diffmorl_nets::NetError),
     /// Checkpoint or run-directory error (names the file).
     #[error(transparent)]
-    Checkpoint(#[from] diffmorl_nets::checkpoint::CheckpointError),
+    Checkpoint(#[from] diffmorl_train::checkpoint::CheckpointError),
     /// libtorch error.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),

@@ -37,17 +37,16 @@ use diffmorl_data::fragments::{
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{DataError, Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
-use diffmorl_nets::checkpoint::{
-    self, Checkpoint, CheckpointParts, LossLog, TrainOutcome, TrainProgress,
-};
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::{Activation, Mlp, MlpConfig};
+use diffmorl_train::checkpoint::{self, Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
+use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
 
 /// Which MLP-policy baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -300,21 +299,59 @@ pub fn train(
     params.sort_by(|a, b| a.0.cmp(&b.0));
     let mut adam = Adam::new(params, cfg.learning_rate);
     adam.weight_decay = cfg.weight_decay;
-    let (start, history) = match &previous {
-        Some(p) => {
-            p.load_into("model", &mut vs)?;
-            checkpoint::restore_adam(p, &mut adam, device)?;
-            (p.step, checkpoint::read_log(run_dir, p.step))
-        }
-        None => (0, Vec::new()),
+    let (start, history) = diffmorl_train::restore(
+        previous.as_ref(),
+        run_dir,
+        &mut vs,
+        &mut [&mut adam],
+        device,
+    )?;
+    let mut learner = MlpPolicyStep {
+        kind,
+        cfg,
+        sampler,
+        mlp,
+        vs,
+        adam,
+        stream: SeedStream::new(cfg.seed, "bc-batch"),
+        dims: (o, u, n),
+        device,
     };
-    let stream = SeedStream::new(cfg.seed, "bc-batch");
-    let mut log = LossLog::new(history, start, cfg.train_steps, cfg.log_every);
-    for step in start..cfg.train_steps {
-        let mut rng = stream.rng(step as u64);
-        let b = cfg
-            .augmentation
-            .apply(sampler.sample(cfg.batch_size, &mut rng), step, &mut rng);
+    let schedule = Schedule {
+        start,
+        total: cfg.train_steps,
+        log_every: cfg.log_every,
+        checkpoint_every: cfg.checkpoint_every,
+        history,
+    };
+    diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
+}
+
+/// The optimisation step of BC(P) and MORvS(P): regress the data's action on the state,
+/// the preference and (MORvS) the weighted return-to-go.
+struct MlpPolicyStep<'a> {
+    kind: PolicyKind,
+    cfg: &'a MlpPolicyConfig,
+    sampler: FragmentSampler,
+    mlp: Mlp,
+    vs: nn::VarStore,
+    adam: Adam,
+    stream: SeedStream,
+    dims: (usize, usize, usize),
+    device: Device,
+}
+
+impl TrainStep for MlpPolicyStep<'_> {
+    type Error = BaselineError;
+
+    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+        let (cfg, device, (o, u, n)) = (self.cfg, self.device, self.dims);
+        let mut rng = self.stream.rng(step as u64);
+        let b = cfg.augmentation.apply(
+            self.sampler.sample(cfg.batch_size, &mut rng),
+            step,
+            &mut rng,
+        );
         let rows = b.size as i64;
         let x = Tensor::from_slice(&b.x)
             .view([rows, (o + u) as i64])
@@ -324,7 +361,7 @@ pub fn train(
             .to_device(device);
         let s = x.narrow(1, 0, o as i64);
         let a = x.narrow(1, o as i64, u as i64);
-        let input = if kind.conditions_on_return() {
+        let input = if self.kind.conditions_on_return() {
             let g = Tensor::from_slice(&b.ret)
                 .view([rows, n as i64])
                 .to_device(device);
@@ -336,34 +373,26 @@ pub fn train(
         // process-wide lock) so that a resumed run draws the same masks.
         let seed = splitmix64(cfg.seed ^ splitmix64(step as u64));
         let loss = diffmorl_nets::with_seeded_init(seed, || {
-            let pred = mlp.forward(&input, true);
+            let pred = self.mlp.forward(&input, true);
             (pred - a).square().mean(Kind::Float)
         });
-        adam.zero_grad();
+        self.adam.zero_grad();
         loss.backward();
-        adam.step();
-        let l = loss.double_value(&[]);
-        if !l.is_finite() {
-            return Err(BaselineError::Diverged(format!(
-                "loss is {l} at step {step}; lower learning_rate"
-            )));
-        }
-        let done = step + 1;
-        log.record(done, l, on_progress);
-        if log.checkpoint_due(done, cfg.checkpoint_every) {
-            log.save_checkpoint(
-                run_dir,
-                &CheckpointParts {
-                    step: done,
-                    meta: &meta,
-                    model: &vs,
-                    ema: None,
-                    adam: &adam,
-                },
-            )?;
+        self.adam.step();
+        Ok(loss.double_value(&[]))
+    }
+
+    fn diverged(&self, message: String) -> BaselineError {
+        BaselineError::Diverged(message)
+    }
+
+    fn weights(&self) -> Weights<'_> {
+        Weights {
+            model: &self.vs,
+            ema: None,
+            adam: AdamRef::Borrowed(&self.adam),
         }
     }
-    Ok(log.finish())
 }
 
 /// A trained MLP-policy baseline (BC(P) or MORvS(P)) acting for a batch of preferences.

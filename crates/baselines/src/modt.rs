@@ -124,17 +124,16 @@ use diffmorl_data::fragments::{
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
-use diffmorl_nets::checkpoint::{
-    self, Checkpoint, CheckpointParts, LossLog, TrainOutcome, TrainProgress,
-};
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::Activation;
+use diffmorl_train::checkpoint::{self, Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
+use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
 
 /// The `--algo` name and checkpoint `algo` of this baseline.
 pub const ALGO: &str = "modt";
@@ -563,17 +562,52 @@ pub fn train(
     let params: Vec<Tensor> = named.iter().map(|(_, t)| t.shallow_clone()).collect();
     let mut adam = Adam::new(named, cfg.learning_rate);
     adam.weight_decay = cfg.weight_decay;
-    let (start, history) = match &previous {
-        Some(p) => {
-            p.load_into("model", &mut vs)?;
-            checkpoint::restore_adam(p, &mut adam, device)?;
-            (p.step, checkpoint::read_log(run_dir, p.step))
-        }
-        None => (0, Vec::new()),
+    let (start, history) = diffmorl_train::restore(
+        previous.as_ref(),
+        run_dir,
+        &mut vs,
+        &mut [&mut adam],
+        device,
+    )?;
+    let mut learner = ModtStep {
+        cfg,
+        sampler,
+        net,
+        params,
+        vs,
+        adam,
+        dims: (o, u, n, k),
+        device,
     };
-    let mut log = LossLog::new(history, start, cfg.train_steps, cfg.log_every);
-    for step in start..cfg.train_steps {
-        let b = training_batch(cfg, &sampler, step);
+    let schedule = Schedule {
+        start,
+        total: cfg.train_steps,
+        log_every: cfg.log_every,
+        checkpoint_every: cfg.checkpoint_every,
+        history,
+    };
+    diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
+}
+
+/// MODT(P)'s optimisation step: the masked action loss of a context window, gradient
+/// clipping and the warm-up learning rate.
+struct ModtStep<'a> {
+    cfg: &'a ModtConfig,
+    sampler: FragmentSampler,
+    net: DecisionTransformer,
+    params: Vec<Tensor>,
+    vs: nn::VarStore,
+    adam: Adam,
+    dims: (usize, usize, usize, i64),
+    device: Device,
+}
+
+impl TrainStep for ModtStep<'_> {
+    type Error = BaselineError;
+
+    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+        let (cfg, device, (o, u, n, k)) = (self.cfg, self.device, self.dims);
+        let b = training_batch(cfg, &self.sampler, step);
         let rows = b.size as i64;
         let tensor = |v: &[f32], shape: &[i64]| Tensor::from_slice(v).view(shape).to_device(device);
         let x = tensor(&b.x, &[rows, k, (o + u) as i64]);
@@ -587,39 +621,33 @@ pub fn train(
         // process-wide lock) so that a resumed run draws the same masks.
         let seed = splitmix64(cfg.seed ^ splitmix64(step as u64));
         let loss = diffmorl_nets::with_seeded_init(seed, || {
-            let pred = net.forward(&states, &actions, &ret, &pref, &timesteps, true);
+            let pred = self
+                .net
+                .forward(&states, &actions, &ret, &pref, &timesteps, true);
             let se = ((pred - &actions).square() * &mask).sum(Kind::Float);
             se / (mask.sum(Kind::Float) * u as f64).clamp_min(1.0)
         });
-        adam.zero_grad();
+        self.adam.zero_grad();
         loss.backward();
         if cfg.grad_clip > 0.0 {
-            clip_grad_norm(&params, cfg.grad_clip);
+            clip_grad_norm(&self.params, cfg.grad_clip);
         }
-        adam.lr = cfg.learning_rate_at(step);
-        adam.step();
-        let l = loss.double_value(&[]);
-        if !l.is_finite() {
-            return Err(BaselineError::Diverged(format!(
-                "loss is {l} at step {step}; lower learning_rate"
-            )));
-        }
-        let done = step + 1;
-        log.record(done, l, on_progress);
-        if log.checkpoint_due(done, cfg.checkpoint_every) {
-            log.save_checkpoint(
-                run_dir,
-                &CheckpointParts {
-                    step: done,
-                    meta: &meta,
-                    model: &vs,
-                    ema: None,
-                    adam: &adam,
-                },
-            )?;
+        self.adam.lr = cfg.learning_rate_at(step);
+        self.adam.step();
+        Ok(loss.double_value(&[]))
+    }
+
+    fn diverged(&self, message: String) -> BaselineError {
+        BaselineError::Diverged(message)
+    }
+
+    fn weights(&self) -> Weights<'_> {
+        Weights {
+            model: &self.vs,
+            ema: None,
+            adam: AdamRef::Borrowed(&self.adam),
         }
     }
-    Ok(log.finish())
 }
 
 /// A trained MODT(P) acting for a batch of preferences (see the module docs).

@@ -4,7 +4,7 @@
 use diffmorl_baselines::mlp_policy::{train as train_kind, MlpPolicy, MlpPolicyConfig, PolicyKind};
 use diffmorl_data::Dataset;
 use diffmorl_eval::Agent;
-use diffmorl_nets::checkpoint::TrainProgress;
+use diffmorl_train::checkpoint::TrainProgress;
 use tch::Device;
 
 mod common;
@@ -19,7 +19,7 @@ fn train(
     resume: bool,
     device: Device,
     progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<diffmorl_nets::checkpoint::TrainOutcome, diffmorl_baselines::BaselineError> {
+) -> Result<diffmorl_train::checkpoint::TrainOutcome, diffmorl_baselines::BaselineError> {
     train_kind(
         PolicyKind::Bc,
         cfg,

@@ -8,12 +8,12 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use diffmorl_core::config::RunConfig;
 use diffmorl_core::OverwritePolicy;
-use diffmorl_data::fragments::{FragmentConfig, FragmentSampler, Normaliser, StateScaling};
+use diffmorl_data::TrainingData;
 use diffmorl_diffusion::{NoiseRng, SampleOptions};
 use diffmorl_nets::Condition;
-use diffmorl_planner::optim::Adam;
-use diffmorl_planner::train::{batch_tensors, build_model};
+use diffmorl_planner::train::build_model;
 use diffmorl_planner::{parse_device, PlannerConfig};
+use diffmorl_train::TrainStep;
 use tch::{nn::VarStore, Kind, Tensor};
 
 /// Benchmarks.
@@ -300,33 +300,16 @@ fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
     let reps = a.reps.max(1);
     if training {
         let batch = a.batch.unwrap_or(cfg.batch_size);
+        cfg.batch_size = batch;
         let data = synthetic_dataset(64, 200)?;
-        let norm = Normaliser::fit(&data, StateScaling::MinMax);
-        let sampler = FragmentSampler::new(
-            &data,
-            &norm,
-            FragmentConfig::new(cfg.horizon, cfg.return_label),
-        )?;
-        let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
-        named.sort_by(|x, y| x.0.cmp(&y.0));
-        let mut adam = Adam::new(named, cfg.learning_rate);
-        let mut ema = diffmorl_diffusion::Ema::new(&vs, cfg.ema.clone())?;
+        let described = TrainingData::describe(&data, "synthetic", cfg.state_scaling)?;
+        // The step `train` runs (batch, mixup, condition dropout, loss, Adam, EMA), from
+        // a step at which the paper preset's EMA is already averaging.
+        let mut learner = diffmorl_planner::train::learner(&cfg, &data, &described, device)?;
         let mut times = Vec::new();
         for step in 0..=reps {
             let t0 = Instant::now();
-            let mut rng = diffmorl_core::SeedStream::new(0, "bench").rng(step as u64);
-            let b = cfg
-                .augmentation
-                .apply(sampler.sample(batch, &mut rng), step, &mut rng);
-            let (x, mask, cond) = batch_tensors(&b, device);
-            let mut noise = NoiseRng::new(step as u64, device);
-            let cond = diffusion.drop_return_condition(&cond, &mut noise);
-            let loss = diffusion.loss(&unet, &x, &cond, &mask, &mut noise)?;
-            adam.zero_grad();
-            loss.backward();
-            adam.step();
-            ema.step(step + 10_000, &vs)?;
-            let _ = loss.double_value(&[]);
+            learner.step(10_000 + step)?;
             if step > 0 {
                 times.push(t0.elapsed().as_secs_f64());
             }

@@ -38,7 +38,7 @@ pub enum ExperimentError {
     Env(#[from] diffmorl_envs::EnvError),
     /// Checkpoint or run directory (names the file).
     #[error(transparent)]
-    Checkpoint(#[from] diffmorl_nets::checkpoint::CheckpointError),
+    Checkpoint(#[from] diffmorl_train::checkpoint::CheckpointError),
     /// Plots.
     #[error(transparent)]
     Plot(#[from] diffmorl_plot::PlotError),

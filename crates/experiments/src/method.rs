@@ -14,7 +14,7 @@ use std::path::Path;
 use diffmorl_core::config::RunConfig;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_eval::Agent;
-use diffmorl_nets::checkpoint::{TrainOutcome, TrainProgress};
+use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use tch::Device;
 

@@ -17,7 +17,7 @@ use diffmorl_diffusion::Sampler;
 use diffmorl_eval::report::build_report;
 use diffmorl_eval::rollout::RolloutProgress;
 use diffmorl_eval::{run_episodes, Agent, EvalReport, EvalSetup};
-use diffmorl_nets::checkpoint::{TrainOutcome, TrainProgress};
+use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::Device;
 
@@ -142,7 +142,7 @@ pub fn load_agent(
     device: Device,
     sampling: &SamplingOverrides,
 ) -> Result<LoadedAgent, ExperimentError> {
-    let name = diffmorl_nets::checkpoint::read_meta_json(run)?["algo"]
+    let name = diffmorl_train::checkpoint::read_meta_json(run)?["algo"]
         .as_str()
         .unwrap_or("diffmorl")
         .to_string();

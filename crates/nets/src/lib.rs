@@ -40,7 +40,6 @@
 
 pub mod activation;
 pub mod bench;
-pub mod checkpoint;
 pub mod condition;
 mod error;
 mod layers;

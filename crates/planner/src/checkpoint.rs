@@ -1,4 +1,4 @@
-//! The planner's checkpoint: the shared format of [`diffmorl_nets::checkpoint`] (model,
+//! The planner's checkpoint: the shared format of [`diffmorl_train::checkpoint`] (model,
 //! EMA and Adam tensors plus JSON metadata) with [`PlannerMeta`] as its metadata.
 
 use diffmorl_data::TrainingData;
@@ -6,13 +6,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::PlannerConfig;
 
-pub use diffmorl_nets::checkpoint::{
+pub use diffmorl_train::checkpoint::{
     ensure_resumable, open_run, read_log, restore_adam, save, write_config, write_log,
     CheckpointParts, CHECKPOINT_FILE, FORMAT_NAME, FORMAT_VERSION,
 };
 
 /// A planner checkpoint.
-pub type Checkpoint = diffmorl_nets::checkpoint::Checkpoint<PlannerMeta>;
+pub type Checkpoint = diffmorl_train::checkpoint::Checkpoint<PlannerMeta>;
 
 /// What a trained planner needs besides its weights. The training data's description is
 /// flattened into the same JSON object, so the metadata reads as one flat record.

@@ -55,8 +55,8 @@ impl From<diffmorl_core::config::ConfigError> for PlannerError {
     }
 }
 
-impl From<diffmorl_nets::checkpoint::CheckpointError> for PlannerError {
-    fn from(e: diffmorl_nets::checkpoint::CheckpointError) -> Self {
+impl From<diffmorl_train::checkpoint::CheckpointError> for PlannerError {
+    fn from(e: diffmorl_train::checkpoint::CheckpointError) -> Self {
         PlannerError::Checkpoint(e.0)
     }
 }

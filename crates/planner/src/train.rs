@@ -15,12 +15,13 @@ use diffmorl_diffusion::{DiffusionConfig, Ema, GaussianDiffusion, NoiseRng};
 use diffmorl_nets::{Condition, TemporalUnet, UnetConfig};
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
-use crate::checkpoint::{self, Checkpoint, CheckpointParts, PlannerMeta};
+use crate::checkpoint::{self, Checkpoint, PlannerMeta};
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
 use diffmorl_core::config::RunConfig;
+use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
 
-pub use diffmorl_nets::checkpoint::{LossLog, TrainOutcome, TrainProgress};
+pub use diffmorl_train::checkpoint::{LossLog, TrainOutcome, TrainProgress};
 
 /// The network and diffusion process of `cfg` for a task with these dimensions.
 pub fn build_model(
@@ -88,7 +89,6 @@ pub fn train(
 ) -> Result<TrainOutcome, PlannerError> {
     cfg.validate()?;
     let previous: Option<Checkpoint> = checkpoint::open_run(run_dir, resume)?;
-    let m = dataset.meta();
     let meta = match &previous {
         Some(p) => {
             let mut same = p.meta.config.clone();
@@ -114,14 +114,56 @@ pub fn train(
     };
     checkpoint::write_config(run_dir, &meta.config)?;
 
+    let mut learner = build_learner(cfg, dataset, &meta.data, device)?;
+    // Build the EMA from the saved average, then restore the live weights.
+    if let Some(p) = &previous {
+        p.load_into("ema", &mut learner.vs)?;
+        learner.ema = Ema::new(&learner.vs, cfg.ema.clone())?;
+    }
+    let (start, history) = diffmorl_train::restore(
+        previous.as_ref(),
+        run_dir,
+        &mut learner.vs,
+        &mut [&mut learner.adam],
+        device,
+    )?;
+    let schedule = Schedule {
+        start,
+        total: cfg.train_steps,
+        log_every: cfg.log_every,
+        checkpoint_every: cfg.checkpoint_every,
+        history,
+    };
+    diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
+}
+
+/// A new DiffMORL learner for `cfg` on `dataset` (described by `data`): freshly
+/// initialised weights, Adam and EMA. [`train`] runs it in a run directory; `diffmorl
+/// bench train` times its [`TrainStep::step`], so the benchmark measures the step that
+/// training runs.
+pub fn learner<'a>(
+    cfg: &'a PlannerConfig,
+    dataset: &Dataset,
+    data: &TrainingData,
+    device: Device,
+) -> Result<impl TrainStep<Error = PlannerError> + 'a, PlannerError> {
+    build_learner(cfg, dataset, data, device)
+}
+
+fn build_learner<'a>(
+    cfg: &'a PlannerConfig,
+    dataset: &Dataset,
+    data: &TrainingData,
+    device: Device,
+) -> Result<DiffmorlStep<'a>, PlannerError> {
     let sampler = FragmentSampler::new(
         dataset,
-        &meta.data.normaliser,
+        &data.normaliser,
         FragmentConfig::new(cfg.horizon, cfg.return_label),
     )?;
-    let mut vs = VarStore::new(device);
+    let vs = VarStore::new(device);
     let (unet, diffusion) = diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {
-        build_model(cfg, m.obs_dim, m.act_dim, m.n_objectives, &vs)
+        build_model(cfg, data.obs_dim, data.act_dim, data.n_objectives, &vs)
     })?;
     let mut params: Vec<(String, Tensor)> = vs
         .variables()
@@ -129,53 +171,68 @@ pub fn train(
         .filter(|(_, t)| t.requires_grad())
         .collect();
     params.sort_by(|a, b| a.0.cmp(&b.0));
-    let mut adam = Adam::new(params, cfg.learning_rate);
-    let (mut ema, start, history) = match &previous {
-        Some(p) => {
-            // Build the EMA from the saved average, then restore the live weights.
-            p.load_into("ema", &mut vs)?;
-            let ema = Ema::new(&vs, cfg.ema.clone())?;
-            p.load_into("model", &mut vs)?;
-            checkpoint::restore_adam(p, &mut adam, device)?;
-            (ema, p.step, checkpoint::read_log(run_dir, p.step))
-        }
-        None => (Ema::new(&vs, cfg.ema.clone())?, 0, Vec::new()),
-    };
-    let batch_stream = SeedStream::new(cfg.seed, "batch");
-    let mut log = LossLog::new(history, start, cfg.train_steps, cfg.log_every);
-    for step in start..cfg.train_steps {
-        let mut rng = batch_stream.rng(step as u64);
-        let batch =
-            cfg.augmentation
-                .apply(sampler.sample(cfg.batch_size, &mut rng), step, &mut rng);
-        let (x, mask, cond) = batch_tensors(&batch, device);
-        let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), device);
-        let cond = diffusion.drop_return_condition(&cond, &mut noise);
-        let loss = diffusion.loss(&unet, &x, &cond, &mask, &mut noise)?;
-        adam.zero_grad();
+    let adam = Adam::new(params, cfg.learning_rate);
+    let ema = Ema::new(&vs, cfg.ema.clone())?;
+    Ok(DiffmorlStep {
+        cfg,
+        sampler,
+        unet,
+        diffusion,
+        vs,
+        adam,
+        ema,
+        batch_stream: SeedStream::new(cfg.seed, "batch"),
+        device,
+    })
+}
+
+/// DiffMORL's optimisation step (Alg. 1): a batch and its mixup, classifier-free return
+/// dropout, the denoising loss, Adam, then the EMA.
+struct DiffmorlStep<'a> {
+    cfg: &'a PlannerConfig,
+    sampler: FragmentSampler,
+    unet: TemporalUnet,
+    diffusion: GaussianDiffusion,
+    vs: VarStore,
+    adam: Adam,
+    ema: Ema,
+    batch_stream: SeedStream,
+    device: Device,
+}
+
+impl TrainStep for DiffmorlStep<'_> {
+    type Error = PlannerError;
+
+    fn step(&mut self, step: usize) -> Result<f64, PlannerError> {
+        let cfg = self.cfg;
+        let mut rng = self.batch_stream.rng(step as u64);
+        let batch = cfg.augmentation.apply(
+            self.sampler.sample(cfg.batch_size, &mut rng),
+            step,
+            &mut rng,
+        );
+        let (x, mask, cond) = batch_tensors(&batch, self.device);
+        let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
+        let cond = self.diffusion.drop_return_condition(&cond, &mut noise);
+        let loss = self
+            .diffusion
+            .loss(&self.unet, &x, &cond, &mask, &mut noise)?;
+        self.adam.zero_grad();
         loss.backward();
-        adam.step();
-        ema.step(step, &vs)?;
-        let l = loss.double_value(&[]);
-        if !l.is_finite() {
-            return Err(PlannerError::Diverged(format!(
-                "loss is {l} at step {step}; lower learning_rate"
-            )));
-        }
-        let done = step + 1;
-        log.record(done, l, on_progress);
-        if log.checkpoint_due(done, cfg.checkpoint_every) {
-            log.save_checkpoint(
-                run_dir,
-                &CheckpointParts {
-                    step: done,
-                    meta: &meta,
-                    model: &vs,
-                    ema: Some(ema.shadow()),
-                    adam: &adam,
-                },
-            )?;
+        self.adam.step();
+        self.ema.step(step, &self.vs)?;
+        Ok(loss.double_value(&[]))
+    }
+
+    fn diverged(&self, message: String) -> PlannerError {
+        PlannerError::Diverged(message)
+    }
+
+    fn weights(&self) -> Weights<'_> {
+        Weights {
+            model: &self.vs,
+            ema: Some(self.ema.shadow()),
+            adam: AdamRef::Borrowed(&self.adam),
         }
     }
-    Ok(log.finish())
 }

@@ -94,17 +94,16 @@ use diffmorl_diffusion::{
     Sampler,
 };
 use diffmorl_eval::{Agent, AgentError};
-use diffmorl_nets::checkpoint::{
-    self, Checkpoint, CheckpointParts, LossLog, TrainOutcome, TrainProgress,
-};
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::Condition;
+use diffmorl_train::checkpoint::{self, Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
+use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
 use dit::{DitConfig, InvDynamics, PlannerNet};
 use slider::{SlideTarget, SliderNet, SlidingDenoiser};
 
@@ -790,7 +789,7 @@ pub fn train(
     };
     let ema_err =
         |e: diffmorl_diffusion::DiffusionError| BaselineError::Config(format!("EMA: {e}"));
-    let (mut ema, start, history) = match &previous {
+    let (ema, start, history) = match &previous {
         Some(p) => {
             // The average first (it seeds the EMA), then the live weights.
             load_store(p, &mut vs, "ema", "ema")?;
@@ -820,17 +819,61 @@ pub fn train(
             .to_device(device),
     );
     let total = cfg.train_steps + meta.config.slider.steps;
-    let mut log = LossLog::new(history, start, total, cfg.log_every);
-    for step in start..total {
-        let batch = labelled.draw(cfg, step);
-        let (states, actions, mask, cond) = batch_tensors(&batch, device);
-        let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), device);
+    let mut learner = ModuliStep {
+        cfg,
+        labelled,
+        diffusion,
+        nets,
+        vs,
+        adam_p,
+        adam_i,
+        adam_s,
+        ema,
+        bounds,
+        u,
+        device,
+    };
+    let schedule = Schedule {
+        start,
+        total,
+        log_every: cfg.log_every,
+        checkpoint_every: cfg.checkpoint_every,
+        history,
+    };
+    diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
+}
+
+/// MODULI's optimisation step: planner and inverse dynamics for `train_steps`, then the
+/// slider against the frozen (EMA) planner; the EMA follows every step.
+struct ModuliStep<'a> {
+    cfg: &'a ModuliConfig,
+    labelled: LabelledSampler,
+    diffusion: GaussianDiffusion,
+    nets: Nets,
+    vs: VarStore,
+    adam_p: Adam,
+    adam_i: Adam,
+    adam_s: Adam,
+    ema: Ema,
+    bounds: (Tensor, Tensor),
+    u: usize,
+    device: Device,
+}
+
+impl TrainStep for ModuliStep<'_> {
+    type Error = BaselineError;
+
+    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+        let (cfg, u) = (self.cfg, self.u);
+        let batch = self.labelled.draw(cfg, step);
+        let (states, actions, mask, cond) = batch_tensors(&batch, self.device);
+        let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
         let weights = row_weights(&mask, cfg.next_state_weight);
         let loss = if step < cfg.train_steps {
-            let cond = diffusion.drop_return_condition(&cond, &mut noise);
+            let cond = self.diffusion.drop_return_condition(&cond, &mut noise);
             let lp = planner_loss(
-                &nets.planner,
-                &diffusion,
+                &self.nets.planner,
+                &self.diffusion,
                 &states,
                 &cond,
                 &weights,
@@ -839,7 +882,8 @@ pub fn train(
             );
             // Pairs (s_0, s_1) → a_0 whose row 1 is real.
             let m1 = mask.select(1, 1);
-            let pred = nets
+            let pred = self
+                .nets
                 .invdyn
                 .forward(&states.select(1, 0), &states.select(1, 1));
             let li =
@@ -850,67 +894,68 @@ pub fn train(
                     .sum(Kind::Float)
                     / (m1.sum(Kind::Float) * u as f64).clamp_min(1.0);
             let loss = lp + li;
-            adam_p.zero_grad();
-            adam_i.zero_grad();
+            self.adam_p.zero_grad();
+            self.adam_i.zero_grad();
             loss.backward();
-            adam_p.step();
-            adam_i.step();
+            self.adam_p.step();
+            self.adam_i.step();
             loss
         } else {
-            let slider = nets.slider.as_ref().expect("slider steps imply a slider");
+            let slider = self
+                .nets
+                .slider
+                .as_ref()
+                .expect("slider steps imply a slider");
             if step == cfg.train_steps {
                 // From here on the base is frozen at its EMA weights: copy them into the
                 // live planner, so the slider trains against the planner that plans
                 // and the EMA's blends of the planner become no-ops.
                 let _g = tch::no_grad_guard();
-                for (name, mut v) in vs.variables() {
+                for (name, mut v) in self.vs.variables() {
                     if name.starts_with("planner.") {
-                        v.copy_(&ema.shadow()[&name]);
+                        v.copy_(&self.ema.shadow()[&name]);
                     }
                 }
             }
             let loss = slider::slider_loss(
-                &nets.planner,
+                &self.nets.planner,
                 slider,
-                &diffusion,
+                &self.diffusion,
                 &states,
                 &cond,
                 &weights,
                 &mask,
-                (&bounds.0, &bounds.1),
+                (&self.bounds.0, &self.bounds.1),
                 cfg.slider.max_bias,
                 cfg.slider.cond_drop_prob,
                 &mut noise,
             );
-            adam_s.zero_grad();
+            self.adam_s.zero_grad();
             loss.backward();
-            adam_s.step();
+            self.adam_s.step();
             loss
         };
-        ema.step(step, &vs).map_err(ema_err)?;
-        let l = loss.double_value(&[]);
-        if !l.is_finite() {
-            return Err(BaselineError::Diverged(format!(
-                "loss is {l} at step {step}; lower learning_rate"
-            )));
-        }
-        let done = step + 1;
-        log.record(done, l, on_progress);
-        if log.checkpoint_due(done, cfg.checkpoint_every) {
-            let all = combined_adam(&vs, &[&adam_p, &adam_i, &adam_s], adam_p.t);
-            log.save_checkpoint(
-                run_dir,
-                &CheckpointParts {
-                    step: done,
-                    meta: &meta,
-                    model: &vs,
-                    ema: Some(ema.shadow()),
-                    adam: &all,
-                },
-            )?;
+        self.ema
+            .step(step, &self.vs)
+            .map_err(|e| BaselineError::Config(format!("EMA: {e}")))?;
+        Ok(loss.double_value(&[]))
+    }
+
+    fn diverged(&self, message: String) -> BaselineError {
+        BaselineError::Diverged(message)
+    }
+
+    fn weights(&self) -> Weights<'_> {
+        Weights {
+            model: &self.vs,
+            ema: Some(self.ema.shadow()),
+            adam: AdamRef::Owned(combined_adam(
+                &self.vs,
+                &[&self.adam_p, &self.adam_i, &self.adam_s],
+                self.adam_p.t,
+            )),
         }
     }
-    Ok(log.finish())
 }
 
 /// A trained MODULI planner acting for a batch of preferences.

@@ -5,7 +5,7 @@
 use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
 use diffmorl_data::{collect, CollectConfig, Dataset};
 use diffmorl_eval::{known_front, run_episodes, Agent};
-use diffmorl_nets::checkpoint::TrainProgress;
+use diffmorl_train::checkpoint::TrainProgress;
 
 /// The task with a known front.
 pub const ENV: &str = "MO-LQR-2obj";

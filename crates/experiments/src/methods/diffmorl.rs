@@ -3,8 +3,8 @@
 
 use std::path::Path;
 
-use diffmorl_nets::checkpoint::{TrainOutcome, TrainProgress};
 use diffmorl_planner::{DiffmorlPlanner, PlannerConfig};
+use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 use tch::Device;
 
 use crate::method::{resolve, resolve_json, Method, OpenedRun, TrainRequest};

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use diffmorl_baselines::mlp_policy::{self, MlpPolicy, MlpPolicyConfig, PolicyKind};
-use diffmorl_nets::checkpoint::{TrainOutcome, TrainProgress};
+use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 use tch::Device;
 
 use crate::method::{refuse_sampling, resolve, resolve_json, Method, OpenedRun, TrainRequest};

@@ -8,7 +8,7 @@ use std::path::Path;
 use diffmorl_core::config::RunConfig;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_eval::Agent;
-use diffmorl_nets::checkpoint::{TrainOutcome, TrainProgress};
+use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 use tch::Device;
 
 use crate::method::{refuse_sampling, resolve, resolve_json, Method, OpenedRun, TrainRequest};

@@ -64,7 +64,7 @@ pub struct CheckpointParts<'a, M> {
     /// EMA weights by variable name, for algorithms that keep an average.
     pub ema: Option<&'a BTreeMap<String, Tensor>>,
     /// Optimiser.
-    pub adam: &'a crate::optim::Adam,
+    pub adam: &'a diffmorl_nets::optim::Adam,
 }
 
 /// Writes a checkpoint atomically to `run_dir/checkpoint.safetensors`, replacing the
@@ -315,7 +315,7 @@ pub fn read_log(run_dir: &Path, upto: usize) -> Vec<(usize, f64)> {
 /// Restores Adam's moments and step count from a checkpoint.
 pub fn restore_adam<M>(
     ckpt: &Checkpoint<M>,
-    adam: &mut crate::optim::Adam,
+    adam: &mut diffmorl_nets::optim::Adam,
     device: Device,
 ) -> Result<(), CheckpointError> {
     let _g = tch::no_grad_guard();
@@ -486,7 +486,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let vs = VarStore::new(Device::Cpu);
         let w = vs.root().zeros("w", &[2, 3]);
-        let adam = crate::optim::Adam::new(vec![("w".to_string(), w)], 1e-3);
+        let adam = diffmorl_nets::optim::Adam::new(vec![("w".to_string(), w)], 1e-3);
         let mut log = LossLog::new(Vec::new(), 0, 4, 2);
         for done in 1..=4 {
             log.record(done, done as f64, &mut |_| {});

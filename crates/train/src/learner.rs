@@ -1,0 +1,296 @@
+//! The one training loop: every method's `train` builds its networks and data, restores
+//! a checkpoint with [`restore`], and hands a [`TrainStep`] to [`fit`], which runs the
+//! steps, checks the loss, logs it, reports progress and writes checkpoints (with the
+//! loss log beside them) on one schedule. A resumed run continues at its checkpoint's
+//! step with the same per-step seeds, so it reproduces an uninterrupted one bit for bit.
+
+use std::collections::BTreeMap;
+use std::ops::Deref;
+use std::path::Path;
+
+use diffmorl_nets::optim::Adam;
+use serde::Serialize;
+use tch::nn::VarStore;
+use tch::{Device, Tensor};
+
+use crate::checkpoint::{
+    self, Checkpoint, CheckpointError, CheckpointParts, LossLog, TrainOutcome, TrainProgress,
+};
+
+/// The optimiser state a checkpoint holds: the algorithm's own Adam, or one built for the
+/// checkpoint from several (CQL(P)'s actor, critic and temperature; MODULI's phases).
+pub enum AdamRef<'a> {
+    /// The algorithm's only optimiser.
+    Borrowed(&'a Adam),
+    /// Several optimisers merged for the checkpoint.
+    Owned(Adam),
+}
+
+impl Deref for AdamRef<'_> {
+    type Target = Adam;
+    fn deref(&self) -> &Adam {
+        match self {
+            AdamRef::Borrowed(a) => a,
+            AdamRef::Owned(a) => a,
+        }
+    }
+}
+
+/// What goes into a checkpoint besides the step and the metadata.
+pub struct Weights<'a> {
+    /// Live weights (every network of the method, by variable name).
+    pub model: &'a VarStore,
+    /// The exponential average, for methods that plan with one.
+    pub ema: Option<&'a BTreeMap<String, Tensor>>,
+    /// Optimiser moments.
+    pub adam: AdamRef<'a>,
+}
+
+/// One algorithm's training state as the loop sees it.
+pub trait TrainStep {
+    /// The algorithm's error type.
+    type Error: From<CheckpointError>;
+
+    /// Runs optimisation step `step` (0-based; the same step of a resumed run draws the
+    /// same batch and noise) and returns the loss to log. A step with several losses
+    /// checks the ones not logged itself and returns its divergence error.
+    fn step(&mut self, step: usize) -> Result<f64, Self::Error>;
+
+    /// The algorithm's error for a logged loss that is not finite.
+    fn diverged(&self, message: String) -> Self::Error;
+
+    /// The weights and optimiser state to checkpoint now.
+    fn weights(&self) -> Weights<'_>;
+}
+
+/// Where a run starts and ends and how often it logs and checkpoints.
+#[derive(Debug, Clone)]
+pub struct Schedule {
+    /// First step to run (the checkpoint's step when resuming, else 0).
+    pub start: usize,
+    /// Steps of the whole run.
+    pub total: usize,
+    /// Mean loss logged every this many steps.
+    pub log_every: usize,
+    /// Checkpoint every this many steps (and after the last).
+    pub checkpoint_every: usize,
+    /// The loss log of the steps before `start` (from [`restore`]).
+    pub history: Vec<(usize, f64)>,
+}
+
+/// Runs `learner` from `schedule.start` to `schedule.total` in `run_dir`, writing
+/// checkpoints with `meta` (see [`crate::checkpoint`] for the layout).
+pub fn fit<S: TrainStep, M: Serialize>(
+    learner: &mut S,
+    meta: &M,
+    run_dir: &Path,
+    schedule: Schedule,
+    on_progress: &mut dyn FnMut(&TrainProgress),
+) -> Result<TrainOutcome, S::Error> {
+    let Schedule {
+        start,
+        total,
+        log_every,
+        checkpoint_every,
+        history,
+    } = schedule;
+    let mut log = LossLog::new(history, start, total, log_every);
+    for step in start..total {
+        let loss = learner.step(step)?;
+        if !loss.is_finite() {
+            return Err(learner.diverged(format!(
+                "loss is {loss} at step {step}; lower learning_rate"
+            )));
+        }
+        let done = step + 1;
+        log.record(done, loss, on_progress);
+        if log.checkpoint_due(done, checkpoint_every) {
+            let w = learner.weights();
+            log.save_checkpoint(
+                run_dir,
+                &CheckpointParts {
+                    step: done,
+                    meta,
+                    model: w.model,
+                    ema: w.ema,
+                    adam: &w.adam,
+                },
+            )?;
+        }
+    }
+    Ok(log.finish())
+}
+
+/// The resume head: loads `previous`'s live weights into `vs` and its moments into each
+/// of `adams`, and returns its step and loss history (step 0 and none for a new run).
+/// Methods with an average load it (`previous.load_into("ema", …)`) before this call,
+/// since the average is built from the store's weights.
+pub fn restore<M>(
+    previous: Option<&Checkpoint<M>>,
+    run_dir: &Path,
+    vs: &mut VarStore,
+    adams: &mut [&mut Adam],
+    device: Device,
+) -> Result<(usize, Vec<(usize, f64)>), CheckpointError> {
+    let Some(p) = previous else {
+        return Ok((0, Vec::new()));
+    };
+    p.load_into("model", vs)?;
+    for adam in adams.iter_mut() {
+        checkpoint::restore_adam(p, adam, device)?;
+    }
+    Ok((p.step, checkpoint::read_log(run_dir, p.step)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::Kind;
+
+    /// Fits w to 3 by gradient descent on (w − 3)²; `poison` makes one step's loss NaN.
+    struct Quadratic {
+        vs: VarStore,
+        w: Tensor,
+        adam: Adam,
+        poison: Option<usize>,
+        seen: Vec<usize>,
+    }
+
+    impl Quadratic {
+        fn new(poison: Option<usize>) -> Self {
+            let vs = VarStore::new(Device::Cpu);
+            let w = vs.root().zeros("w", &[1]);
+            let adam = Adam::new(vec![("w".to_string(), w.shallow_clone())], 0.1);
+            Self {
+                vs,
+                w,
+                adam,
+                poison,
+                seen: Vec::new(),
+            }
+        }
+    }
+
+    impl TrainStep for Quadratic {
+        type Error = CheckpointError;
+        fn step(&mut self, step: usize) -> Result<f64, CheckpointError> {
+            self.seen.push(step);
+            let loss = (&self.w - 3.0).square().sum(Kind::Float);
+            self.adam.zero_grad();
+            loss.backward();
+            self.adam.step();
+            if self.poison == Some(step) {
+                return Ok(f64::NAN);
+            }
+            Ok(loss.double_value(&[]))
+        }
+        fn diverged(&self, message: String) -> CheckpointError {
+            CheckpointError(format!("diverged: {message}"))
+        }
+        fn weights(&self) -> Weights<'_> {
+            Weights {
+                model: &self.vs,
+                ema: None,
+                adam: AdamRef::Borrowed(&self.adam),
+            }
+        }
+    }
+
+    fn schedule(start: usize, total: usize, history: Vec<(usize, f64)>) -> Schedule {
+        Schedule {
+            start,
+            total,
+            log_every: 2,
+            checkpoint_every: 3,
+            history,
+        }
+    }
+
+    #[test]
+    fn a_run_stopped_and_resumed_equals_one_run_through() {
+        let dir = tempfile::tempdir().unwrap();
+        let meta = serde_json::json!({"algo": "quadratic"});
+        let (one, two) = (dir.path().join("one"), dir.path().join("two"));
+        std::fs::create_dir_all(&one).unwrap();
+        std::fs::create_dir_all(&two).unwrap();
+        let mut through = Quadratic::new(None);
+        let full = fit(
+            &mut through,
+            &meta,
+            &one,
+            schedule(0, 10, vec![]),
+            &mut |_| {},
+        )
+        .unwrap();
+        // Stop after 6 steps (a checkpoint falls on 6), then resume from the checkpoint.
+        let mut first = Quadratic::new(None);
+        fit(&mut first, &meta, &two, schedule(0, 6, vec![]), &mut |_| {}).unwrap();
+        let ckpt: Checkpoint<serde_json::Value> = Checkpoint::load(&two).unwrap();
+        let mut resumed = Quadratic::new(None);
+        let (start, history) = restore(
+            Some(&ckpt),
+            &two,
+            &mut resumed.vs,
+            &mut [&mut resumed.adam],
+            Device::Cpu,
+        )
+        .unwrap();
+        assert_eq!(start, 6);
+        let rest = fit(
+            &mut resumed,
+            &meta,
+            &two,
+            schedule(start, 10, history),
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(resumed.seen, (6..10).collect::<Vec<_>>());
+        assert_eq!(rest.step, 10);
+        assert_eq!(rest.history, full.history);
+        assert_eq!(
+            Vec::<f32>::try_from(&resumed.w).unwrap(),
+            Vec::<f32>::try_from(&through.w).unwrap()
+        );
+        assert_eq!(
+            checkpoint::read_log(&one, 10),
+            checkpoint::read_log(&two, 10)
+        );
+    }
+
+    #[test]
+    fn a_non_finite_loss_stops_the_run_with_the_algorithms_error_and_no_checkpoint_after_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let meta = serde_json::json!({"algo": "quadratic"});
+        let mut q = Quadratic::new(Some(4));
+        let e = fit(
+            &mut q,
+            &meta,
+            dir.path(),
+            schedule(0, 10, vec![]),
+            &mut |_| {},
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(e, "diverged: loss is NaN at step 4; lower learning_rate");
+        let ckpt: Checkpoint<serde_json::Value> = Checkpoint::load(dir.path()).unwrap();
+        assert_eq!(
+            ckpt.step, 3,
+            "the last checkpoint is the one before the bad step"
+        );
+    }
+
+    #[test]
+    fn progress_is_reported_per_log_window_and_at_the_end() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut steps = Vec::new();
+        fit(
+            &mut Quadratic::new(None),
+            &serde_json::json!({}),
+            dir.path(),
+            schedule(0, 5, vec![]),
+            &mut |p| steps.push((p.step, p.total)),
+        )
+        .unwrap();
+        assert_eq!(steps, vec![(2, 5), (4, 5), (5, 5)]);
+    }
+}
