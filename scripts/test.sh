@@ -12,6 +12,8 @@ export LD_LIBRARY_PATH="$PWD/.deps/libtorch/lib:$PWD/.deps/cuda-lib:$PWD/.deps/m
 # would steal them from each other.
 export OMP_WAIT_POLICY=PASSIVE
 cargo test --release --workspace "$@"
+# The minimal library example (ARCHITECTURE.md) builds and runs, and its plans follow ω.
+cargo run --release -p diffmorl-experiments --example minimal
 # The MuJoCo part is a feature: the environment and data crates also build and pass their
 # tests without it (registry of the built-in tasks only).
 cargo test --release -p diffmorl-envs -p diffmorl-data --lib "$@"
