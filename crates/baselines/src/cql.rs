@@ -670,12 +670,13 @@ pub fn train(
         critic: adam_over(&vs, &["q1.", "q2."], cfg.critic_lr),
         alpha: adam_over(&vs, &["log_alpha"], cfg.policy_lr),
     };
-    let (start, history) = diffmorl_train::restore(
+    let schedule = diffmorl_train::restore(
         previous.as_ref(),
         run_dir,
         &mut vs,
         &mut [&mut opt.actor, &mut opt.critic, &mut opt.alpha],
         device,
+        Schedule::new(cfg.train_steps, cfg.log_every, cfg.checkpoint_every),
     )?;
     let mut learner = CqlStep {
         cfg,
@@ -685,13 +686,6 @@ pub fn train(
         opt,
         dims,
         device,
-    };
-    let schedule = Schedule {
-        start,
-        total: cfg.train_steps,
-        log_every: cfg.log_every,
-        checkpoint_every: cfg.checkpoint_every,
-        history,
     };
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }
@@ -731,19 +725,12 @@ impl TrainStep for CqlStep<'_> {
         Ok(l.bellman)
     }
 
-    fn diverged(&self, message: String) -> BaselineError {
-        BaselineError::Diverged(message)
-    }
-
     fn weights(&self) -> Weights<'_> {
+        let adam = merged_adam(&[&self.opt.actor, &self.opt.critic, &self.opt.alpha]);
         Weights {
             model: &self.vs,
             ema: None,
-            adam: AdamRef::Owned(merged_adam(&[
-                &self.opt.actor,
-                &self.opt.critic,
-                &self.opt.alpha,
-            ])),
+            adam: AdamRef::Owned(adam),
         }
     }
 }

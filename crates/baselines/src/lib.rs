@@ -53,3 +53,9 @@ impl From<diffmorl_core::config::ConfigError> for BaselineError {
         Self::Config(e.0)
     }
 }
+
+impl From<diffmorl_train::Diverged> for BaselineError {
+    fn from(e: diffmorl_train::Diverged) -> Self {
+        Self::Diverged(e.0)
+    }
+}

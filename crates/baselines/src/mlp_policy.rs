@@ -46,7 +46,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
-use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
+use diffmorl_train::{Schedule, TrainStep, Weights};
 
 /// Which MLP-policy baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -299,12 +299,13 @@ pub fn train(
     params.sort_by(|a, b| a.0.cmp(&b.0));
     let mut adam = Adam::new(params, cfg.learning_rate);
     adam.weight_decay = cfg.weight_decay;
-    let (start, history) = diffmorl_train::restore(
+    let schedule = diffmorl_train::restore(
         previous.as_ref(),
         run_dir,
         &mut vs,
         &mut [&mut adam],
         device,
+        Schedule::new(cfg.train_steps, cfg.log_every, cfg.checkpoint_every),
     )?;
     let mut learner = MlpPolicyStep {
         kind,
@@ -316,13 +317,6 @@ pub fn train(
         stream: SeedStream::new(cfg.seed, "bc-batch"),
         dims: (o, u, n),
         device,
-    };
-    let schedule = Schedule {
-        start,
-        total: cfg.train_steps,
-        log_every: cfg.log_every,
-        checkpoint_every: cfg.checkpoint_every,
-        history,
     };
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }
@@ -382,16 +376,8 @@ impl TrainStep for MlpPolicyStep<'_> {
         Ok(loss.double_value(&[]))
     }
 
-    fn diverged(&self, message: String) -> BaselineError {
-        BaselineError::Diverged(message)
-    }
-
     fn weights(&self) -> Weights<'_> {
-        Weights {
-            model: &self.vs,
-            ema: None,
-            adam: AdamRef::Borrowed(&self.adam),
-        }
+        Weights::plain(&self.vs, &self.adam)
     }
 }
 

@@ -133,7 +133,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
-use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
+use diffmorl_train::{Schedule, TrainStep, Weights};
 
 /// The `--algo` name and checkpoint `algo` of this baseline.
 pub const ALGO: &str = "modt";
@@ -562,12 +562,13 @@ pub fn train(
     let params: Vec<Tensor> = named.iter().map(|(_, t)| t.shallow_clone()).collect();
     let mut adam = Adam::new(named, cfg.learning_rate);
     adam.weight_decay = cfg.weight_decay;
-    let (start, history) = diffmorl_train::restore(
+    let schedule = diffmorl_train::restore(
         previous.as_ref(),
         run_dir,
         &mut vs,
         &mut [&mut adam],
         device,
+        Schedule::new(cfg.train_steps, cfg.log_every, cfg.checkpoint_every),
     )?;
     let mut learner = ModtStep {
         cfg,
@@ -578,13 +579,6 @@ pub fn train(
         adam,
         dims: (o, u, n, k),
         device,
-    };
-    let schedule = Schedule {
-        start,
-        total: cfg.train_steps,
-        log_every: cfg.log_every,
-        checkpoint_every: cfg.checkpoint_every,
-        history,
     };
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }
@@ -637,16 +631,8 @@ impl TrainStep for ModtStep<'_> {
         Ok(loss.double_value(&[]))
     }
 
-    fn diverged(&self, message: String) -> BaselineError {
-        BaselineError::Diverged(message)
-    }
-
     fn weights(&self) -> Weights<'_> {
-        Weights {
-            model: &self.vs,
-            ema: None,
-            adam: AdamRef::Borrowed(&self.adam),
-        }
+        Weights::plain(&self.vs, &self.adam)
     }
 }
 

@@ -85,3 +85,9 @@ fn cuda(i: usize) -> Result<tch::Device, PlannerError> {
         ))
     }
 }
+
+impl From<diffmorl_train::Diverged> for PlannerError {
+    fn from(e: diffmorl_train::Diverged) -> Self {
+        Self::Diverged(e.0)
+    }
+}

@@ -120,20 +120,14 @@ pub fn train(
         p.load_into("ema", &mut learner.vs)?;
         learner.ema = Ema::new(&learner.vs, cfg.ema.clone())?;
     }
-    let (start, history) = diffmorl_train::restore(
+    let schedule = diffmorl_train::restore(
         previous.as_ref(),
         run_dir,
         &mut learner.vs,
         &mut [&mut learner.adam],
         device,
+        Schedule::new(cfg.train_steps, cfg.log_every, cfg.checkpoint_every),
     )?;
-    let schedule = Schedule {
-        start,
-        total: cfg.train_steps,
-        log_every: cfg.log_every,
-        checkpoint_every: cfg.checkpoint_every,
-        history,
-    };
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }
 
@@ -224,15 +218,7 @@ impl TrainStep for DiffmorlStep<'_> {
         Ok(loss.double_value(&[]))
     }
 
-    fn diverged(&self, message: String) -> PlannerError {
-        PlannerError::Diverged(message)
-    }
-
     fn weights(&self) -> Weights<'_> {
-        Weights {
-            model: &self.vs,
-            ema: Some(self.ema.shadow()),
-            adam: AdamRef::Borrowed(&self.adam),
-        }
+        Weights::with_ema(&self.vs, self.ema.shadow(), AdamRef::Borrowed(&self.adam))
     }
 }

@@ -36,6 +36,12 @@ impl Deref for AdamRef<'_> {
     }
 }
 
+/// A logged loss that is not finite; each method's error type converts it into its own
+/// divergence variant.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct Diverged(pub String);
+
 /// What goes into a checkpoint besides the step and the metadata.
 pub struct Weights<'a> {
     /// Live weights (every network of the method, by variable name).
@@ -46,25 +52,46 @@ pub struct Weights<'a> {
     pub adam: AdamRef<'a>,
 }
 
+impl<'a> Weights<'a> {
+    /// One store and one optimiser, no average.
+    pub fn plain(model: &'a VarStore, adam: &'a Adam) -> Self {
+        Self {
+            model,
+            ema: None,
+            adam: AdamRef::Borrowed(adam),
+        }
+    }
+
+    /// One store, its exponential average and optimiser state `adam`.
+    pub fn with_ema(
+        model: &'a VarStore,
+        ema: &'a BTreeMap<String, Tensor>,
+        adam: AdamRef<'a>,
+    ) -> Self {
+        Self {
+            model,
+            ema: Some(ema),
+            adam,
+        }
+    }
+}
+
 /// One algorithm's training state as the loop sees it.
 pub trait TrainStep {
     /// The algorithm's error type.
-    type Error: From<CheckpointError>;
+    type Error: From<CheckpointError> + From<Diverged>;
 
     /// Runs optimisation step `step` (0-based; the same step of a resumed run draws the
     /// same batch and noise) and returns the loss to log. A step with several losses
     /// checks the ones not logged itself and returns its divergence error.
     fn step(&mut self, step: usize) -> Result<f64, Self::Error>;
 
-    /// The algorithm's error for a logged loss that is not finite.
-    fn diverged(&self, message: String) -> Self::Error;
-
     /// The weights and optimiser state to checkpoint now.
     fn weights(&self) -> Weights<'_>;
 }
 
 /// Where a run starts and ends and how often it logs and checkpoints.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Schedule {
     /// First step to run (the checkpoint's step when resuming, else 0).
     pub start: usize,
@@ -76,6 +103,19 @@ pub struct Schedule {
     pub checkpoint_every: usize,
     /// The loss log of the steps before `start` (from [`restore`]).
     pub history: Vec<(usize, f64)>,
+}
+
+impl Schedule {
+    /// A new run of `total` steps (start 0, no history; [`restore`] moves the start).
+    pub fn new(total: usize, log_every: usize, checkpoint_every: usize) -> Self {
+        Self {
+            start: 0,
+            total,
+            log_every,
+            checkpoint_every,
+            history: Vec::new(),
+        }
+    }
 }
 
 /// Runs `learner` from `schedule.start` to `schedule.total` in `run_dir`, writing
@@ -98,9 +138,10 @@ pub fn fit<S: TrainStep, M: Serialize>(
     for step in start..total {
         let loss = learner.step(step)?;
         if !loss.is_finite() {
-            return Err(learner.diverged(format!(
+            return Err(Diverged(format!(
                 "loss is {loss} at step {step}; lower learning_rate"
-            )));
+            ))
+            .into());
         }
         let done = step + 1;
         log.record(done, loss, on_progress);
@@ -122,24 +163,30 @@ pub fn fit<S: TrainStep, M: Serialize>(
 }
 
 /// The resume head: loads `previous`'s live weights into `vs` and its moments into each
-/// of `adams`, and returns its step and loss history (step 0 and none for a new run).
-/// Methods with an average load it (`previous.load_into("ema", …)`) before this call,
-/// since the average is built from the store's weights.
+/// of `adams`, and returns `schedule` starting at its step with its loss history
+/// (`schedule` unchanged for a new run). Methods with an average load it
+/// (`previous.load_into("ema", …)`) before this call, since the average is built from the
+/// store's weights.
 pub fn restore<M>(
     previous: Option<&Checkpoint<M>>,
     run_dir: &Path,
     vs: &mut VarStore,
     adams: &mut [&mut Adam],
     device: Device,
-) -> Result<(usize, Vec<(usize, f64)>), CheckpointError> {
+    schedule: Schedule,
+) -> Result<Schedule, CheckpointError> {
     let Some(p) = previous else {
-        return Ok((0, Vec::new()));
+        return Ok(schedule);
     };
     p.load_into("model", vs)?;
     for adam in adams.iter_mut() {
         checkpoint::restore_adam(p, adam, device)?;
     }
-    Ok((p.step, checkpoint::read_log(run_dir, p.step)))
+    Ok(Schedule {
+        start: p.step,
+        history: checkpoint::read_log(run_dir, p.step),
+        ..schedule
+    })
 }
 
 #[cfg(test)]
@@ -171,9 +218,17 @@ mod tests {
         }
     }
 
+    #[derive(Debug, thiserror::Error)]
+    enum QuadraticError {
+        #[error(transparent)]
+        Checkpoint(#[from] CheckpointError),
+        #[error("diverged: {0}")]
+        Diverged(#[from] Diverged),
+    }
+
     impl TrainStep for Quadratic {
-        type Error = CheckpointError;
-        fn step(&mut self, step: usize) -> Result<f64, CheckpointError> {
+        type Error = QuadraticError;
+        fn step(&mut self, step: usize) -> Result<f64, QuadraticError> {
             self.seen.push(step);
             let loss = (&self.w - 3.0).square().sum(Kind::Float);
             self.adam.zero_grad();
@@ -184,26 +239,13 @@ mod tests {
             }
             Ok(loss.double_value(&[]))
         }
-        fn diverged(&self, message: String) -> CheckpointError {
-            CheckpointError(format!("diverged: {message}"))
-        }
         fn weights(&self) -> Weights<'_> {
-            Weights {
-                model: &self.vs,
-                ema: None,
-                adam: AdamRef::Borrowed(&self.adam),
-            }
+            Weights::plain(&self.vs, &self.adam)
         }
     }
 
-    fn schedule(start: usize, total: usize, history: Vec<(usize, f64)>) -> Schedule {
-        Schedule {
-            start,
-            total,
-            log_every: 2,
-            checkpoint_every: 3,
-            history,
-        }
+    fn schedule(total: usize) -> Schedule {
+        Schedule::new(total, 2, 3)
     }
 
     #[test]
@@ -214,36 +256,24 @@ mod tests {
         std::fs::create_dir_all(&one).unwrap();
         std::fs::create_dir_all(&two).unwrap();
         let mut through = Quadratic::new(None);
-        let full = fit(
-            &mut through,
-            &meta,
-            &one,
-            schedule(0, 10, vec![]),
-            &mut |_| {},
-        )
-        .unwrap();
+        let full = fit(&mut through, &meta, &one, schedule(10), &mut |_| {}).unwrap();
         // Stop after 6 steps (a checkpoint falls on 6), then resume from the checkpoint.
         let mut first = Quadratic::new(None);
-        fit(&mut first, &meta, &two, schedule(0, 6, vec![]), &mut |_| {}).unwrap();
+        fit(&mut first, &meta, &two, schedule(6), &mut |_| {}).unwrap();
         let ckpt: Checkpoint<serde_json::Value> = Checkpoint::load(&two).unwrap();
         let mut resumed = Quadratic::new(None);
-        let (start, history) = restore(
+        let rest_schedule = restore(
             Some(&ckpt),
             &two,
             &mut resumed.vs,
             &mut [&mut resumed.adam],
             Device::Cpu,
+            schedule(10),
         )
         .unwrap();
-        assert_eq!(start, 6);
-        let rest = fit(
-            &mut resumed,
-            &meta,
-            &two,
-            schedule(start, 10, history),
-            &mut |_| {},
-        )
-        .unwrap();
+        assert_eq!(rest_schedule.start, 6);
+        assert_eq!(rest_schedule.history, checkpoint::read_log(&two, 6));
+        let rest = fit(&mut resumed, &meta, &two, rest_schedule, &mut |_| {}).unwrap();
         assert_eq!(resumed.seen, (6..10).collect::<Vec<_>>());
         assert_eq!(rest.step, 10);
         assert_eq!(rest.history, full.history);
@@ -262,15 +292,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let meta = serde_json::json!({"algo": "quadratic"});
         let mut q = Quadratic::new(Some(4));
-        let e = fit(
-            &mut q,
-            &meta,
-            dir.path(),
-            schedule(0, 10, vec![]),
-            &mut |_| {},
-        )
-        .unwrap_err()
-        .to_string();
+        let e = fit(&mut q, &meta, dir.path(), schedule(10), &mut |_| {})
+            .unwrap_err()
+            .to_string();
         assert_eq!(e, "diverged: loss is NaN at step 4; lower learning_rate");
         let ckpt: Checkpoint<serde_json::Value> = Checkpoint::load(dir.path()).unwrap();
         assert_eq!(
@@ -287,7 +311,7 @@ mod tests {
             &mut Quadratic::new(None),
             &serde_json::json!({}),
             dir.path(),
-            schedule(0, 5, vec![]),
+            schedule(5),
             &mut |p| steps.push((p.step, p.total)),
         )
         .unwrap();

@@ -11,4 +11,4 @@
 pub mod checkpoint;
 pub mod learner;
 
-pub use learner::{fit, restore, AdamRef, Schedule, TrainStep, Weights};
+pub use learner::{fit, restore, AdamRef, Diverged, Schedule, TrainStep, Weights};

@@ -835,10 +835,8 @@ pub fn train(
     };
     let schedule = Schedule {
         start,
-        total,
-        log_every: cfg.log_every,
-        checkpoint_every: cfg.checkpoint_every,
         history,
+        ..Schedule::new(total, cfg.log_every, cfg.checkpoint_every)
     };
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }
@@ -941,20 +939,10 @@ impl TrainStep for ModuliStep<'_> {
         Ok(loss.double_value(&[]))
     }
 
-    fn diverged(&self, message: String) -> BaselineError {
-        BaselineError::Diverged(message)
-    }
-
     fn weights(&self) -> Weights<'_> {
-        Weights {
-            model: &self.vs,
-            ema: Some(self.ema.shadow()),
-            adam: AdamRef::Owned(combined_adam(
-                &self.vs,
-                &[&self.adam_p, &self.adam_i, &self.adam_s],
-                self.adam_p.t,
-            )),
-        }
+        let adams = [&self.adam_p, &self.adam_i, &self.adam_s];
+        let adam = combined_adam(&self.vs, &adams, self.adam_p.t);
+        Weights::with_ema(&self.vs, self.ema.shadow(), AdamRef::Owned(adam))
     }
 }
 

@@ -3,16 +3,17 @@
 use diffmorl_baselines::cql::{self as method, CqlConfig};
 use diffmorl_baselines::BaselineError;
 
-use super::standard::StandardMethod;
+use super::fns::{opened, MethodFns};
 
 /// CQL(P) (`--algo cql`).
-pub static CQL: StandardMethod<CqlConfig, BaselineError> = StandardMethod {
+pub static CQL: MethodFns<CqlConfig, BaselineError> = MethodFns {
     name: "cql",
     label: "CQL(P)",
+    has_sampler: false,
     train: method::train,
-    load: |run, device| {
+    load: |run, device, _| {
         let p = method::CqlPolicy::load(run, device)?;
         let data = p.meta().data.clone();
-        Ok((Box::new(p), data))
+        Ok(opened(p, &data))
     },
 };

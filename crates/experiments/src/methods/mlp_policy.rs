@@ -1,77 +1,58 @@
 //! BC(P) and MORvS(P): PEDA's MLP policies, one mechanism with a parameter
 //! ([`PolicyKind`]), registered as two methods.
 
-use std::path::Path;
-
 use diffmorl_baselines::mlp_policy::{self, MlpPolicy, MlpPolicyConfig, PolicyKind};
-use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
-use tch::Device;
+use diffmorl_baselines::BaselineError;
 
-use crate::method::{refuse_sampling, resolve, resolve_json, Method, OpenedRun, TrainRequest};
-use crate::runs::{ConfigChoice, SamplingOverrides};
-use crate::ExperimentError;
-
-/// An MLP policy of one [`PolicyKind`].
-pub struct MlpPolicyMethod {
-    kind: PolicyKind,
-    label: &'static str,
-}
+use super::fns::{opened, MethodFns};
 
 /// BC(P) (`--algo bc`): behaviour cloning conditioned on the preference.
-pub static BC: MlpPolicyMethod = MlpPolicyMethod {
-    kind: PolicyKind::Bc,
+pub static BC: MethodFns<MlpPolicyConfig, BaselineError> = MethodFns {
+    name: "bc",
     label: "BC(P)",
+    has_sampler: false,
+    train: |cfg, data, name, run, resume, device, progress| {
+        mlp_policy::train(
+            PolicyKind::Bc,
+            cfg,
+            data,
+            name,
+            run,
+            resume,
+            device,
+            progress,
+        )
+    },
+    load: load_mlp_policy,
 };
 
 /// MORvS(P) (`--algo morvs`): BC(P) also conditioned on the weighted return-to-go.
-pub static MORVS: MlpPolicyMethod = MlpPolicyMethod {
-    kind: PolicyKind::Rvs,
+pub static MORVS: MethodFns<MlpPolicyConfig, BaselineError> = MethodFns {
+    name: "morvs",
     label: "MORvS(P)",
+    has_sampler: false,
+    train: |cfg, data, name, run, resume, device, progress| {
+        mlp_policy::train(
+            PolicyKind::Rvs,
+            cfg,
+            data,
+            name,
+            run,
+            resume,
+            device,
+            progress,
+        )
+    },
+    load: load_mlp_policy,
 };
 
-impl Method for MlpPolicyMethod {
-    fn name(&self) -> &'static str {
-        self.kind.algo()
-    }
-
-    fn label(&self) -> &'static str {
-        self.label
-    }
-
-    fn resolve_config(&self, choice: &ConfigChoice) -> Result<serde_json::Value, ExperimentError> {
-        resolve_json::<MlpPolicyConfig>(choice)
-    }
-
-    fn train(
-        &self,
-        r: &TrainRequest<'_>,
-        on_progress: &mut dyn FnMut(&TrainProgress),
-    ) -> Result<TrainOutcome, ExperimentError> {
-        let cfg: MlpPolicyConfig = resolve(r.config)?;
-        Ok(mlp_policy::train(
-            self.kind,
-            &cfg,
-            r.dataset,
-            r.dataset_name,
-            r.run_dir,
-            r.resume,
-            r.device,
-            on_progress,
-        )?)
-    }
-
-    fn load(
-        &self,
-        run: &Path,
-        device: Device,
-        sampling: &SamplingOverrides,
-    ) -> Result<OpenedRun, ExperimentError> {
-        refuse_sampling(self, run, sampling)?;
-        let p = MlpPolicy::load(run, device)?;
-        Ok(OpenedRun {
-            data: p.meta().data.clone(),
-            agent: Box::new(p),
-            sampling: serde_json::Value::Null,
-        })
-    }
+/// Either kind: the checkpoint records which.
+fn load_mlp_policy(
+    run: &std::path::Path,
+    device: tch::Device,
+    _: &crate::runs::SamplingOverrides,
+) -> Result<crate::method::OpenedRun, crate::ExperimentError> {
+    let p = MlpPolicy::load(run, device)?;
+    let data = p.meta().data.clone();
+    Ok(opened(p, &data))
 }

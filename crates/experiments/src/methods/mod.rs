@@ -7,10 +7,10 @@ use crate::method::Method;
 
 mod cql;
 mod diffmorl;
+mod fns;
 mod mlp_policy;
 mod modt;
 mod moduli;
-mod standard;
 
 /// Every method, in the order of the paper's tables (baselines, then DiffMORL); the
 /// report orders its columns by this list.
@@ -20,5 +20,5 @@ pub static REGISTRY: &[&dyn Method] = &[
     &mlp_policy::BC,
     &cql::CQL,
     &moduli::MODULI,
-    &diffmorl::Diffmorl,
+    &diffmorl::DIFFMORL,
 ];

@@ -3,16 +3,17 @@
 use diffmorl_baselines::modt::{self as method, ModtConfig};
 use diffmorl_baselines::BaselineError;
 
-use super::standard::StandardMethod;
+use super::fns::{opened, MethodFns};
 
 /// MODT(P) (`--algo modt`).
-pub static MODT: StandardMethod<ModtConfig, BaselineError> = StandardMethod {
+pub static MODT: MethodFns<ModtConfig, BaselineError> = MethodFns {
     name: "modt",
     label: "MODT(P)",
+    has_sampler: false,
     train: method::train,
-    load: |run, device| {
+    load: |run, device, _| {
         let p = method::Modt::load(run, device)?;
         let data = p.meta().data.clone();
-        Ok((Box::new(p), data))
+        Ok(opened(p, &data))
     },
 };

@@ -3,16 +3,17 @@
 use diffmorl_baselines::moduli::{self as method, ModuliConfig};
 use diffmorl_baselines::BaselineError;
 
-use super::standard::StandardMethod;
+use super::fns::{opened, MethodFns};
 
 /// MODULI (`--algo moduli`).
-pub static MODULI: StandardMethod<ModuliConfig, BaselineError> = StandardMethod {
+pub static MODULI: MethodFns<ModuliConfig, BaselineError> = MethodFns {
     name: "moduli",
     label: "MODULI",
+    has_sampler: false,
     train: method::train,
-    load: |run, device| {
+    load: |run, device, _| {
         let p = method::Moduli::load(run, device)?;
         let data = p.meta().data.clone();
-        Ok((Box::new(p), data))
+        Ok(opened(p, &data))
     },
 };

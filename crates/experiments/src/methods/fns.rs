@@ -1,7 +1,6 @@
-//! A method whose training and loading are plain functions of its crate (`train(&cfg,
-//! dataset, name, run_dir, resume, device, progress)` and `load(run, device)`), without
-//! sampler settings: the shape of MODT(P), CQL(P) and MODULI. Each of those is one
-//! `static` of [`StandardMethod`] in its own file.
+//! A method given by its crate's two functions, `train(&cfg, dataset, name, run_dir,
+//! resume, device, progress)` and a loader: the shape of every method here, so each is
+//! one `static` of [`MethodFns`] in its own file.
 
 use std::path::Path;
 
@@ -26,22 +25,34 @@ pub type TrainFn<C, E> = fn(
     &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, E>;
 
-/// The function that opens a run directory as an agent and its training data.
-pub type LoadFn<E> = fn(&Path, Device) -> Result<(Box<dyn Agent>, TrainingData), E>;
+/// The function that opens a run directory, with the sampler settings to apply.
+pub type LoadFn = fn(&Path, Device, &SamplingOverrides) -> Result<OpenedRun, ExperimentError>;
 
-/// A method given by its names and its crate's two functions.
-pub struct StandardMethod<C: 'static, E: 'static> {
+/// A method given by its names and its crate's functions.
+pub struct MethodFns<C: 'static, E: 'static> {
     /// `--algo` name.
     pub name: &'static str,
     /// Table label.
     pub label: &'static str,
+    /// Whether it has sampler settings that `eval --sampler/--steps/--guidance/
+    /// --temperature` may replace (others refuse them).
+    pub has_sampler: bool,
     /// Trains.
     pub train: TrainFn<C, E>,
     /// Opens a run.
-    pub load: LoadFn<E>,
+    pub load: LoadFn,
 }
 
-impl<C, E> Method for StandardMethod<C, E>
+/// A run opened as `agent` trained on `data`, without sampler settings to record.
+pub fn opened<A: Agent + 'static>(agent: A, data: &TrainingData) -> OpenedRun {
+    OpenedRun {
+        data: data.clone(),
+        agent: Box::new(agent),
+        sampling: serde_json::Value::Null,
+    }
+}
+
+impl<C, E> Method for MethodFns<C, E>
 where
     C: RunConfig + 'static,
     E: 'static,
@@ -82,12 +93,9 @@ where
         device: Device,
         sampling: &SamplingOverrides,
     ) -> Result<OpenedRun, ExperimentError> {
-        refuse_sampling(self, run, sampling)?;
-        let (agent, data) = (self.load)(run, device)?;
-        Ok(OpenedRun {
-            agent,
-            data,
-            sampling: serde_json::Value::Null,
-        })
+        if !self.has_sampler {
+            refuse_sampling(self, run, sampling)?;
+        }
+        (self.load)(run, device, sampling)
     }
 }
