@@ -216,23 +216,23 @@ fn replay_cmd(a: ReplayArgs) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     };
-    println!("| policy | recorded | replayed | ratio | length |");
-    println!("|---|---|---|---|---|");
+    let mut table =
+        diffmorl_core::markdown::Table::new(["policy", "recorded", "replayed", "ratio", "length"]);
     for r in &rows {
         let mark = if r.worst_deviation() > a.tolerance {
             " **"
         } else {
             ""
         };
-        println!(
-            "| {}{mark} | {} | {} | {} | {:.0} |",
-            r.policy,
+        table.row([
+            format!("{}{mark}", r.policy),
             fmt(&r.recorded, 1),
             fmt(&r.replayed, 1),
             fmt(&r.ratio, 3),
-            r.mean_length
-        );
+            format!("{:.0}", r.mean_length),
+        ]);
     }
+    print!("{table}");
     let worst = rows.iter().map(|r| r.worst_deviation()).fold(0.0, f64::max);
     let median = {
         let mut d: Vec<f64> = rows.iter().map(|r| r.worst_deviation()).collect();

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use diffmorl_core::markdown::Table;
 use diffmorl_core::{
     LackingRegion, OverwritePolicy, PreferenceBounds, PreferenceGrid, PreferenceKind,
     PreferenceSampler, SamplerKind,
@@ -168,7 +169,7 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
     };
     let hv_opt = reports[0].1.hv_optimal.expect("known front");
     let mut md = format!(
-        "# diffmorl demo: {ENV}, incomplete data (ω0 ∈ [0.4, 0.6] removed)\n\n{} trajectories collected ({} kept), {} training steps per model, {} preferences × {} seeds.\n\n| method | HV ↑ | HV / optimal | SP ↓ | RM lacking region ↓ | RM all ↓ | ‖G_opt − G‖₁ in lacking region ↓ | Spearman(ω_i, G_i) ↑ | ends: ‖G − G_opt‖₂ / span ↓ | train s |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "# diffmorl demo: {ENV}, incomplete data (ω0 ∈ [0.4, 0.6] removed)\n\n{} trajectories collected ({} kept), {} training steps per model, {} preferences × {} seeds.\n\n",
         complete.len(), incomplete.len(), a.steps, grid.len(), a.seeds
     );
     // Per objective, joined by " / ": ω0's and ω1's value.
@@ -178,18 +179,31 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
             .collect::<Vec<_>>()
             .join(" / ")
     };
+    let mut table = Table::new([
+        "method",
+        "HV ↑",
+        "HV / optimal",
+        "SP ↓",
+        "RM lacking region ↓",
+        "RM all ↓",
+        "‖G_opt − G‖₁ in lacking region ↓",
+        "Spearman(ω_i, G_i) ↑",
+        "ends: ‖G − G_opt‖₂ / span ↓",
+        "train s",
+    ]);
     for (label, r, secs) in &reports {
-        md += &format!(
-            "| {label} | {} | {:.3} | {} | {} | {} | {:.2} | {} | {} | {secs:.0} |\n",
+        table.row([
+            label.clone(),
             r.hv.display(),
-            r.hv.mean / hv_opt,
+            format!("{:.3}", r.hv.mean / hv_opt),
             r.sp.display(),
             r.rm_interpolation.map(|m| m.display()).unwrap_or_default(),
             r.rm_all.map(|m| m.display()).unwrap_or_default(),
-            interp(r),
+            format!("{:.2}", interp(r)),
             per_objective(&r.spearman),
             per_objective(r.end_distance.as_deref().unwrap_or_default()),
-        );
+            format!("{secs:.0}"),
+        ]);
     }
     let optimum = reports[0].1.setup.optimal.as_deref().expect("known front");
     let optimum_rho = diffmorl_metrics::spearman_per_objective(&reports[0].1.setup.prefs, optimum)?
@@ -197,14 +211,27 @@ pub fn demo_cmd(a: DemoArgs) -> anyhow::Result<()> {
         .map(|r| r.map_or("n/a".into(), |r| format!("{r:.3}")))
         .collect::<Vec<_>>()
         .join(" / ");
-    md += &format!(
-        "| Riccati optimum (exact) | {hv_opt:.4e} | 1.000 | | | | 0 | {optimum_rho} | 0 / 0 | |\n"
-    );
-    md += &format!(
-        "| behaviour data (incomplete) | {:.4e} | {:.3} | | | | | | | |\n",
-        reports[0].1.hv_dataset,
-        reports[0].1.hv_dataset / hv_opt
-    );
+    table.row([
+        "Riccati optimum (exact)".to_string(),
+        format!("{hv_opt:.4e}"),
+        "1.000".into(),
+        String::new(),
+        String::new(),
+        String::new(),
+        "0".into(),
+        optimum_rho,
+        "0 / 0".into(),
+        String::new(),
+    ]);
+    let hv_data = reports[0].1.hv_dataset;
+    let mut behaviour = vec![
+        "behaviour data (incomplete)".to_string(),
+        format!("{hv_data:.4e}"),
+        format!("{:.3}", hv_data / hv_opt),
+    ];
+    behaviour.resize(10, String::new());
+    table.row(behaviour);
+    md += &table.render();
     let (mt, ct) = (&reports[0].1, &reports[1].1);
     let (rm_mt, rm_ct) = (
         mt.rm_interpolation.map(|m| m.mean).unwrap_or(f64::NAN),

@@ -11,10 +11,12 @@
 //!   in-distribution / interpolation / extrapolation classification ([`PreferenceRegion`]).
 //! - [`seed`]: one master seed → independent, reproducible streams ([`SeedStream`]).
 //! - [`io`]: atomic writes (temp + rename) that never silently overwrite ([`write_atomic`]).
+//! - [`markdown`]: the one Markdown table formatter ([`markdown::Table`]).
 
 pub mod config;
 pub mod grid;
 pub mod io;
+pub mod markdown;
 pub mod preference;
 pub mod region;
 pub mod sampler;

@@ -454,55 +454,68 @@ impl EvalReport {
     pub fn to_markdown(&self) -> String {
         let s = &self.setup;
         let mut md = format!(
-            "# Evaluation: {} on {}\n\n{} preferences ({}), {} seed(s). HV reference [{}].\n\n| metric | mean ± s.e. |\n|---|---|\n",
+            "# Evaluation: {} on {}\n\n{} preferences ({}), {} seed(s). HV reference [{}].\n\n",
             s.agent,
             s.env_id,
             s.prefs.len(),
-            self.kind_counts.iter().map(|(k, v)| format!("{v} {k}")).collect::<Vec<_>>().join(", "),
+            self.kind_counts
+                .iter()
+                .map(|(k, v)| format!("{v} {k}"))
+                .collect::<Vec<_>>()
+                .join(", "),
             self.seeds.len(),
-            s.hv_reference.iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(", "),
+            s.hv_reference
+                .iter()
+                .map(|v| format!("{v}"))
+                .collect::<Vec<_>>()
+                .join(", "),
         );
-        md += &format!(
-            "| HV ↑ | {} |\n| SP ↓ | {} |\n",
-            self.hv.display(),
-            self.sp.display()
-        );
+        let mut t = diffmorl_core::markdown::Table::new(["metric", "mean ± s.e."]);
+        t.row(["HV ↑".to_string(), self.hv.display()]);
+        t.row(["SP ↓".to_string(), self.sp.display()]);
         match &self.rm_interpolation {
-            Some(rm) => md += &format!("| RM (lacking region) ↓ | {} |\n", rm.display()),
+            Some(rm) => {
+                t.row(["RM (lacking region) ↓".to_string(), rm.display()]);
+            }
             None if s.rm_reference_name.is_some() => {
-                md += "| RM (lacking region) ↓ | n/a (no preference in a lacking region) |\n"
+                t.row([
+                    "RM (lacking region) ↓",
+                    "n/a (no preference in a lacking region)",
+                ]);
             }
             None => {}
         }
         if let Some(rm) = &self.rm_all {
-            md += &format!("| RM (all) ↓ | {} |\n", rm.display());
+            t.row(["RM (all) ↓".to_string(), rm.display()]);
         }
-        md += &format!("| HV of the dataset | {:.4e} |\n", self.hv_dataset);
+        t.row([
+            "HV of the dataset".to_string(),
+            format!("{:.4e}", self.hv_dataset),
+        ]);
         if let Some(h) = self.hv_optimal {
-            md += &format!(
-                "| HV of the optimal front | {:.4e} |\n| HV / optimal | {:.4} |\n",
-                h,
-                self.hv.mean / h
-            );
+            t.row(["HV of the optimal front".to_string(), format!("{h:.4e}")]);
+            t.row([
+                "HV / optimal".to_string(),
+                format!("{:.4}", self.hv.mean / h),
+            ]);
         }
         if let Some(d) = &self.mean_optimal_distance {
-            md += &format!("| mean ‖G_opt − G‖₁ | {} |\n", d.display());
+            t.row(["mean ‖G_opt − G‖₁".to_string(), d.display()]);
         }
         let names = &s.objective_names;
         let name = |i: usize| names.get(i).cloned().unwrap_or_else(|| format!("{i}"));
+        let mean_se =
+            |m: &Option<MeanSe>| m.map_or("n/a".into(), |m| format!("{:.3} ± {:.3}", m.mean, m.se));
         for (i, rho) in self.spearman.iter().enumerate() {
-            md += &format!(
-                "| Spearman(ω{i}, G{i}) ({}) ↑ | {} |\n",
-                name(i),
-                rho.map_or("n/a".into(), |m| format!("{:.3} ± {:.3}", m.mean, m.se))
-            );
+            t.row([
+                format!("Spearman(ω{i}, G{i}) ({}) ↑", name(i)),
+                mean_se(rho),
+            ]);
         }
         for (i, d) in self.end_distance.iter().flatten().enumerate() {
-            md += &format!(
-                "| end ω = e{i}: ‖G − G_opt‖₂ / span ↓ | {} |\n",
-                d.map_or("n/a".into(), |m| format!("{:.3} ± {:.3}", m.mean, m.se))
-            );
+            t.row([format!("end ω = e{i}: ‖G − G_opt‖₂ / span ↓"), mean_se(d)]);
         }
+        md += &t.render();
         if let Some(name) = &s.rm_reference_name {
             md += &format!("\nRM reference: `{name}`.\n");
         }

@@ -120,18 +120,21 @@ impl FirstActionSummary {
                 .collect::<Vec<_>>()
                 .join(", ")
         };
-        let mut s = String::from(
-            "| ω | planned a_0 | optimal a_0 | ‖a − a*‖ / ‖a*‖ |\n|---|---|---|---|\n",
-        );
+        let mut table = diffmorl_core::markdown::Table::new([
+            "ω",
+            "planned a_0",
+            "optimal a_0",
+            "‖a − a*‖ / ‖a*‖",
+        ]);
         for r in &self.rows {
-            s += &format!(
-                "| {} | {} | {} | {:.3} |\n",
+            table.row([
                 fmt(&r.preference),
                 fmt(&r.planned),
                 fmt(&r.optimal),
-                r.relative_error
-            );
+                format!("{:.3}", r.relative_error),
+            ]);
         }
+        let mut s = table.render();
         s += &format!(
             "\nMean relative error {:.3}; spread of the planned first action over ω relative to the optimum's: {:.3} (0 = the same action for every ω).\n",
             self.mean_relative_error, self.spread_ratio

@@ -193,12 +193,19 @@ pub fn run_grid_case_study(
     )?;
     results.push(evaluate(&mut bc, "BC(P)", cfg.episodes_per_goal, cfg.seed)?);
 
-    let mut md = String::from("# Grid case study (paper Fig. 2)\n\nTotal-variation distance to the identity (lower is better).\n\n| method | in-distribution (g2, g4) | interpolation (g3) | extrapolation (g1, g5) |\n|---|---|---|---|\n");
+    let mut table = diffmorl_core::markdown::Table::new([
+        "method",
+        "in-distribution (g2, g4)",
+        "interpolation (g3)",
+        "extrapolation (g1, g5)",
+    ]);
     for r in &results {
-        md += &format!(
-            "| {} | {:.3} | {:.3} | {:.3} |\n",
-            r.method, r.in_distribution, r.interpolation, r.extrapolation
-        );
+        table.row([
+            r.method.clone(),
+            format!("{:.3}", r.in_distribution),
+            format!("{:.3}", r.interpolation),
+            format!("{:.3}", r.extrapolation),
+        ]);
         let name = if r.method == "DiffMORL" {
             "heatmap-diffmorl"
         } else {
@@ -210,6 +217,9 @@ pub fn run_grid_case_study(
         )
         .write(&out.join(name), &PlotOptions::default())?;
     }
+    let mut md = format!(
+        "# Grid case study (paper Fig. 2)\n\nTotal-variation distance to the identity (lower is better).\n\n{table}"
+    );
     md += &format!(
         "\n{} trajectories, {} requests per goal, DiffMORL {} steps (horizon {}), BC(P) {} steps.\n",
         data.len(),

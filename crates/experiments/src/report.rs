@@ -318,26 +318,19 @@ impl Table {
     /// The table as Markdown: best entry per row in bold, a "Best Count" row last.
     pub fn to_markdown(&self) -> String {
         let hv = self.metric == Metric::Hv;
-        let mut s = format!(
-            "### {} ({})\n\n| Env | Dataset |{} {} |\n|---|---|{}{}\n",
-            self.metric.name(),
-            if self.metric.higher_is_better() {
-                "higher is better"
-            } else {
-                "lower is better"
-            },
-            if hv { " B |" } else { "" },
-            self.columns.join(" | "),
-            if hv { "---|" } else { "" },
-            "---|".repeat(self.columns.len())
-        );
+        let mut header = vec!["Env".to_string(), "Dataset".to_string()];
+        if hv {
+            header.push("B".into());
+        }
+        header.extend(self.columns.iter().cloned());
+        let mut table = diffmorl_core::markdown::Table::new(header);
         for r in &self.rows {
-            s += &format!("| {} | {} |", r.env, r.dataset);
+            let mut row = vec![r.env.clone(), r.dataset.clone()];
             if hv {
-                s += &format!(" {} |", num(r.behaviour_hv));
+                row.push(num(r.behaviour_hv));
             }
             for (i, e) in r.entries.iter().enumerate() {
-                let text = match e {
+                row.push(match e {
                     Some((m, n)) => {
                         // One seed has no standard error: say so instead of printing ± 0.
                         let t = if *n < 2 {
@@ -352,16 +345,25 @@ impl Table {
                         }
                     }
                     None => "–".into(),
-                };
-                s += &format!(" {text} |");
+                });
             }
-            s += "\n";
+            table.row(row);
         }
-        s += &format!("| Best Count | |{}", if hv { " |" } else { "" });
-        for c in &self.best_count {
-            s += &format!(" {c} |");
+        let mut best = vec!["Best Count".to_string(), String::new()];
+        if hv {
+            best.push(String::new());
         }
-        s + "\n"
+        best.extend(self.best_count.iter().map(|c| c.to_string()));
+        table.row(best);
+        format!(
+            "### {} ({})\n\n{table}",
+            self.metric.name(),
+            if self.metric.higher_is_better() {
+                "higher is better"
+            } else {
+                "lower is better"
+            },
+        )
     }
 
     /// The table in long CSV form: `env,dataset,algorithm,metric,mean,se,seeds,best`.
@@ -446,7 +448,15 @@ pub fn write_report(
         csv += &t.to_csv_rows();
     }
     // Timing: what each column cost.
-    md += "### Cost\n\n| Env | Dataset | Algorithm | train steps | train steps/s | eval s |\n|---|---|---|---|---|---|\n";
+    md += "### Cost\n\n";
+    let mut cost = diffmorl_core::markdown::Table::new([
+        "Env",
+        "Dataset",
+        "Algorithm",
+        "train steps",
+        "train steps/s",
+        "eval s",
+    ]);
     let mut groups: BTreeMap<(String, String, String), Vec<&FinishedCell>> = BTreeMap::new();
     for c in cells {
         let k = &c.record.cell;
@@ -457,13 +467,22 @@ pub fn write_report(
     }
     for ((env, dataset, label), g) in &groups {
         let n = g.len() as f64;
-        md += &format!(
-            "| {env} | {dataset} | {label} | {} | {:.1} | {:.0} |\n",
-            g[0].record.train_steps,
-            g.iter().map(|c| c.record.train_steps_per_sec).sum::<f64>() / n,
-            g.iter().map(|c| c.record.eval_seconds).sum::<f64>() / n,
-        );
+        cost.row([
+            env.clone(),
+            dataset.clone(),
+            label.clone(),
+            g[0].record.train_steps.to_string(),
+            format!(
+                "{:.1}",
+                g.iter().map(|c| c.record.train_steps_per_sec).sum::<f64>() / n
+            ),
+            format!(
+                "{:.0}",
+                g.iter().map(|c| c.record.eval_seconds).sum::<f64>() / n
+            ),
+        ]);
     }
+    md += &cost.render();
     let mut figures = Vec::new();
     for ((_, dataset, label), g) in &groups {
         let mut by_hv = g.clone();

@@ -90,18 +90,24 @@ impl DiffmorlPlanner {
 
 /// The profile as a Markdown table.
 pub fn noise_levels_markdown(levels: &[NoiseLevel]) -> String {
-    let mut s = String::from(
-        "| k | ᾱ_k | first-action error ‖â − a‖² | condition effect ‖â(ω) − â(ω')‖² | effect / error |\n|---|---|---|---|---|\n",
-    );
+    let mut table = diffmorl_core::markdown::Table::new([
+        "k",
+        "ᾱ_k",
+        "first-action error ‖â − a‖²",
+        "condition effect ‖â(ω) − â(ω')‖²",
+        "effect / error",
+    ]);
     for l in levels {
-        s += &format!(
-            "| {} | {:.4} | {:.4} | {:.4} | {:.2} |\n",
-            l.step,
-            l.alpha_bar,
-            l.action_error,
-            l.condition_effect,
-            l.condition_effect / l.action_error.max(f64::MIN_POSITIVE)
-        );
+        table.row([
+            l.step.to_string(),
+            format!("{:.4}", l.alpha_bar),
+            format!("{:.4}", l.action_error),
+            format!("{:.4}", l.condition_effect),
+            format!(
+                "{:.2}",
+                l.condition_effect / l.action_error.max(f64::MIN_POSITIVE)
+            ),
+        ]);
     }
-    s
+    table.render()
 }
