@@ -5,9 +5,12 @@
 //!   figures from finished cells;
 //! - [`runs`]: one training run and one evaluation for every algorithm behind one
 //!   interface (what `diffmorl train` / `diffmorl eval` call);
-//! - [`grid`]: the grid case study (paper §5.2, Fig. 2).
+//! - [`grid`]: the grid case study (paper §5.2, Fig. 2);
+//! - [`demo`]: the README's demo (`diffmorl demo`);
+//! - [`method`] and [`methods`]: the interface every method implements and its registry.
 #![warn(missing_docs)]
 
+pub mod demo;
 pub mod diagnose;
 pub mod experiment;
 pub mod grid;
@@ -42,6 +45,9 @@ pub enum ExperimentError {
     /// Plots.
     #[error(transparent)]
     Plot(#[from] diffmorl_plot::PlotError),
+    /// Metrics.
+    #[error(transparent)]
+    Metrics(#[from] diffmorl_metrics::MetricsError),
     /// Anything else (names the file or setting).
     #[error("{0}")]
     Other(String),
