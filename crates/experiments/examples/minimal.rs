@@ -7,8 +7,8 @@
 //! ```
 //!
 //! Everything goes through the same calls as `diffmorl train` and `diffmorl eval`; the
-//! sizes are small enough for about a minute on two cores (the README's demo trains a
-//! larger network for longer).
+//! sizes are small (1 500 steps of a small U-Net; the README's demo trains a larger network
+//! for longer), a few minutes on two cores.
 
 use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
 use diffmorl_experiments::runs::{self, ConfigChoice, SamplingOverrides, TrainRequest};
