@@ -158,6 +158,11 @@ pub struct SeedResult {
     /// grid (`None` where ω_i does not vary); see [`diffmorl_metrics::spearman`].
     #[serde(default)]
     pub spearman: Vec<Option<f64>>,
+    /// The same over the preferences inside the data's preference support (the
+    /// in-distribution and interpolated ones): whether the agent follows ω where the data
+    /// shows how to; `None` where fewer than two such preferences vary ω_i.
+    #[serde(default)]
+    pub spearman_supported: Vec<Option<f64>>,
     /// Per objective i (known front only): at the grid preference closest to e_i, the
     /// distance ‖G − G*‖₂ to the optimal return as a fraction of the optimal front's
     /// span; see [`diffmorl_metrics::end_distances`].
@@ -193,6 +198,9 @@ pub struct EvalReport {
     /// Per objective, Spearman(ω_i, G_i) over seeds (seeds where it is defined).
     #[serde(default)]
     pub spearman: Vec<Option<MeanSe>>,
+    /// Per objective, Spearman(ω_i, G_i) inside the data's preference support, over seeds.
+    #[serde(default)]
+    pub spearman_supported: Vec<Option<MeanSe>>,
     /// Per objective, the end preference's distance to the optimum over seeds (known
     /// front only).
     #[serde(default)]
@@ -319,6 +327,7 @@ pub fn build_report(
             hv_by_kind,
             returns,
             spearman: Vec::new(),
+            spearman_supported: Vec::new(),
             end_distance: None,
         });
     }
@@ -348,6 +357,7 @@ pub fn build_report(
         seeds,
         setup,
         spearman: Vec::new(),
+        spearman_supported: Vec::new(),
         end_distance: None,
     };
     report.score_preference_following()?;
@@ -375,8 +385,19 @@ impl EvalReport {
     /// measures existed get them when read back through this.
     pub fn score_preference_following(&mut self) -> Result<(), EvalError> {
         let prefs = &self.setup.prefs;
+        let supported: Vec<usize> = (0..prefs.len())
+            .filter(|&i| self.kinds.get(i) != Some(&PreferenceKind::Extrapolation))
+            .collect();
+        let n_obj = self.setup.objective_names.len();
         for s in &mut self.seeds {
             s.spearman = spearman_per_objective(prefs, &s.returns)?;
+            s.spearman_supported = if supported.len() >= 2 {
+                let p: Vec<&[f64]> = supported.iter().map(|&i| prefs[i].as_slice()).collect();
+                let g: Vec<&[f64]> = supported.iter().map(|&i| s.returns[i].as_slice()).collect();
+                spearman_per_objective(&p, &g)?
+            } else {
+                vec![None; n_obj]
+            };
             s.end_distance = match &self.setup.optimal {
                 Some(opt) => Some(
                     end_distances(prefs, &s.returns, opt)?
@@ -389,6 +410,12 @@ impl EvalReport {
         }
         let rho: Vec<&[Option<f64>]> = self.seeds.iter().map(|s| s.spearman.as_slice()).collect();
         self.spearman = per_objective_summary(&rho);
+        let rho: Vec<&[Option<f64>]> = self
+            .seeds
+            .iter()
+            .map(|s| s.spearman_supported.as_slice())
+            .collect();
+        self.spearman_supported = per_objective_summary(&rho);
         self.end_distance = self.setup.optimal.as_ref().map(|_| {
             let ends: Vec<&[Option<f64>]> = self
                 .seeds
@@ -404,6 +431,12 @@ impl EvalReport {
     /// `None` if undefined for some objective.
     pub fn mean_spearman(&self) -> Option<f64> {
         mean_of_defined(&self.spearman)
+    }
+
+    /// Spearman(ω_i, G_i) inside the data's preference support, averaged over objectives
+    /// (as [`Self::mean_spearman`]).
+    pub fn mean_spearman_supported(&self) -> Option<f64> {
+        mean_of_defined(&self.spearman_supported)
     }
 
     /// Mean ‖G_opt − G‖₁ over the preferences of kind `kind`, averaged over seeds (known
@@ -512,6 +545,15 @@ impl EvalReport {
                 mean_se(rho),
             ]);
         }
+        for (i, rho) in self.spearman_supported.iter().enumerate() {
+            t.row([
+                format!(
+                    "Spearman(ω{i}, G{i}) inside the data's ω range ({}) ↑",
+                    name(i)
+                ),
+                mean_se(rho),
+            ]);
+        }
         for (i, d) in self.end_distance.iter().flatten().enumerate() {
             t.row([format!("end ω = e{i}: ‖G − G_opt‖₂ / span ↓"), mean_se(d)]);
         }
@@ -615,6 +657,50 @@ mod tests {
         assert!(back.spearman.is_empty());
         back.score_preference_following().unwrap();
         assert_eq!(back.mean_spearman(), Some(0.0));
+    }
+
+    #[test]
+    fn spearman_inside_the_data_range_ignores_the_extrapolated_preferences() {
+        // The data covers ω0 ∈ [0.25, 0.75]: five grid points inside, two on each side.
+        let prefs: Vec<Vec<f64>> = [0.0, 0.1, 0.3, 0.4, 0.5, 0.6, 0.7, 0.9, 1.0]
+            .iter()
+            .map(|&w| vec![w, 1.0 - w])
+            .collect();
+        // Follows ω inside the range; outside it returns what it does at the far end of the
+        // range's other side, so over the whole grid the order is broken.
+        let returns: Vec<Vec<f64>> = prefs
+            .iter()
+            .map(|p| {
+                let w = if (0.25..=0.75).contains(&p[0]) {
+                    p[0]
+                } else {
+                    1.0 - p[0]
+                };
+                vec![w, 1.0 - w]
+            })
+            .collect();
+        let without_front = |prefs: Vec<Vec<f64>>| EvalSetup {
+            optimal: None,
+            ..setup(prefs)
+        };
+        let rep = build_report(without_front(prefs), vec![(0, returns)]).unwrap();
+        assert_eq!(
+            rep.kinds
+                .iter()
+                .filter(|k| **k == PreferenceKind::Extrapolation)
+                .count(),
+            4
+        );
+        assert_eq!(rep.seeds[0].spearman_supported, vec![Some(1.0), Some(1.0)]);
+        assert_eq!(rep.mean_spearman_supported(), Some(1.0));
+        assert!(rep.mean_spearman().unwrap() < 0.5, "{:?}", rep.spearman);
+        assert!(rep
+            .to_markdown()
+            .contains("Spearman(ω0, G0) inside the data's ω range (a) ↑ | 1.000 ± 0.000"));
+        // Fewer than two preferences inside the range: undefined, not an error.
+        let two_outside = vec![vec![0.0, 1.0], vec![1.0, 0.0]];
+        let rep = build_report(without_front(two_outside.clone()), vec![(0, two_outside)]).unwrap();
+        assert_eq!(rep.mean_spearman_supported(), None);
     }
 
     #[test]

@@ -111,6 +111,9 @@ pub enum Metric {
     /// Spearman(ω_i, G_i) over the preference grid, averaged over objectives (higher is
     /// better: the return follows the preference).
     Spearman,
+    /// The same over the preferences inside the data's preference support (in-distribution
+    /// and interpolated): following ω where the data shows how to (higher is better).
+    SpearmanSupported,
     /// The end preferences' distance to the known optimum as a fraction of the front's
     /// span, averaged over objectives (MO-LQR; lower is better).
     EndDistance,
@@ -123,12 +126,13 @@ pub enum Metric {
 
 impl Metric {
     /// All metrics in table order.
-    pub const ALL: [Metric; 8] = [
+    pub const ALL: [Metric; 9] = [
         Metric::Hv,
         Metric::Sp,
         Metric::RmLacking,
         Metric::RmAll,
         Metric::Spearman,
+        Metric::SpearmanSupported,
         Metric::EndDistance,
         Metric::OptimalDistance,
         Metric::OptimalDistanceLacking,
@@ -142,6 +146,9 @@ impl Metric {
             Metric::RmLacking => "RM (lacking region)",
             Metric::RmAll => "RM (all)",
             Metric::Spearman => "Spearman(ω_i, G_i), mean over objectives",
+            Metric::SpearmanSupported => {
+                "Spearman(ω_i, G_i) inside the data's preference range, mean over objectives"
+            }
             Metric::EndDistance => "end preferences: ‖G − G_opt‖₂ / span, mean over objectives",
             Metric::OptimalDistance => "mean ‖G_opt − G‖₁",
             Metric::OptimalDistanceLacking => "mean ‖G_opt − G‖₁ in the lacking region",
@@ -149,7 +156,10 @@ impl Metric {
     }
 
     fn higher_is_better(self) -> bool {
-        matches!(self, Metric::Hv | Metric::Spearman)
+        matches!(
+            self,
+            Metric::Hv | Metric::Spearman | Metric::SpearmanSupported
+        )
     }
 
     /// The cell's value: the mean over its evaluation seeds.
@@ -160,6 +170,7 @@ impl Metric {
             Metric::RmLacking => r.rm_interpolation.map(|m| m.mean),
             Metric::RmAll => r.rm_all.map(|m| m.mean),
             Metric::Spearman => r.mean_spearman(),
+            Metric::SpearmanSupported => r.mean_spearman_supported(),
             Metric::EndDistance => r.mean_end_distance(),
             Metric::OptimalDistance => r.mean_optimal_distance.map(|m| m.mean),
             Metric::OptimalDistanceLacking => {
