@@ -301,7 +301,9 @@ fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
     if training {
         let batch = a.batch.unwrap_or(cfg.batch_size);
         cfg.batch_size = batch;
-        let data = synthetic_dataset(64, 200)?;
+        let mut data = synthetic_dataset(64, 200)?;
+        // A label for the run's provenance record; no environment is built from it.
+        data.meta_mut().env_id = Some("synthetic (HalfCheetah-shaped)".into());
         let described = TrainingData::describe(&data, "synthetic", cfg.state_scaling)?;
         // The step `train` runs (batch, mixup, condition dropout, loss, Adam, EMA), from
         // a step at which the paper preset's EMA is already averaging.
