@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # compare-builds.sh OLD_BINARY NEW_BINARY [OUT]: runs every method briefly on MO-LQR-2obj
-# (scripts/compare-builds.toml, about 2 minutes each on 2 cores) with both binaries, one
+# (scripts/compare-builds.toml, about 40 s each on an idle 2-core machine) with both binaries, one
 # libtorch thread each, and checks that every cell's training log, returns and HV are
 # equal bit for bit. Use it to show that a refactor changed no numbers on this machine
 # (floating-point results differ across CPUs and thread counts, so compare on one machine).
