@@ -55,7 +55,7 @@ fn lattice_size(n: usize, levels: usize) -> usize {
 
 impl PreferenceGrid {
     /// The default grid of PEDA's and MODULI's evaluations: 501 points for 2 objectives, 325 for 3; for other
-    /// counts a lattice of comparable density (1 objective: the single point [1]).
+    /// counts a lattice of comparable density (1 objective: the single point `[1]`).
     pub fn default_for(n_objectives: usize) -> Self {
         match n_objectives {
             0 | 1 => Self {
