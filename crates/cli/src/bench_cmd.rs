@@ -294,9 +294,6 @@ fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
         cfg.horizon = h;
     }
     let (o, u, n) = (17usize, 6usize, 2usize);
-    let vs = VarStore::new(device);
-    let (unet, diffusion) = build_model(&cfg, o, u, n, &vs)?;
-    let params = diffmorl_nets::num_parameters(&vs);
     let reps = a.reps.max(1);
     if training {
         let batch = a.batch.unwrap_or(cfg.batch_size);
@@ -308,6 +305,7 @@ fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
         // The step `train` runs (batch, mixup, condition dropout, loss, Adam, EMA), from
         // a step at which the paper preset's EMA is already averaging.
         let mut learner = diffmorl_planner::train::learner(&cfg, &data, &described, device)?;
+        let params = diffmorl_nets::num_parameters(learner.weights().model);
         let mut times = Vec::new();
         for step in 0..=reps {
             let t0 = Instant::now();
@@ -327,6 +325,9 @@ fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
             a.device
         );
     } else {
+        let vs = VarStore::new(device);
+        let (unet, diffusion) = build_model(&cfg, o, u, n, &vs)?;
+        let params = diffmorl_nets::num_parameters(&vs);
         let b = a.batch.unwrap_or(501) as i64;
         let opts = SampleOptions {
             sampler: cfg.sampler,

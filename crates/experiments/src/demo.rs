@@ -87,14 +87,7 @@ pub fn run_demo(
     hooks: &mut dyn DemoHooks,
 ) -> Result<String, ExperimentError> {
     let start = std::time::Instant::now();
-    if out.exists() {
-        return Err(ExperimentError::Other(format!(
-            "{} already exists; choose another --out",
-            out.display()
-        )));
-    }
-    std::fs::create_dir_all(out)
-        .map_err(|e| ExperimentError::Other(format!("{}: {e}", out.display())))?;
+    crate::create_fresh_dir(out)?;
     hooks.log(&format!("demo: writing everything to {}", out.display()));
 
     // 1–2. Data.

@@ -121,14 +121,7 @@ pub fn run_grid_case_study(
     out: &Path,
     log: &mut dyn FnMut(&str),
 ) -> Result<Vec<GridStudyResult>, ExperimentError> {
-    if out.exists() {
-        return Err(ExperimentError::Other(format!(
-            "{} already exists; choose another --out",
-            out.display()
-        )));
-    }
-    std::fs::create_dir_all(out)
-        .map_err(|e| ExperimentError::Other(format!("{}: {e}", out.display())))?;
+    crate::create_fresh_dir(out)?;
     let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))
         .map_err(|e| ExperimentError::Other(e.to_string()))?;
     let mut cc = CollectConfig::new(ENV, cfg.trajectories, cfg.seed, sampler);

@@ -52,3 +52,20 @@ pub enum ExperimentError {
     #[error("{0}")]
     Other(String),
 }
+
+/// Creates the output directory `out` of a whole pipeline (the demo, a case study),
+/// refusing one that exists so that no earlier results are mixed with new ones.
+pub(crate) fn create_fresh_dir(out: &std::path::Path) -> Result<(), ExperimentError> {
+    let io_err = |e: std::io::Error| ExperimentError::Other(format!("{}: {e}", out.display()));
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(io_err)?;
+    }
+    // One call that fails if the directory is there: no window between check and create.
+    std::fs::create_dir(out).map_err(|e| match e.kind() {
+        std::io::ErrorKind::AlreadyExists => ExperimentError::Other(format!(
+            "{} already exists; choose another --out",
+            out.display()
+        )),
+        _ => io_err(e),
+    })
+}

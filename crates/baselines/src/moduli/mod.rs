@@ -787,13 +787,11 @@ pub fn train(
         start_step: 0,
         update_every: 1,
     };
-    let ema_err =
-        |e: diffmorl_diffusion::DiffusionError| BaselineError::Config(format!("EMA: {e}"));
     let (ema, start, history) = match &previous {
         Some(p) => {
             // The average first (it seeds the EMA), then the live weights.
             load_store(p, &mut vs, "ema", "ema")?;
-            let ema = Ema::new(&vs, ema_cfg).map_err(ema_err)?;
+            let ema = Ema::new(&vs, ema_cfg).map_err(ema_error)?;
             load_store(p, &mut vs, "model", "model")?;
             for adam in [&mut adam_p, &mut adam_i, &mut adam_s] {
                 checkpoint::restore_adam(p, adam, device)?;
@@ -806,7 +804,7 @@ pub fn train(
             adam_s.t = p.step as i64 - base_done;
             (ema, p.step, checkpoint::read_log(run_dir, p.step))
         }
-        None => (Ema::new(&vs, ema_cfg).map_err(ema_err)?, 0, Vec::new()),
+        None => (Ema::new(&vs, ema_cfg).map_err(ema_error)?, 0, Vec::new()),
     };
     let u = meta.data.act_dim;
     let region = &meta.data.region;
@@ -839,6 +837,11 @@ pub fn train(
         ..Schedule::new(total, cfg.log_every, cfg.checkpoint_every)
     };
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
+}
+
+/// An EMA failure as MODULI's error.
+fn ema_error(e: diffmorl_diffusion::DiffusionError) -> BaselineError {
+    BaselineError::Config(format!("EMA: {e}"))
 }
 
 /// MODULI's optimisation step: planner and inverse dynamics for `train_steps`, then the
@@ -933,9 +936,7 @@ impl TrainStep for ModuliStep<'_> {
             self.adam_s.step();
             loss
         };
-        self.ema
-            .step(step, &self.vs)
-            .map_err(|e| BaselineError::Config(format!("EMA: {e}")))?;
+        self.ema.step(step, &self.vs).map_err(ema_error)?;
         Ok(loss.double_value(&[]))
     }
 

@@ -14,6 +14,6 @@ pub static CQL: MethodFns<CqlConfig, BaselineError> = MethodFns {
     load: |run, device, _| {
         let p = method::CqlPolicy::load(run, device)?;
         let data = p.meta().data.clone();
-        Ok(opened(p, &data))
+        Ok(opened(p, data))
     },
 };

@@ -44,9 +44,9 @@ pub struct MethodFns<C: 'static, E: 'static> {
 }
 
 /// A run opened as `agent` trained on `data`, without sampler settings to record.
-pub fn opened<A: Agent + 'static>(agent: A, data: &TrainingData) -> OpenedRun {
+pub fn opened<A: Agent + 'static>(agent: A, data: TrainingData) -> OpenedRun {
     OpenedRun {
-        data: data.clone(),
+        data,
         agent: Box::new(agent),
         sampling: serde_json::Value::Null,
     }

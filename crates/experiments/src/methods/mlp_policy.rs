@@ -54,5 +54,5 @@ fn load_mlp_policy(
 ) -> Result<crate::method::OpenedRun, crate::ExperimentError> {
     let p = MlpPolicy::load(run, device)?;
     let data = p.meta().data.clone();
-    Ok(opened(p, &data))
+    Ok(opened(p, data))
 }

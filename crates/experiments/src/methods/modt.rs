@@ -14,6 +14,6 @@ pub static MODT: MethodFns<ModtConfig, BaselineError> = MethodFns {
     load: |run, device, _| {
         let p = method::Modt::load(run, device)?;
         let data = p.meta().data.clone();
-        Ok(opened(p, &data))
+        Ok(opened(p, data))
     },
 };

@@ -14,6 +14,6 @@ pub static MODULI: MethodFns<ModuliConfig, BaselineError> = MethodFns {
     load: |run, device, _| {
         let p = method::Moduli::load(run, device)?;
         let data = p.meta().data.clone();
-        Ok(opened(p, &data))
+        Ok(opened(p, data))
     },
 };
