@@ -87,7 +87,7 @@ use diffmorl_diffusion::NoiseRng;
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::{Activation, Mlp, MlpConfig};
-use diffmorl_train::checkpoint::{self, Checkpoint, TrainOutcome, TrainProgress};
+use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
@@ -247,6 +247,8 @@ pub struct CqlMeta {
     /// The training data.
     pub data: TrainingData,
 }
+
+diffmorl_train::run_meta!(CqlMeta, CqlConfig);
 
 impl CqlMeta {
     fn policy_input(&self) -> usize {
@@ -583,23 +585,6 @@ fn train_step(
     }
 }
 
-/// Refuses a checkpoint of another algorithm by name, before its metadata is parsed as
-/// CQL(P)'s (which would fail on the first foreign field). A missing or unreadable file
-/// passes: opening it reports that with the file's name.
-fn ensure_cql(run: &Path, context: &str) -> Result<(), BaselineError> {
-    let Ok(meta) = checkpoint::read_meta_json(run) else {
-        return Ok(());
-    };
-    match meta.get("algo").and_then(|a| a.as_str()) {
-        Some(ALGO) => Ok(()),
-        other => Err(BaselineError::Config(format!(
-            "{context}{} holds a '{}' checkpoint, not a CQL(P) ('{ALGO}') one",
-            run.display(),
-            other.unwrap_or("?")
-        ))),
-    }
-}
-
 /// The sampler of CQL(P)'s transitions: horizon-2 fragments with row labels, so row 0
 /// holds (s, a, r, done) and row 1's state is s'.
 pub fn transition_sampler(
@@ -633,34 +618,20 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
     cfg.validate()?;
-    if resume {
-        ensure_cql(run_dir, "--resume: ")?;
-    }
-    let previous: Option<Checkpoint<CqlMeta>> = checkpoint::open_run(run_dir, resume)?;
-    let meta = match &previous {
-        Some(p) => {
-            let mut same = p.meta.config.clone();
-            same.train_steps = cfg.train_steps;
-            checkpoint::ensure_resumable(
-                &p.path,
-                &same,
-                cfg,
-                p.meta.data.dataset_fingerprint,
-                &p.meta.data.dataset_name,
-                dataset.fingerprint(),
-            )?;
-            CqlMeta {
+    let (previous, meta) = diffmorl_train::start_run(
+        run_dir,
+        resume,
+        ALGO,
+        cfg,
+        dataset.fingerprint(),
+        || -> Result<CqlMeta, BaselineError> {
+            Ok(CqlMeta {
+                algo: ALGO.into(),
                 config: cfg.clone(),
-                ..p.meta.clone()
-            }
-        }
-        None => CqlMeta {
-            algo: ALGO.into(),
-            config: cfg.clone(),
-            data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+                data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+            })
         },
-    };
-    checkpoint::write_config(run_dir, &meta.config)?;
+    )?;
     let dims = (meta.data.obs_dim, meta.data.act_dim, meta.data.n_objectives);
     let sampler = transition_sampler(dataset, &meta.data.normaliser)?;
     let mut vs = nn::VarStore::new(device);
@@ -749,8 +720,7 @@ pub struct CqlPolicy {
 impl CqlPolicy {
     /// Loads the actor of a run directory (or checkpoint file).
     pub fn load(run: &Path, device: Device) -> Result<Self, BaselineError> {
-        ensure_cql(run, "")?;
-        let ckpt: Checkpoint<CqlMeta> = Checkpoint::load(run)?;
+        let ckpt: Checkpoint<CqlMeta> = diffmorl_train::load_run(run, &[ALGO], "CQL(P) ('cql')")?;
         let mut vs = nn::VarStore::new(device);
         let actor = actor_net(&ckpt.meta, &vs.root() / "actor")?;
         ckpt.load_into("model", &mut vs)?;
@@ -826,22 +796,6 @@ impl Agent for CqlPolicy {
             .flat_map(|r| self.norm.denormalise_action(r))
             .collect())
     }
-}
-
-/// Trains CQL(P) in a temporary run directory and returns the policy: for experiments that
-/// need a policy but no files.
-pub fn train_in_memory(
-    cfg: &CqlConfig,
-    dataset: &Dataset,
-    device: Device,
-    progress: &mut dyn FnMut(usize, f64),
-) -> Result<CqlPolicy, BaselineError> {
-    let dir = tempfile::tempdir().map_err(|e| BaselineError::Config(e.to_string()))?;
-    let run = dir.path().join(ALGO);
-    train(cfg, dataset, "in-memory", &run, false, device, &mut |p| {
-        progress(p.step, p.loss)
-    })?;
-    CqlPolicy::load(&run, device)
 }
 
 #[cfg(test)]

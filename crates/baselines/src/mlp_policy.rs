@@ -1,5 +1,9 @@
 //! The MLP-policy baselines of PEDA, one mechanism with a parameter ([`PolicyKind`]):
 //!
+//! - **BC** (`--algo bc-plain`): behaviour cloning that does not see the preference,
+//!   `a = tanh(MLP(s))`: a sanity baseline. It plans the same for every ω, so its returns
+//!   cannot follow the preference; a preference-conditioned method that does no better
+//!   than it has not learned to use ω;
 //! - **BC(P)** (`--algo bc`): behaviour cloning conditioned on the preference (PEDA's
 //!   `mlp_bc` with the preference concatenated to the state, context 1):
 //!   `a = tanh(MLP([s, ω]))`;
@@ -39,7 +43,7 @@ use diffmorl_data::{DataError, Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::{Activation, Mlp, MlpConfig};
-use diffmorl_train::checkpoint::{self, Checkpoint, TrainOutcome, TrainProgress};
+use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
@@ -51,6 +55,8 @@ use diffmorl_train::{Schedule, TrainStep, Weights};
 /// Which MLP-policy baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PolicyKind {
+    /// BC without the preference: input [s].
+    Plain,
     /// BC(P): input [s, ω].
     Bc,
     /// MORvS(P): input [s, ω, ḡ].
@@ -61,16 +67,22 @@ impl PolicyKind {
     /// The `--algo` name: `bc` or `morvs`.
     pub fn algo(self) -> &'static str {
         match self {
+            PolicyKind::Plain => "bc-plain",
             PolicyKind::Bc => "bc",
             PolicyKind::Rvs => "morvs",
         }
     }
 
+    /// Every kind.
+    pub const ALL: [PolicyKind; 3] = [PolicyKind::Plain, PolicyKind::Bc, PolicyKind::Rvs];
+
     /// The kind whose `--algo` name is `algo`.
     pub fn from_algo(algo: &str) -> Option<Self> {
-        [PolicyKind::Bc, PolicyKind::Rvs]
-            .into_iter()
-            .find(|k| k.algo() == algo)
+        Self::ALL.into_iter().find(|k| k.algo() == algo)
+    }
+
+    fn conditions_on_preference(self) -> bool {
+        self != PolicyKind::Plain
     }
 
     fn conditions_on_return(self) -> bool {
@@ -190,12 +202,14 @@ pub struct MlpPolicyMeta {
     pub data: TrainingData,
 }
 
+diffmorl_train::run_meta!(MlpPolicyMeta, MlpPolicyConfig);
+
 impl MlpPolicyMeta {
     /// The baseline this run trained.
     pub fn kind(&self) -> Result<PolicyKind, BaselineError> {
         PolicyKind::from_algo(&self.algo).ok_or_else(|| {
             BaselineError::Config(format!(
-                "a '{}' checkpoint, not an MLP-policy (bc, morvs) one",
+                "a '{}' checkpoint, not an MLP-policy (bc-plain, bc, morvs) one",
                 self.algo
             ))
         })
@@ -203,7 +217,12 @@ impl MlpPolicyMeta {
 
     fn input_dim(&self, kind: PolicyKind) -> usize {
         let n = self.data.n_objectives;
-        self.data.obs_dim + n + if kind.conditions_on_return() { n } else { 0 }
+        let n_pref = if kind.conditions_on_preference() {
+            n
+        } else {
+            0
+        };
+        self.data.obs_dim + n_pref + if kind.conditions_on_return() { n } else { 0 }
     }
 }
 
@@ -233,46 +252,22 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
     cfg.validate()?;
-    let previous: Option<Checkpoint<MlpPolicyMeta>> = checkpoint::open_run(run_dir, resume)?;
-    let meta = match &previous {
-        Some(p) => {
-            if p.meta.algo != kind.algo() {
-                return Err(BaselineError::Config(format!(
-                    "--resume: {} holds a '{}' run, not '{}'",
-                    p.path.display(),
-                    p.meta.algo,
-                    kind.algo()
-                )));
-            }
-            let mut same = p.meta.config.clone();
-            same.train_steps = cfg.train_steps;
-            checkpoint::ensure_resumable(
-                &p.path,
-                &same,
-                cfg,
-                p.meta.data.dataset_fingerprint,
-                &p.meta.data.dataset_name,
-                dataset.fingerprint(),
-            )?;
-            MlpPolicyMeta {
+    let (previous, meta) = diffmorl_train::start_run(
+        run_dir,
+        resume,
+        kind.algo(),
+        cfg,
+        dataset.fingerprint(),
+        || -> Result<MlpPolicyMeta, BaselineError> {
+            Ok(MlpPolicyMeta {
+                algo: kind.algo().into(),
                 config: cfg.clone(),
-                ..p.meta.clone()
-            }
-        }
-        None => MlpPolicyMeta {
-            algo: kind.algo().into(),
-            config: cfg.clone(),
-            horizon: dataset
-                .offsets()
-                .windows(2)
-                .map(|w| w[1] - w[0])
-                .max()
-                .unwrap_or(1),
-            condition_range: (Vec::new(), Vec::new()),
-            data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+                horizon: dataset.longest_trajectory(),
+                condition_range: (Vec::new(), Vec::new()),
+                data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+            })
         },
-    };
-    checkpoint::write_config(run_dir, &meta.config)?;
+    )?;
     let (o, u, n) = (meta.data.obs_dim, meta.data.act_dim, meta.data.n_objectives);
     // Horizon-1 fragments are single (s, a) rows with the trajectory's ω and (MORvS) ḡ.
     let sampler = FragmentSampler::new(
@@ -355,14 +350,18 @@ impl TrainStep for MlpPolicyStep<'_> {
             .to_device(device);
         let s = x.narrow(1, 0, o as i64);
         let a = x.narrow(1, o as i64, u as i64);
-        let input = if self.kind.conditions_on_return() {
-            let g = Tensor::from_slice(&b.ret)
-                .view([rows, n as i64])
-                .to_device(device);
-            Tensor::cat(&[s, w, g], 1)
-        } else {
-            Tensor::cat(&[s, w], 1)
-        };
+        let mut parts = vec![s];
+        if self.kind.conditions_on_preference() {
+            parts.push(w);
+        }
+        if self.kind.conditions_on_return() {
+            parts.push(
+                Tensor::from_slice(&b.ret)
+                    .view([rows, n as i64])
+                    .to_device(device),
+            );
+        }
+        let input = Tensor::cat(&parts, 1);
         // Dropout draws from libtorch's global generator: seed it per step (under the
         // process-wide lock) so that a resumed run draws the same masks.
         let seed = splitmix64(cfg.seed ^ splitmix64(step as u64));
@@ -399,7 +398,11 @@ pub struct MlpPolicy {
 impl MlpPolicy {
     /// Loads the policy of a run directory (or checkpoint file).
     pub fn load(run: &Path, device: Device) -> Result<Self, BaselineError> {
-        let ckpt: Checkpoint<MlpPolicyMeta> = Checkpoint::load(run)?;
+        let ckpt: Checkpoint<MlpPolicyMeta> = diffmorl_train::load_run(
+            run,
+            &PolicyKind::ALL.map(PolicyKind::algo),
+            "MLP-policy (bc-plain, bc, morvs)",
+        )?;
         let kind = ckpt
             .meta
             .kind()
@@ -461,15 +464,19 @@ impl Agent for MlpPolicy {
             let row = &mut input[k * d..(k + 1) * d];
             self.norm
                 .normalise_obs_into(&obs[k * o..(k + 1) * o], &mut row[..o]);
-            for (dst, &w) in row[o..o + n].iter_mut().zip(&self.prefs[i]) {
-                *dst = w as f32;
+            let mut at = o;
+            if self.kind.conditions_on_preference() {
+                for (dst, &w) in row[o..o + n].iter_mut().zip(&self.prefs[i]) {
+                    *dst = w as f32;
+                }
+                at += n;
             }
             if self.kind.conditions_on_return() {
                 let horizon = self.meta.horizon as f64;
                 let projected: Vec<f64> =
                     self.average_target(i).iter().map(|g| g * horizon).collect();
                 let (lo, hi) = &self.meta.condition_range;
-                for (k, (dst, v)) in row[o + n..]
+                for (k, (dst, v)) in row[at..]
                     .iter_mut()
                     .zip(self.norm.normalise_return(&projected))
                     .enumerate()
@@ -511,19 +518,24 @@ pub fn train_in_memory(
     device: Device,
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<MlpPolicy, BaselineError> {
-    let dir = tempfile::tempdir().map_err(|e| BaselineError::Config(e.to_string()))?;
-    let run = dir.path().join(kind.algo());
-    train(
-        kind,
-        cfg,
-        dataset,
-        "in-memory",
-        &run,
-        false,
-        device,
-        &mut |p| progress(p.step, p.loss),
-    )?;
-    MlpPolicy::load(&run, device)
+    diffmorl_train::in_temporary_run(
+        kind.algo(),
+        |run| {
+            let mut report = |p: &TrainProgress| progress(p.step, p.loss);
+            train(
+                kind,
+                cfg,
+                dataset,
+                "in-memory",
+                run,
+                false,
+                device,
+                &mut report,
+            )
+            .map(drop)
+        },
+        |run| MlpPolicy::load(run, device),
+    )
 }
 
 impl From<DataError> for BaselineError {

@@ -125,8 +125,9 @@ use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::Adam;
+use diffmorl_nets::transformer::Gpt2Block;
 use diffmorl_nets::Activation;
-use diffmorl_train::checkpoint::{self, Checkpoint, TrainOutcome, TrainProgress};
+use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
@@ -294,73 +295,7 @@ pub struct ModtMeta {
     pub data: TrainingData,
 }
 
-/// GPT-2's initialisation of the transformer's linear layers.
-fn gpt2_linear(path: nn::Path, inp: usize, out: usize) -> nn::Linear {
-    nn::linear(
-        path,
-        inp as i64,
-        out as i64,
-        nn::LinearConfig {
-            ws_init: nn::Init::Randn {
-                mean: 0.0,
-                stdev: 0.02,
-            },
-            bs_init: Some(nn::Init::Const(0.0)),
-            bias: true,
-        },
-    )
-}
-
-/// One pre-LayerNorm GPT-2 block.
-#[derive(Debug)]
-struct Block {
-    ln_1: nn::LayerNorm,
-    qkv: nn::Linear,
-    proj: nn::Linear,
-    ln_2: nn::LayerNorm,
-    fc: nn::Linear,
-    fc_proj: nn::Linear,
-}
-
-impl Block {
-    fn new(p: nn::Path, d: usize) -> Self {
-        let ln = |q: nn::Path| nn::layer_norm(q, vec![d as i64], Default::default());
-        let attn = &p / "attn";
-        let mlp = &p / "mlp";
-        Self {
-            ln_1: ln(&p / "ln_1"),
-            qkv: gpt2_linear(&attn / "qkv", d, 3 * d),
-            proj: gpt2_linear(&attn / "proj", d, d),
-            ln_2: ln(&p / "ln_2"),
-            fc: gpt2_linear(&mlp / "fc", d, 4 * d),
-            fc_proj: gpt2_linear(&mlp / "proj", 4 * d, d),
-        }
-    }
-
-    fn forward(&self, x: &Tensor, heads: i64, act: Activation, p: f64, train: bool) -> Tensor {
-        let (b, t, d) = x.size3().expect("[batch, tokens, d]");
-        let qkv = self.qkv.forward(&self.ln_1.forward(x));
-        let split = |k: i64| {
-            qkv.narrow(2, k * d, d)
-                .view([b, t, heads, d / heads])
-                .transpose(1, 2)
-        };
-        let y = Tensor::scaled_dot_product_attention(
-            &split(0),
-            &split(1),
-            &split(2),
-            None::<Tensor>,
-            if train { p } else { 0.0 },
-            true,
-            None::<f64>,
-            false,
-        );
-        let y = y.transpose(1, 2).contiguous().view([b, t, d]);
-        let x = x + self.proj.forward(&y).dropout(p, train);
-        let h = act.apply(&self.fc.forward(&self.ln_2.forward(&x)));
-        x + self.fc_proj.forward(&h).dropout(p, train)
-    }
-}
+diffmorl_train::run_meta!(ModtMeta, ModtConfig);
 
 /// The Decision Transformer network: `(returns, states, actions, ω, timesteps) → actions`.
 #[derive(Debug)]
@@ -370,7 +305,7 @@ struct DecisionTransformer {
     embed_state: nn::Linear,
     embed_action: nn::Linear,
     embed_ln: nn::LayerNorm,
-    blocks: Vec<Block>,
+    blocks: Vec<Gpt2Block>,
     ln_f: nn::LayerNorm,
     predict_action: nn::Linear,
     d: i64,
@@ -400,7 +335,7 @@ impl DecisionTransformer {
             embed_action: lin("embed_action", u + n, d),
             embed_ln: nn::layer_norm(root / "embed_ln", vec![d as i64], Default::default()),
             blocks: (0..cfg.n_layer)
-                .map(|i| Block::new(root / "blocks" / i, d))
+                .map(|i| Gpt2Block::new(root / "blocks" / i, d))
                 .collect(),
             ln_f: nn::layer_norm(root / "ln_f", vec![d as i64], Default::default()),
             predict_action: lin("predict_action", d, u),
@@ -513,46 +448,22 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
     cfg.validate()?;
-    let previous: Option<Checkpoint<ModtMeta>> = checkpoint::open_run(run_dir, resume)?;
-    let meta = match &previous {
-        Some(p) => {
-            if p.meta.algo != ALGO {
-                return Err(BaselineError::Config(format!(
-                    "--resume: {} holds a '{}' run, not '{ALGO}'",
-                    p.path.display(),
-                    p.meta.algo
-                )));
-            }
-            let mut same = p.meta.config.clone();
-            same.train_steps = cfg.train_steps;
-            checkpoint::ensure_resumable(
-                &p.path,
-                &same,
-                cfg,
-                p.meta.data.dataset_fingerprint,
-                &p.meta.data.dataset_name,
-                dataset.fingerprint(),
-            )?;
-            ModtMeta {
+    let (previous, meta) = diffmorl_train::start_run(
+        run_dir,
+        resume,
+        ALGO,
+        cfg,
+        dataset.fingerprint(),
+        || -> Result<ModtMeta, BaselineError> {
+            Ok(ModtMeta {
+                algo: ALGO.into(),
                 config: cfg.clone(),
-                ..p.meta.clone()
-            }
-        }
-        None => ModtMeta {
-            algo: ALGO.into(),
-            config: cfg.clone(),
-            max_ep_len: dataset
-                .offsets()
-                .windows(2)
-                .map(|w| w[1] - w[0])
-                .max()
-                .unwrap_or(1)
-                .max(1),
-            data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+                max_ep_len: dataset.longest_trajectory(),
+                data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+            })
         },
-    };
+    )?;
     let sampler = sampler(cfg, dataset, &meta.data.normaliser)?;
-    checkpoint::write_config(run_dir, &meta.config)?;
     let (o, u, n) = (meta.data.obs_dim, meta.data.act_dim, meta.data.n_objectives);
     let k = cfg.context_len as i64;
     let mut vs = nn::VarStore::new(device);
@@ -662,17 +573,8 @@ pub struct Modt {
 impl Modt {
     /// Loads the policy of a run directory (or checkpoint file).
     pub fn load(run: &Path, device: Device) -> Result<Self, BaselineError> {
-        // Read the algorithm first, so that another baseline's checkpoint gets a clear
-        // message rather than a missing-field one.
-        let json = checkpoint::read_meta_json(run)?;
-        let algo = json.get("algo").and_then(|a| a.as_str()).unwrap_or("?");
-        if algo != ALGO {
-            return Err(BaselineError::Config(format!(
-                "{}: a '{algo}' checkpoint, not a '{ALGO}' one",
-                run.display()
-            )));
-        }
-        let ckpt: Checkpoint<ModtMeta> = Checkpoint::load(run)?;
+        let ckpt: Checkpoint<ModtMeta> =
+            diffmorl_train::load_run(run, &[ALGO], "MODT(P) ('modt')")?;
         let mut vs = nn::VarStore::new(device);
         let net = build(&ckpt.meta, &vs);
         ckpt.load_into("model", &mut vs)?;
@@ -867,12 +769,14 @@ pub fn train_in_memory(
     device: Device,
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<Modt, BaselineError> {
-    let dir = tempfile::tempdir().map_err(|e| BaselineError::Config(e.to_string()))?;
-    let run = dir.path().join(ALGO);
-    train(cfg, dataset, "in-memory", &run, false, device, &mut |p| {
-        progress(p.step, p.loss)
-    })?;
-    Modt::load(&run, device)
+    diffmorl_train::in_temporary_run(
+        ALGO,
+        |run| {
+            let mut report = |p: &TrainProgress| progress(p.step, p.loss);
+            train(cfg, dataset, "in-memory", run, false, device, &mut report).map(drop)
+        },
+        |run| Modt::load(run, device),
+    )
 }
 
 #[cfg(test)]

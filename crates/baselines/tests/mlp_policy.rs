@@ -175,3 +175,45 @@ fn expert_lqr(kind: PolicyKind) -> (f64, f64) {
 // Measured 0.456 and 0.853 (this build, one thread); the bounds leave a margin.
 const MORVS_REGRET: f64 = 0.6;
 const MORVS_HV: f64 = 0.8;
+
+#[test]
+fn plain_bc_ignores_the_preference_and_falls_short_of_bc_p() {
+    // The sanity baseline (`--algo bc-plain`): the same MLP without ω in its input. It
+    // must act the same for every preference, so its front collapses to one point.
+    one_thread();
+    let data = lqr_data(200, 0.1, 3);
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = MlpPolicyConfig {
+        hidden: vec![64, 64],
+        dropout: 0.0,
+        learning_rate: 1e-3,
+        batch_size: 128,
+        train_steps: 300,
+        checkpoint_every: 300,
+        log_every: 100,
+        ..MlpPolicyConfig::default()
+    };
+    train_kind(
+        PolicyKind::Plain,
+        &cfg,
+        &data,
+        "lqr",
+        dir.path(),
+        false,
+        Device::Cpu,
+        &mut quiet,
+    )
+    .unwrap();
+    let mut p = MlpPolicy::load(dir.path(), Device::Cpu).unwrap();
+    assert_eq!(p.meta().algo, "bc-plain");
+    let prefs = vec![vec![0.0, 1.0], vec![0.5, 0.5], vec![1.0, 0.0]];
+    p.reset(&prefs, 0).unwrap();
+    let obs = [10.0, 10.0, 10.0, 10.0, 10.0, 10.0];
+    let a = p.act(&[0, 1, 2], &obs).unwrap();
+    assert_eq!(a[0..2], a[2..4], "plain BC's action depends on ω: {a:?}");
+    assert_eq!(a[2..4], a[4..6], "plain BC's action depends on ω: {a:?}");
+    let score = score_on_lqr(&mut p);
+    eprintln!("plain BC on expert LQR: HV ratio {:.4}", score.hv_ratio);
+    // BC(P) on this kind of data reaches more than 0.95 (the test above).
+    assert!(score.hv_ratio < 0.9, "HV ratio {:.4}", score.hv_ratio);
+}

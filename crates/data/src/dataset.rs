@@ -154,6 +154,17 @@ impl Dataset {
         (0..self.len()).map(|i| self.trajectory(i))
     }
 
+    /// Steps of the longest trajectory (at least 1): the episode length a sequence model
+    /// sizes its timestep embedding or return horizon by.
+    pub fn longest_trajectory(&self) -> usize {
+        self.offsets
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .max()
+            .unwrap_or(1)
+            .max(1)
+    }
+
     /// Trajectory offsets into the step arrays (len() + 1 entries).
     pub fn offsets(&self) -> &[usize] {
         &self.offsets

@@ -17,7 +17,7 @@
 //! incomplete = { centres = [[0.5, 0.5]], radii = [0.1] }   # optional
 //!
 //! [[algorithm]]
-//! algo = "diffmorl"              # diffmorl, bc, morvs, modt, cql, moduli
+//! algo = "diffmorl"              # diffmorl, bc, morvs, modt, cql, moduli, bc-plain
 //! label = "DiffMORL"             # optional; the column name in reports
 //! preset = "cpu"                 # optional (cpu | paper), or file = "diffmorl.toml"
 //! overrides = ["train_steps=5000"]

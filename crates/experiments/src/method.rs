@@ -237,7 +237,7 @@ mod tests {
     fn the_table_order_is_the_papers() {
         assert_eq!(
             Algorithm::names(),
-            ["modt", "morvs", "bc", "cql", "moduli", "diffmorl"]
+            ["modt", "morvs", "bc", "cql", "moduli", "diffmorl", "bc-plain"]
         );
     }
 }

@@ -3,8 +3,14 @@
 //! * [`TemporalUnet`] (built from a [`UnetConfig`]): the Decision-Diffuser temporal U-Net with
 //!   DiffMORL's condition path (diffusion-step, independent preference and return encoders),
 //!   implementing [`Denoiser`] for the diffusion crate.
+//! * [`Dit1d`](dit::Dit1d) (built from a [`DitConfig`](dit::DitConfig)): CleanDiffuser's
+//!   transformer denoiser over fragments (MODULI's planner).
+//! * [`transformer`]: GPT-2's causal block (the Decision Transformer of MODT(P)).
+//! * [`InvDynamics`](inverse_dynamics::InvDynamics): the inverse-dynamics MLP
+//!   (s_t, s_t+1) → a_t of planners that plan states only.
 //! * [`Mlp`] (built from an [`MlpConfig`]): the plain Linear/activation/dropout stack the baselines
-//!   (BC, MORvS) and the inverse-dynamics model use.
+//!   (BC, MORvS) use.
+//! * [`init`]: the weight initialisations of the reference implementations.
 //! * [`activation`]: Mish in one fused in-place pass for inference (planning), where libtorch's
 //!   would evaluate three transcendental functions per element.
 //! * [`bench`](mod@bench): timing of forward and training steps, shared by the `diffmorl bench` command and the
@@ -41,10 +47,14 @@
 pub mod activation;
 pub mod bench;
 pub mod condition;
+pub mod dit;
 mod error;
+pub mod init;
+pub mod inverse_dynamics;
 mod layers;
 pub mod mlp;
 pub mod optim;
+pub mod transformer;
 pub mod unet;
 
 pub use condition::{Condition, Denoiser};

@@ -11,6 +11,9 @@ pub use diffmorl_train::checkpoint::{
     CheckpointParts, CHECKPOINT_FILE, FORMAT_NAME, FORMAT_VERSION,
 };
 
+/// The name DiffMORL's runs record (`--algo diffmorl`).
+pub const ALGO: &str = "diffmorl";
+
 /// A planner checkpoint.
 pub type Checkpoint = diffmorl_train::checkpoint::Checkpoint<PlannerMeta>;
 
@@ -26,6 +29,16 @@ pub struct PlannerMeta {
     /// Task, dimensions, normaliser, preference support and front of the training data.
     #[serde(flatten)]
     pub data: TrainingData,
+}
+
+diffmorl_train::run_meta!(PlannerMeta, PlannerConfig);
+
+/// Reads DiffMORL's checkpoint of `run` (a run directory or a checkpoint file), refusing
+/// another method's by name.
+pub fn load(
+    run: &std::path::Path,
+) -> Result<Checkpoint, diffmorl_train::checkpoint::CheckpointError> {
+    diffmorl_train::load_run(run, &[ALGO], "DiffMORL ('diffmorl')")
 }
 
 /// Reads a checkpoint's configuration. Checkpoints written before `prediction` existed

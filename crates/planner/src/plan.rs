@@ -9,7 +9,7 @@ use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::{Condition, TemporalUnet};
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
-use crate::checkpoint::{Checkpoint, PlannerMeta};
+use crate::checkpoint::{self, PlannerMeta};
 use crate::train::build_model;
 use crate::PlannerError;
 
@@ -31,7 +31,7 @@ pub struct DiffmorlPlanner {
 impl DiffmorlPlanner {
     /// Loads the planner of a run directory (or checkpoint file) onto `device`.
     pub fn load(run: &Path, device: Device) -> Result<Self, PlannerError> {
-        let ckpt = Checkpoint::load(run)?;
+        let ckpt = checkpoint::load(run)?;
         let meta = ckpt.meta.clone();
         let mut vs = VarStore::new(device);
         let (unet, diffusion) = build_model(

@@ -15,7 +15,7 @@ use diffmorl_diffusion::{DiffusionConfig, Ema, GaussianDiffusion, NoiseRng};
 use diffmorl_nets::{Condition, TemporalUnet, UnetConfig};
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
-use crate::checkpoint::{self, Checkpoint, PlannerMeta};
+use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
 use diffmorl_core::config::RunConfig;
@@ -88,31 +88,20 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, PlannerError> {
     cfg.validate()?;
-    let previous: Option<Checkpoint> = checkpoint::open_run(run_dir, resume)?;
-    let meta = match &previous {
-        Some(p) => {
-            let mut same = p.meta.config.clone();
-            same.train_steps = cfg.train_steps;
-            checkpoint::ensure_resumable(
-                &p.path,
-                &same,
-                cfg,
-                p.meta.data.dataset_fingerprint,
-                &p.meta.data.dataset_name,
-                dataset.fingerprint(),
-            )?;
-            PlannerMeta {
+    let (previous, meta) = diffmorl_train::start_run(
+        run_dir,
+        resume,
+        ALGO,
+        cfg,
+        dataset.fingerprint(),
+        || -> Result<PlannerMeta, PlannerError> {
+            Ok(PlannerMeta {
+                algo: ALGO.into(),
                 config: cfg.clone(),
-                ..p.meta.clone()
-            }
-        }
-        None => PlannerMeta {
-            algo: "diffmorl".into(),
-            config: cfg.clone(),
-            data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+                data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+            })
         },
-    };
-    checkpoint::write_config(run_dir, &meta.config)?;
+    )?;
 
     let mut learner = build_learner(cfg, dataset, &meta.data, device)?;
     // Build the EMA from the saved average, then restore the live weights.

@@ -5,10 +5,15 @@
 //! - [`checkpoint`]: the run directory (`config.json`, `checkpoint.safetensors`,
 //!   `train_log.csv`), atomic checkpoints, `--resume` checks, the loss log and progress;
 //! - [`learner`]: the one training loop ([`learner::fit`]) over a [`learner::TrainStep`],
-//!   and [`learner::restore`], the resume head (live weights, Adam moments, loss history).
+//!   and [`learner::restore`], the resume head (live weights, Adam moments, loss history);
+//! - [`run`]: opening a run for training ([`run::start_run`]: the `--resume` checks and
+//!   `config.json`) and a trained run for use ([`run::load_run`]), for every method's
+//!   metadata ([`run::RunMeta`]).
 #![warn(missing_docs)]
 
 pub mod checkpoint;
 pub mod learner;
+pub mod run;
 
 pub use learner::{fit, restore, AdamRef, Diverged, Schedule, TrainStep, Weights};
+pub use run::{in_temporary_run, load_run, start_run, RunMeta};

@@ -96,7 +96,7 @@ use diffmorl_diffusion::{
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::Condition;
-use diffmorl_train::checkpoint::{self, Checkpoint, TrainOutcome, TrainProgress};
+use diffmorl_train::checkpoint::{self, Checkpoint, CheckpointError, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
@@ -401,6 +401,52 @@ pub struct ModuliMeta {
     pub data: TrainingData,
 }
 
+impl diffmorl_train::RunMeta for ModuliMeta {
+    type Config = ModuliConfig;
+    fn algo(&self) -> &str {
+        &self.algo
+    }
+    fn config(&self) -> &ModuliConfig {
+        &self.config
+    }
+    fn set_config(&mut self, config: ModuliConfig) {
+        self.config = config;
+    }
+    fn data(&self) -> &TrainingData {
+        &self.data
+    }
+    /// `train_steps`, and a run with a slider may lengthen or shorten its slider phase.
+    fn resumable(saved: &ModuliConfig, requested: &ModuliConfig) -> ModuliConfig {
+        let mut same = saved.clone();
+        same.train_steps = requested.train_steps;
+        if same.slider.steps > 0 && requested.slider.steps > 0 {
+            same.slider.steps = requested.slider.steps;
+        }
+        same
+    }
+    /// The slider trains after the base phase, so once it has started (or the base phase
+    /// has passed the new `train_steps`) the base phase can no longer change length.
+    fn check_resume(
+        previous: &Checkpoint<Self>,
+        requested: &ModuliConfig,
+    ) -> Result<(), CheckpointError> {
+        let saved = &previous.meta.config;
+        let base_done = previous.step.min(saved.train_steps);
+        if requested.slider.steps > 0
+            && requested.train_steps != saved.train_steps
+            && (previous.step > saved.train_steps || requested.train_steps < base_done)
+        {
+            return Err(CheckpointError(format!(
+                "--resume: {} has trained {base_done} base steps and its slider \
+                 follows them; train_steps can no longer change to {}",
+                previous.path.display(),
+                requested.train_steps
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// The networks of a run, all in one `VarStore` under `planner`, `invdyn`, `slider`.
 struct Nets {
     planner: PlannerNet,
@@ -636,15 +682,6 @@ fn load_store(
     Ok(())
 }
 
-/// The `algo` recorded in the checkpoint of `run`, if it can be read.
-fn algo_of(run: &Path) -> Option<String> {
-    checkpoint::read_meta_json(run)
-        .ok()?
-        .get("algo")?
-        .as_str()
-        .map(str::to_string)
-}
-
 /// Distinct preferences of the dataset, as f32.
 fn preference_support(dataset: &Dataset) -> Vec<Vec<f32>> {
     let n = dataset.meta().n_objectives;
@@ -692,57 +729,13 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
     cfg.validate()?;
-    if resume {
-        // Another algorithm's run is refused by name, before its metadata fails to parse.
-        if let Some(algo) = algo_of(run_dir).filter(|a| a != ALGO) {
-            return Err(BaselineError::Config(format!(
-                "--resume: {} holds a '{algo}' run, not '{ALGO}'",
-                run_dir.display()
-            )));
-        }
-    }
-    let previous: Option<Checkpoint<ModuliMeta>> = checkpoint::open_run(run_dir, resume)?;
-    let meta = match &previous {
-        Some(p) => {
-            if p.meta.algo != ALGO {
-                return Err(BaselineError::Config(format!(
-                    "--resume: {} holds a '{}' run, not '{ALGO}'",
-                    p.path.display(),
-                    p.meta.algo
-                )));
-            }
-            let mut same = p.meta.config.clone();
-            same.train_steps = cfg.train_steps;
-            if same.slider.steps > 0 && cfg.slider.steps > 0 {
-                // A run with a slider may lengthen or shorten its slider phase.
-                same.slider.steps = cfg.slider.steps;
-            }
-            checkpoint::ensure_resumable(
-                &p.path,
-                &same,
-                cfg,
-                p.meta.data.dataset_fingerprint,
-                &p.meta.data.dataset_name,
-                dataset.fingerprint(),
-            )?;
-            let base_done = p.step.min(p.meta.config.train_steps);
-            if cfg.slider.steps > 0
-                && cfg.train_steps != p.meta.config.train_steps
-                && (p.step > p.meta.config.train_steps || cfg.train_steps < base_done)
-            {
-                return Err(BaselineError::Config(format!(
-                    "--resume: {} has trained {base_done} base steps and its slider \
-                     follows them; train_steps can no longer change to {}",
-                    p.path.display(),
-                    cfg.train_steps
-                )));
-            }
-            ModuliMeta {
-                config: cfg.clone(),
-                ..p.meta.clone()
-            }
-        }
-        None => {
+    let (previous, meta) = diffmorl_train::start_run(
+        run_dir,
+        resume,
+        ALGO,
+        cfg,
+        dataset.fingerprint(),
+        || -> Result<ModuliMeta, BaselineError> {
             let data = TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?;
             if data.obs_dim == 0 || data.act_dim == 0 {
                 return Err(BaselineError::Config(format!(
@@ -750,7 +743,7 @@ pub fn train(
                     data.obs_dim, data.act_dim
                 )));
             }
-            ModuliMeta {
+            Ok(ModuliMeta {
                 algo: ALGO.into(),
                 config: cfg.clone(),
                 horizon: cfg.resolved_horizon(&data.env_id),
@@ -763,10 +756,9 @@ pub fn train(
                     Vec::new()
                 },
                 data,
-            }
-        }
-    };
-    checkpoint::write_config(run_dir, &meta.config)?;
+            })
+        },
+    )?;
     let labelled = LabelledSampler::new(
         dataset,
         &meta.data.normaliser,
@@ -964,17 +956,8 @@ impl Moduli {
     /// Loads the planner of a run directory (or checkpoint file): EMA weights of the
     /// planner and slider, live weights of the inverse dynamics.
     pub fn load(run: &Path, device: Device) -> Result<Self, BaselineError> {
-        // The algorithm first, so that another baseline's run gets a clear refusal
-        // rather than a complaint about missing metadata fields.
-        checkpoint::read_meta_json(run)?;
-        let algo = algo_of(run).unwrap_or_default();
-        if algo != ALGO {
-            return Err(BaselineError::Config(format!(
-                "{}: a '{algo}' checkpoint, not a MODULI one",
-                run.display()
-            )));
-        }
-        let ckpt: Checkpoint<ModuliMeta> = Checkpoint::load(run)?;
+        let ckpt: Checkpoint<ModuliMeta> =
+            diffmorl_train::load_run(run, &[ALGO], "MODULI ('moduli')")?;
         ckpt.meta.config.validate()?;
         let mut vs = VarStore::new(device);
         let nets = build(&ckpt.meta, &vs);
@@ -1161,20 +1144,4 @@ impl Agent for Moduli {
     fn act(&mut self, active: &[usize], obs: &[f64]) -> Result<Vec<f64>, AgentError> {
         Ok(self.plan(active, obs)?.0)
     }
-}
-
-/// Trains MODULI in a temporary run directory and returns the agent: for experiments
-/// that need a policy but no files.
-pub fn train_in_memory(
-    cfg: &ModuliConfig,
-    dataset: &Dataset,
-    device: Device,
-    progress: &mut dyn FnMut(usize, f64),
-) -> Result<Moduli, BaselineError> {
-    let dir = tempfile::tempdir().map_err(|e| BaselineError::Config(e.to_string()))?;
-    let run = dir.path().join(ALGO);
-    train(cfg, dataset, "in-memory", &run, false, device, &mut |p| {
-        progress(p.step, p.loss)
-    })?;
-    Moduli::load(&run, device)
 }

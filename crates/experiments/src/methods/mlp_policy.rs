@@ -1,5 +1,6 @@
 //! BC(P) and MORvS(P): PEDA's MLP policies, one mechanism with a parameter
-//! ([`PolicyKind`]), registered as two methods.
+//! ([`PolicyKind`]), registered as methods; and BC without the preference, the sanity
+//! baseline.
 
 use diffmorl_baselines::mlp_policy::{self, MlpPolicy, MlpPolicyConfig, PolicyKind};
 use diffmorl_baselines::BaselineError;
@@ -46,7 +47,28 @@ pub static MORVS: MethodFns<MlpPolicyConfig, BaselineError> = MethodFns {
     load: load_mlp_policy,
 };
 
-/// Either kind: the checkpoint records which.
+/// BC (`--algo bc-plain`): behaviour cloning that does not see the preference, the
+/// sanity baseline a preference-conditioned method must beat.
+pub static BC_PLAIN: MethodFns<MlpPolicyConfig, BaselineError> = MethodFns {
+    name: "bc-plain",
+    label: "BC (no ω)",
+    has_sampler: false,
+    train: |cfg, data, name, run, resume, device, progress| {
+        mlp_policy::train(
+            PolicyKind::Plain,
+            cfg,
+            data,
+            name,
+            run,
+            resume,
+            device,
+            progress,
+        )
+    },
+    load: load_mlp_policy,
+};
+
+/// Any kind: the checkpoint records which.
 fn load_mlp_policy(
     run: &std::path::Path,
     device: tch::Device,

@@ -12,8 +12,8 @@ mod mlp_policy;
 mod modt;
 mod moduli;
 
-/// Every method, in the order of the paper's tables (baselines, then DiffMORL); the
-/// report orders its columns by this list.
+/// Every method, in the order of the paper's tables (baselines, then DiffMORL), then the
+/// sanity baselines; the report orders its columns by this list.
 pub static REGISTRY: &[&dyn Method] = &[
     &modt::MODT,
     &mlp_policy::MORVS,
@@ -21,4 +21,5 @@ pub static REGISTRY: &[&dyn Method] = &[
     &cql::CQL,
     &moduli::MODULI,
     &diffmorl::DIFFMORL,
+    &mlp_policy::BC_PLAIN,
 ];

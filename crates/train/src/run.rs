@@ -1,0 +1,170 @@
+//! The two ends of a run's life that every method shares: [`start_run`] (open the run
+//! directory, refuse another method's run by name, check `--resume`, write `config.json`)
+//! and [`load_run`] (read a trained run's checkpoint, refusing another method's by name).
+//! A method describes its checkpoint metadata once, with [`RunMeta`].
+
+use std::path::Path;
+
+/// The training data's description, as [`RunMeta::data`] returns it (re-exported for
+/// [`run_meta!`](crate::run_meta)).
+pub use diffmorl_data::TrainingData;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use crate::checkpoint::{self, Checkpoint, CheckpointError};
+
+/// What a method's checkpoint metadata holds that the shared run head needs: the method's
+/// name, its configuration and the description of its training data.
+pub trait RunMeta: Clone + Serialize + DeserializeOwned {
+    /// The method's configuration (`config.json`).
+    type Config: Clone + PartialEq + Serialize;
+
+    /// The method's name as `--algo` spells it (`"algo"` in the metadata).
+    fn algo(&self) -> &str;
+    /// The configuration the run was trained with.
+    fn config(&self) -> &Self::Config;
+    /// Replaces the configuration (a resumed run records the one it continues with).
+    fn set_config(&mut self, config: Self::Config);
+    /// The training data the run was started on.
+    fn data(&self) -> &TrainingData;
+    /// `saved` with the keys that a resumed run may change taken from `requested`
+    /// (`train_steps` for every method). `--resume` refuses any other difference.
+    fn resumable(saved: &Self::Config, requested: &Self::Config) -> Self::Config;
+    /// Checks of `--resume` beyond the configuration and the data (none by default).
+    fn check_resume(
+        _previous: &Checkpoint<Self>,
+        _requested: &Self::Config,
+    ) -> Result<(), CheckpointError> {
+        Ok(())
+    }
+}
+
+/// Implements [`RunMeta`] for a metadata struct with the fields `algo: String`,
+/// `config` (of a configuration type with a `train_steps` field) and `data:
+/// TrainingData`, where `train_steps` is the only key a resumed run may change:
+/// `run_meta!(CqlMeta, CqlConfig);`. A method with more to check implements the trait
+/// itself.
+#[macro_export]
+macro_rules! run_meta {
+    ($meta:ty, $config:ty) => {
+        impl $crate::RunMeta for $meta {
+            type Config = $config;
+            fn algo(&self) -> &str {
+                &self.algo
+            }
+            fn config(&self) -> &$config {
+                &self.config
+            }
+            fn set_config(&mut self, config: $config) {
+                self.config = config;
+            }
+            fn data(&self) -> &$crate::run::TrainingData {
+                &self.data
+            }
+            fn resumable(saved: &$config, requested: &$config) -> $config {
+                let mut same = saved.clone();
+                same.train_steps = requested.train_steps;
+                same
+            }
+        }
+    };
+}
+
+/// The `algo` recorded in the checkpoint of `run` (a run directory or a checkpoint file),
+/// if the file can be read; read before the metadata is parsed as one method's, so that
+/// another method's run is refused by name rather than by its first foreign field.
+pub fn recorded_algo(run: &Path) -> Option<String> {
+    checkpoint::read_meta_json(run)
+        .ok()?
+        .get("algo")?
+        .as_str()
+        .map(str::to_string)
+}
+
+/// Opens `run_dir` for training `algo` with `config` on a dataset of fingerprint
+/// `dataset_fingerprint`: a new run (refusing a directory that already holds a checkpoint
+/// unless `resume`) gets the metadata `fresh` builds; with `resume`, the checkpoint must be
+/// one of `algo`'s, with the same configuration up to [`RunMeta::resumable`] and the same
+/// data, and its metadata is kept with the new configuration. Writes `config.json` only
+/// once every check has passed, so a refused resume leaves the run as it was.
+///
+/// Returns the checkpoint to continue from (for [`crate::restore`]) and the run's
+/// metadata.
+pub fn start_run<M: RunMeta, E: From<CheckpointError>>(
+    run_dir: &Path,
+    resume: bool,
+    algo: &str,
+    config: &M::Config,
+    dataset_fingerprint: (usize, usize, f64),
+    fresh: impl FnOnce() -> Result<M, E>,
+) -> Result<(Option<Checkpoint<M>>, M), E> {
+    let refuse = |found: &str| {
+        CheckpointError(format!(
+            "--resume: {} holds a '{found}' run, not '{algo}'",
+            run_dir.display()
+        ))
+    };
+    if resume {
+        if let Some(found) = recorded_algo(run_dir).filter(|a| a != algo) {
+            return Err(refuse(&found).into());
+        }
+    }
+    let previous: Option<Checkpoint<M>> = checkpoint::open_run(run_dir, resume)?;
+    let meta = match &previous {
+        Some(p) => {
+            if p.meta.algo() != algo {
+                return Err(refuse(p.meta.algo()).into());
+            }
+            let data = p.meta.data();
+            checkpoint::ensure_resumable(
+                &p.path,
+                &M::resumable(p.meta.config(), config),
+                config,
+                data.dataset_fingerprint,
+                &data.dataset_name,
+                dataset_fingerprint,
+            )?;
+            M::check_resume(p, config)?;
+            let mut meta = p.meta.clone();
+            meta.set_config(config.clone());
+            meta
+        }
+        None => fresh()?,
+    };
+    checkpoint::write_config(run_dir, meta.config())?;
+    Ok((previous, meta))
+}
+
+/// Reads the checkpoint of a trained run (a run directory or a checkpoint file) whose
+/// `algo` is one of `algos`; another method's is refused by name (`what` names the
+/// accepted methods in that message).
+pub fn load_run<M: DeserializeOwned>(
+    run: &Path,
+    algos: &[&str],
+    what: &str,
+) -> Result<Checkpoint<M>, CheckpointError> {
+    // An unreadable file gets its own message from the load below.
+    if checkpoint::read_meta_json(run).is_ok() {
+        let found = recorded_algo(run).unwrap_or_else(|| "?".into());
+        if !algos.contains(&found.as_str()) {
+            return Err(CheckpointError(format!(
+                "{}: a '{found}' checkpoint, not a {what} one",
+                run.display()
+            )));
+        }
+    }
+    Checkpoint::load(run)
+}
+
+/// Trains into a temporary run directory with `train`, then opens the result with `load`:
+/// for callers that need a trained policy but no files (the grid case study, tests).
+pub fn in_temporary_run<T, E: From<CheckpointError>>(
+    name: &str,
+    train: impl FnOnce(&Path) -> Result<(), E>,
+    load: impl FnOnce(&Path) -> Result<T, E>,
+) -> Result<T, E> {
+    let dir = tempfile::tempdir().map_err(|e| CheckpointError(format!("a temporary run: {e}")))?;
+    let run = dir.path().join(name);
+    train(&run)?;
+    load(&run)
+}
