@@ -110,10 +110,10 @@ pub struct EvalArgs {
     /// Episodes per preference and seed.
     #[arg(long, default_value_t = 1)]
     pub episodes: usize,
-    /// ddim or ddpm (default: the run's).
+    /// ddim, ddpm or dpm2m (DPM-Solver++(2M)) (default: the run's).
     #[arg(long)]
     pub sampler: Option<String>,
-    /// DDIM steps (default: the run's).
+    /// Steps of ddim or dpm2m (default: the run's; 8 for dpm2m).
     #[arg(long)]
     pub steps: Option<usize>,
     /// Guidance scale w (default: the run's).

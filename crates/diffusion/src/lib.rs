@@ -30,5 +30,5 @@ pub use ema::{Ema, EmaAction, EmaConfig};
 pub use error::{DiffusionError, Result};
 pub use inpaint::InpaintMask;
 pub use rng::NoiseRng;
-pub use sampler::{SampleOptions, Sampler, StepCoefficients};
+pub use sampler::{SampleOptions, Sampler, Solver, StepCoefficients};
 pub use schedule::NoiseSchedule;

@@ -1,19 +1,31 @@
-//! Reverse-process samplers (DDPM ancestral sampling and DDIM) with classifier-free
-//! guidance (paper eq. 8) and state inpainting (Alg. 2).
+//! Reverse-process samplers (DDPM ancestral sampling, DDIM and DPM-Solver++(2M)) with
+//! classifier-free guidance (paper eq. 8) and state inpainting (Alg. 2).
 //!
-//! Both samplers are written as one loop over precomputed host-side coefficients:
-//! every step predicts ε and recovers x̂_0 = (x_t − √(1−ᾱ_t) ε)/√ᾱ_t (or, for an
-//! x_0-predicting network, takes its output as x̂_0), optionally clips it
-//! to [−1, 1], and moves to the next noise level with
+//! One loop ([`GaussianDiffusion::sample_from`]) serves every sampler: each step
+//! evaluates the network (guided), recovers x̂_0 = (x_t − √(1−ᾱ_t) ε)/√ᾱ_t (or, for an
+//! x_0-predicting network, takes its output as x̂_0), optionally clips it to [−1, 1],
+//! and hands x_t and x̂_0 to a [`Solver`], which moves to the next noise level. A solver
+//! may keep state between the steps of one call, so one-step samplers and multistep
+//! ones are peers: [`Sampler`] names the solver and its settings, and
+//! [`GaussianDiffusion::solver`] builds a fresh one per call.
+//!
+//! The one-step samplers (DDPM, DDIM) move with
 //!
 //! x_next = a·x̂_0 + b·x_t + c·z,  z ~ N(0, I),
 //!
-//! where (a, b, c) depend only on the step. For DDPM (a, b) are the posterior-mean
+//! where (a, b, c) depend only on the step ([`StepCoefficients`]). For DDPM (a, b) are the posterior-mean
 //! coefficients and c the posterior standard deviation; for DDIM they follow from
 //! x_s = √ᾱ_s x̂_0 + √(1 − ᾱ_s − σ²) ε′ + σ z with ε′ = (x_t − √ᾱ_t x̂_0)/√(1 − ᾱ_t),
 //! i.e. the noise direction re-derived from the (clipped) x̂_0. With that choice DDIM
 //! with η = 1 over all K steps *is* the DDPM posterior-mean step, clipping included
 //! (tested), whereas η = 0 is the deterministic DDIM/probability-flow-like update.
+//!
+//! DPM-Solver++(2M) (Lu et al. 2022, the multistep data-prediction solver, Alg. 2 there)
+//! visits the same steps as DDIM and extrapolates x̂_0 linearly in λ = ln(α/σ) from the
+//! previous step's: with h = λ_next − λ_t and r = h_prev / h,
+//! D = (1 + 1/(2r)) x̂_0 − 1/(2r) x̂_0,prev and x_next = (σ_next/σ_t) x_t − α_next (e^{−h} − 1) D.
+//! Its first step (no previous x̂_0) is the DDIM step with η = 0. It is deterministic:
+//! the temperature scales x_K only.
 //!
 //! This is the evaluation hot path (preferences × env steps × sampler steps), so the
 //! loop does no host synchronisation: no tensor values are read back, coefficients are
@@ -42,6 +54,13 @@ pub enum Sampler {
         #[serde(default)]
         eta: f64,
     },
+    /// DPM-Solver++(2M) over the same `steps ≤ K` steps as DDIM: second order from the
+    /// second step on, deterministic.
+    #[serde(rename = "dpm_solver_2m")]
+    DpmSolver2m {
+        /// Number of denoising steps (network evaluations).
+        steps: usize,
+    },
 }
 
 impl Sampler {
@@ -50,30 +69,39 @@ impl Sampler {
         Sampler::Ddim { steps, eta: 0.0 }
     }
 
-    /// The 0-based step indices visited, ascending, for a schedule of `k` steps. DDIM
-    /// uses "trailing" spacing τ_j = round((j+1)·K/S) − 1, j = 0..S−1: uniform, ending
-    /// at K−1 (the step whose marginal x_K ~ N(0, I) approximates), and equal to
-    /// 0..K−1 when S = K.
-    pub fn timesteps(&self, k: usize) -> Result<Vec<usize>> {
+    /// The number of network evaluations it was given (`None` for DDPM, which visits
+    /// all K steps).
+    pub fn steps(&self) -> Option<usize> {
         match *self {
-            Sampler::Ddpm => Ok((0..k).collect()),
-            Sampler::Ddim { steps, eta } => {
-                if steps == 0 || steps > k {
-                    return Err(DiffusionError::InvalidConfig(format!(
-                        "DDIM steps must lie in 1..={k}, got {steps}"
-                    )));
-                }
-                if !(0.0..=1.0).contains(&eta) {
-                    return Err(DiffusionError::InvalidConfig(format!(
-                        "DDIM eta must lie in [0, 1], got {eta}"
-                    )));
-                }
-                let ratio = k as f64 / steps as f64;
-                Ok((0..steps)
-                    .map(|j| ((j + 1) as f64 * ratio).round() as usize - 1)
-                    .collect())
+            Sampler::Ddpm => None,
+            Sampler::Ddim { steps, .. } | Sampler::DpmSolver2m { steps } => Some(steps),
+        }
+    }
+
+    /// The 0-based step indices visited, ascending, for a schedule of `k` steps. DDIM
+    /// and DPM-Solver++ use "trailing" spacing τ_j = round((j+1)·K/S) − 1, j = 0..S−1:
+    /// uniform, ending at K−1 (the step whose marginal x_K ~ N(0, I) approximates), and
+    /// equal to 0..K−1 when S = K.
+    pub fn timesteps(&self, k: usize) -> Result<Vec<usize>> {
+        if let Sampler::Ddim { eta, .. } = *self {
+            if !(0.0..=1.0).contains(&eta) {
+                return Err(DiffusionError::InvalidConfig(format!(
+                    "DDIM eta must lie in [0, 1], got {eta}"
+                )));
             }
         }
+        let Some(steps) = self.steps() else {
+            return Ok((0..k).collect());
+        };
+        if steps == 0 || steps > k {
+            return Err(DiffusionError::InvalidConfig(format!(
+                "sampler steps must lie in 1..={k}, got {steps}"
+            )));
+        }
+        let ratio = k as f64 / steps as f64;
+        Ok((0..steps)
+            .map(|j| ((j + 1) as f64 * ratio).round() as usize - 1)
+            .collect())
     }
 }
 
@@ -140,23 +168,110 @@ pub struct StepCoefficients {
     pub last: bool,
 }
 
-impl GaussianDiffusion {
-    /// The per-step coefficients `opts` implies, in the order they are applied (from
-    /// the noisiest step down to the final one).
-    pub fn step_coefficients(&self, opts: &SampleOptions) -> Result<Vec<StepCoefficients>> {
-        if !(opts.temperature.is_finite() && opts.temperature >= 0.0) {
-            return Err(DiffusionError::InvalidConfig(format!(
-                "temperature must be >= 0, got {}",
-                opts.temperature
-            )));
+/// A reverse-process solver for one sampling call: the steps at which the network is
+/// evaluated, and how x moves from one to the next given the network's x̂_0. It may keep
+/// state between steps (a multistep solver remembers earlier x̂_0).
+pub trait Solver {
+    /// The 0-based diffusion steps the network is evaluated at, noisiest first.
+    fn steps(&self) -> &[usize];
+    /// x at the next visited step (after the last one: the sample) from x_t at the
+    /// `i`-th visited step and the network's (guided, clipped) x̂_0 there.
+    fn step(&mut self, i: usize, x_t: &Tensor, x0: Tensor, rng: &mut NoiseRng) -> Tensor;
+}
+
+/// DDPM and DDIM: each step a fixed affine map of (x̂_0, x_t) plus scaled noise.
+struct OneStepSolver {
+    steps: Vec<usize>,
+    coefficients: Vec<StepCoefficients>,
+}
+
+impl Solver for OneStepSolver {
+    fn steps(&self) -> &[usize] {
+        &self.steps
+    }
+
+    fn step(&mut self, i: usize, x_t: &Tensor, x0: Tensor, rng: &mut NoiseRng) -> Tensor {
+        let c = &self.coefficients[i];
+        if c.last {
+            return x0;
         }
-        if let Some(w) = opts.guidance {
-            if !w.is_finite() {
-                return Err(DiffusionError::InvalidConfig(format!(
-                    "guidance scale must be finite, got {w}"
-                )));
+        let mut next = x0 * c.next_from_x0 + x_t * c.next_from_xt;
+        if c.noise_std > 0.0 {
+            next += rng.normal(&x_t.size()) * c.noise_std;
+        }
+        next
+    }
+}
+
+/// DPM-Solver++(2M) (see the module docs).
+struct DpmSolver2m {
+    steps: Vec<usize>,
+    /// (α, σ, λ) at each visited step, noisiest first.
+    levels: Vec<(f64, f64, f64)>,
+    /// x̂_0 of the previous step.
+    previous: Option<Tensor>,
+}
+
+impl Solver for DpmSolver2m {
+    fn steps(&self) -> &[usize] {
+        &self.steps
+    }
+
+    fn step(&mut self, i: usize, x_t: &Tensor, x0: Tensor, _rng: &mut NoiseRng) -> Tensor {
+        if i + 1 == self.steps.len() {
+            return x0;
+        }
+        let (_, sigma_t, lambda_t) = self.levels[i];
+        let (alpha_n, sigma_n, lambda_n) = self.levels[i + 1];
+        let h = lambda_n - lambda_t;
+        let d = match self.previous.take() {
+            Some(prev) => {
+                let r = (lambda_t - self.levels[i - 1].2) / h;
+                &x0 * (1.0 + 0.5 / r) - prev * (0.5 / r)
             }
+            None => x0.shallow_clone(),
+        };
+        self.previous = Some(x0);
+        x_t * (sigma_n / sigma_t) - d * (alpha_n * ((-h).exp() - 1.0))
+    }
+}
+
+impl GaussianDiffusion {
+    /// A fresh solver for one sampling call with `opts` (checks the options).
+    pub fn solver(&self, opts: &SampleOptions) -> Result<Box<dyn Solver>> {
+        if let Sampler::DpmSolver2m { .. } = opts.sampler {
+            check_options(opts)?;
+            let ac = self.schedule().alphas_cumprod();
+            let steps: Vec<usize> = opts
+                .sampler
+                .timesteps(ac.len())?
+                .into_iter()
+                .rev()
+                .collect();
+            let levels = steps
+                .iter()
+                .map(|&t| {
+                    let (alpha, sigma) = (ac[t].sqrt(), (1.0 - ac[t]).sqrt());
+                    (alpha, sigma, (alpha / sigma).ln())
+                })
+                .collect();
+            return Ok(Box::new(DpmSolver2m {
+                steps,
+                levels,
+                previous: None,
+            }));
         }
+        let coefficients = self.step_coefficients(opts)?;
+        Ok(Box::new(OneStepSolver {
+            steps: coefficients.iter().map(|c| c.t).collect(),
+            coefficients,
+        }))
+    }
+
+    /// The per-step coefficients of a one-step sampler (DDPM, DDIM) under `opts`, in
+    /// the order they are applied (from the noisiest step down to the final one).
+    pub fn step_coefficients(&self, opts: &SampleOptions) -> Result<Vec<StepCoefficients>> {
+        check_options(opts)?;
         let s = self.schedule();
         let ac = s.alphas_cumprod();
         let taus = opts.sampler.timesteps(s.len())?;
@@ -183,6 +298,13 @@ impl GaussianDiffusion {
                         let b = dir / (1.0 - at).sqrt();
                         (as_.sqrt() - b * at.sqrt(), b, sigma)
                     }
+                    Sampler::DpmSolver2m { .. } => {
+                        return Err(DiffusionError::InvalidConfig(
+                            "DPM-Solver++(2M) is a multistep solver without fixed one-step \
+                             coefficients"
+                                .into(),
+                        ))
+                    }
                 }
             };
             out.push(StepCoefficients {
@@ -197,7 +319,27 @@ impl GaussianDiffusion {
         }
         Ok(out)
     }
+}
 
+/// The checks of the options every solver shares.
+fn check_options(opts: &SampleOptions) -> Result<()> {
+    if !(opts.temperature.is_finite() && opts.temperature >= 0.0) {
+        return Err(DiffusionError::InvalidConfig(format!(
+            "temperature must be >= 0, got {}",
+            opts.temperature
+        )));
+    }
+    if let Some(w) = opts.guidance {
+        if !w.is_finite() {
+            return Err(DiffusionError::InvalidConfig(format!(
+                "guidance scale must be finite, got {w}"
+            )));
+        }
+    }
+    Ok(())
+}
+
+impl GaussianDiffusion {
     /// Plans one batch: x_K = temperature·N(0, I) of shape `[B, horizon, C]` from `rng`,
     /// then [`Self::sample_from`]. Returns the denoised x̂_0 `[B, horizon, C]` with its
     /// first state equal to `state`; the planner executes `x[:, 0, obs_dim..]`.
@@ -232,7 +374,7 @@ impl GaussianDiffusion {
         rng: &mut NoiseRng,
         mut observer: Option<&mut dyn FnMut(&Tensor)>,
     ) -> Result<Tensor> {
-        let steps = self.step_coefficients(opts)?;
+        let mut solver = self.solver(opts)?;
         let size = x_init.size();
         let obs_dim = self.config().obs_dim;
         if size.len() != 3 || size[2] != self.transition_dim() {
@@ -286,8 +428,10 @@ impl GaussianDiffusion {
         if let Some(obs) = observer.as_mut() {
             obs(&x);
         }
-        for step in &steps {
-            let t = Tensor::full([net_batch], step.t as i64, (Kind::Int64, device));
+        let schedule = self.schedule();
+        let steps = solver.steps().to_vec();
+        for (i, &t_step) in steps.iter().enumerate() {
+            let t = Tensor::full([net_batch], t_step as i64, (Kind::Int64, device));
             // ε̂ or x̂_0 (guided): both are affine in the output for a fixed x_t, so
             // guidance combines either the same way.
             let out = match (opts.guidance, &guided_cond) {
@@ -300,21 +444,16 @@ impl GaussianDiffusion {
                 _ => model.denoise(&x, &t, cond, false),
             };
             let mut x0 = match prediction {
-                Prediction::Epsilon => &x * step.x0_from_xt - out * step.x0_from_eps,
+                Prediction::Epsilon => {
+                    &x * schedule.sqrt_recip_alphas_cumprod()[t_step]
+                        - out * schedule.sqrt_recipm1_alphas_cumprod()[t_step]
+                }
                 Prediction::Sample => out,
             };
             if opts.clip_denoised {
                 let _ = x0.clamp_(-1.0, 1.0);
             }
-            x = if step.last {
-                x0
-            } else {
-                let mut next = x0 * step.next_from_x0 + &x * step.next_from_xt;
-                if step.noise_std > 0.0 {
-                    next += rng.normal(&size) * step.noise_std;
-                }
-                next
-            };
+            x = solver.step(i, &x, x0, rng);
             inpaint.apply(&mut x, &state);
             if let Some(obs) = observer.as_mut() {
                 obs(&x);
@@ -598,6 +737,119 @@ mod tests {
                 assert!((&a - &c).abs().max().double_value(&[]) > 1e-2);
             }
         }
+    }
+
+    #[test]
+    fn dpm_solver_2m_starts_as_ddim_and_then_differs() {
+        let (d, cond, state, x_k) = setup(5);
+        let model = Toy::new();
+        let opts = |sampler| SampleOptions {
+            sampler,
+            guidance: Some(1.2),
+            clip_denoised: false,
+            temperature: 1.0,
+        };
+        // With two steps there is one update, the first-order one: DDIM's (η = 0).
+        let a = run(&d, &model, &cond, &state, &x_k, &opts(Sampler::ddim(2)), 1);
+        let b = run(
+            &d,
+            &model,
+            &cond,
+            &state,
+            &x_k,
+            &opts(Sampler::DpmSolver2m { steps: 2 }),
+            1,
+        );
+        let diff = (&a - &b).abs().max().double_value(&[]);
+        assert!(diff < 1e-5, "first step differs from DDIM by {diff}");
+        // From the second update on it uses the previous x̂_0.
+        let c = run(&d, &model, &cond, &state, &x_k, &opts(Sampler::ddim(8)), 1);
+        let e = run(
+            &d,
+            &model,
+            &cond,
+            &state,
+            &x_k,
+            &opts(Sampler::DpmSolver2m { steps: 8 }),
+            1,
+        );
+        assert!((&c - &e).abs().max().double_value(&[]) > 1e-4);
+        assert_eq!(
+            Sampler::DpmSolver2m { steps: 8 }.timesteps(20).unwrap(),
+            Sampler::ddim(8).timesteps(20).unwrap()
+        );
+        assert!(Sampler::DpmSolver2m { steps: 21 }.timesteps(20).is_err());
+        assert!(d
+            .step_coefficients(&opts(Sampler::DpmSolver2m { steps: 8 }))
+            .is_err());
+    }
+
+    /// The exact x̂_0 network for data whose every element is N(μ, s²) independently:
+    /// E[x_0 | x_t] = μ + α s² / (α² s² + σ²) · (x_t − α μ).
+    struct GaussianX0 {
+        alphas_cumprod: Vec<f64>,
+        mean: f64,
+        std: f64,
+    }
+
+    impl Denoiser for GaussianX0 {
+        fn denoise(&self, x: &Tensor, t: &Tensor, _c: &Condition, _train: bool) -> Tensor {
+            let ac = self.alphas_cumprod[t.int64_value(&[0]) as usize];
+            let (alpha, var) = (ac.sqrt(), self.std * self.std);
+            let gain = alpha * var / (ac * var + (1.0 - ac));
+            (x - alpha * self.mean) * gain + self.mean
+        }
+    }
+
+    #[test]
+    fn dpm_solver_2m_samples_a_known_gaussian_closer_than_ddim_in_few_steps() {
+        let mut cfg = DiffusionConfig::new(OBS, ACT);
+        cfg.prediction = crate::diffusion::Prediction::Sample;
+        let d = GaussianDiffusion::new(cfg, Device::Cpu).unwrap();
+        let model = GaussianX0 {
+            alphas_cumprod: d.schedule().alphas_cumprod().to_vec(),
+            mean: 0.3,
+            std: 0.2,
+        };
+        let b = 4096;
+        let mut rng = NoiseRng::new(7, Device::Cpu);
+        let x_k = rng.normal(&[b, 4, OBS + ACT]);
+        let state = Tensor::zeros([b, OBS], (Kind::Float, Device::Cpu));
+        let cond = Condition {
+            preference: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
+            weighted_return: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
+            return_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),
+        };
+        // Both samplers end with x̂_0 at their least noisy step t_min (trailing spacing:
+        // t_min = 4 for 4 of 20 steps), the posterior mean there. Had the solver moved
+        // x exactly along the probability-flow ODE, x_{t_min} would be N(αμ, α²s² + σ²)
+        // and that last x̂_0 would have mean μ and std α s² / √(α²s² + σ²): the target.
+        let t_min = Sampler::ddim(4).timesteps(20).unwrap()[0];
+        let ac = d.schedule().alphas_cumprod()[t_min];
+        let target_std = ac.sqrt() * 0.04 / (ac * 0.04 + 1.0 - ac).sqrt();
+        // Error of the sampled (mean, std) over the rows that are not inpainted.
+        let error = |sampler| {
+            let opts = SampleOptions {
+                sampler,
+                guidance: None,
+                clip_denoised: false,
+                temperature: 1.0,
+            };
+            let x = run(&d, &model, &cond, &state, &x_k, &opts, 1).narrow(1, 1, 3);
+            let (m, sd) = (
+                x.mean(Kind::Float).double_value(&[]),
+                x.std(true).double_value(&[]),
+            );
+            ((m - 0.3).abs(), (sd - target_std).abs())
+        };
+        let (ddim_m, ddim_s) = error(Sampler::ddim(4));
+        let (dpm_m, dpm_s) = error(Sampler::DpmSolver2m { steps: 4 });
+        eprintln!(
+            "4 steps, target std {target_std:.4}: DDIM mean/std error {ddim_m:.4}/{ddim_s:.4}, \
+             DPM-Solver++(2M) {dpm_m:.4}/{dpm_s:.4}"
+        );
+        assert!(dpm_s < ddim_s, "std error: DPM {dpm_s} vs DDIM {ddim_s}");
+        assert!(dpm_m < 0.01, "DPM-Solver++(2M) mean error {dpm_m}");
     }
 
     #[test]

@@ -114,11 +114,14 @@ impl SamplingOverrides {
             (None, None) => Ok(None),
             (Some("ddpm"), None) => Ok(Some(Sampler::Ddpm)),
             (Some("ddpm"), Some(_)) => {
-                bad("--steps applies to --sampler ddim only (DDPM uses all K steps)")
+                bad("--steps applies to --sampler ddim and dpm2m only (DDPM uses all K steps)")
             }
             (Some("ddim") | None, Some(s)) => Ok(Some(Sampler::ddim(s))),
             (Some("ddim"), None) => Ok(Some(Sampler::ddim(8))),
-            (Some(other), _) => bad(&format!("--sampler {other}: expected ddim or ddpm")),
+            (Some("dpm2m"), s) => Ok(Some(Sampler::DpmSolver2m {
+                steps: s.unwrap_or(8),
+            })),
+            (Some(other), _) => bad(&format!("--sampler {other}: expected ddim, ddpm or dpm2m")),
         }
     }
 }

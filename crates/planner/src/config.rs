@@ -152,7 +152,7 @@ impl RunConfig for PlannerConfig {
         if self.checkpoint_every == 0 || self.log_every == 0 {
             return bad("checkpoint_every and log_every must be at least 1".into());
         }
-        if let Sampler::Ddim { steps, .. } = self.sampler {
+        if let Some(steps) = self.sampler.steps() {
             if steps == 0 || steps > self.diffusion_steps {
                 return bad(format!(
                     "sampler.steps = {steps} must be in 1..={}",
