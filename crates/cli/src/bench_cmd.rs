@@ -345,7 +345,14 @@ fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
         let mut times = Vec::new();
         for r in 0..=reps {
             let t0 = Instant::now();
-            let x = diffusion.sample(&unet, &cond, &state, cfg.horizon as i64, &opts, &mut rng)?;
+            let x = diffusion.sample(
+                unet.as_ref(),
+                &cond,
+                &state,
+                cfg.horizon as i64,
+                &opts,
+                &mut rng,
+            )?;
             let _ = Vec::<f32>::try_from(
                 &x.select(1, 0)
                     .narrow(1, o as i64, u as i64)

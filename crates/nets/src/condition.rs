@@ -37,6 +37,19 @@ impl Condition {
     }
 }
 
+/// Turns a batch's [`Condition`] into one embedding row per sample, for backbones that
+/// take the condition as a vector added to the diffusion-step embedding (the DiT). Each
+/// method brings its own: DiffMORL's independent preference and return encoders
+/// ([`crate::dit::PreferenceReturnEncoder`]), MODULI's MLP on [ω, value]. The temporal
+/// U-Net keeps its encoders inside its residual blocks (paper Fig. 7).
+pub trait ConditionEncoder {
+    /// Width of the embedding.
+    fn dim(&self) -> i64;
+    /// The embedding `[B, dim]` of `cond`; the null condition (return mask 0) must embed
+    /// the way the method's classifier-free guidance expects.
+    fn embed(&self, cond: &Condition) -> Tensor;
+}
+
 /// A network that denoises a noisy trajectory: it predicts the noise ε in it, or the
 /// clean trajectory x_0 where the diffusion process is configured for x_0-prediction
 /// (`diffmorl_diffusion::Prediction`); the network itself is the same either way.

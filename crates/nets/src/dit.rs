@@ -38,6 +38,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Kind, Tensor};
 
+use crate::condition::{Condition, ConditionEncoder, Denoiser};
 use crate::init::{linear, xavier};
 
 /// Sizes of a [`Dit1d`].
@@ -208,6 +209,82 @@ impl Dit1d {
     }
 }
 
+/// DiffMORL's condition path for a DiT backbone (paper §4.2, Fig. 7's encoders without the
+/// U-Net): the preference and the weighted return each through their own MLP (Linear →
+/// Mish → Linear, `emb_dim` wide), summed; the return embedding is multiplied by the
+/// return mask, so the null condition keeps ω and drops ω ⊙ R (eq. 7–8). Variables
+/// `preference.{0,2}.*` and `return.{0,2}.*`.
+#[derive(Debug)]
+pub struct PreferenceReturnEncoder {
+    preference: (nn::Linear, nn::Linear),
+    ret: (nn::Linear, nn::Linear),
+    dim: i64,
+}
+
+impl PreferenceReturnEncoder {
+    /// Creates the two encoders under `p` for `n_objectives` objectives.
+    pub fn new(p: &nn::Path, n_objectives: i64, emb_dim: i64) -> Self {
+        let mlp = |q: nn::Path| {
+            (
+                crate::init::torch_linear(&q / 0, n_objectives, emb_dim),
+                crate::init::torch_linear(&q / 2, emb_dim, emb_dim),
+            )
+        };
+        Self {
+            preference: mlp(p / "preference"),
+            ret: mlp(p / "return"),
+            dim: emb_dim,
+        }
+    }
+}
+
+impl ConditionEncoder for PreferenceReturnEncoder {
+    fn dim(&self) -> i64 {
+        self.dim
+    }
+
+    fn embed(&self, cond: &Condition) -> Tensor {
+        let mlp = |(a, b): &(nn::Linear, nn::Linear), x: &Tensor| x.apply(a).mish().apply(b);
+        let w = mlp(&self.preference, &cond.preference);
+        let r = mlp(&self.ret, &cond.weighted_return);
+        w + r * cond.return_mask.to_kind(Kind::Float).unsqueeze(1)
+    }
+}
+
+/// A DiT under a condition encoder: a [`Denoiser`] for any method whose condition an
+/// [`ConditionEncoder`] embeds. Variables `condition.*` (the encoder's) and `diffusion.*`
+/// (the DiT's).
+#[derive(Debug)]
+pub struct ConditionedDit<E> {
+    /// The condition encoder.
+    pub condition: E,
+    /// The DiT.
+    pub diffusion: Dit1d,
+}
+
+impl<E: ConditionEncoder> ConditionedDit<E> {
+    /// The DiT of `cfg` under `p / "diffusion"` with `condition` (built under `p /
+    /// "condition"` by the caller; its width must be `cfg.emb_dim`).
+    pub fn new(p: &nn::Path, cfg: DitConfig, condition: E) -> Self {
+        assert_eq!(
+            condition.dim(),
+            cfg.emb_dim,
+            "condition width must be emb_dim"
+        );
+        Self {
+            condition,
+            diffusion: Dit1d::new(&(p / "diffusion"), cfg),
+        }
+    }
+}
+
+impl<E: ConditionEncoder> Denoiser for ConditionedDit<E> {
+    fn denoise(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, _train: bool) -> Tensor {
+        let emb = self.condition.embed(cond);
+        self.diffusion.forward(x_t, t, Some(&emb))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -245,6 +322,62 @@ mod tests {
         ] {
             assert!(names.contains_key(n), "{n} missing: {:?}", names.keys());
         }
+    }
+
+    #[test]
+    fn diffmorl_s_encoder_keeps_the_preference_in_the_null_condition() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let enc = PreferenceReturnEncoder::new(&(vs.root() / "condition"), 2, 8);
+        let net = ConditionedDit::new(&vs.root(), cfg(), enc);
+        let pref = Tensor::from_slice2(&[[0.2f32, 0.8], [0.2, 0.8], [0.9, 0.1]]);
+        let cond = |mask: [f32; 3], ret: f32| Condition {
+            preference: pref.shallow_clone(),
+            weighted_return: Tensor::full([3, 2], ret as f64, (Kind::Float, Device::Cpu)),
+            return_mask: Tensor::from_slice(&mask),
+        };
+        let e = net.condition.embed(&cond([1.0, 0.0, 0.0], 0.5));
+        // Rows 0 and 1 share ω and differ only in the mask; row 2 has another ω.
+        let d01 = (e.get(0) - e.get(1))
+            .abs()
+            .sum(Kind::Float)
+            .double_value(&[]);
+        let d12 = (e.get(1) - e.get(2))
+            .abs()
+            .sum(Kind::Float)
+            .double_value(&[]);
+        assert!(d01 > 0.0 && d12 > 0.0);
+        // Masked rows ignore the return: another return gives the same embedding.
+        let e2 = net.condition.embed(&cond([1.0, 0.0, 0.0], -0.7));
+        assert_eq!(
+            (e.get(1) - e2.get(1))
+                .abs()
+                .sum(Kind::Float)
+                .double_value(&[]),
+            0.0
+        );
+        assert!(
+            (e.get(0) - e2.get(0))
+                .abs()
+                .sum(Kind::Float)
+                .double_value(&[])
+                > 0.0
+        );
+        let names = vs.variables();
+        for n in [
+            "condition.preference.0.weight",
+            "condition.return.2.bias",
+            "diffusion.x_proj.weight",
+        ] {
+            assert!(names.contains_key(n), "{n} missing");
+        }
+        let x = Tensor::randn([3, 5, 3], (Kind::Float, Device::Cpu));
+        let y = net.denoise(
+            &x,
+            &Tensor::from_slice(&[1i64, 2, 3]),
+            &cond([1.0; 3], 0.5),
+            false,
+        );
+        assert_eq!(y.size(), [3, 5, 3]);
     }
 
     #[test]

@@ -57,7 +57,7 @@ pub mod optim;
 pub mod transformer;
 pub mod unet;
 
-pub use condition::{Condition, Denoiser};
+pub use condition::{Condition, ConditionEncoder, Denoiser};
 pub use error::NetError;
 pub use mlp::{Activation, Mlp, MlpConfig};
 pub use unet::{ConditionMode, TemporalUnet, UnetConfig};

@@ -4,7 +4,6 @@
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{FragmentConfig, FragmentSampler};
 use diffmorl_diffusion::NoiseRng;
-use diffmorl_nets::Denoiser;
 use diffmorl_planner::train::{batch_tensors, build_model};
 use diffmorl_planner::Checkpoint;
 use std::path::PathBuf;

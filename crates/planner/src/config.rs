@@ -9,6 +9,42 @@ use serde::{Deserialize, Serialize};
 use crate::PlannerError;
 use diffmorl_core::config::RunConfig;
 
+/// The denoising network: the temporal U-Net of the paper (Fig. 7; its sizes are the
+/// flat keys `dim`, `dim_mults`, `kernel_size`, `condition_mode`) or CleanDiffuser's
+/// DiT1d under DiffMORL's independent preference and return encoders.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Network {
+    /// The temporal U-Net (`diffmorl_nets::TemporalUnet`).
+    Unet,
+    /// DiT1d over fragments (`diffmorl_nets::dit`), conditioned through
+    /// `diffmorl_nets::dit::PreferenceReturnEncoder`.
+    Dit {
+        /// Width of the step and condition embeddings (even).
+        #[serde(default = "dit_default_width")]
+        emb_dim: usize,
+        /// Transformer width (even, a multiple of `n_heads`).
+        #[serde(default = "dit_default_width")]
+        d_model: usize,
+        /// Attention heads.
+        #[serde(default = "dit_default_heads")]
+        n_heads: usize,
+        /// Transformer blocks.
+        #[serde(default = "dit_default_depth")]
+        depth: usize,
+    },
+}
+
+fn dit_default_width() -> usize {
+    64
+}
+fn dit_default_heads() -> usize {
+    4
+}
+fn dit_default_depth() -> usize {
+    2
+}
+
 /// Hyper-parameters of training and planning. Defaults are CPU-sized; [`Self::paper`]
 /// gives the paper's network. Unknown keys are rejected (typos fail loudly).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -16,6 +52,9 @@ use diffmorl_core::config::RunConfig;
 pub struct PlannerConfig {
     /// Fragment length H.
     pub horizon: usize,
+    /// The denoising network (default: the U-Net). Written `network = { kind = "dit",
+    /// d_model = 64, … }` in a config file, `--set network.kind=dit` on the command line.
+    pub network: Network,
     /// U-Net base width.
     pub dim: usize,
     /// U-Net width multipliers per level.
@@ -73,6 +112,7 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
             horizon: 32,
+            network: Network::Unet,
             dim: 32,
             dim_mults: vec![1, 2, 4],
             kernel_size: 5,
@@ -151,6 +191,30 @@ impl RunConfig for PlannerConfig {
         }
         if self.checkpoint_every == 0 || self.log_every == 0 {
             return bad("checkpoint_every and log_every must be at least 1".into());
+        }
+        if let Network::Dit {
+            emb_dim,
+            d_model,
+            n_heads,
+            depth,
+        } = self.network
+        {
+            if emb_dim == 0 || emb_dim % 2 == 1 || d_model == 0 || d_model % 2 == 1 {
+                return bad(format!(
+                    "network.emb_dim = {emb_dim} and network.d_model = {d_model} must be even and positive"
+                ));
+            }
+            if n_heads == 0 || d_model % n_heads != 0 || depth == 0 {
+                return bad(format!(
+                    "network.d_model = {d_model} must be a multiple of network.n_heads = {n_heads}, and network.depth = {depth} at least 1"
+                ));
+            }
+            if self.condition_mode != ConditionMode::Ipe {
+                return bad(
+                    "condition_mode = pc is a U-Net ablation; the DiT takes the condition through its encoders (ipe)"
+                        .into(),
+                );
+            }
         }
         if let Some(steps) = self.sampler.steps() {
             if steps == 0 || steps > self.diffusion_steps {

@@ -71,8 +71,12 @@ impl DiffmorlPlanner {
             let eps = noise.normal(&x0.size());
             let mut x_t = self.diffusion.q_sample(&x0, &t, &eps);
             self.diffusion.inpaint().apply(&mut x_t, &state);
-            let x0_hat = self.diffusion.predict_x0(&self.unet, &x_t, &t, &cond);
-            let x0_other = self.diffusion.predict_x0(&self.unet, &x_t, &t, &rolled);
+            let x0_hat = self
+                .diffusion
+                .predict_x0(self.unet.as_ref(), &x_t, &t, &cond);
+            let x0_other = self
+                .diffusion
+                .predict_x0(self.unet.as_ref(), &x_t, &t, &rolled);
             let a_hat = first_action(&x0_hat);
             let mse = |a: &Tensor, b: &Tensor| -> f64 {
                 (a - b).square().mean(Kind::Float).double_value(&[])

@@ -6,18 +6,18 @@ use std::path::Path;
 
 use diffmorl_diffusion::{GaussianDiffusion, NoiseRng, SampleOptions, Sampler};
 use diffmorl_eval::{Agent, AgentError};
-use diffmorl_nets::{Condition, TemporalUnet};
+use diffmorl_nets::Condition;
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{self, PlannerMeta};
-use crate::train::build_model;
+use crate::train::{build_model, PlannerNetwork};
 use crate::PlannerError;
 
 /// A trained DiffMORL planner (EMA weights), usable as an evaluation [`Agent`].
 pub struct DiffmorlPlanner {
     pub(crate) meta: PlannerMeta,
     _vs: VarStore,
-    pub(crate) unet: TemporalUnet,
+    pub(crate) unet: PlannerNetwork,
     pub(crate) diffusion: GaussianDiffusion,
     opts: SampleOptions,
     target_return: f64,
@@ -158,7 +158,7 @@ impl DiffmorlPlanner {
             .view([bi, o as i64])
             .to_device(self.device);
         let x0 = self.diffusion.sample(
-            &self.unet,
+            self.unet.as_ref(),
             &cond,
             &state_t,
             self.meta.config.horizon as i64,

@@ -12,16 +12,21 @@ use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler};
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_diffusion::{DiffusionConfig, Ema, GaussianDiffusion, NoiseRng};
-use diffmorl_nets::{Condition, TemporalUnet, UnetConfig};
+use diffmorl_nets::dit::{ConditionedDit, DitConfig, PreferenceReturnEncoder};
+use diffmorl_nets::{Condition, Denoiser, TemporalUnet, UnetConfig};
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
+use crate::config::Network;
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
 use diffmorl_core::config::RunConfig;
 use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
 
 pub use diffmorl_train::checkpoint::{LossLog, TrainOutcome, TrainProgress};
+
+/// The denoising network of a planner (the configuration's [`Network`]).
+pub type PlannerNetwork = Box<dyn Denoiser + Send>;
 
 /// The network and diffusion process of `cfg` for a task with these dimensions.
 pub fn build_model(
@@ -30,25 +35,50 @@ pub fn build_model(
     act_dim: usize,
     n_objectives: usize,
     vs: &VarStore,
-) -> Result<(TemporalUnet, GaussianDiffusion), PlannerError> {
-    let unet_cfg = UnetConfig {
-        horizon: cfg.horizon,
-        transition_dim: obs_dim + act_dim,
-        n_objectives,
-        dim: cfg.dim,
-        dim_mults: cfg.dim_mults.clone(),
-        kernel_size: cfg.kernel_size,
-        condition_mode: cfg.condition_mode,
-        ..UnetConfig::default()
+) -> Result<(PlannerNetwork, GaussianDiffusion), PlannerError> {
+    let net: PlannerNetwork = match cfg.network {
+        Network::Unet => {
+            let unet_cfg = UnetConfig {
+                horizon: cfg.horizon,
+                transition_dim: obs_dim + act_dim,
+                n_objectives,
+                dim: cfg.dim,
+                dim_mults: cfg.dim_mults.clone(),
+                kernel_size: cfg.kernel_size,
+                condition_mode: cfg.condition_mode,
+                ..UnetConfig::default()
+            };
+            Box::new(TemporalUnet::new(&vs.root(), &unet_cfg)?)
+        }
+        Network::Dit {
+            emb_dim,
+            d_model,
+            n_heads,
+            depth,
+        } => {
+            let dit = DitConfig {
+                x_dim: (obs_dim + act_dim) as i64,
+                emb_dim: emb_dim as i64,
+                d_model: d_model as i64,
+                n_heads: n_heads as i64,
+                depth: depth as i64,
+            };
+            let root = vs.root();
+            let condition = PreferenceReturnEncoder::new(
+                &(&root / "condition"),
+                n_objectives as i64,
+                dit.emb_dim,
+            );
+            Box::new(ConditionedDit::new(&root, dit, condition))
+        }
     };
-    let unet = TemporalUnet::new(&vs.root(), &unet_cfg)?;
     let mut dcfg = DiffusionConfig::new(obs_dim as i64, act_dim as i64);
     dcfg.n_steps = cfg.diffusion_steps;
     dcfg.action_weight = cfg.action_weight;
     dcfg.cond_drop_prob = cfg.cond_drop_prob;
     dcfg.prediction = cfg.prediction;
     let diffusion = GaussianDiffusion::new(dcfg, vs.device())?;
-    Ok((unet, diffusion))
+    Ok((net, diffusion))
 }
 
 /// Tensors of a batch: (x [B,H,C], row mask [B,H], condition with the return kept).
@@ -174,7 +204,7 @@ fn build_learner<'a>(
 struct DiffmorlStep<'a> {
     cfg: &'a PlannerConfig,
     sampler: FragmentSampler,
-    unet: TemporalUnet,
+    unet: PlannerNetwork,
     diffusion: GaussianDiffusion,
     vs: VarStore,
     adam: Adam,
@@ -199,7 +229,7 @@ impl TrainStep for DiffmorlStep<'_> {
         let cond = self.diffusion.drop_return_condition(&cond, &mut noise);
         let loss = self
             .diffusion
-            .loss(&self.unet, &x, &cond, &mask, &mut noise)?;
+            .loss(self.unet.as_ref(), &x, &cond, &mask, &mut noise)?;
         self.adam.zero_grad();
         loss.backward();
         self.adam.step();

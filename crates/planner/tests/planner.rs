@@ -186,3 +186,87 @@ fn planner_follows_the_preference_and_reaches_the_optimal_front_on_complete_data
     );
     assert!(Path::new(&dir.path().join("train_log.csv")).exists());
 }
+
+/// DiffMORL with the DiT backbone (`network = { kind = "dit" }`): same training loop,
+/// sampler and planner as the U-Net's. It resumes bit for bit, refuses settings the DiT
+/// cannot take, and overfits one trajectory well enough to replay it.
+#[test]
+fn dit_planner_resumes_bit_for_bit_and_replays_one_trajectory() {
+    use diffmorl_core::config::RunConfig;
+    use diffmorl_planner::Network;
+    one_thread();
+    let dit = Network::Dit {
+        emb_dim: 32,
+        d_model: 32,
+        n_heads: 4,
+        depth: 2,
+    };
+    let bad = PlannerConfig {
+        network: Network::Dit {
+            emb_dim: 32,
+            d_model: 30,
+            n_heads: 4,
+            depth: 2,
+        },
+        ..PlannerConfig::default()
+    };
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("network.d_model = 30"), "{e}");
+    let pc = PlannerConfig {
+        network: dit,
+        condition_mode: diffmorl_nets::ConditionMode::Pc,
+        ..PlannerConfig::default()
+    };
+    assert!(pc
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("condition_mode"));
+
+    let dir = tempfile::tempdir().unwrap();
+    let data = lqr_data(
+        20,
+        0.1,
+        1,
+        SamplerKind::Uniform,
+        PreferenceBounds::simplex(2),
+    );
+    let mut cfg = small_config(20);
+    cfg.network = dit;
+    cfg.checkpoint_every = 10;
+    let straight = dir.path().join("straight");
+    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    let halves = dir.path().join("halves");
+    let mut half = cfg.clone();
+    half.train_steps = 10;
+    train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
+    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
+    let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
+    assert!(
+        a == b,
+        "a resumed DiT run differs from the uninterrupted one"
+    );
+
+    let bounds = PreferenceBounds::new(vec![0.3, 0.7], vec![0.3, 0.7]).unwrap();
+    let one = lqr_data(1, 0.0, 2, SamplerKind::Wide, bounds);
+    let target = one.trajectory(0).vector_return();
+    let mut cfg = small_config(1500);
+    cfg.network = dit;
+    cfg.learning_rate = 1e-3;
+    cfg.augmentation = Augmentation::None;
+    let run = dir.path().join("one");
+    train(&cfg, &one, "one", &run, false, Device::Cpu, &mut quiet).unwrap();
+    let mut planner = DiffmorlPlanner::load(&run, Device::Cpu).unwrap();
+    let returns = run_episodes(&mut planner, ENV, &[vec![0.3, 0.7]], 0, 1, &mut |_| {}).unwrap();
+    let rel: Vec<f64> = returns[0]
+        .iter()
+        .zip(&target)
+        .map(|(g, t)| ((g - t) / t).abs())
+        .collect();
+    assert!(
+        rel.iter().all(|&r| r < 0.05),
+        "replayed {:?}, recorded {target:?}",
+        returns[0]
+    );
+}

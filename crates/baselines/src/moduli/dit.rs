@@ -6,10 +6,10 @@
 //! `condition.mlp.{0,2}.*` and `diffusion.*` (the DiT's names, see
 //! [`diffmorl_nets::dit`]).
 
-pub use diffmorl_nets::dit::{Dit1d, DitConfig};
+pub use diffmorl_nets::dit::{ConditionedDit, Dit1d, DitConfig};
 use diffmorl_nets::init::torch_linear;
 pub use diffmorl_nets::inverse_dynamics::InvDynamics;
-use diffmorl_nets::{Condition, Denoiser};
+use diffmorl_nets::{Condition, ConditionEncoder};
 use tch::nn;
 use tch::{Kind, Tensor};
 
@@ -31,12 +31,18 @@ impl ConditionMlp {
             lin2: torch_linear(&mlp / 2, hidden, emb_dim),
         }
     }
+}
+
+impl ConditionEncoder for ConditionMlp {
+    fn dim(&self) -> i64 {
+        self.lin2.ws.size()[0]
+    }
 
     /// The embedding `[B, emb_dim]` of `cond`: MLP([ω, value]) · mask. The value is
     /// carried in [`Condition::weighted_return`] (MODULI's value label, not ω ⊙ R), and
     /// `return_mask` = 0 drops ω together with the value: unlike DiffMORL, whose null
     /// condition keeps ω, MODULI's unconditional model knows neither.
-    pub fn embed(&self, cond: &Condition) -> Tensor {
+    fn embed(&self, cond: &Condition) -> Tensor {
         let input = Tensor::cat(&[&cond.preference, &cond.weighted_return], 1);
         let e = input.apply(&self.lin0).silu().apply(&self.lin2);
         e * cond.return_mask.to_kind(Kind::Float).unsqueeze(1)
@@ -44,48 +50,28 @@ impl ConditionMlp {
 }
 
 /// The planner: condition MLP + DiT1d over state sequences, predicting the clean
-/// fragment x₀ as MODULI does (`predict_noise=False`).
-#[derive(Debug)]
-pub struct PlannerNet {
-    /// `condition.*`.
-    pub condition: ConditionMlp,
-    /// `diffusion.*`.
-    pub diffusion: Dit1d,
-}
+/// fragment x₀ as MODULI does (`predict_noise=False`): the parts library's
+/// [`ConditionedDit`] with MODULI's encoder. There is no dropout anywhere (MODULI's DiT
+/// dropout is 0), so training and planning share one forward pass; the MODULI diffusion
+/// process ([`Prediction::Sample`](diffmorl_diffusion::Prediction)) takes its output as
+/// x̂₀.
+pub type PlannerNet = ConditionedDit<ConditionMlp>;
 
-impl PlannerNet {
-    /// Creates `condition.*` and `diffusion.*` under `p`.
-    pub fn new(p: &nn::Path, dit: DitConfig, n_objectives: i64, cond_hidden: i64) -> Self {
-        Self {
-            condition: ConditionMlp::new(
-                &(p / "condition"),
-                n_objectives,
-                cond_hidden,
-                dit.emb_dim,
-            ),
-            diffusion: Dit1d::new(&(p / "diffusion"), dit),
-        }
-    }
-
-    /// x̂₀ `[B, H, obs_dim]` for `x_t` at steps `t` under `cond`. There is no dropout
-    /// anywhere (MODULI's DiT dropout is 0), so training and planning share this.
-    pub fn predict_x0(&self, x_t: &Tensor, t: &Tensor, cond: &Condition) -> Tensor {
-        let emb = self.condition.embed(cond);
-        self.diffusion.forward(x_t, t, Some(&emb))
-    }
-}
-
-/// The planner as the sampler's [`Denoiser`]: its output is x̂₀, which the MODULI
-/// diffusion process ([`Prediction::Sample`](diffmorl_diffusion::Prediction)) takes as is.
-impl Denoiser for PlannerNet {
-    fn denoise(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, _train: bool) -> Tensor {
-        self.predict_x0(x_t, t, cond)
-    }
+/// MODULI's planner under `p`: `condition.*` and `diffusion.*`.
+pub fn planner_net(
+    p: &nn::Path,
+    dit: DitConfig,
+    n_objectives: i64,
+    cond_hidden: i64,
+) -> PlannerNet {
+    let condition = ConditionMlp::new(&(p / "condition"), n_objectives, cond_hidden, dit.emb_dim);
+    ConditionedDit::new(p, dit, condition)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use diffmorl_nets::Denoiser;
     use tch::{Device, Kind};
 
     fn cfg() -> DitConfig {
@@ -101,7 +87,7 @@ mod tests {
     #[test]
     fn fresh_dit_predicts_zero_and_names_are_pytorch_s() {
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = PlannerNet::new(&vs.root(), cfg(), 2, 8);
+        let net = planner_net(&vs.root(), cfg(), 2, 8);
         let x = Tensor::randn([2, 5, 3], (Kind::Float, Device::Cpu));
         let t = Tensor::from_slice(&[0i64, 7]);
         let cond = Condition {
@@ -109,7 +95,7 @@ mod tests {
             weighted_return: Tensor::ones([2, 2], (Kind::Float, Device::Cpu)),
             return_mask: Tensor::from_slice(&[1.0f32, 0.0]),
         };
-        let y = net.predict_x0(&x, &t, &cond);
+        let y = net.denoise(&x, &t, &cond, false);
         assert_eq!(y.size(), [2, 5, 3]);
         assert_eq!(y.abs().max().double_value(&[]), 0.0);
         let names = vs.variables();

@@ -95,7 +95,7 @@ use diffmorl_diffusion::{
 };
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::Adam;
-use diffmorl_nets::Condition;
+use diffmorl_nets::{Condition, Denoiser};
 use diffmorl_train::checkpoint::{self, Checkpoint, CheckpointError, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
@@ -104,7 +104,7 @@ use tch::{Device, Kind, Tensor};
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
 use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
-use dit::{DitConfig, InvDynamics, PlannerNet};
+use dit::{planner_net, DitConfig, InvDynamics, PlannerNet};
 use slider::{SlideTarget, SliderNet, SlidingDenoiser};
 
 /// The `--algo` name and the checkpoint's `algo`.
@@ -471,7 +471,7 @@ fn build(meta: &ModuliMeta, vs: &VarStore) -> Nets {
     diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {
         let root = vs.root();
         Nets {
-            planner: PlannerNet::new(&(&root / "planner"), base, n, cfg.cond_hidden as i64),
+            planner: planner_net(&(&root / "planner"), base, n, cfg.cond_hidden as i64),
             invdyn: InvDynamics::new(&(&root / "invdyn"), o, u, cfg.invdyn_hidden as i64),
             slider: (cfg.slider.steps > 0).then(|| {
                 let dit = DitConfig {
@@ -531,7 +531,7 @@ fn planner_loss(
     let mut xt = diffusion.q_sample(x0, &t, &eps);
     diffusion.inpaint().apply(&mut xt, &x0.select(1, 0));
     // MODULI's loss: x̂₀ against the clean fragment.
-    let pred = net.predict_x0(&xt, &t, cond);
+    let pred = net.denoise(&xt, &t, cond, false);
     weighted_mse(&pred, x0, weights, mask)
 }
 

@@ -37,7 +37,7 @@
 //! sample.
 
 use diffmorl_diffusion::{GaussianDiffusion, NoiseRng};
-use diffmorl_nets::{Condition, Denoiser};
+use diffmorl_nets::{Condition, ConditionEncoder, Denoiser};
 use tch::nn;
 use tch::{Kind, Tensor};
 
@@ -221,10 +221,11 @@ pub fn slider_loss(
             weighted_return: Tensor::cat(&[&cond.weighted_return, &cond.weighted_return], 0),
             return_mask: Tensor::ones([2 * b], (Kind::Float, x0.device())),
         };
-        let f = base.predict_x0(
+        let f = base.denoise(
             &Tensor::cat(&[&xt, &xt], 0),
             &Tensor::cat(&[&t, &t], 0),
             &both,
+            false,
         );
         let emb = base.condition.embed(&Condition {
             preference: cond.preference.shallow_clone(),
