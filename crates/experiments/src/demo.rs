@@ -92,7 +92,7 @@ pub fn run_demo(
 
     // 1–2. Data.
     let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))
-        .map_err(|e| ExperimentError::Other(e.to_string()))?;
+        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
     let mut cc = diffmorl_data::CollectConfig::new(ENV, a.trajectories, a.seed, sampler);
     cc.max_attempts_per_trajectory = 1;
     let behaviour = diffmorl_envs::behaviour_policy(ENV, 0.3)?;
@@ -100,7 +100,7 @@ pub fn run_demo(
     let complete_path = out.join("complete.safetensors");
     diffmorl_data::save(&complete, &complete_path, OverwritePolicy::Refuse)?;
     let region = LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2)
-        .map_err(|e| ExperimentError::Other(e.to_string()))?;
+        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
     let incomplete = diffmorl_data::make_incomplete(&complete, &region)?;
     diffmorl_data::save(
         &incomplete,
@@ -116,7 +116,7 @@ pub fn run_demo(
     // 3–4. Train and evaluate MT and CT.
     let diffmorl = Algorithm::parse("diffmorl")?;
     let grid = PreferenceGrid::with_count(2, a.prefs)
-        .map_err(|e| ExperimentError::Other(format!("prefs: {e}")))?;
+        .map_err(|e| ExperimentError::Invalid(format!("prefs: {e}")))?;
     let mut reports: Vec<(String, EvalReport, f64)> = Vec::new();
     for (label, mixup) in [
         ("DiffMORL (MT: mixup)", true),
@@ -251,7 +251,7 @@ pub fn run_demo(
     );
     let p = out.join("summary.md");
     diffmorl_core::io::write_bytes_atomic(&p, OverwritePolicy::Refuse, md.as_bytes())
-        .map_err(|e| ExperimentError::Other(format!("{}: {e}", p.display())))?;
+        .map_err(|e| ExperimentError::io(&p)(e))?;
     Ok(md)
 }
 

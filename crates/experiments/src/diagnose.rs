@@ -61,24 +61,26 @@ pub fn first_actions(
         "MO-LQR-2obj" => 2,
         "MO-LQR-3obj" => 3,
         other => {
-            return Err(ExperimentError::Other(format!(
+            return Err(ExperimentError::Invalid(format!(
                 "the first-action diagnostic needs a task with a known optimal policy (MO-LQR-2obj, MO-LQR-3obj); the run is on {other}"
             )))
         }
     };
     if prefs.is_empty() {
-        return Err(ExperimentError::Other("no preferences to diagnose".into()));
+        return Err(ExperimentError::Invalid(
+            "no preferences to diagnose".into(),
+        ));
     }
     let config = MoLqrConfig::with_objectives(n);
     let x0 = diffmorl_envs::make_env(env_id)?.reset(seed);
     agent
         .reset(prefs, seed)
-        .map_err(|e| ExperimentError::Other(e.to_string()))?;
+        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
     let active: Vec<usize> = (0..prefs.len()).collect();
     let obs: Vec<f64> = prefs.iter().flat_map(|_| x0.iter().copied()).collect();
     let actions = agent
         .act(&active, &obs)
-        .map_err(|e| ExperimentError::Other(e.to_string()))?;
+        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
     let act_dim = actions.len() / prefs.len();
     let mut rows = Vec::with_capacity(prefs.len());
     for (p, planned) in prefs.iter().zip(actions.chunks_exact(act_dim)) {

@@ -223,10 +223,9 @@ impl ExperimentConfig {
     /// Reads and checks a TOML experiment file; relative paths in it become relative to
     /// the file's directory.
     pub fn from_file(path: &Path) -> Result<Self, ExperimentError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ExperimentError::Other(format!("{}: {e}", path.display())))?;
-        let mut cfg: Self = toml::from_str(&text)
-            .map_err(|e| ExperimentError::Other(format!("{}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path).map_err(ExperimentError::io(path))?;
+        let mut cfg: Self =
+            toml::from_str(&text).map_err(|e| ExperimentError::file(path)(e.to_string()))?;
         let base = path.parent().unwrap_or(Path::new("."));
         let rebase = |p: &mut PathBuf| {
             if p.is_relative() {
@@ -251,14 +250,14 @@ impl ExperimentConfig {
             rebase(r);
         }
         cfg.validate()
-            .map_err(|e| ExperimentError::Other(format!("{}: {e}", path.display())))?;
+            .map_err(|e| ExperimentError::file(path)(e.to_string()))?;
         Ok(cfg)
     }
 
     /// Checks names, counts and every algorithm's configuration (so that a typo fails
     /// before hours of training, not in the middle).
     pub fn validate(&self) -> Result<(), ExperimentError> {
-        let bad = |m: String| Err(ExperimentError::Other(m));
+        let bad = |m: String| Err(ExperimentError::Invalid(m));
         if self.seeds.is_empty() || self.datasets.is_empty() || self.algorithms.is_empty() {
             return bad("needs at least one seed, one [[dataset]] and one [[algorithm]]".into());
         }
@@ -290,7 +289,7 @@ impl ExperimentConfig {
                     inc.radii.clone(),
                     env.spec().n_objectives,
                 )
-                .map_err(|e| ExperimentError::Other(format!("dataset {}: {e}", d.name)))?;
+                .map_err(|e| ExperimentError::Invalid(format!("dataset {}: {e}", d.name)))?;
             }
         }
         let mut labels = std::collections::BTreeSet::new();
@@ -302,7 +301,7 @@ impl ExperimentConfig {
                 ));
             }
             runs::resolve_config(a.algo, &a.config)
-                .map_err(|e| ExperimentError::Other(format!("algorithm {}: {e}", a.label())))?;
+                .map_err(|e| ExperimentError::Invalid(format!("algorithm {}: {e}", a.label())))?;
         }
         Ok(())
     }
@@ -352,7 +351,7 @@ impl ExperimentConfig {
         let recorded_path = dir.join("run/config.json");
         let recorded: serde_json::Value = match std::fs::read(&recorded_path) {
             Ok(bytes) => serde_json::from_slice(&bytes)
-                .map_err(|e| ExperimentError::Other(format!("{}: {e}", recorded_path.display())))?,
+                .map_err(|e| ExperimentError::file(&recorded_path)(e.to_string()))?,
             Err(e) => {
                 return Ok(CellState::Changed(format!(
                     "{} cannot be read ({e})",
@@ -416,8 +415,7 @@ pub fn prepare_dataset(
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<PreparedData, ExperimentError> {
     let dir = out.join("data");
-    std::fs::create_dir_all(&dir)
-        .map_err(|e| ExperimentError::Other(format!("{}: {e}", dir.display())))?;
+    std::fs::create_dir_all(&dir).map_err(|e| ExperimentError::io(&dir)(e))?;
     let record = dir.join(format!("{}.json", spec.name));
     let want = serde_json::to_string_pretty(spec).expect("plain data");
     let complete_path = dir.join(format!("{}-complete.safetensors", spec.name));
@@ -427,10 +425,9 @@ pub fn prepare_dataset(
         complete: spec.incomplete.as_ref().map(|_| complete_path.clone()),
     };
     if record.exists() {
-        let had = std::fs::read_to_string(&record)
-            .map_err(|e| ExperimentError::Other(format!("{}: {e}", record.display())))?;
+        let had = std::fs::read_to_string(&record).map_err(|e| ExperimentError::io(&record)(e))?;
         if had != want {
-            return Err(ExperimentError::Other(format!(
+            return Err(ExperimentError::Invalid(format!(
                 "{} records a different specification of dataset '{}'; remove {} (and its data) or rename the dataset",
                 record.display(),
                 spec.name,
@@ -481,9 +478,9 @@ pub fn prepare_dataset(
             let n = diffmorl_envs::make_env(&spec.env)?.spec().n_objectives;
             let kind = preferences
                 .parse()
-                .map_err(|e: String| ExperimentError::Other(format!("preferences: {e}")))?;
+                .map_err(|e: String| ExperimentError::Invalid(format!("preferences: {e}")))?;
             let sampler = PreferenceSampler::new(kind, PreferenceBounds::simplex(n))
-                .map_err(|e| ExperimentError::Other(e.to_string()))?;
+                .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
             let policy = diffmorl_envs::behaviour_policy(&spec.env, *noise)?;
             log(&format!(
                 "collecting {trajectories} trajectories of {} for dataset {}",
@@ -507,7 +504,7 @@ pub fn prepare_dataset(
                 inc.radii.clone(),
                 complete.meta().n_objectives,
             )
-            .map_err(|e| ExperimentError::Other(e.to_string()))?;
+            .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
             let kept = diffmorl_data::make_incomplete(&complete, &region)?;
             log(&format!(
                 "dataset {}: {} of {} trajectories kept outside the lacking region",
@@ -523,7 +520,7 @@ pub fn prepare_dataset(
     diffmorl_core::write_atomic(&record, OverwritePolicy::Replace, |w| {
         std::io::Write::write_all(w, want.as_bytes())
     })
-    .map_err(|e: std::io::Error| ExperimentError::Other(format!("{}: {e}", record.display())))?;
+    .map_err(|e: std::io::Error| ExperimentError::io(&record)(e))?;
     Ok(prepared)
 }
 
@@ -569,7 +566,7 @@ fn generate(
     let file = match policies {
         Some(p) => p.clone(),
         None => diffmorl_data::pgmorl::policy_file_from_env(env).ok_or_else(|| {
-            ExperimentError::Other(format!(
+            ExperimentError::Invalid(format!(
                 "no policy file for {env}: set `policies = PATH` in the dataset or DIFFMORL_PGMORL to a folder holding {env}.safetensors. {}",
                 diffmorl_data::pgmorl::POLICY_SOURCE
             ))
@@ -578,8 +575,8 @@ fn generate(
     let policies = PgmorlPolicies::load(&file)?;
     let cfg = GenerateConfig {
         env_id: env.to_string(),
-        quality: quality.parse().map_err(ExperimentError::Other)?,
-        preferences: preferences.parse().map_err(ExperimentError::Other)?,
+        quality: quality.parse().map_err(ExperimentError::Invalid)?,
+        preferences: preferences.parse().map_err(ExperimentError::Invalid)?,
         n_trajectories: trajectories,
         seed,
     };
@@ -650,7 +647,7 @@ pub fn run(
     let cells = cfg.cells();
     for &i in &opts.only {
         if i >= cells.len() {
-            return Err(ExperimentError::Other(format!(
+            return Err(ExperimentError::Invalid(format!(
                 "cell {i} does not exist ({} has {} cells, 0..{})",
                 cfg.name,
                 cells.len(),
@@ -662,8 +659,7 @@ pub fn run(
         .into_iter()
         .filter(|c| opts.only.is_empty() || opts.only.contains(&c.index))
         .collect();
-    std::fs::create_dir_all(out)
-        .map_err(|e| ExperimentError::Other(format!("{}: {e}", out.display())))?;
+    std::fs::create_dir_all(out).map_err(|e| ExperimentError::io(out)(e))?;
     // Data first, once per dataset that a pending cell needs.
     let mut prepared = std::collections::BTreeMap::new();
     for c in &selected {
@@ -692,16 +688,12 @@ pub fn run(
                 let start = std::time::Instant::now();
                 let attempt = match cfg.cell_state(cell, out) {
                     Ok(CellState::Finished) => None,
-                    Ok(CellState::Changed(what)) => Some(Err(ExperimentError::Other(format!(
-                        "cell {} ({} / {} / seed {}) finished with another configuration \
-                         ({what}); its results in {} are kept. Move that directory away to \
-                         rerun the cell, or restore the settings it was run with",
-                        cell.index,
-                        cell.dataset,
-                        cell.label,
-                        cell.seed,
-                        cell.dir(out).display()
-                    )))),
+                    Ok(CellState::Changed(what)) => Some(Err(ExperimentError::CellChanged {
+                        index: cell.index,
+                        cell: format!("{} / {} / seed {}", cell.dataset, cell.label, cell.seed),
+                        what,
+                        dir: cell.dir(out),
+                    })),
                     Ok(CellState::Pending | CellState::Started) => Some(run_cell(
                         cfg,
                         cell,
@@ -744,8 +736,7 @@ pub fn record_config(
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<(), ExperimentError> {
     let path = out.join("experiment.json");
-    let io_err =
-        |p: &Path, e: std::io::Error| ExperimentError::Other(format!("{}: {e}", p.display()));
+    let io_err = |p: &Path, e: std::io::Error| ExperimentError::io(p)(e);
     let json = serde_json::to_vec_pretty(cfg).expect("plain data");
     match std::fs::read(&path) {
         Ok(old) if old == json => return Ok(()),
@@ -851,10 +842,11 @@ fn run_cell(
         sp: report.sp.mean,
     };
     let json = serde_json::to_vec_pretty(&record).expect("plain data");
-    diffmorl_core::write_atomic(&dir.join("cell.json"), OverwritePolicy::Refuse, |w| {
+    let cell_json = dir.join("cell.json");
+    diffmorl_core::write_atomic(&cell_json, OverwritePolicy::Refuse, |w| {
         std::io::Write::write_all(w, &json)
     })
-    .map_err(|e: std::io::Error| ExperimentError::Other(e.to_string()))?;
+    .map_err(ExperimentError::io(&cell_json))?;
     log(&format!(
         "cell {} done: HV {:.4e}, SP {:.4e} (eval {eval_secs:.0} s)",
         cell.index, report.hv.mean, report.sp.mean

@@ -123,7 +123,7 @@ pub fn run_grid_case_study(
 ) -> Result<Vec<GridStudyResult>, ExperimentError> {
     crate::create_fresh_dir(out)?;
     let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))
-        .map_err(|e| ExperimentError::Other(e.to_string()))?;
+        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
     let mut cc = CollectConfig::new(ENV, cfg.trajectories, cfg.seed, sampler);
     cc.label_from_return = true;
     let policy = diffmorl_envs::behaviour_policy(ENV, 0.0)?;
@@ -229,7 +229,7 @@ pub fn run_grid_case_study(
     ] {
         let p = out.join(name);
         diffmorl_core::io::write_bytes_atomic(&p, OverwritePolicy::Refuse, &bytes)
-            .map_err(|e| ExperimentError::Other(format!("{}: {e}", p.display())))?;
+            .map_err(|e| ExperimentError::io(&p)(e))?;
     }
     log(&md);
     Ok(results)

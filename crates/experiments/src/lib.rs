@@ -48,24 +48,89 @@ pub enum ExperimentError {
     /// Metrics.
     #[error(transparent)]
     Metrics(#[from] diffmorl_metrics::MetricsError),
-    /// Anything else (names the file or setting).
+    /// Reading or writing a file or directory failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or directory.
+        path: std::path::PathBuf,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file that cannot be read as what it should be, or that fails a check; the
+    /// message names the field and what was expected.
+    #[error("{}: {message}", path.display())]
+    File {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// An output directory that must be new exists already.
+    #[error("{} already exists; choose another --out", .0.display())]
+    AlreadyExists(std::path::PathBuf),
+    /// No registered method has this `--algo` name.
+    #[error("unknown algorithm '{name}' (expected one of {known})")]
+    UnknownAlgorithm {
+        /// The name asked for.
+        name: String,
+        /// The registered names, comma-separated.
+        known: String,
+    },
+    /// Sampler settings were given for a method that has no sampler.
+    #[error("--sampler, --steps, --guidance and --temperature apply to diffmorl runs; {} is a {algo} run", run.display())]
+    NoSampler {
+        /// The run directory.
+        run: std::path::PathBuf,
+        /// Its method.
+        algo: String,
+    },
+    /// An experiment cell finished with another configuration than the file now gives;
+    /// its results are kept.
+    #[error("cell {index} ({cell}) finished with another configuration ({what}); its results in {} are kept. Move that directory away to rerun the cell, or restore the settings it was run with", dir.display())]
+    CellChanged {
+        /// The cell's index.
+        index: usize,
+        /// Dataset / algorithm / seed.
+        cell: String,
+        /// Which settings differ.
+        what: String,
+        /// The cell's directory.
+        dir: std::path::PathBuf,
+    },
+    /// A bad argument or setting (the message names it and what was expected).
     #[error("{0}")]
-    Other(String),
+    Invalid(String),
+}
+
+impl ExperimentError {
+    /// An I/O error on `path`.
+    pub(crate) fn io(path: &std::path::Path) -> impl Fn(std::io::Error) -> Self + '_ {
+        move |source| Self::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    /// A problem with the file `path`.
+    pub(crate) fn file(path: &std::path::Path) -> impl Fn(String) -> Self + '_ {
+        move |message| Self::File {
+            path: path.to_path_buf(),
+            message,
+        }
+    }
 }
 
 /// Creates the output directory `out` of a whole pipeline (the demo, a case study),
 /// refusing one that exists so that no earlier results are mixed with new ones.
 pub(crate) fn create_fresh_dir(out: &std::path::Path) -> Result<(), ExperimentError> {
-    let io_err = |e: std::io::Error| ExperimentError::Other(format!("{}: {e}", out.display()));
+    let io_err = ExperimentError::io(out);
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(io_err)?;
+        std::fs::create_dir_all(parent).map_err(&io_err)?;
     }
     // One call that fails if the directory is there: no window between check and create.
     std::fs::create_dir(out).map_err(|e| match e.kind() {
-        std::io::ErrorKind::AlreadyExists => ExperimentError::Other(format!(
-            "{} already exists; choose another --out",
-            out.display()
-        )),
+        std::io::ErrorKind::AlreadyExists => ExperimentError::AlreadyExists(out.to_path_buf()),
         _ => io_err(e),
     })
 }

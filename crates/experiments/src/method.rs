@@ -99,7 +99,7 @@ pub fn resolve_json<C: RunConfig>(
 where
     ExperimentError: From<C::Error>,
 {
-    serde_json::to_value(resolve::<C>(choice)?).map_err(|e| ExperimentError::Other(e.to_string()))
+    serde_json::to_value(resolve::<C>(choice)?).map_err(|e| ExperimentError::Invalid(e.to_string()))
 }
 
 /// The error of a method without a sampler that was given sampler settings.
@@ -111,11 +111,10 @@ pub fn refuse_sampling(
     if *sampling == SamplingOverrides::default() {
         return Ok(());
     }
-    Err(ExperimentError::Other(format!(
-        "--sampler, --steps, --guidance and --temperature apply to diffmorl runs; {} is a {} run",
-        run.display(),
-        method.name()
-    )))
+    Err(ExperimentError::NoSampler {
+        run: run.to_path_buf(),
+        algo: method.name().to_string(),
+    })
 }
 
 /// A registered method, by handle: compares, hashes and serialises as its `--algo` name
@@ -137,12 +136,12 @@ impl Algorithm {
 
     /// The method called `name`, or an error listing the valid names.
     pub fn parse(name: &str) -> Result<Self, ExperimentError> {
-        Self::all().find(|a| a.algo() == name).ok_or_else(|| {
-            ExperimentError::Other(format!(
-                "unknown algorithm '{name}' (expected one of {})",
-                Self::names().join(", ")
-            ))
-        })
+        Self::all()
+            .find(|a| a.algo() == name)
+            .ok_or_else(|| ExperimentError::UnknownAlgorithm {
+                name: name.to_string(),
+                known: Self::names().join(", "),
+            })
     }
 
     /// The `--algo` name (also the `algo` of its checkpoints).

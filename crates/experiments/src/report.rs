@@ -37,7 +37,7 @@ pub fn collect_cells(roots: &[PathBuf]) -> Result<Vec<FinishedCell>, ExperimentE
     let mut found = Vec::new();
     for root in roots {
         if !root.is_dir() {
-            return Err(ExperimentError::Other(format!(
+            return Err(ExperimentError::Invalid(format!(
                 "{}: not a directory of experiment results",
                 root.display()
             )));
@@ -46,19 +46,17 @@ pub fn collect_cells(roots: &[PathBuf]) -> Result<Vec<FinishedCell>, ExperimentE
     }
     let mut cells = Vec::new();
     for dir in found {
-        let read = |p: PathBuf| {
-            std::fs::read(&p).map_err(|e| ExperimentError::Other(format!("{}: {e}", p.display())))
-        };
+        let read = |p: PathBuf| std::fs::read(&p).map_err(|e| ExperimentError::io(&p)(e));
         let cell_path = dir.join("cell.json");
         let record: CellRecord = serde_json::from_slice(&read(cell_path.clone())?)
-            .map_err(|e| ExperimentError::Other(format!("{}: {e}", cell_path.display())))?;
+            .map_err(|e| ExperimentError::file(&cell_path)(e.to_string()))?;
         let results = dir.join("eval").join("results.json");
         let mut report: EvalReport = serde_json::from_slice(&read(results.clone())?)
-            .map_err(|e| ExperimentError::Other(format!("{}: {e}", results.display())))?;
+            .map_err(|e| ExperimentError::file(&results)(e.to_string()))?;
         // Results written before the preference-following measures existed get them here.
         report
             .score_preference_following()
-            .map_err(|e| ExperimentError::Other(format!("{}: {e}", results.display())))?;
+            .map_err(|e| ExperimentError::file(&results)(e.to_string()))?;
         cells.push(FinishedCell {
             record,
             report,
@@ -84,8 +82,7 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), ExperimentError> {
         out.push(dir.to_path_buf());
         return Ok(());
     }
-    let entries = std::fs::read_dir(dir)
-        .map_err(|e| ExperimentError::Other(format!("{}: {e}", dir.display())))?;
+    let entries = std::fs::read_dir(dir).map_err(|e| ExperimentError::io(dir)(e))?;
     let mut subdirs: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.is_dir())
@@ -405,7 +402,7 @@ fn write_text(path: &Path, text: &str, policy: OverwritePolicy) -> Result<(), Ex
     diffmorl_core::write_atomic(path, policy, |w| {
         std::io::Write::write_all(w, text.as_bytes())
     })
-    .map_err(|e: std::io::Error| ExperimentError::Other(format!("{}: {e}", path.display())))
+    .map_err(|e: std::io::Error| ExperimentError::io(path)(e))
 }
 
 /// What [`write_report`] wrote.
@@ -428,7 +425,7 @@ pub fn write_report(
     force: bool,
 ) -> Result<WrittenReport, ExperimentError> {
     if cells.is_empty() {
-        return Err(ExperimentError::Other(
+        return Err(ExperimentError::Invalid(
             "no finished cells (no cell.json) under the given directories".into(),
         ));
     }
@@ -437,8 +434,7 @@ pub fn write_report(
     } else {
         OverwritePolicy::Refuse
     };
-    std::fs::create_dir_all(out.join("figures"))
-        .map_err(|e| ExperimentError::Other(format!("{}: {e}", out.display())))?;
+    std::fs::create_dir_all(out.join("figures")).map_err(|e| ExperimentError::io(out)(e))?;
     let tables = build_tables(cells);
     let experiments: BTreeSet<&str> = cells
         .iter()

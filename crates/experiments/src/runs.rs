@@ -52,7 +52,7 @@ pub fn load_dataset(env_id: &str, path: &Path) -> Result<Dataset, ExperimentErro
     let mut dataset = diffmorl_data::load(path)?;
     match dataset.meta().env_id.clone() {
         Some(id) if id != env_id => {
-            return Err(ExperimentError::Other(format!(
+            return Err(ExperimentError::Invalid(format!(
                 "--env {env_id} but {} was collected on {id}",
                 path.display()
             )))
@@ -63,7 +63,7 @@ pub fn load_dataset(env_id: &str, path: &Path) -> Result<Dataset, ExperimentErro
             let s = env.spec();
             let m = dataset.meta();
             if (s.obs_dim, s.act_dim, s.n_objectives) != (m.obs_dim, m.act_dim, m.n_objectives) {
-                return Err(ExperimentError::Other(format!(
+                return Err(ExperimentError::Invalid(format!(
                     "{} has (obs {}, act {}, objectives {}) but {env_id} has ({}, {}, {})",
                     path.display(),
                     m.obs_dim,
@@ -109,7 +109,7 @@ pub struct SamplingOverrides {
 impl SamplingOverrides {
     /// The sampler these settings select (`None`: the run's own).
     pub fn sampler(&self) -> Result<Option<Sampler>, ExperimentError> {
-        let bad = |m: &str| Err(ExperimentError::Other(m.to_string()));
+        let bad = |m: &str| Err(ExperimentError::Invalid(m.to_string()));
         match (self.sampler.as_deref(), self.steps) {
             (None, None) => Ok(None),
             (Some("ddpm"), None) => Ok(Some(Sampler::Ddpm)),
@@ -149,8 +149,7 @@ pub fn load_agent(
         .as_str()
         .unwrap_or("diffmorl")
         .to_string();
-    let algo = Algorithm::parse(&name)
-        .map_err(|e| ExperimentError::Other(format!("{}: {e}", run.display())))?;
+    let algo = Algorithm::parse(&name).map_err(|e| ExperimentError::file(run)(e.to_string()))?;
     let opened = algo.method().load(run, device, sampling)?;
     Ok(LoadedAgent {
         algo,
@@ -206,14 +205,14 @@ pub fn evaluate(
     on_seed: &mut dyn FnMut(u64, f64),
 ) -> Result<EvalReport, ExperimentError> {
     if spec.seeds == 0 {
-        return Err(ExperimentError::Other("seeds must be at least 1".into()));
+        return Err(ExperimentError::Invalid("seeds must be at least 1".into()));
     }
     let meta = &loaded.data;
     let env = diffmorl_envs::make_env(&meta.env_id)?;
     let n_obj = env.spec().n_objectives;
     let grid = match spec.prefs {
         Some(n) => PreferenceGrid::with_count(n_obj, n)
-            .map_err(|e| ExperimentError::Other(format!("prefs: {e}")))?,
+            .map_err(|e| ExperimentError::Invalid(format!("prefs: {e}")))?,
         None => PreferenceGrid::default_for(n_obj),
     };
     let mut setup = EvalSetup::for_task(
@@ -225,7 +224,7 @@ pub fn evaluate(
     )?;
     if let Some(r) = &spec.hv_reference {
         if r.len() != n_obj {
-            return Err(ExperimentError::Other(format!(
+            return Err(ExperimentError::Invalid(format!(
                 "HV reference point {r:?} has {} values, {} has {n_obj} objectives",
                 r.len(),
                 meta.env_id

@@ -17,7 +17,7 @@ pub static DIFFMORL: MethodFns<PlannerConfig, PlannerError> = MethodFns {
         let mut planner = DiffmorlPlanner::load(run, device)?;
         planner.set_sampling(sampling.sampler()?, sampling.guidance, sampling.temperature)?;
         let recorded = serde_json::to_value(planner.sampling())
-            .map_err(|e| ExperimentError::Other(e.to_string()))?;
+            .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
         Ok(OpenedRun {
             data: planner.meta().data.clone(),
             agent: Box::new(planner),
