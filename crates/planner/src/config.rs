@@ -78,7 +78,10 @@ pub struct PlannerConfig {
     pub batch_size: usize,
     /// Training steps N.
     pub train_steps: usize,
-    /// Adam learning rate.
+    /// Adam learning rate. Default 1e-3: at a few thousand steps it comes closer to the
+    /// optimum than Decision Diffuser's 2e-4 (the `paper` preset) on MO-LQR, with the same
+    /// HV on two objectives and 0.987 instead of 0.90 of the optimum on three
+    /// (docs/results/diffmorl-diagnosis.md).
     pub learning_rate: f64,
     /// EMA of the weights used for planning. Default: decay 0.995 after every step from
     /// step 0 (MODULI's schedule, an average over the last ~200 steps); the `paper` preset
@@ -123,7 +126,7 @@ impl Default for PlannerConfig {
             prediction: Prediction::Sample,
             batch_size: 256,
             train_steps: 20_000,
-            learning_rate: 2e-4,
+            learning_rate: 1e-3,
             ema: EmaConfig {
                 decay: 0.995,
                 start_step: 0,
@@ -145,7 +148,7 @@ impl Default for PlannerConfig {
 
 impl PlannerConfig {
     /// The paper's setting: its network (dim 128, mults 1,4,8), 4·10⁵ steps, ε-prediction
-    /// (eq. 7) and Decision Diffuser's EMA schedule; meant for a GPU.
+    /// (eq. 7), Decision Diffuser's learning rate 2e-4 and EMA schedule; meant for a GPU.
     pub fn paper() -> Self {
         Self {
             dim: 128,
@@ -154,6 +157,7 @@ impl PlannerConfig {
             checkpoint_every: 10_000,
             prediction: Prediction::Epsilon,
             ema: EmaConfig::default(),
+            learning_rate: 2e-4,
             ..Self::default()
         }
     }
