@@ -1,0 +1,504 @@
+//! MODULI's training: its networks, value-labelled fragments, losses and the optimisation
+//! step of the base and slider phases.
+
+use super::*;
+
+/// The networks of a run, all in one `VarStore` under `planner`, `invdyn`, `slider`.
+pub(super) struct Nets {
+    pub(super) planner: PlannerNet,
+    pub(super) invdyn: InvDynamics,
+    pub(super) slider: Option<SliderNet>,
+}
+
+pub(super) fn build(meta: &ModuliMeta, vs: &VarStore) -> Nets {
+    let cfg = &meta.config;
+    let (o, u, n) = (
+        meta.data.obs_dim as i64,
+        meta.data.act_dim as i64,
+        meta.data.n_objectives as i64,
+    );
+    let base = DitConfig {
+        x_dim: o,
+        emb_dim: cfg.emb_dim as i64,
+        d_model: cfg.d_model as i64,
+        n_heads: cfg.n_heads as i64,
+        depth: cfg.depth as i64,
+    };
+    diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {
+        let root = vs.root();
+        Nets {
+            planner: planner_net(&(&root / "planner"), base, n, cfg.cond_hidden as i64),
+            invdyn: InvDynamics::new(&(&root / "invdyn"), o, u, cfg.invdyn_hidden as i64),
+            slider: (cfg.slider.steps > 0).then(|| {
+                let dit = DitConfig {
+                    d_model: cfg.slider.d_model as i64,
+                    n_heads: cfg.slider.n_heads as i64,
+                    depth: cfg.slider.depth as i64,
+                    ..base
+                };
+                SliderNet::new(&(&root / "slider"), dit, n)
+            }),
+        }
+    })
+}
+
+pub(super) fn diffusion_of(
+    meta: &ModuliMeta,
+    device: Device,
+) -> Result<GaussianDiffusion, BaselineError> {
+    let mut dcfg = DiffusionConfig::new(meta.data.obs_dim as i64, 0);
+    dcfg.n_steps = meta.config.diffusion_steps;
+    dcfg.cond_drop_prob = meta.config.cond_drop_prob;
+    dcfg.prediction = Prediction::Sample;
+    GaussianDiffusion::new(dcfg, device)
+        .map_err(|e| BaselineError::Config(format!("diffusion: {e}")))
+}
+
+/// Per-row loss weights `[B, H]`: 0 on the inpainted row 0, `next` on row 1, 1 after,
+/// times the padding mask.
+pub(super) fn row_weights(mask: &Tensor, next: f64) -> Tensor {
+    let h = mask.size()[1];
+    let w = Tensor::ones([h], (Kind::Float, mask.device()));
+    let _ = w.get(0).fill_(0.0);
+    if h > 1 {
+        let _ = w.get(1).fill_(next);
+    }
+    mask * w.unsqueeze(0)
+}
+
+/// Σ w·(pred − target)² / (C · real rows): the diffusion crate's normaliser, so the
+/// next-state weight scales row 1's share linearly and padding does not dilute the loss.
+pub(super) fn weighted_mse(
+    pred: &Tensor,
+    target: &Tensor,
+    weights: &Tensor,
+    mask: &Tensor,
+) -> Tensor {
+    let c = pred.size()[2] as f64;
+    ((pred - target).square() * weights.unsqueeze(-1)).sum(Kind::Float)
+        / (mask.sum(Kind::Float) * c).clamp_min(1.0)
+}
+
+/// The x₀-loss of the planner on state fragments `x0` (`[B, H, obs_dim]`).
+pub(super) fn planner_loss(
+    net: &PlannerNet,
+    diffusion: &GaussianDiffusion,
+    x0: &Tensor,
+    cond: &Condition,
+    weights: &Tensor,
+    mask: &Tensor,
+    noise: &mut NoiseRng,
+) -> Tensor {
+    let size = x0.size();
+    let t = noise.randint(diffusion.n_steps() as i64, &[size[0]]);
+    let eps = noise.normal(&size);
+    let mut xt = diffusion.q_sample(x0, &t, &eps);
+    diffusion.inpaint().apply(&mut xt, &x0.select(1, 0));
+    // MODULI's loss: x̂₀ against the clean fragment.
+    let pred = net.denoise(&xt, &t, cond, false);
+    weighted_mse(&pred, x0, weights, mask)
+}
+
+/// Fragments labelled by MODULI's segment value.
+pub(super) struct LabelledSampler {
+    sampler: FragmentSampler,
+    values: Vec<f32>,
+    n_steps: usize,
+    n: usize,
+}
+
+impl LabelledSampler {
+    /// Fragments of `horizon` rows of `dataset` normalised by `norm`, labelled with
+    /// neighbourhood radius `eps`.
+    fn new(
+        dataset: &Dataset,
+        norm: &Normaliser,
+        horizon: usize,
+        cfg: &ModuliConfig,
+        eps: f64,
+    ) -> Result<Self, BaselineError> {
+        let scores = value::normalised_scores(dataset, cfg.terminal_penalty, eps);
+        Ok(Self {
+            sampler: FragmentSampler::new(
+                dataset,
+                norm,
+                FragmentConfig::new(horizon, ReturnLabel::Trajectory),
+            )?,
+            values: value::segment_values(dataset, &scores, horizon, cfg.value_discount),
+            n_steps: dataset.n_steps(),
+            n: dataset.meta().n_objectives,
+        })
+    }
+
+    /// The augmented batch of training step `step`: fragments from
+    /// `SeedStream(seed, "moduli-batch").seed(step)`, mixup from `.rng(step)`.
+    fn draw(&self, cfg: &ModuliConfig, step: usize) -> Batch {
+        let stream = SeedStream::new(cfg.seed, "moduli-batch");
+        let mut rng = stream.rng(step as u64);
+        let batch = self.sample(cfg.batch_size, stream.seed(step as u64));
+        cfg.augmentation.apply(batch, step, &mut rng)
+    }
+
+    /// `size` fragments with starts uniform over all steps, drawn from `key` (SplitMix
+    /// of (key, i); the crate has no `rand` of its own and needs none).
+    fn sample(&self, size: usize, key: u64) -> Batch {
+        let mut b = self.sampler.empty_batch();
+        for i in 0..size {
+            let start = (splitmix64(key ^ splitmix64(i as u64)) % self.n_steps as u64) as usize;
+            self.sampler.push_fragment(start, &mut b);
+            let n = self.n;
+            let r = b.ret.len() - n;
+            b.ret[r..].copy_from_slice(&self.values[start * n..(start + 1) * n]);
+        }
+        b
+    }
+}
+
+/// Tensors of a batch: (states `[B, H, o]`, actions `[B, H, u]`, mask `[B, H]`, condition
+/// with the value in `weighted_return` and mask 1).
+pub(super) fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Tensor, Condition) {
+    let (rows, h, o, u, n) = (
+        b.size as i64,
+        b.horizon as i64,
+        b.obs_dim as i64,
+        b.act_dim as i64,
+        b.n_objectives as i64,
+    );
+    let x = Tensor::from_slice(&b.x)
+        .view([rows, h, o + u])
+        .to_device(device);
+    let mask = Tensor::from_slice(&b.mask)
+        .view([rows, h])
+        .to_device(device);
+    let cond = Condition {
+        preference: Tensor::from_slice(&b.preference)
+            .view([rows, n])
+            .to_device(device),
+        weighted_return: Tensor::from_slice(&b.ret).view([rows, n]).to_device(device),
+        return_mask: Tensor::ones([rows], (Kind::Float, device)),
+    };
+    (
+        x.narrow(2, 0, o).contiguous(),
+        x.narrow(2, o, u).contiguous(),
+        mask,
+        cond,
+    )
+}
+
+pub(super) fn params_of(vs: &VarStore, prefix: &str) -> Vec<(String, Tensor)> {
+    let mut p: Vec<(String, Tensor)> = vs
+        .variables()
+        .into_iter()
+        .filter(|(n, t)| n.starts_with(prefix) && t.requires_grad())
+        .collect();
+    p.sort_by(|a, b| a.0.cmp(&b.0));
+    p
+}
+
+/// One Adam holding every network's moments (shallow copies), for the checkpoint.
+pub(super) fn combined_adam(vs: &VarStore, parts: &[&Adam], t: i64) -> Adam {
+    let vars = vs.variables();
+    let names: Vec<String> = parts.iter().flat_map(|a| a.names().to_vec()).collect();
+    let params = names
+        .iter()
+        .map(|n| (n.clone(), vars[n].shallow_clone()))
+        .collect();
+    let mut all = Adam::new(params, 1.0);
+    all.m = parts
+        .iter()
+        .flat_map(|a| a.m.iter().map(Tensor::shallow_clone))
+        .collect();
+    all.v = parts
+        .iter()
+        .flat_map(|a| a.v.iter().map(Tensor::shallow_clone))
+        .collect();
+    all.t = t;
+    all
+}
+
+/// Copies every variable of `vs` from the checkpoint: the inverse dynamics from
+/// `invdyn_prefix`, the rest from `prefix` (`ema` or `model`).
+pub(super) fn load_store(
+    ckpt: &Checkpoint<ModuliMeta>,
+    vs: &mut VarStore,
+    prefix: &str,
+    invdyn_prefix: &str,
+) -> Result<(), BaselineError> {
+    let _g = tch::no_grad_guard();
+    let device = vs.device();
+    for (name, mut var) in vs.variables() {
+        let from = if name.starts_with("invdyn.") {
+            invdyn_prefix
+        } else {
+            prefix
+        };
+        let t = ckpt.tensor(from, &name, device)?;
+        if t.size() != var.size() {
+            return Err(BaselineError::Config(format!(
+                "{}: '{from}.{name}' has shape {:?}, the network expects {:?}",
+                ckpt.path.display(),
+                t.size(),
+                var.size()
+            )));
+        }
+        var.copy_(&t);
+    }
+    Ok(())
+}
+
+/// Distinct preferences of the dataset, as f32.
+pub(super) fn preference_support(dataset: &Dataset) -> Vec<Vec<f32>> {
+    let n = dataset.meta().n_objectives;
+    let mut rows: Vec<Vec<f32>> = dataset
+        .preferences()
+        .chunks_exact(n)
+        .map(|p| p.iter().map(|&v| v as f32).collect())
+        .collect();
+    rows.sort_by(|a, b| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    rows.dedup();
+    rows
+}
+
+/// The training batch (after augmentation) that [`train`] draws at step `step` for
+/// `cfg` on `dataset`, with MODULI's value labels in `ret`: for tests and diagnostics.
+pub fn training_batch(
+    cfg: &ModuliConfig,
+    dataset: &Dataset,
+    step: usize,
+) -> Result<Batch, BaselineError> {
+    cfg.validate()?;
+    let data = TrainingData::describe(dataset, "batch", cfg.state_scaling)?;
+    let eps = cfg
+        .neighbourhood_eps
+        .unwrap_or_else(|| value::default_eps(data.n_objectives, dataset.len()));
+    let horizon = cfg.resolved_horizon(&data.env_id);
+    Ok(LabelledSampler::new(dataset, &data.normaliser, horizon, cfg, eps)?.draw(cfg, step))
+}
+
+/// Trains MODULI on `dataset` into `run_dir` (see the module docs for the directory and
+/// resuming; `dataset_name` is recorded for provenance).
+pub fn train(
+    cfg: &ModuliConfig,
+    dataset: &Dataset,
+    dataset_name: &str,
+    run_dir: &Path,
+    resume: bool,
+    device: Device,
+    on_progress: &mut dyn FnMut(&TrainProgress),
+) -> Result<TrainOutcome, BaselineError> {
+    cfg.validate()?;
+    let (previous, meta) = diffmorl_train::start_run(
+        run_dir,
+        resume,
+        ALGO,
+        cfg,
+        dataset.fingerprint(),
+        || -> Result<ModuliMeta, BaselineError> {
+            let data = TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?;
+            if data.obs_dim == 0 || data.act_dim == 0 {
+                return Err(BaselineError::Config(format!(
+                    "{dataset_name}: MODULI needs states and actions (obs_dim {}, act_dim {})",
+                    data.obs_dim, data.act_dim
+                )));
+            }
+            Ok(ModuliMeta {
+                algo: ALGO.into(),
+                config: cfg.clone(),
+                horizon: cfg.resolved_horizon(&data.env_id),
+                neighbourhood_eps: cfg
+                    .neighbourhood_eps
+                    .unwrap_or_else(|| value::default_eps(data.n_objectives, dataset.len())),
+                preference_support: if cfg.slider.steps > 0 {
+                    preference_support(dataset)
+                } else {
+                    Vec::new()
+                },
+                data,
+            })
+        },
+    )?;
+    let labelled = LabelledSampler::new(
+        dataset,
+        &meta.data.normaliser,
+        meta.horizon,
+        cfg,
+        meta.neighbourhood_eps,
+    )?;
+    let diffusion = diffusion_of(&meta, device)?;
+    let mut vs = VarStore::new(device);
+    let nets = build(&meta, &vs);
+    let mut adam_p = Adam::new(params_of(&vs, "planner."), cfg.learning_rate);
+    adam_p.weight_decay = cfg.weight_decay;
+    let mut adam_i = Adam::new(params_of(&vs, "invdyn."), cfg.invdyn_learning_rate);
+    let mut adam_s = Adam::new(params_of(&vs, "slider."), cfg.slider.learning_rate);
+    adam_s.weight_decay = cfg.weight_decay;
+    let ema_cfg = EmaConfig {
+        decay: cfg.ema_decay,
+        start_step: 0,
+        update_every: 1,
+    };
+    let (ema, start, history) = match &previous {
+        Some(p) => {
+            // The average first (it seeds the EMA), then the live weights.
+            load_store(p, &mut vs, "ema", "ema")?;
+            let ema = Ema::new(&vs, ema_cfg).map_err(ema_error)?;
+            load_store(p, &mut vs, "model", "model")?;
+            for adam in [&mut adam_p, &mut adam_i, &mut adam_s] {
+                checkpoint::restore_adam(p, adam, device)?;
+            }
+            // The update counts follow from the phase: planner and inverse dynamics
+            // step in the base phase, the slider after it.
+            let base_done = p.step.min(p.meta.config.train_steps) as i64;
+            adam_p.t = base_done;
+            adam_i.t = base_done;
+            adam_s.t = p.step as i64 - base_done;
+            (ema, p.step, checkpoint::read_log(run_dir, p.step))
+        }
+        None => (Ema::new(&vs, ema_cfg).map_err(ema_error)?, 0, Vec::new()),
+    };
+    let u = meta.data.act_dim;
+    let region = &meta.data.region;
+    let bounds = (
+        Tensor::from_slice(&region.pref_min)
+            .to_kind(Kind::Float)
+            .to_device(device),
+        Tensor::from_slice(&region.pref_max)
+            .to_kind(Kind::Float)
+            .to_device(device),
+    );
+    let total = cfg.train_steps + meta.config.slider.steps;
+    let mut learner = ModuliStep {
+        cfg,
+        labelled,
+        diffusion,
+        nets,
+        vs,
+        adam_p,
+        adam_i,
+        adam_s,
+        ema,
+        bounds,
+        u,
+        device,
+    };
+    let schedule = Schedule {
+        start,
+        history,
+        ..Schedule::new(total, cfg.log_every, cfg.checkpoint_every)
+    };
+    diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
+}
+
+/// An EMA failure as MODULI's error.
+pub(super) fn ema_error(e: diffmorl_diffusion::DiffusionError) -> BaselineError {
+    BaselineError::Config(format!("EMA: {e}"))
+}
+
+/// MODULI's optimisation step: planner and inverse dynamics for `train_steps`, then the
+/// slider against the frozen (EMA) planner; the EMA follows every step.
+struct ModuliStep<'a> {
+    cfg: &'a ModuliConfig,
+    labelled: LabelledSampler,
+    diffusion: GaussianDiffusion,
+    nets: Nets,
+    vs: VarStore,
+    adam_p: Adam,
+    adam_i: Adam,
+    adam_s: Adam,
+    ema: Ema,
+    bounds: (Tensor, Tensor),
+    u: usize,
+    device: Device,
+}
+
+impl TrainStep for ModuliStep<'_> {
+    type Error = BaselineError;
+
+    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+        let (cfg, u) = (self.cfg, self.u);
+        let batch = self.labelled.draw(cfg, step);
+        let (states, actions, mask, cond) = batch_tensors(&batch, self.device);
+        let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
+        let weights = row_weights(&mask, cfg.next_state_weight);
+        let loss = if step < cfg.train_steps {
+            let cond = self.diffusion.drop_return_condition(&cond, &mut noise);
+            let lp = planner_loss(
+                &self.nets.planner,
+                &self.diffusion,
+                &states,
+                &cond,
+                &weights,
+                &mask,
+                &mut noise,
+            );
+            // Pairs (s_0, s_1) → a_0 whose row 1 is real.
+            let m1 = mask.select(1, 1);
+            let pred = self
+                .nets
+                .invdyn
+                .forward(&states.select(1, 0), &states.select(1, 1));
+            let li =
+                ((pred - actions.select(1, 0))
+                    .square()
+                    .sum_dim_intlist(1, false, Kind::Float)
+                    * &m1)
+                    .sum(Kind::Float)
+                    / (m1.sum(Kind::Float) * u as f64).clamp_min(1.0);
+            let loss = lp + li;
+            self.adam_p.zero_grad();
+            self.adam_i.zero_grad();
+            loss.backward();
+            self.adam_p.step();
+            self.adam_i.step();
+            loss
+        } else {
+            let slider = self
+                .nets
+                .slider
+                .as_ref()
+                .expect("slider steps imply a slider");
+            if step == cfg.train_steps {
+                // From here on the base is frozen at its EMA weights: copy them into the
+                // live planner, so the slider trains against the planner that plans
+                // and the EMA's blends of the planner become no-ops.
+                let _g = tch::no_grad_guard();
+                for (name, mut v) in self.vs.variables() {
+                    if name.starts_with("planner.") {
+                        v.copy_(&self.ema.shadow()[&name]);
+                    }
+                }
+            }
+            let loss = slider::slider_loss(
+                &self.nets.planner,
+                slider,
+                &self.diffusion,
+                &states,
+                &cond,
+                &weights,
+                &mask,
+                (&self.bounds.0, &self.bounds.1),
+                cfg.slider.max_bias,
+                cfg.slider.cond_drop_prob,
+                &mut noise,
+            );
+            self.adam_s.zero_grad();
+            loss.backward();
+            self.adam_s.step();
+            loss
+        };
+        self.ema.step(step, &self.vs).map_err(ema_error)?;
+        Ok(loss.double_value(&[]))
+    }
+
+    fn weights(&self) -> Weights<'_> {
+        let adams = [&self.adam_p, &self.adam_i, &self.adam_s];
+        let adam = combined_adam(&self.vs, &adams, self.adam_p.t);
+        Weights::with_ema(&self.vs, self.ema.shadow(), AdamRef::Owned(adam))
+    }
+}
