@@ -1,0 +1,406 @@
+//! The experiment runner: one TOML file names datasets, algorithms and seeds; every
+//! (dataset, algorithm, seed) *cell* is trained and evaluated by [`crate::runs`] into its
+//! own directory, so that a table of the paper is one command.
+//!
+//! ```toml
+//! name = "table1-cpu"
+//! seeds = [1, 2, 3]              # training seeds; each cell also evaluates with this seed
+//!
+//! [eval]                         # crate::runs::EvalSpec (the seeds here are per cell)
+//! prefs = 101
+//! seeds = 1
+//!
+//! [[dataset]]
+//! name = "hc-expert-uniform"
+//! env = "MO-HalfCheetah-v2"
+//! source = { kind = "generate", quality = "expert", preferences = "uniform", trajectories = 2000, seed = 0 }
+//! incomplete = { centres = [[0.5, 0.5]], radii = [0.1] }   # optional
+//!
+//! [[algorithm]]
+//! algo = "diffmorl"              # diffmorl, bc, morvs, modt, cql, moduli, bc-plain
+//! label = "DiffMORL"             # optional; the column name in reports
+//! preset = "cpu"                 # optional (cpu | paper), or file = "diffmorl.toml"
+//! overrides = ["train_steps=5000"]
+//! ```
+//!
+//! Sources: `generate` (PGMORL behaviour policies, [`diffmorl_data::pgmorl::generate`];
+//! the policy file comes from `policies = PATH` or `$DIFFMORL_PGMORL`), `collect` (a
+//! built-in task's behaviour policy, [`diffmorl_data::collect()`]) or `file` (a
+//! `.safetensors` or D4MORL `.pkl` file). Relative paths are relative to the config file.
+//! With `incomplete`, cells train on the data without the lacking region and Return
+//! Mismatch is measured against the complete data (paper §4.1).
+//!
+//! Layout under the output directory: `data/<dataset>.safetensors` (and
+//! `<dataset>-complete.safetensors`), `cells/<dataset>/<label>/seed-<s>/{run,eval,cell.json}`.
+//! `experiment.json` holds the configuration of the latest run (earlier ones are kept as
+//! `experiment.previous-<k>.json`, see [`record_config`]).
+//! `cell.json` is written last: a cell that has it is finished and is never redone; a cell
+//! with a checkpoint but no `cell.json` resumes its training. Nothing is overwritten: a
+//! prepared dataset made from a different source is an error, and so is a changed
+//! algorithm configuration: for a started cell, the checkpoint's resume check; for a
+//! finished one, a comparison of its `run/config.json` with the configuration the file gives
+//! now ([`ExperimentConfig::cell_state`], shown as `changed` by `experiment list`).
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use diffmorl_core::{LackingRegion, OverwritePolicy, PreferenceBounds, PreferenceSampler};
+use diffmorl_data::Dataset;
+use serde::{Deserialize, Serialize};
+use tch::Device;
+
+use crate::runs::{self, Algorithm, ConfigChoice, EvalSpec, SamplingOverrides};
+use crate::ExperimentError;
+
+/// A whole experiment file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Name (recorded in every cell).
+    pub name: String,
+    /// What the experiment reproduces (free text, copied into reports).
+    #[serde(default)]
+    pub description: String,
+    /// Training seeds: one cell per (dataset, algorithm, seed).
+    pub seeds: Vec<u64>,
+    /// Evaluation of every cell (its `seed` is replaced by the cell's seed).
+    #[serde(default)]
+    pub eval: EvalSpec,
+    /// The datasets.
+    #[serde(rename = "dataset")]
+    pub datasets: Vec<DatasetSpec>,
+    /// The algorithms.
+    #[serde(rename = "algorithm")]
+    pub algorithms: Vec<AlgorithmSpec>,
+}
+
+/// One dataset of an experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetSpec {
+    /// Name (a directory name: letters, digits, `-`, `_`, `.`).
+    pub name: String,
+    /// Environment id.
+    pub env: String,
+    /// Where the trajectories come from.
+    pub source: DataSource,
+    /// Optional preference-lacking region to remove (paper §4.1).
+    #[serde(default)]
+    pub incomplete: Option<IncompleteSpec>,
+}
+
+/// Where a dataset comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DataSource {
+    /// A file (`.safetensors` or D4MORL `.pkl`).
+    File {
+        /// Its path.
+        path: PathBuf,
+    },
+    /// Regenerated from PGMORL's behaviour policies (MuJoCo tasks).
+    Generate {
+        /// `expert` or `amateur`.
+        quality: String,
+        /// `uniform`, `wide` or `narrow`.
+        preferences: String,
+        /// Number of trajectories.
+        trajectories: usize,
+        /// Seed.
+        #[serde(default)]
+        seed: u64,
+        /// The policy file (default: `$DIFFMORL_PGMORL/<env>.safetensors`).
+        #[serde(default)]
+        policies: Option<PathBuf>,
+    },
+    /// Collected with a built-in task's behaviour policy (MO-LQR, MO-PointMass, MO-Grid).
+    Collect {
+        /// Number of trajectories.
+        trajectories: usize,
+        /// Seed.
+        #[serde(default)]
+        seed: u64,
+        /// Behaviour noise (the task's own meaning; 0 = its expert policy).
+        #[serde(default)]
+        noise: f64,
+        /// `uniform`, `wide` or `narrow` over the whole simplex.
+        #[serde(default = "uniform")]
+        preferences: String,
+    },
+}
+
+fn uniform() -> String {
+    "uniform".into()
+}
+
+/// A preference-lacking region: L1 balls (the paper's App. B.2: radius r means ε = r · n_objectives).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IncompleteSpec {
+    /// Ball centres (preferences).
+    pub centres: Vec<Vec<f64>>,
+    /// Radii, one per centre.
+    pub radii: Vec<f64>,
+}
+
+/// One algorithm (a column of the tables).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlgorithmSpec {
+    /// The method.
+    pub algo: Algorithm,
+    /// Column name (default: the method's name in the paper, e.g. `MODT(P)`).
+    #[serde(default)]
+    pub label: Option<String>,
+    /// Preset, config file and overrides.
+    #[serde(flatten)]
+    pub config: ConfigChoice,
+    /// DiffMORL sampler settings at evaluation.
+    #[serde(default)]
+    pub sampling: SamplingOverrides,
+}
+
+impl AlgorithmSpec {
+    /// The column name.
+    pub fn label(&self) -> String {
+        self.label
+            .clone()
+            .unwrap_or_else(|| self.algo.label().to_string())
+    }
+}
+
+/// One (dataset, algorithm, seed) of an experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// Position in [`ExperimentConfig::cells`] (the Slurm array index).
+    pub index: usize,
+    /// Experiment name.
+    pub experiment: String,
+    /// Dataset name.
+    pub dataset: String,
+    /// Environment id.
+    pub env: String,
+    /// Whether the dataset is an incomplete variant.
+    pub incomplete: bool,
+    /// Algorithm.
+    pub algo: Algorithm,
+    /// Column name.
+    pub label: String,
+    /// Training (and evaluation) seed.
+    pub seed: u64,
+}
+
+impl Cell {
+    /// The cell's directory under the experiment's output directory.
+    pub fn dir(&self, out: &Path) -> PathBuf {
+        out.join("cells")
+            .join(&self.dataset)
+            .join(slug(&self.label))
+            .join(format!("seed-{}", self.seed))
+    }
+
+    /// True once the cell's evaluation has been written.
+    pub fn is_finished(&self, out: &Path) -> bool {
+        self.dir(out).join("cell.json").exists()
+    }
+}
+
+/// `label` as a directory name: `MODT(P)` → `modt-p`.
+pub fn slug(label: &str) -> String {
+    let mut s = String::new();
+    for c in label.chars() {
+        if c.is_ascii_alphanumeric() || c == '.' || c == '_' {
+            s.push(c.to_ascii_lowercase());
+        } else if !s.ends_with('-') && !s.is_empty() {
+            s.push('-');
+        }
+    }
+    s.trim_end_matches('-').to_string()
+}
+
+impl ExperimentConfig {
+    /// Reads and checks a TOML experiment file; relative paths in it become relative to
+    /// the file's directory.
+    pub fn from_file(path: &Path) -> Result<Self, ExperimentError> {
+        let text = std::fs::read_to_string(path).map_err(ExperimentError::io(path))?;
+        let mut cfg: Self =
+            toml::from_str(&text).map_err(|e| ExperimentError::file(path)(e.to_string()))?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let rebase = |p: &mut PathBuf| {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        };
+        for d in &mut cfg.datasets {
+            match &mut d.source {
+                DataSource::File { path } => rebase(path),
+                DataSource::Generate {
+                    policies: Some(p), ..
+                } => rebase(p),
+                _ => {}
+            }
+        }
+        for a in &mut cfg.algorithms {
+            if let Some(f) = &mut a.config.file {
+                rebase(f);
+            }
+        }
+        if let Some(r) = &mut cfg.eval.reference {
+            rebase(r);
+        }
+        cfg.validate()
+            .map_err(|e| ExperimentError::file(path)(e.to_string()))?;
+        Ok(cfg)
+    }
+
+    /// Checks names, counts and every algorithm's configuration (so that a typo fails
+    /// before hours of training, not in the middle).
+    pub fn validate(&self) -> Result<(), ExperimentError> {
+        let bad = |m: String| Err(ExperimentError::Invalid(m));
+        if self.seeds.is_empty() || self.datasets.is_empty() || self.algorithms.is_empty() {
+            return bad("needs at least one seed, one [[dataset]] and one [[algorithm]]".into());
+        }
+        let mut seeds = self.seeds.clone();
+        seeds.sort_unstable();
+        seeds.dedup();
+        if seeds.len() != self.seeds.len() {
+            return bad(format!("seeds {:?} repeat a seed", self.seeds));
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for d in &self.datasets {
+            let ok = !d.name.is_empty()
+                && d.name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
+            if !ok {
+                return bad(format!(
+                    "dataset name '{}': use letters, digits, '-', '_' or '.'",
+                    d.name
+                ));
+            }
+            if !names.insert(d.name.clone()) {
+                return bad(format!("dataset name '{}' appears twice", d.name));
+            }
+            let env = diffmorl_envs::make_env(&d.env)?;
+            if let Some(inc) = &d.incomplete {
+                LackingRegion::new(
+                    inc.centres.clone(),
+                    inc.radii.clone(),
+                    env.spec().n_objectives,
+                )
+                .map_err(|e| ExperimentError::Invalid(format!("dataset {}: {e}", d.name)))?;
+            }
+        }
+        let mut labels = std::collections::BTreeSet::new();
+        for a in &self.algorithms {
+            if !labels.insert(slug(&a.label())) {
+                return bad(format!(
+                    "algorithm label '{}' is used twice (set distinct `label`s)",
+                    a.label()
+                ));
+            }
+            runs::resolve_config(a.algo, &a.config)
+                .map_err(|e| ExperimentError::Invalid(format!("algorithm {}: {e}", a.label())))?;
+        }
+        Ok(())
+    }
+
+    /// Every cell, datasets outermost, then algorithms, then seeds.
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut out = Vec::new();
+        for d in &self.datasets {
+            for a in &self.algorithms {
+                for &seed in &self.seeds {
+                    out.push(Cell {
+                        index: out.len(),
+                        experiment: self.name.clone(),
+                        dataset: d.name.clone(),
+                        env: d.env.clone(),
+                        incomplete: d.incomplete.is_some(),
+                        algo: a.algo,
+                        label: a.label(),
+                        seed,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    fn dataset(&self, name: &str) -> &DatasetSpec {
+        self.datasets
+            .iter()
+            .find(|d| d.name == name)
+            .expect("cells name configured datasets")
+    }
+
+    /// Where `cell` stands under `out`. A finished cell whose run was made with a
+    /// configuration other than the one this file now gives is [`CellState::Changed`]:
+    /// its results are neither reused as if they answered the new question nor
+    /// overwritten.
+    pub fn cell_state(&self, cell: &Cell, out: &Path) -> Result<CellState, ExperimentError> {
+        let dir = cell.dir(out);
+        if !cell.is_finished(out) {
+            return Ok(if dir.join("run/checkpoint.safetensors").exists() {
+                CellState::Started
+            } else {
+                CellState::Pending
+            });
+        }
+        let recorded_path = dir.join("run/config.json");
+        let recorded: serde_json::Value = match std::fs::read(&recorded_path) {
+            Ok(bytes) => serde_json::from_slice(&bytes)
+                .map_err(|e| ExperimentError::file(&recorded_path)(e.to_string()))?,
+            Err(e) => {
+                return Ok(CellState::Changed(format!(
+                    "{} cannot be read ({e})",
+                    recorded_path.display()
+                )))
+            }
+        };
+        let wanted = runs::resolve_config(cell.algo, &self.cell_config(cell))?;
+        let differing: Vec<String> = match (&wanted, &recorded) {
+            (serde_json::Value::Object(w), serde_json::Value::Object(r)) => w
+                .keys()
+                .chain(r.keys().filter(|k| !w.contains_key(*k)))
+                .filter(|k| w.get(*k) != r.get(*k))
+                .map(|k| {
+                    let show = |v: Option<&serde_json::Value>| {
+                        v.map_or("(unset)".to_string(), |v| v.to_string())
+                    };
+                    format!("{k}: {} in the run, {} now", show(r.get(k)), show(w.get(k)))
+                })
+                .collect(),
+            _ if wanted == recorded => Vec::new(),
+            _ => vec!["the whole configuration".into()],
+        };
+        Ok(if differing.is_empty() {
+            CellState::Finished
+        } else {
+            CellState::Changed(differing.join("; "))
+        })
+    }
+
+    /// The configuration choice a cell trains with: its algorithm's, seeded.
+    fn cell_config(&self, cell: &Cell) -> runs::ConfigChoice {
+        let mut choice = self.algorithm(&cell.label).config.clone();
+        choice.overrides.push(format!("seed={}", cell.seed));
+        choice
+    }
+
+    fn algorithm(&self, label: &str) -> &AlgorithmSpec {
+        self.algorithms
+            .iter()
+            .find(|a| a.label() == label)
+            .expect("cells name configured algorithms")
+    }
+}
+
+mod data;
+mod runner;
+mod slurm;
+
+pub use data::{prepare_dataset, PreparedData};
+pub use runner::{record_config, run, CellOutcome, CellRecord, CellState, RunOptions};
+pub use slurm::slurm_script;

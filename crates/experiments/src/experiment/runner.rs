@@ -1,0 +1,291 @@
+//! Running an experiment's cells: their states, the parallel runner, the records it
+//! writes.
+
+use super::*;
+
+/// Where a cell stands (see [`ExperimentConfig::cell_state`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CellState {
+    /// Nothing trained yet.
+    Pending,
+    /// A checkpoint but no evaluation: the next run resumes it.
+    Started,
+    /// Evaluated with the configuration the experiment file gives now.
+    Finished,
+    /// Evaluated, but with another configuration (what differs); the runner refuses it.
+    Changed(String),
+}
+
+impl CellState {
+    /// One word for listings.
+    pub fn word(&self) -> &'static str {
+        match self {
+            CellState::Pending => "pending",
+            CellState::Started => "started",
+            CellState::Finished => "finished",
+            CellState::Changed(_) => "changed",
+        }
+    }
+}
+
+/// What happened to a cell in [`run`].
+#[derive(Debug)]
+pub enum CellOutcome {
+    /// Finished in an earlier run; left alone.
+    AlreadyDone,
+    /// Trained (or resumed) and evaluated now, in this many seconds.
+    Done(f64),
+    /// Failed; the others went on.
+    Failed(ExperimentError),
+}
+
+/// Options of [`run`].
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Cells in parallel (each then uses `threads / jobs` libtorch threads).
+    pub jobs: usize,
+    /// Only these cell indices (all when empty).
+    pub only: Vec<usize>,
+    /// Device.
+    pub device: Device,
+    /// Device name recorded with the results.
+    pub device_name: String,
+}
+
+/// Runs the cells of `cfg` into `out` (see the module docs for resuming), `opts.jobs` at a
+/// time; `log` gets one line per event. Returns every selected cell's outcome.
+pub fn run(
+    cfg: &ExperimentConfig,
+    out: &Path,
+    opts: &RunOptions,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<Vec<(Cell, CellOutcome)>, ExperimentError> {
+    let cells = cfg.cells();
+    for &i in &opts.only {
+        if i >= cells.len() {
+            return Err(ExperimentError::Invalid(format!(
+                "cell {i} does not exist ({} has {} cells, 0..{})",
+                cfg.name,
+                cells.len(),
+                cells.len()
+            )));
+        }
+    }
+    let selected: Vec<Cell> = cells
+        .into_iter()
+        .filter(|c| opts.only.is_empty() || opts.only.contains(&c.index))
+        .collect();
+    std::fs::create_dir_all(out).map_err(|e| ExperimentError::io(out)(e))?;
+    // Data first, once per dataset that a pending cell needs.
+    let mut prepared = std::collections::BTreeMap::new();
+    for c in &selected {
+        if !c.is_finished(out) && !prepared.contains_key(&c.dataset) {
+            let p = prepare_dataset(cfg.dataset(&c.dataset), out, log)?;
+            prepared.insert(c.dataset.clone(), p);
+        }
+    }
+    // After the data: a configuration whose datasets conflict with the prepared ones is refused
+    // there and not recorded.
+    record_config(cfg, out, log)?;
+    let jobs = opts.jobs.max(1);
+    if jobs > 1 {
+        // One libtorch pool is shared by all cells: split the cores between them.
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        tch::set_num_threads((cores / jobs).max(1) as i32);
+    }
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<CellOutcome>>> =
+        Mutex::new((0..selected.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.min(selected.len()) {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::SeqCst);
+                let Some(cell) = selected.get(k) else { break };
+                let start = std::time::Instant::now();
+                let attempt = match cfg.cell_state(cell, out) {
+                    Ok(CellState::Finished) => None,
+                    Ok(CellState::Changed(what)) => Some(Err(ExperimentError::CellChanged {
+                        index: cell.index,
+                        cell: format!("{} / {} / seed {}", cell.dataset, cell.label, cell.seed),
+                        what,
+                        dir: cell.dir(out),
+                    })),
+                    Ok(CellState::Pending | CellState::Started) => Some(run_cell(
+                        cfg,
+                        cell,
+                        &prepared[&cell.dataset],
+                        out,
+                        opts,
+                        log,
+                    )),
+                    Err(e) => Some(Err(e)),
+                };
+                let outcome = match attempt {
+                    None => CellOutcome::AlreadyDone,
+                    Some(Ok(())) => CellOutcome::Done(start.elapsed().as_secs_f64()),
+                    Some(Err(e)) => {
+                        log(&format!("cell {} failed: {e}", cell.index));
+                        CellOutcome::Failed(e)
+                    }
+                };
+                results.lock().unwrap_or_else(|e| e.into_inner())[k] = Some(outcome);
+            });
+        }
+    });
+    let results = results.into_inner().unwrap_or_else(|e| e.into_inner());
+    Ok(selected
+        .into_iter()
+        .zip(results)
+        .map(|(c, r)| (c, r.expect("every cell ran")))
+        .collect())
+}
+
+/// Writes `cfg` to `out/experiment.json`, the configuration that the directory's cells were
+/// last run with. When the file holds another configuration (the TOML was edited between runs:
+/// a seed or an algorithm added, say), the earlier one is first kept as
+/// `experiment.previous-<k>.json` with the first free `k`, so that the history of a results
+/// directory stays readable. The cells themselves are protected separately: each one checks its
+/// own configuration ([`ExperimentConfig::cell_state`]).
+pub fn record_config(
+    cfg: &ExperimentConfig,
+    out: &Path,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<(), ExperimentError> {
+    let path = out.join("experiment.json");
+    let io_err = |p: &Path, e: std::io::Error| ExperimentError::io(p)(e);
+    let json = serde_json::to_vec_pretty(cfg).expect("plain data");
+    match std::fs::read(&path) {
+        Ok(old) if old == json => return Ok(()),
+        Ok(old) => {
+            let mut k = 1;
+            let kept = loop {
+                let candidate = out.join(format!("experiment.previous-{k}.json"));
+                match diffmorl_core::io::write_bytes_atomic(
+                    &candidate,
+                    OverwritePolicy::Refuse,
+                    &old,
+                ) {
+                    Ok(()) => break candidate,
+                    Err(_) if candidate.exists() => k += 1,
+                    Err(e) => return Err(io_err(&candidate, e)),
+                }
+            };
+            log(&format!(
+                "the configuration of {} changed since {} was written; the earlier one is kept \
+                 as {}",
+                cfg.name,
+                path.display(),
+                kept.display()
+            ));
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(io_err(&path, e)),
+    }
+    diffmorl_core::io::write_bytes_atomic(&path, OverwritePolicy::Replace, &json)
+        .map_err(|e| io_err(&path, e))
+}
+
+/// Trains (resuming a checkpoint if one is there) and evaluates one cell.
+pub(super) fn run_cell(
+    cfg: &ExperimentConfig,
+    cell: &Cell,
+    data: &PreparedData,
+    out: &Path,
+    opts: &RunOptions,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<(), ExperimentError> {
+    let dir = cell.dir(out);
+    let run_dir = dir.join("run");
+    let alg = cfg.algorithm(&cell.label);
+    let choice = cfg.cell_config(cell);
+    let dataset = runs::load_dataset(&cell.env, &data.train)?;
+    let resume = run_dir.join("checkpoint.safetensors").exists();
+    log(&format!(
+        "cell {} [{} · {} · seed {}]: {} {}",
+        cell.index,
+        cell.dataset,
+        cell.label,
+        cell.seed,
+        if resume { "resuming" } else { "training" },
+        cell.algo.label()
+    ));
+    let mut last_report = std::time::Instant::now();
+    let dataset_name = data.train.display().to_string();
+    let request = runs::TrainRequest {
+        config: &choice,
+        dataset: &dataset,
+        dataset_name: &dataset_name,
+        run_dir: &run_dir,
+        resume,
+        device: opts.device,
+    };
+    let outcome = runs::train_run(cell.algo, &request, &mut |p| {
+        if last_report.elapsed().as_secs_f64() >= 30.0 || p.step == p.total {
+            last_report = std::time::Instant::now();
+            log(&format!(
+                "cell {}: step {}/{} loss {:.5} {:.1} steps/s",
+                cell.index, p.step, p.total, p.loss, p.steps_per_sec
+            ));
+        }
+    })?;
+    let mut spec = cfg.eval.clone();
+    spec.seed = cell.seed;
+    spec.label = Some(cell.label.clone());
+    if spec.reference.is_none() {
+        spec.reference = data.complete.clone();
+    }
+    let mut loaded = runs::load_agent(&run_dir, opts.device, &alg.sampling)?;
+    let start = std::time::Instant::now();
+    let report = runs::evaluate(
+        &mut loaded,
+        &run_dir,
+        &spec,
+        &opts.device_name,
+        &mut |_, _| {},
+        &mut |_, _| {},
+    )?;
+    let eval_secs = start.elapsed().as_secs_f64();
+    // A partial evaluation of an interrupted earlier attempt is replaced: it never
+    // reached cell.json, so nothing finished is overwritten.
+    diffmorl_eval::write_results(&dir.join("eval"), &report, true)?;
+    let record = CellRecord {
+        cell: cell.clone(),
+        train_steps: outcome.step,
+        final_loss: outcome.final_loss,
+        train_steps_per_sec: outcome.steps_per_sec,
+        eval_seconds: eval_secs,
+        hv: report.hv.mean,
+        sp: report.sp.mean,
+    };
+    let json = serde_json::to_vec_pretty(&record).expect("plain data");
+    let cell_json = dir.join("cell.json");
+    diffmorl_core::write_atomic(&cell_json, OverwritePolicy::Refuse, |w| {
+        std::io::Write::write_all(w, &json)
+    })
+    .map_err(ExperimentError::io(&cell_json))?;
+    log(&format!(
+        "cell {} done: HV {:.4e}, SP {:.4e} (eval {eval_secs:.0} s)",
+        cell.index, report.hv.mean, report.sp.mean
+    ));
+    Ok(())
+}
+
+/// What `cell.json` holds: the cell and a summary of its run (the full results are in
+/// `eval/results.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellRecord {
+    /// The cell.
+    pub cell: Cell,
+    /// Training steps done.
+    pub train_steps: usize,
+    /// Final logged loss.
+    pub final_loss: f64,
+    /// Training speed.
+    pub train_steps_per_sec: f64,
+    /// Evaluation wall time.
+    pub eval_seconds: f64,
+    /// Hypervolume (mean over the cell's evaluation seeds).
+    pub hv: f64,
+    /// Sparsity (mean over the cell's evaluation seeds).
+    pub sp: f64,
+}
