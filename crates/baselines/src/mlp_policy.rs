@@ -64,8 +64,8 @@ pub enum PolicyKind {
 }
 
 impl PolicyKind {
-    /// The `--algo` name: `bc` or `morvs`.
-    pub fn algo(self) -> &'static str {
+    /// The `--algo` name: `bc-plain`, `bc` or `morvs`.
+    pub const fn algo(self) -> &'static str {
         match self {
             PolicyKind::Plain => "bc-plain",
             PolicyKind::Bc => "bc",

@@ -4,69 +4,44 @@
 
 use diffmorl_baselines::mlp_policy::{self, MlpPolicy, MlpPolicyConfig, PolicyKind};
 use diffmorl_baselines::BaselineError;
+use diffmorl_data::Dataset;
+use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 
 use super::fns::{opened, MethodFns};
 
 /// BC(P) (`--algo bc`): behaviour cloning conditioned on the preference.
-pub static BC: MethodFns<MlpPolicyConfig, BaselineError> = MethodFns {
-    name: "bc",
-    label: "BC(P)",
-    has_sampler: false,
-    train: |cfg, data, name, run, resume, device, progress| {
-        mlp_policy::train(
-            PolicyKind::Bc,
-            cfg,
-            data,
-            name,
-            run,
-            resume,
-            device,
-            progress,
-        )
-    },
-    load: load_mlp_policy,
-};
+pub static BC: MethodFns<MlpPolicyConfig, BaselineError> = of_kind::<1>("BC(P)");
 
 /// MORvS(P) (`--algo morvs`): BC(P) also conditioned on the weighted return-to-go.
-pub static MORVS: MethodFns<MlpPolicyConfig, BaselineError> = MethodFns {
-    name: "morvs",
-    label: "MORvS(P)",
-    has_sampler: false,
-    train: |cfg, data, name, run, resume, device, progress| {
-        mlp_policy::train(
-            PolicyKind::Rvs,
-            cfg,
-            data,
-            name,
-            run,
-            resume,
-            device,
-            progress,
-        )
-    },
-    load: load_mlp_policy,
-};
+pub static MORVS: MethodFns<MlpPolicyConfig, BaselineError> = of_kind::<2>("MORvS(P)");
 
 /// BC (`--algo bc-plain`): behaviour cloning that does not see the preference, the
 /// sanity baseline a preference-conditioned method must beat.
-pub static BC_PLAIN: MethodFns<MlpPolicyConfig, BaselineError> = MethodFns {
-    name: "bc-plain",
-    label: "BC (no ω)",
-    has_sampler: false,
-    train: |cfg, data, name, run, resume, device, progress| {
-        mlp_policy::train(
-            PolicyKind::Plain,
-            cfg,
-            data,
-            name,
-            run,
-            resume,
-            device,
-            progress,
-        )
-    },
-    load: load_mlp_policy,
-};
+pub static BC_PLAIN: MethodFns<MlpPolicyConfig, BaselineError> = of_kind::<0>("BC (no ω)");
+
+/// The method of `PolicyKind::ALL[K]` under the table label `label`.
+const fn of_kind<const K: usize>(label: &'static str) -> MethodFns<MlpPolicyConfig, BaselineError> {
+    MethodFns {
+        name: PolicyKind::ALL[K].algo(),
+        label,
+        has_sampler: false,
+        train: train_kind::<K>,
+        load: load_mlp_policy,
+    }
+}
+
+fn train_kind<const K: usize>(
+    cfg: &MlpPolicyConfig,
+    data: &Dataset,
+    name: &str,
+    run: &std::path::Path,
+    resume: bool,
+    device: tch::Device,
+    progress: &mut dyn FnMut(&TrainProgress),
+) -> Result<TrainOutcome, BaselineError> {
+    let kind = PolicyKind::ALL[K];
+    mlp_policy::train(kind, cfg, data, name, run, resume, device, progress)
+}
 
 /// Any kind: the checkpoint records which.
 fn load_mlp_policy(
