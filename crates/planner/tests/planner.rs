@@ -92,7 +92,7 @@ fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
         .all(|l| l.action_error.is_finite() && l.condition_effect.is_finite()));
     // Resuming with another configuration is refused.
     let mut other = cfg.clone();
-    other.learning_rate = 1e-3;
+    other.learning_rate = cfg.learning_rate * 2.0;
     assert!(train(&other, &data, "d", &halves, true, Device::Cpu, &mut quiet).is_err());
 }
 
