@@ -35,6 +35,13 @@ pub enum Network {
     },
 }
 
+impl Network {
+    /// Whether this is the U-Net (the default).
+    pub fn is_unet(&self) -> bool {
+        *self == Network::Unet
+    }
+}
+
 fn dit_default_width() -> usize {
     64
 }
@@ -54,6 +61,9 @@ pub struct PlannerConfig {
     pub horizon: usize,
     /// The denoising network (default: the U-Net). Written `network = { kind = "dit",
     /// d_model = 64, … }` in a config file, `--set network.kind=dit` on the command line.
+    /// The U-Net is not written into `config.json`, so that runs recorded before this key
+    /// existed keep comparing equal to the same configuration today.
+    #[serde(skip_serializing_if = "Network::is_unet")]
     pub network: Network,
     /// U-Net base width.
     pub dim: usize,
@@ -318,5 +328,30 @@ mod tests {
             toml::from_str("train_steps = 7\n[augmentation]\nkind = \"none\"\n").unwrap();
         assert_eq!(partial.train_steps, 7);
         assert_eq!(partial.augmentation, Augmentation::None);
+    }
+}
+
+#[cfg(test)]
+mod network_key_tests {
+    use super::*;
+
+    #[test]
+    fn the_unet_is_not_written_so_older_records_compare_equal() {
+        let unet = serde_json::to_value(PlannerConfig::default()).unwrap();
+        assert!(unet.get("network").is_none(), "{unet}");
+        let back: PlannerConfig = serde_json::from_value(unet).unwrap();
+        assert_eq!(back.network, Network::Unet);
+        let dit = PlannerConfig {
+            network: Network::Dit {
+                emb_dim: 32,
+                d_model: 32,
+                n_heads: 4,
+                depth: 2,
+            },
+            ..PlannerConfig::default()
+        };
+        let v = serde_json::to_value(&dit).unwrap();
+        assert_eq!(v["network"]["kind"], "dit");
+        assert_eq!(serde_json::from_value::<PlannerConfig>(v).unwrap(), dit);
     }
 }
