@@ -85,7 +85,7 @@ use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_diffusion::NoiseRng;
 use diffmorl_eval::{Agent, AgentError};
-use diffmorl_nets::optim::Adam;
+use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_nets::{Activation, Mlp, MlpConfig};
 use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
@@ -389,13 +389,7 @@ impl Nets {
 /// An Adam over the variables of `vs` whose names start with one of `prefixes`, in name
 /// order.
 fn adam_over(vs: &nn::VarStore, prefixes: &[&str], lr: f64) -> Adam {
-    let mut params: Vec<(String, Tensor)> = vs
-        .variables()
-        .into_iter()
-        .filter(|(n, _)| prefixes.iter().any(|p| n.starts_with(p)))
-        .collect();
-    params.sort_by(|a, b| a.0.cmp(&b.0));
-    Adam::new(params, lr)
+    Adam::new(trainable_by_name(vs, prefixes), lr)
 }
 
 /// One optimiser view over several, sharing their moment tensors, for

@@ -41,7 +41,7 @@ use diffmorl_data::fragments::{
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{DataError, Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
-use diffmorl_nets::optim::Adam;
+use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_nets::{Activation, Mlp, MlpConfig};
 use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
@@ -290,9 +290,7 @@ pub fn train(
     }
     let mut vs = nn::VarStore::new(device);
     let mlp = build(&meta, kind, &vs)?;
-    let mut params: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
-    params.sort_by(|a, b| a.0.cmp(&b.0));
-    let mut adam = Adam::new(params, cfg.learning_rate);
+    let mut adam = Adam::new(trainable_by_name(&vs, &[]), cfg.learning_rate);
     adam.weight_decay = cfg.weight_decay;
     let schedule = diffmorl_train::restore(
         previous.as_ref(),

@@ -251,7 +251,7 @@ pub fn run_demo(
     );
     let p = out.join("summary.md");
     diffmorl_core::io::write_bytes_atomic(&p, OverwritePolicy::Refuse, md.as_bytes())
-        .map_err(|e| ExperimentError::io(&p)(e))?;
+        .map_err(ExperimentError::io(&p))?;
     Ok(md)
 }
 

@@ -229,7 +229,7 @@ pub fn run_grid_case_study(
     ] {
         let p = out.join(name);
         diffmorl_core::io::write_bytes_atomic(&p, OverwritePolicy::Refuse, &bytes)
-            .map_err(|e| ExperimentError::io(&p)(e))?;
+            .map_err(ExperimentError::io(&p))?;
     }
     log(&md);
     Ok(results)

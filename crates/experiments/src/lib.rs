@@ -113,10 +113,10 @@ impl ExperimentError {
     }
 
     /// A problem with the file `path`.
-    pub(crate) fn file(path: &std::path::Path) -> impl Fn(String) -> Self + '_ {
-        move |message| Self::File {
+    pub(crate) fn file(path: &std::path::Path, problem: impl std::fmt::Display) -> Self {
+        Self::File {
             path: path.to_path_buf(),
-            message,
+            message: problem.to_string(),
         }
     }
 }

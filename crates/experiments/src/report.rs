@@ -46,17 +46,17 @@ pub fn collect_cells(roots: &[PathBuf]) -> Result<Vec<FinishedCell>, ExperimentE
     }
     let mut cells = Vec::new();
     for dir in found {
-        let read = |p: PathBuf| std::fs::read(&p).map_err(|e| ExperimentError::io(&p)(e));
+        let read = |p: PathBuf| std::fs::read(&p).map_err(ExperimentError::io(&p));
         let cell_path = dir.join("cell.json");
         let record: CellRecord = serde_json::from_slice(&read(cell_path.clone())?)
-            .map_err(|e| ExperimentError::file(&cell_path)(e.to_string()))?;
+            .map_err(|e| ExperimentError::file(&cell_path, e))?;
         let results = dir.join("eval").join("results.json");
         let mut report: EvalReport = serde_json::from_slice(&read(results.clone())?)
-            .map_err(|e| ExperimentError::file(&results)(e.to_string()))?;
+            .map_err(|e| ExperimentError::file(&results, e))?;
         // Results written before the preference-following measures existed get them here.
         report
             .score_preference_following()
-            .map_err(|e| ExperimentError::file(&results)(e.to_string()))?;
+            .map_err(|e| ExperimentError::file(&results, e))?;
         cells.push(FinishedCell {
             record,
             report,
@@ -82,7 +82,7 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), ExperimentError> {
         out.push(dir.to_path_buf());
         return Ok(());
     }
-    let entries = std::fs::read_dir(dir).map_err(|e| ExperimentError::io(dir)(e))?;
+    let entries = std::fs::read_dir(dir).map_err(ExperimentError::io(dir))?;
     let mut subdirs: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.is_dir())
@@ -434,7 +434,7 @@ pub fn write_report(
     } else {
         OverwritePolicy::Refuse
     };
-    std::fs::create_dir_all(out.join("figures")).map_err(|e| ExperimentError::io(out)(e))?;
+    std::fs::create_dir_all(out.join("figures")).map_err(ExperimentError::io(out))?;
     let tables = build_tables(cells);
     let experiments: BTreeSet<&str> = cells
         .iter()

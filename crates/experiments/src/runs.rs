@@ -149,7 +149,7 @@ pub fn load_agent(
         .as_str()
         .unwrap_or("diffmorl")
         .to_string();
-    let algo = Algorithm::parse(&name).map_err(|e| ExperimentError::file(run)(e.to_string()))?;
+    let algo = Algorithm::parse(&name).map_err(|e| ExperimentError::file(run, e))?;
     let opened = algo.method().load(run, device, sampling)?;
     Ok(LoadedAgent {
         algo,

@@ -24,6 +24,21 @@ pub struct Adam {
     pub v: Vec<Tensor>,
 }
 
+/// The trainable variables of `vs` whose names start with one of `prefixes` (all of them
+/// when `prefixes` is empty), sorted by name: the parameter list of an [`Adam`] that is
+/// the same on every run, and that a checkpoint's moments are restored into by name.
+pub fn trainable_by_name(vs: &tch::nn::VarStore, prefixes: &[&str]) -> Vec<(String, Tensor)> {
+    let mut params: Vec<(String, Tensor)> = vs
+        .variables()
+        .into_iter()
+        .filter(|(n, t)| {
+            t.requires_grad() && (prefixes.is_empty() || prefixes.iter().any(|p| n.starts_with(p)))
+        })
+        .collect();
+    params.sort_by(|a, b| a.0.cmp(&b.0));
+    params
+}
+
 impl Adam {
     /// Adam over `params` (name, tensor), in the given order (sort the names for
     /// reproducibility), with β = (0.9, 0.999), ε = 1e-8.

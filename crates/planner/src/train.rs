@@ -178,13 +178,7 @@ fn build_learner<'a>(
     let (unet, diffusion) = diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {
         build_model(cfg, data.obs_dim, data.act_dim, data.n_objectives, &vs)
     })?;
-    let mut params: Vec<(String, Tensor)> = vs
-        .variables()
-        .into_iter()
-        .filter(|(_, t)| t.requires_grad())
-        .collect();
-    params.sort_by(|a, b| a.0.cmp(&b.0));
-    let adam = Adam::new(params, cfg.learning_rate);
+    let adam = Adam::new(crate::optim::trainable_by_name(&vs, &[]), cfg.learning_rate);
     let ema = Ema::new(&vs, cfg.ema.clone())?;
     Ok(DiffmorlStep {
         cfg,

@@ -120,13 +120,33 @@ pub fn save<M: Serialize>(
 /// The `meta` JSON of a checkpoint without parsing it into a type (e.g. to read which
 /// algorithm wrote it).
 pub fn read_meta_json(run: &Path) -> Result<serde_json::Value, CheckpointError> {
+    use std::io::Read;
     let path = checkpoint_path(run);
     let err = |m: String| CheckpointError(format!("{}: {m}", path.display()));
-    let bytes = std::fs::read(&path).map_err(|e| err(e.to_string()))?;
-    let (_, header) =
-        SafeTensors::read_metadata(&bytes).map_err(|e| err(format!("not a checkpoint ({e})")))?;
-    let md = header.metadata().clone().unwrap_or_default();
-    let m = md.get("meta").ok_or_else(|| err("no 'meta'".into()))?;
+    let not_a_checkpoint = |e: String| err(format!("not a checkpoint ({e})"));
+    // Only the header: a safetensors file starts with its length (u64, little-endian) and
+    // the JSON header, whose `__metadata__` holds `meta`; the tensors are not read.
+    let mut file = std::fs::File::open(&path).map_err(|e| err(e.to_string()))?;
+    let mut len = [0u8; 8];
+    file.read_exact(&mut len)
+        .map_err(|e| not_a_checkpoint(e.to_string()))?;
+    let len = u64::from_le_bytes(len);
+    let file_len = file.metadata().map_err(|e| err(e.to_string()))?.len();
+    if len > file_len.saturating_sub(8) {
+        return Err(not_a_checkpoint(format!(
+            "header of {len} bytes in a file of {file_len}"
+        )));
+    }
+    let mut header = vec![0u8; len as usize];
+    file.read_exact(&mut header)
+        .map_err(|e| not_a_checkpoint(e.to_string()))?;
+    let header: serde_json::Value =
+        serde_json::from_slice(&header).map_err(|e| not_a_checkpoint(e.to_string()))?;
+    let m = header
+        .get("__metadata__")
+        .and_then(|md| md.get("meta"))
+        .and_then(|m| m.as_str())
+        .ok_or_else(|| err("no 'meta'".into()))?;
     serde_json::from_str(m).map_err(|e| err(format!("bad 'meta': {e}")))
 }
 

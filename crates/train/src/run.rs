@@ -144,9 +144,9 @@ pub fn load_run<M: DeserializeOwned>(
     what: &str,
 ) -> Result<Checkpoint<M>, CheckpointError> {
     // An unreadable file gets its own message from the load below.
-    if checkpoint::read_meta_json(run).is_ok() {
-        let found = recorded_algo(run).unwrap_or_else(|| "?".into());
-        if !algos.contains(&found.as_str()) {
+    if let Ok(meta) = checkpoint::read_meta_json(run) {
+        let found = meta.get("algo").and_then(|a| a.as_str()).unwrap_or("?");
+        if !algos.contains(&found) {
             return Err(CheckpointError(format!(
                 "{}: a '{found}' checkpoint, not a {what} one",
                 run.display()

@@ -124,7 +124,7 @@ use diffmorl_data::fragments::{
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
-use diffmorl_nets::optim::Adam;
+use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_nets::transformer::Gpt2Block;
 use diffmorl_nets::Activation;
 use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};

@@ -79,8 +79,7 @@ pub fn train(
     let k = cfg.context_len as i64;
     let mut vs = nn::VarStore::new(device);
     let net = build(&meta, &vs);
-    let mut named: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
-    named.sort_by(|a, b| a.0.cmp(&b.0));
+    let named = trainable_by_name(&vs, &[]);
     let params: Vec<Tensor> = named.iter().map(|(_, t)| t.shallow_clone()).collect();
     let mut adam = Adam::new(named, cfg.learning_rate);
     adam.weight_decay = cfg.weight_decay;

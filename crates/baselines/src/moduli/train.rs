@@ -2,6 +2,7 @@
 //! step of the base and slider phases.
 
 use super::*;
+use diffmorl_nets::optim::trainable_by_name;
 
 /// The networks of a run, all in one `VarStore` under `planner`, `invdyn`, `slider`.
 pub(super) struct Nets {
@@ -185,16 +186,6 @@ pub(super) fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Tenso
     )
 }
 
-pub(super) fn params_of(vs: &VarStore, prefix: &str) -> Vec<(String, Tensor)> {
-    let mut p: Vec<(String, Tensor)> = vs
-        .variables()
-        .into_iter()
-        .filter(|(n, t)| n.starts_with(prefix) && t.requires_grad())
-        .collect();
-    p.sort_by(|a, b| a.0.cmp(&b.0));
-    p
-}
-
 /// One Adam holding every network's moments (shallow copies), for the checkpoint.
 pub(super) fn combined_adam(vs: &VarStore, parts: &[&Adam], t: i64) -> Adam {
     let vars = vs.variables();
@@ -333,10 +324,16 @@ pub fn train(
     let diffusion = diffusion_of(&meta, device)?;
     let mut vs = VarStore::new(device);
     let nets = build(&meta, &vs);
-    let mut adam_p = Adam::new(params_of(&vs, "planner."), cfg.learning_rate);
+    let mut adam_p = Adam::new(trainable_by_name(&vs, &["planner."]), cfg.learning_rate);
     adam_p.weight_decay = cfg.weight_decay;
-    let mut adam_i = Adam::new(params_of(&vs, "invdyn."), cfg.invdyn_learning_rate);
-    let mut adam_s = Adam::new(params_of(&vs, "slider."), cfg.slider.learning_rate);
+    let mut adam_i = Adam::new(
+        trainable_by_name(&vs, &["invdyn."]),
+        cfg.invdyn_learning_rate,
+    );
+    let mut adam_s = Adam::new(
+        trainable_by_name(&vs, &["slider."]),
+        cfg.slider.learning_rate,
+    );
     adam_s.weight_decay = cfg.weight_decay;
     let ema_cfg = EmaConfig {
         decay: cfg.ema_decay,

@@ -20,7 +20,7 @@ pub fn prepare_dataset(
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<PreparedData, ExperimentError> {
     let dir = out.join("data");
-    std::fs::create_dir_all(&dir).map_err(|e| ExperimentError::io(&dir)(e))?;
+    std::fs::create_dir_all(&dir).map_err(ExperimentError::io(&dir))?;
     let record = dir.join(format!("{}.json", spec.name));
     let want = serde_json::to_string_pretty(spec).expect("plain data");
     let complete_path = dir.join(format!("{}-complete.safetensors", spec.name));
@@ -30,7 +30,7 @@ pub fn prepare_dataset(
         complete: spec.incomplete.as_ref().map(|_| complete_path.clone()),
     };
     if record.exists() {
-        let had = std::fs::read_to_string(&record).map_err(|e| ExperimentError::io(&record)(e))?;
+        let had = std::fs::read_to_string(&record).map_err(ExperimentError::io(&record))?;
         if had != want {
             return Err(ExperimentError::Invalid(format!(
                 "{} records a different specification of dataset '{}'; remove {} (and its data) or rename the dataset",

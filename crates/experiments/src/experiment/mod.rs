@@ -224,8 +224,7 @@ impl ExperimentConfig {
     /// the file's directory.
     pub fn from_file(path: &Path) -> Result<Self, ExperimentError> {
         let text = std::fs::read_to_string(path).map_err(ExperimentError::io(path))?;
-        let mut cfg: Self =
-            toml::from_str(&text).map_err(|e| ExperimentError::file(path)(e.to_string()))?;
+        let mut cfg: Self = toml::from_str(&text).map_err(|e| ExperimentError::file(path, e))?;
         let base = path.parent().unwrap_or(Path::new("."));
         let rebase = |p: &mut PathBuf| {
             if p.is_relative() {
@@ -249,8 +248,7 @@ impl ExperimentConfig {
         if let Some(r) = &mut cfg.eval.reference {
             rebase(r);
         }
-        cfg.validate()
-            .map_err(|e| ExperimentError::file(path)(e.to_string()))?;
+        cfg.validate().map_err(|e| ExperimentError::file(path, e))?;
         Ok(cfg)
     }
 
@@ -351,7 +349,7 @@ impl ExperimentConfig {
         let recorded_path = dir.join("run/config.json");
         let recorded: serde_json::Value = match std::fs::read(&recorded_path) {
             Ok(bytes) => serde_json::from_slice(&bytes)
-                .map_err(|e| ExperimentError::file(&recorded_path)(e.to_string()))?,
+                .map_err(|e| ExperimentError::file(&recorded_path, e))?,
             Err(e) => {
                 return Ok(CellState::Changed(format!(
                     "{} cannot be read ({e})",

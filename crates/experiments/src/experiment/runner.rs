@@ -75,7 +75,7 @@ pub fn run(
         .into_iter()
         .filter(|c| opts.only.is_empty() || opts.only.contains(&c.index))
         .collect();
-    std::fs::create_dir_all(out).map_err(|e| ExperimentError::io(out)(e))?;
+    std::fs::create_dir_all(out).map_err(ExperimentError::io(out))?;
     // Data first, once per dataset that a pending cell needs.
     let mut prepared = std::collections::BTreeMap::new();
     for c in &selected {
