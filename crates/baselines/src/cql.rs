@@ -94,7 +94,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
-use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
+use diffmorl_train::{start_run, AdamRef, Schedule, TrainRequest, TrainStep, Weights};
 
 /// The `--algo` name and checkpoint `algo` of CQL(P).
 pub const ALGO: &str = "cql";
@@ -600,32 +600,16 @@ pub fn training_batch(cfg: &CqlConfig, sampler: &FragmentSampler, step: usize) -
         .apply(sampler.sample(cfg.batch_size, &mut rng), step, &mut rng)
 }
 
-/// Trains CQL(P) on `dataset` into `run_dir` (see the module docs for the directory and
-/// resuming; `dataset_name` is recorded for provenance).
+/// Trains CQL(P) as `request` asks (see the module docs for the run directory and
+/// resuming).
 pub fn train(
-    cfg: &CqlConfig,
-    dataset: &Dataset,
-    dataset_name: &str,
-    run_dir: &Path,
-    resume: bool,
-    device: Device,
+    request: &TrainRequest<'_, CqlConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
-    cfg.validate()?;
-    let (previous, meta) = diffmorl_train::start_run(
-        run_dir,
-        resume,
-        ALGO,
-        cfg,
-        dataset.fingerprint(),
-        || -> Result<CqlMeta, BaselineError> {
-            Ok(CqlMeta {
-                algo: ALGO.into(),
-                config: cfg.clone(),
-                data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
-            })
-        },
-    )?;
+    let (cfg, dataset, run_dir, device) = request.parts();
+    let (previous, meta) = start_run(request, ALGO, |algo, config, data| {
+        Ok::<_, BaselineError>(CqlMeta { algo, config, data })
+    })?;
     let dims = (meta.data.obs_dim, meta.data.act_dim, meta.data.n_objectives);
     let sampler = transition_sampler(dataset, &meta.data.normaliser)?;
     let mut vs = nn::VarStore::new(device);

@@ -50,7 +50,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
-use diffmorl_train::{Schedule, TrainStep, Weights};
+use diffmorl_train::{start_run, Schedule, TrainRequest, TrainStep, Weights};
 
 /// Which MLP-policy baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -238,33 +238,24 @@ fn build(meta: &MlpPolicyMeta, kind: PolicyKind, vs: &nn::VarStore) -> Result<Ml
     )?)
 }
 
-/// Trains the `kind` baseline on `dataset` into `run_dir` (see the module docs for the
-/// directory and resuming; `dataset_name` is recorded for provenance).
-#[allow(clippy::too_many_arguments)]
+/// Trains the `kind` baseline as `request` asks (see the module docs for the run
+/// directory and resuming).
 pub fn train(
     kind: PolicyKind,
-    cfg: &MlpPolicyConfig,
-    dataset: &Dataset,
-    dataset_name: &str,
-    run_dir: &Path,
-    resume: bool,
-    device: Device,
+    request: &TrainRequest<'_, MlpPolicyConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
-    cfg.validate()?;
-    let (previous, meta) = diffmorl_train::start_run(
-        run_dir,
-        resume,
+    let (cfg, dataset, run_dir, device) = request.parts();
+    let (previous, meta) = start_run(
+        request,
         kind.algo(),
-        cfg,
-        dataset.fingerprint(),
-        || -> Result<MlpPolicyMeta, BaselineError> {
+        |algo, config, data| -> Result<MlpPolicyMeta, BaselineError> {
             Ok(MlpPolicyMeta {
-                algo: kind.algo().into(),
-                config: cfg.clone(),
+                algo,
+                config,
                 horizon: dataset.longest_trajectory(),
                 condition_range: (Vec::new(), Vec::new()),
-                data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+                data,
             })
         },
     )?;
@@ -520,17 +511,10 @@ pub fn train_in_memory(
         kind.algo(),
         |run| {
             let mut report = |p: &TrainProgress| progress(p.step, p.loss);
-            train(
-                kind,
-                cfg,
-                dataset,
-                "in-memory",
-                run,
-                false,
-                device,
-                &mut report,
-            )
-            .map(drop)
+            let request = TrainRequest::new(cfg, dataset, run)
+                .named("in-memory")
+                .device(device);
+            train(kind, &request, &mut report).map(drop)
         },
         |run| MlpPolicy::load(run, device),
     )

@@ -7,6 +7,7 @@ use diffmorl_baselines::mlp_policy::{self, MlpPolicyConfig, PolicyKind};
 use diffmorl_data::fragments::{Normaliser, StateScaling};
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
 use diffmorl_eval::Agent;
+use diffmorl_train::TrainRequest;
 use tch::Device;
 
 mod common;
@@ -43,12 +44,7 @@ fn bellman_error_falls_tenfold_on_a_tiny_dataset() {
         ..small(800)
     };
     let out = train(
-        &cfg,
-        &data,
-        "tiny",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("tiny"),
         &mut quiet,
     )
     .unwrap();
@@ -74,18 +70,35 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         ..small(40)
     };
     let straight = dir.path().join("straight");
-    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &straight).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     let halves = dir.path().join("halves");
     let half = CqlConfig {
         train_steps: 20,
         ..cfg.clone()
     };
-    train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
-    let err = train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
+    let err = train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("--resume"), "{err}");
-    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .unwrap();
     let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
     let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
     assert!(
@@ -111,9 +124,14 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         cql_alpha: 10.0,
         ..cfg.clone()
     };
-    let err = train(&other, &data, "d", &halves, true, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    let err = train(
+        &TrainRequest::new(&other, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("configuration differs"), "{err}");
     // Loading twice gives the same policy; the metadata names the algorithm and data.
     let mut p = CqlPolicy::load(&straight, Device::Cpu).unwrap();
@@ -149,20 +167,18 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     };
     mlp_policy::train(
         PolicyKind::Bc,
-        &bc_cfg,
-        &data,
-        "d",
-        &bc,
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&bc_cfg, &data, &bc).named("d"),
         &mut quiet,
     )
     .unwrap();
     let e = CqlPolicy::load(&bc, Device::Cpu).err().unwrap();
     assert!(e.to_string().contains("'bc'"), "{e}");
-    let e = train(&cfg, &data, "d", &bc, true, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    let e = train(
+        &TrainRequest::new(&cfg, &data, &bc).named("d").resume(true),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(e.to_string().contains("'bc'"), "{e}");
 }
 
@@ -185,23 +201,13 @@ fn mixup_trains_on_larger_batches_with_soft_terminations() {
     // Training runs and learns something other than the plain run.
     let dir = tempfile::tempdir().unwrap();
     let out = train(
-        &mixup,
-        &data,
-        "d",
-        &dir.path().join("mt"),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&mixup, &data, &dir.path().join("mt")).named("d"),
         &mut quiet,
     )
     .unwrap();
     assert!(out.history.iter().all(|(_, l)| l.is_finite()));
     train(
-        &plain,
-        &data,
-        "d",
-        &dir.path().join("ct"),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&plain, &data, &dir.path().join("ct")).named("d"),
         &mut quiet,
     )
     .unwrap();
@@ -234,12 +240,7 @@ fn expert_lqr_reaches_most_of_the_optimal_hypervolume() {
         ..CqlConfig::default()
     };
     train(
-        &cfg,
-        &data,
-        "lqr",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("lqr"),
         &mut quiet,
     )
     .unwrap();

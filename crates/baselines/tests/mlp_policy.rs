@@ -2,9 +2,9 @@
 //! bit-for-bit resume, and closeness to the exact optimum on expert MO-LQR data.
 
 use diffmorl_baselines::mlp_policy::{train as train_kind, MlpPolicy, MlpPolicyConfig, PolicyKind};
-use diffmorl_data::Dataset;
 use diffmorl_eval::Agent;
 use diffmorl_train::checkpoint::TrainProgress;
+use diffmorl_train::TrainRequest;
 use tch::Device;
 
 mod common;
@@ -12,24 +12,10 @@ use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
 
 #[allow(clippy::too_many_arguments)]
 fn train(
-    cfg: &MlpPolicyConfig,
-    data: &Dataset,
-    name: &str,
-    dir: &std::path::Path,
-    resume: bool,
-    device: Device,
+    request: &TrainRequest<'_, MlpPolicyConfig>,
     progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<diffmorl_train::checkpoint::TrainOutcome, diffmorl_baselines::BaselineError> {
-    train_kind(
-        PolicyKind::Bc,
-        cfg,
-        data,
-        name,
-        dir,
-        resume,
-        device,
-        progress,
-    )
+    train_kind(PolicyKind::Bc, request, progress)
 }
 
 #[test]
@@ -55,12 +41,7 @@ fn loss_falls(kind: PolicyKind) {
     };
     let out = train_kind(
         kind,
-        &cfg,
-        &data,
-        "tiny",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("tiny"),
         &mut quiet,
     )
     .unwrap();
@@ -85,18 +66,35 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         ..MlpPolicyConfig::default()
     };
     let straight = dir.path().join("straight");
-    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &straight).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     let halves = dir.path().join("halves");
     let half = MlpPolicyConfig {
         train_steps: 20,
         ..cfg.clone()
     };
-    train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
-    let err = train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
+    let err = train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("--resume"), "{err}");
-    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .unwrap();
     let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
     let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
     assert!(
@@ -107,7 +105,13 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         learning_rate: 1e-3,
         ..cfg.clone()
     };
-    assert!(train(&other, &data, "d", &halves, true, Device::Cpu, &mut quiet).is_err());
+    assert!(train(
+        &TrainRequest::new(&other, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet
+    )
+    .is_err());
     // Loading twice gives the same policy; the metadata names the algorithm and data.
     let mut p = MlpPolicy::load(&straight, Device::Cpu).unwrap();
     let mut q = MlpPolicy::load(&halves, Device::Cpu).unwrap();
@@ -156,12 +160,7 @@ fn expert_lqr(kind: PolicyKind) -> (f64, f64) {
     };
     train_kind(
         kind,
-        &cfg,
-        &data,
-        "lqr",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("lqr"),
         &mut quiet,
     )
     .unwrap();
@@ -195,12 +194,7 @@ fn plain_bc_ignores_the_preference_and_falls_short_of_bc_p() {
     };
     train_kind(
         PolicyKind::Plain,
-        &cfg,
-        &data,
-        "lqr",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("lqr"),
         &mut quiet,
     )
     .unwrap();

@@ -5,6 +5,7 @@ use diffmorl_baselines::modt::{self, train, Modt, ModtConfig};
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
 use diffmorl_data::TrainingData;
 use diffmorl_eval::Agent;
+use diffmorl_train::TrainRequest;
 use tch::Device;
 
 mod common;
@@ -38,12 +39,7 @@ fn loss_falls_tenfold_on_a_tiny_dataset() {
         ..small()
     };
     let out = train(
-        &cfg,
-        &data,
-        "tiny",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("tiny"),
         &mut quiet,
     )
     .unwrap();
@@ -72,19 +68,36 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         ..small()
     };
     let straight = dir.path().join("straight");
-    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &straight).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     let halves = dir.path().join("halves");
     let half = ModtConfig {
         train_steps: 20,
         ..cfg.clone()
     };
-    train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     // A second run into the same directory without --resume is refused.
-    let err = train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    let err = train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("--resume"), "{err}");
-    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .unwrap();
     let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
     let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
     assert!(
@@ -96,21 +109,23 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         learning_rate: 1e-3,
         ..cfg.clone()
     };
-    let e = train(&other, &data, "d", &halves, true, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    let e = train(
+        &TrainRequest::new(&other, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(e.to_string().contains("configuration"), "{e}");
     let more = ModtConfig {
         train_steps: 60,
         ..cfg.clone()
     };
     let e = train(
-        &more,
-        &lqr_data(20, 0.1, 9),
-        "d",
-        &halves,
-        true,
-        Device::Cpu,
+        &TrainRequest::new(&more, &lqr_data(20, 0.1, 9), &halves)
+            .named("d")
+            .resume(true),
         &mut quiet,
     )
     .err()
@@ -136,23 +151,28 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     let missing = dir.path().join("nothing");
     let e = Modt::load(&missing, Device::Cpu).err().unwrap();
     assert!(e.to_string().contains("nothing"), "{e}");
-    let e = train(&cfg, &data, "d", &missing, true, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    let e = train(
+        &TrainRequest::new(&cfg, &data, &missing)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(e.to_string().contains("does not exist"), "{e}");
     let bc = dir.path().join("bc");
     diffmorl_baselines::mlp_policy::train(
         diffmorl_baselines::PolicyKind::Bc,
-        &diffmorl_baselines::MlpPolicyConfig {
-            hidden: vec![8],
-            train_steps: 1,
-            ..Default::default()
-        },
-        &data,
-        "d",
-        &bc,
-        false,
-        Device::Cpu,
+        &TrainRequest::new(
+            &diffmorl_baselines::MlpPolicyConfig {
+                hidden: vec![8],
+                train_steps: 1,
+                ..Default::default()
+            },
+            &data,
+            &bc,
+        )
+        .named("d"),
         &mut quiet,
     )
     .unwrap();
@@ -223,12 +243,7 @@ fn mixup_trains_on_larger_batches() {
     assert!(b1.timestep[320..].iter().any(|t| t.fract() != 0.0));
     let dir = tempfile::tempdir().unwrap();
     let out = train(
-        &mixed,
-        &data,
-        "d",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&mixed, &data, dir.path()).named("d"),
         &mut quiet,
     )
     .unwrap();
@@ -263,12 +278,7 @@ fn expert_lqr_reaches_most_of_the_optimal_hypervolume() {
     };
     let t0 = std::time::Instant::now();
     train(
-        &cfg,
-        &data,
-        "lqr",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("lqr"),
         &mut quiet,
     )
     .unwrap();

@@ -7,6 +7,7 @@ use diffmorl_baselines::moduli::{train, training_batch, Moduli, ModuliConfig, Sl
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
 use diffmorl_data::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
 use diffmorl_eval::Agent;
+use diffmorl_train::TrainRequest;
 use tch::Device;
 
 mod common;
@@ -50,12 +51,7 @@ fn loss_falls_on_a_tiny_dataset() {
     };
     let t = std::time::Instant::now();
     let out = train(
-        &cfg,
-        &data,
-        "tiny",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("tiny"),
         &mut quiet,
     )
     .unwrap();
@@ -90,12 +86,7 @@ fn expert_lqr_reaches_most_of_the_optimal_hypervolume() {
     };
     let t = std::time::Instant::now();
     train(
-        &cfg,
-        &data,
-        "lqr",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("lqr"),
         &mut quiet,
     )
     .unwrap();
@@ -130,18 +121,35 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         ..small(40)
     };
     let straight = dir.path().join("straight");
-    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &straight).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     let halves = dir.path().join("halves");
     let half = ModuliConfig {
         train_steps: 20,
         ..cfg.clone()
     };
-    train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
-    let err = train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
+    let err = train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("--resume"), "{err}");
-    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .unwrap();
     let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
     let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
     assert!(
@@ -152,14 +160,24 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         learning_rate: 1e-3,
         ..cfg.clone()
     };
-    let err = train(&other, &data, "d", &halves, true, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    let err = train(
+        &TrainRequest::new(&other, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("configuration differs"), "{err}");
     let fresh = dir.path().join("fresh");
-    let err = train(&cfg, &data, "d", &fresh, true, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    let err = train(
+        &TrainRequest::new(&cfg, &data, &fresh)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("does not exist"), "{err}");
     // Loading twice gives the same planner; the metadata names the algorithm and data.
     let mut p = Moduli::load(&straight, Device::Cpu).unwrap();
@@ -194,20 +212,18 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     };
     diffmorl_baselines::mlp_policy::train(
         diffmorl_baselines::PolicyKind::Bc,
-        &bc_cfg,
-        &data,
-        "d",
-        &bc,
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&bc_cfg, &data, &bc).named("d"),
         &mut quiet,
     )
     .unwrap();
     let e = Moduli::load(&bc, Device::Cpu).err().unwrap();
     assert!(e.to_string().contains("'bc' checkpoint"), "{e}");
-    let e = train(&cfg, &data, "d", &bc, true, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    let e = train(
+        &TrainRequest::new(&cfg, &data, &bc).named("d").resume(true),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(e.to_string().contains("holds a 'bc' run"), "{e}");
     // A bad configuration is refused before anything is written.
     let bad = ModuliConfig {
@@ -238,7 +254,11 @@ fn slider_phase_resumes_bit_for_bit() {
         ..small(10)
     };
     let straight = dir.path().join("straight");
-    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &straight).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     // Stop 5 steps into the slider phase, then resume with the full slider phase.
     let short = ModuliConfig {
         slider: SliderConfig {
@@ -248,18 +268,19 @@ fn slider_phase_resumes_bit_for_bit() {
         ..cfg.clone()
     };
     let halves = dir.path().join("halves");
-    train(&short, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&short, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     let longer_base = ModuliConfig {
         train_steps: 12,
         ..cfg.clone()
     };
     let err = train(
-        &longer_base,
-        &data,
-        "d",
-        &halves,
-        true,
-        Device::Cpu,
+        &TrainRequest::new(&longer_base, &data, &halves)
+            .named("d")
+            .resume(true),
         &mut quiet,
     )
     .err()
@@ -268,7 +289,13 @@ fn slider_phase_resumes_bit_for_bit() {
         err.to_string().contains("train_steps can no longer change"),
         "{err}"
     );
-    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .unwrap();
     let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
     let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
     assert!(a == b, "a run resumed inside the slider phase differs");
@@ -304,23 +331,13 @@ fn mixup_trains_on_larger_batches() {
     assert!(novel > 20, "{novel} of 32 mixed preferences are new");
     let dir = tempfile::tempdir().unwrap();
     let out = train(
-        &mixed,
-        &data,
-        "d",
-        &dir.path().join("m"),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&mixed, &data, &dir.path().join("m")).named("d"),
         &mut quiet,
     )
     .unwrap();
     assert!(out.final_loss.is_finite());
     train(
-        &plain,
-        &data,
-        "d",
-        &dir.path().join("p"),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&plain, &data, &dir.path().join("p")).named("d"),
         &mut quiet,
     )
     .unwrap();
@@ -380,12 +397,7 @@ fn slider_extrapolates_in_the_direction_of_the_preference() {
     };
     let t = std::time::Instant::now();
     let out = train(
-        &cfg,
-        &data,
-        "line",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("line"),
         &mut quiet,
     )
     .unwrap();
@@ -441,12 +453,7 @@ fn cpu_preset_on_expert_lqr() {
     let cfg = ModuliConfig::default();
     let t = std::time::Instant::now();
     let out = train(
-        &cfg,
-        &data,
-        "lqr",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("lqr"),
         &mut quiet,
     )
     .unwrap();

@@ -143,20 +143,14 @@ pub fn run_grid_case_study(
     let run_dir = out.join("run-diffmorl");
     let mut pcfg = cfg.planner.clone();
     pcfg.seed = cfg.seed;
-    train(
-        &pcfg,
-        &data,
-        "data.safetensors",
-        &run_dir,
-        false,
-        tch::Device::Cpu,
-        &mut |p| {
-            log(&format!(
-                "grid: diffmorl step {}/{} loss {:.4} ({:.1} steps/s)",
-                p.step, p.total, p.loss, p.steps_per_sec
-            ))
-        },
-    )?;
+    let request =
+        diffmorl_train::TrainRequest::new(&pcfg, &data, &run_dir).named("data.safetensors");
+    train(&request, &mut |p| {
+        log(&format!(
+            "grid: diffmorl step {}/{} loss {:.4} ({:.1} steps/s)",
+            p.step, p.total, p.loss, p.steps_per_sec
+        ))
+    })?;
     let mut planner = DiffmorlPlanner::load(&run_dir, tch::Device::Cpu)?;
     // Ask for each goal's own return, not ω ⊙ R_max: the requested goal *is* the return.
     let targets: Vec<Vec<f64>> = (0..n_goals(SIDE))

@@ -12,7 +12,7 @@ use std::hash::{Hash, Hasher};
 use std::path::Path;
 
 use diffmorl_core::config::RunConfig;
-use diffmorl_data::{Dataset, TrainingData};
+use diffmorl_data::TrainingData;
 use diffmorl_eval::Agent;
 use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -21,22 +21,11 @@ use tch::Device;
 use crate::runs::{ConfigChoice, SamplingOverrides};
 use crate::ExperimentError;
 
-/// What a method is asked to train: the configuration choice, the data and the run
-/// directory (replaces the seven positional arguments of the per-method `train`s).
-pub struct TrainRequest<'a> {
-    /// Preset, config file and `key=value` overrides.
-    pub config: &'a ConfigChoice,
-    /// The training data.
-    pub dataset: &'a Dataset,
-    /// The dataset's name or path, recorded in the checkpoint for provenance.
-    pub dataset_name: &'a str,
-    /// The run directory (created, or resumed when `resume`).
-    pub run_dir: &'a Path,
-    /// Continue the run in `run_dir` from its checkpoint.
-    pub resume: bool,
-    /// Where the networks live.
-    pub device: Device,
-}
+/// What a method is asked to train: the configuration as chosen (preset, config file,
+/// overrides), the data and the run directory. [`Method::train`] resolves the choice and
+/// hands the crate's `train` the same request with the resolved configuration
+/// ([`diffmorl_train::TrainRequest::with_config`]).
+pub type TrainRequest<'a> = diffmorl_train::TrainRequest<'a, ConfigChoice>;
 
 /// A run directory opened for evaluation by its method.
 pub struct OpenedRun {

@@ -5,8 +5,6 @@
 //! dropout from a [`NoiseRng`] seeded with `(seed, s)`. A run resumed from a checkpoint
 //! at step s therefore continues exactly as if it had not stopped.
 
-use std::path::Path;
-
 use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler};
@@ -20,8 +18,7 @@ use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::config::Network;
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
-use diffmorl_core::config::RunConfig;
-use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
+use diffmorl_train::{start_run, AdamRef, Schedule, TrainRequest, TrainStep, Weights};
 
 pub use diffmorl_train::checkpoint::{LossLog, TrainOutcome, TrainProgress};
 
@@ -103,35 +100,19 @@ pub fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Condition) {
     (x, mask, cond)
 }
 
-/// Trains a DiffMORL planner on `dataset` into `run_dir`.
+/// Trains a DiffMORL planner as `request` asks.
 ///
-/// A new run refuses an existing run directory that holds a checkpoint; `resume`
+/// A new run refuses an existing run directory that holds a checkpoint; `request.resume`
 /// continues from it (the configuration must be the same except `train_steps`, and the
-/// dataset must be the same). `dataset_name` is recorded for provenance.
+/// dataset must be the same).
 pub fn train(
-    cfg: &PlannerConfig,
-    dataset: &Dataset,
-    dataset_name: &str,
-    run_dir: &Path,
-    resume: bool,
-    device: Device,
+    request: &TrainRequest<'_, PlannerConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, PlannerError> {
-    cfg.validate()?;
-    let (previous, meta) = diffmorl_train::start_run(
-        run_dir,
-        resume,
-        ALGO,
-        cfg,
-        dataset.fingerprint(),
-        || -> Result<PlannerMeta, PlannerError> {
-            Ok(PlannerMeta {
-                algo: ALGO.into(),
-                config: cfg.clone(),
-                data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
-            })
-        },
-    )?;
+    let (cfg, dataset, run_dir, device) = request.parts();
+    let (previous, meta) = start_run(request, ALGO, |algo, config, data| {
+        Ok::<_, PlannerError>(PlannerMeta { algo, config, data })
+    })?;
 
     let mut learner = build_learner(cfg, dataset, &meta.data, device)?;
     // Build the EMA from the saved average, then restore the live weights.

@@ -8,6 +8,7 @@ use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{collect, CollectConfig, Dataset};
 use diffmorl_eval::{known_front, run_episodes};
 use diffmorl_planner::{train, DiffmorlPlanner, PlannerConfig};
+use diffmorl_train::TrainRequest;
 use tch::Device;
 
 const ENV: &str = "MO-LQR-2obj";
@@ -68,17 +69,34 @@ fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
     cfg.ema.start_step = 0;
     cfg.ema.update_every = 1;
     let straight = dir.path().join("straight");
-    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &straight).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     let halves = dir.path().join("halves");
     let mut half = cfg.clone();
     half.train_steps = 10;
-    train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     // A second fresh run into the same directory is refused; --resume continues it.
-    let err = train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet)
-        .err()
-        .unwrap();
+    let err = train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("--resume"), "{err}");
-    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .unwrap();
     let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
     let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
     assert!(a == b, "resumed run differs from the uninterrupted one");
@@ -93,7 +111,13 @@ fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
     // Resuming with another configuration is refused.
     let mut other = cfg.clone();
     other.learning_rate = cfg.learning_rate * 2.0;
-    assert!(train(&other, &data, "d", &halves, true, Device::Cpu, &mut quiet).is_err());
+    assert!(train(
+        &TrainRequest::new(&other, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet
+    )
+    .is_err());
 }
 
 #[test]
@@ -109,12 +133,7 @@ fn tiny_planner_overfits_one_trajectory_and_replays_it() {
     let mut cfg = small_config(1500);
     cfg.augmentation = Augmentation::None;
     train(
-        &cfg,
-        &data,
-        "one",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("one"),
         &mut quiet,
     )
     .unwrap();
@@ -150,12 +169,7 @@ fn planner_follows_the_preference_and_reaches_the_optimal_front_on_complete_data
     let dir = tempfile::tempdir().unwrap();
     let cfg = small_config(3000);
     train(
-        &cfg,
-        &data,
-        "lqr",
-        dir.path(),
-        false,
-        Device::Cpu,
+        &TrainRequest::new(&cfg, &data, dir.path()).named("lqr"),
         &mut quiet,
     )
     .unwrap();
@@ -235,12 +249,26 @@ fn dit_planner_resumes_bit_for_bit_and_replays_one_trajectory() {
     cfg.network = dit;
     cfg.checkpoint_every = 10;
     let straight = dir.path().join("straight");
-    train(&cfg, &data, "d", &straight, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &straight).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
     let halves = dir.path().join("halves");
     let mut half = cfg.clone();
     half.train_steps = 10;
-    train(&half, &data, "d", &halves, false, Device::Cpu, &mut quiet).unwrap();
-    train(&cfg, &data, "d", &halves, true, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&half, &data, &halves).named("d"),
+        &mut quiet,
+    )
+    .unwrap();
+    train(
+        &TrainRequest::new(&cfg, &data, &halves)
+            .named("d")
+            .resume(true),
+        &mut quiet,
+    )
+    .unwrap();
     let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
     let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
     assert!(
@@ -256,7 +284,11 @@ fn dit_planner_resumes_bit_for_bit_and_replays_one_trajectory() {
     cfg.learning_rate = 1e-3;
     cfg.augmentation = Augmentation::None;
     let run = dir.path().join("one");
-    train(&cfg, &one, "one", &run, false, Device::Cpu, &mut quiet).unwrap();
+    train(
+        &TrainRequest::new(&cfg, &one, &run).named("one"),
+        &mut quiet,
+    )
+    .unwrap();
     let mut planner = DiffmorlPlanner::load(&run, Device::Cpu).unwrap();
     let returns = run_episodes(&mut planner, ENV, &[vec![0.3, 0.7]], 0, 1, &mut |_| {}).unwrap();
     let rel: Vec<f64> = returns[0]

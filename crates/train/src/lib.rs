@@ -16,4 +16,4 @@ pub mod learner;
 pub mod run;
 
 pub use learner::{fit, restore, AdamRef, Diverged, Schedule, TrainStep, Weights};
-pub use run::{in_temporary_run, load_run, start_run, RunMeta};
+pub use run::{in_temporary_run, load_run, start_run, RunMeta, TrainRequest};

@@ -5,19 +5,112 @@
 
 use std::path::Path;
 
+use diffmorl_core::config::RunConfig;
+/// How a configuration scales the states (re-exported for [`run_meta!`](crate::run_meta)).
+pub use diffmorl_data::fragments::StateScaling;
 /// The training data's description, as [`RunMeta::data`] returns it (re-exported for
 /// [`run_meta!`](crate::run_meta)).
 pub use diffmorl_data::TrainingData;
+use diffmorl_data::{DataError, Dataset};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
+use tch::Device;
 
 use crate::checkpoint::{self, Checkpoint, CheckpointError};
+
+/// What every method's `train` is asked to do, besides reporting progress: train with
+/// `config` on `dataset` into `run_dir`. `C` is the method's configuration type (the
+/// experiment runner passes its unresolved `ConfigChoice` the same way).
+///
+/// ```ignore
+/// let request = TrainRequest::new(&cfg, &dataset, run_dir).named("demo.safetensors");
+/// diffmorl_baselines::cql::train(&request, &mut |p| println!("{}", p.step))?;
+/// ```
+#[derive(Debug)]
+pub struct TrainRequest<'a, C> {
+    /// The method's configuration.
+    pub config: &'a C,
+    /// The training data.
+    pub dataset: &'a Dataset,
+    /// The dataset's name or path, recorded in the checkpoint for provenance.
+    pub dataset_name: &'a str,
+    /// The run directory (created, or continued when `resume`).
+    pub run_dir: &'a Path,
+    /// Continue the run in `run_dir` from its checkpoint (a new run refuses a directory
+    /// that already holds one).
+    pub resume: bool,
+    /// Where the networks live.
+    pub device: Device,
+}
+
+// By hand: a derive would ask `C: Clone`, and a request only borrows its configuration.
+impl<C> Clone for TrainRequest<'_, C> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<C> Copy for TrainRequest<'_, C> {}
+
+impl<'a, C> TrainRequest<'a, C> {
+    /// A new run of `config` on `dataset` in `run_dir`, on the cpu, with the dataset
+    /// recorded as `unnamed`.
+    pub fn new(config: &'a C, dataset: &'a Dataset, run_dir: &'a Path) -> Self {
+        Self {
+            config,
+            dataset,
+            dataset_name: "unnamed",
+            run_dir,
+            resume: false,
+            device: Device::Cpu,
+        }
+    }
+
+    /// The same request with the dataset recorded as `name`.
+    pub fn named(self, name: &'a str) -> Self {
+        Self {
+            dataset_name: name,
+            ..self
+        }
+    }
+
+    /// The same request, continuing the run's checkpoint when `resume`.
+    pub fn resume(self, resume: bool) -> Self {
+        Self { resume, ..self }
+    }
+
+    /// The same request on `device`.
+    pub fn device(self, device: Device) -> Self {
+        Self { device, ..self }
+    }
+
+    /// The configuration, the data, the run directory and the device, the four a training
+    /// loop reads most.
+    pub fn parts(&self) -> (&'a C, &'a Dataset, &'a Path, Device) {
+        (self.config, self.dataset, self.run_dir, self.device)
+    }
+
+    /// The same request with another configuration (the resolved one in place of a
+    /// choice of preset and overrides).
+    pub fn with_config<'b, D>(&self, config: &'b D) -> TrainRequest<'b, D>
+    where
+        'a: 'b,
+    {
+        TrainRequest {
+            config,
+            dataset: self.dataset,
+            dataset_name: self.dataset_name,
+            run_dir: self.run_dir,
+            resume: self.resume,
+            device: self.device,
+        }
+    }
+}
 
 /// What a method's checkpoint metadata holds that the shared run head needs: the method's
 /// name, its configuration and the description of its training data.
 pub trait RunMeta: Clone + Serialize + DeserializeOwned {
     /// The method's configuration (`config.json`).
-    type Config: Clone + PartialEq + Serialize;
+    type Config: Clone + PartialEq + Serialize + RunConfig;
 
     /// The method's name as `--algo` spells it (`"algo"` in the metadata).
     fn algo(&self) -> &str;
@@ -27,6 +120,8 @@ pub trait RunMeta: Clone + Serialize + DeserializeOwned {
     fn set_config(&mut self, config: Self::Config);
     /// The training data the run was started on.
     fn data(&self) -> &TrainingData;
+    /// How `config` scales the states (recorded in the description of the training data).
+    fn state_scaling(config: &Self::Config) -> StateScaling;
     /// `saved` with the keys that a resumed run may change taken from `requested`
     /// (`train_steps` for every method). `--resume` refuses any other difference.
     fn resumable(saved: &Self::Config, requested: &Self::Config) -> Self::Config;
@@ -40,7 +135,7 @@ pub trait RunMeta: Clone + Serialize + DeserializeOwned {
 }
 
 /// Implements [`RunMeta`] for a metadata struct with the fields `algo: String`,
-/// `config` (of a configuration type with a `train_steps` field) and `data:
+/// `config` (of a configuration type with `train_steps` and `state_scaling` fields) and `data:
 /// TrainingData`, where `train_steps` is the only key a resumed run may change:
 /// `run_meta!(CqlMeta, CqlConfig);`. A method with more to check implements the trait
 /// itself.
@@ -60,6 +155,9 @@ macro_rules! run_meta {
             }
             fn data(&self) -> &$crate::run::TrainingData {
                 &self.data
+            }
+            fn state_scaling(config: &$config) -> $crate::run::StateScaling {
+                config.state_scaling
             }
             fn resumable(saved: &$config, requested: &$config) -> $config {
                 let mut same = saved.clone();
@@ -81,23 +179,28 @@ pub fn recorded_algo(run: &Path) -> Option<String> {
         .map(str::to_string)
 }
 
-/// Opens `run_dir` for training `algo` with `config` on a dataset of fingerprint
-/// `dataset_fingerprint`: a new run (refusing a directory that already holds a checkpoint
-/// unless `resume`) gets the metadata `fresh` builds; with `resume`, the checkpoint must be
-/// one of `algo`'s, with the same configuration up to [`RunMeta::resumable`] and the same
-/// data, and its metadata is kept with the new configuration. Writes `config.json` only
-/// once every check has passed, so a refused resume leaves the run as it was.
+/// Validates the configuration and opens `request.run_dir` for training `algo`: a new run
+/// (refusing a directory that already holds a checkpoint unless `request.resume`) gets the
+/// metadata `fresh` builds from the method's name, the configuration and the description
+/// of the training data (with states scaled as [`RunMeta::state_scaling`] says); with
+/// `resume`, the checkpoint must be one of `algo`'s, with the same configuration up to
+/// [`RunMeta::resumable`] and the same data, and its metadata is kept with the new
+/// configuration. Writes `config.json` only once every check has passed, so a refused
+/// resume leaves the run as it was.
 ///
 /// Returns the checkpoint to continue from (for [`crate::restore`]) and the run's
 /// metadata.
-pub fn start_run<M: RunMeta, E: From<CheckpointError>>(
-    run_dir: &Path,
-    resume: bool,
+pub fn start_run<M, E>(
+    request: &TrainRequest<'_, M::Config>,
     algo: &str,
-    config: &M::Config,
-    dataset_fingerprint: (usize, usize, f64),
-    fresh: impl FnOnce() -> Result<M, E>,
-) -> Result<(Option<Checkpoint<M>>, M), E> {
+    fresh: impl FnOnce(String, M::Config, TrainingData) -> Result<M, E>,
+) -> Result<(Option<Checkpoint<M>>, M), E>
+where
+    M: RunMeta,
+    E: From<CheckpointError> + From<DataError> + From<<M::Config as RunConfig>::Error>,
+{
+    let (run_dir, config, resume) = (request.run_dir, request.config, request.resume);
+    config.validate()?;
     let refuse = |found: &str| {
         CheckpointError(format!(
             "--resume: {} holds a '{found}' run, not '{algo}'",
@@ -122,14 +225,22 @@ pub fn start_run<M: RunMeta, E: From<CheckpointError>>(
                 config,
                 data.dataset_fingerprint,
                 &data.dataset_name,
-                dataset_fingerprint,
+                request.dataset.fingerprint(),
             )?;
             M::check_resume(p, config)?;
             let mut meta = p.meta.clone();
             meta.set_config(config.clone());
             meta
         }
-        None => fresh()?,
+        None => fresh(
+            algo.to_string(),
+            config.clone(),
+            TrainingData::describe(
+                request.dataset,
+                request.dataset_name,
+                M::state_scaling(config),
+            )?,
+        )?,
     };
     checkpoint::write_config(run_dir, meta.config())?;
     Ok((previous, meta))

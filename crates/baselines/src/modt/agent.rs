@@ -228,7 +228,10 @@ pub fn train_in_memory(
         ALGO,
         |run| {
             let mut report = |p: &TrainProgress| progress(p.step, p.loss);
-            train(cfg, dataset, "in-memory", run, false, device, &mut report).map(drop)
+            let request = TrainRequest::new(cfg, dataset, run)
+                .named("in-memory")
+                .device(device);
+            train(&request, &mut report).map(drop)
         },
         |run| Modt::load(run, device),
     )

@@ -47,30 +47,22 @@ pub(super) fn clip_grad_norm(params: &[Tensor], max_norm: f64) -> f64 {
     total
 }
 
-/// Trains MODT(P) on `dataset` into `run_dir` (see the module docs for the directory and
-/// resuming; `dataset_name` is recorded for provenance).
+/// Trains MODT(P) as `request` asks (see the module docs for the run directory and
+/// resuming).
 pub fn train(
-    cfg: &ModtConfig,
-    dataset: &Dataset,
-    dataset_name: &str,
-    run_dir: &Path,
-    resume: bool,
-    device: Device,
+    request: &TrainRequest<'_, ModtConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
-    cfg.validate()?;
-    let (previous, meta) = diffmorl_train::start_run(
-        run_dir,
-        resume,
+    let (cfg, dataset, run_dir, device) = request.parts();
+    let (previous, meta) = start_run(
+        request,
         ALGO,
-        cfg,
-        dataset.fingerprint(),
-        || -> Result<ModtMeta, BaselineError> {
+        |algo, config, data| -> Result<ModtMeta, BaselineError> {
             Ok(ModtMeta {
-                algo: ALGO.into(),
-                config: cfg.clone(),
+                algo,
+                config,
                 max_ep_len: dataset.longest_trajectory(),
-                data: TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?,
+                data,
             })
         },
     )?;

@@ -109,7 +109,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
-use diffmorl_train::{AdamRef, Schedule, TrainStep, Weights};
+use diffmorl_train::{start_run, AdamRef, Schedule, TrainRequest, TrainStep, Weights};
 use dit::{planner_net, DitConfig, InvDynamics, PlannerNet};
 use slider::{SlideTarget, SliderNet, SlidingDenoiser};
 
@@ -420,6 +420,9 @@ impl diffmorl_train::RunMeta for ModuliMeta {
     }
     fn data(&self) -> &TrainingData {
         &self.data
+    }
+    fn state_scaling(config: &ModuliConfig) -> StateScaling {
+        config.state_scaling
     }
     /// `train_steps`, and a run with a slider may lengthen or shorten its slider phase.
     fn resumable(saved: &ModuliConfig, requested: &ModuliConfig) -> ModuliConfig {

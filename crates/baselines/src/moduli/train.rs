@@ -272,35 +272,26 @@ pub fn training_batch(
     Ok(LabelledSampler::new(dataset, &data.normaliser, horizon, cfg, eps)?.draw(cfg, step))
 }
 
-/// Trains MODULI on `dataset` into `run_dir` (see the module docs for the directory and
-/// resuming; `dataset_name` is recorded for provenance).
+/// Trains MODULI as `request` asks (see the module docs for the run directory and
+/// resuming).
 pub fn train(
-    cfg: &ModuliConfig,
-    dataset: &Dataset,
-    dataset_name: &str,
-    run_dir: &Path,
-    resume: bool,
-    device: Device,
+    request: &TrainRequest<'_, ModuliConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
-    cfg.validate()?;
-    let (previous, meta) = diffmorl_train::start_run(
-        run_dir,
-        resume,
+    let (cfg, dataset, run_dir, device) = request.parts();
+    let (previous, meta) = start_run(
+        request,
         ALGO,
-        cfg,
-        dataset.fingerprint(),
-        || -> Result<ModuliMeta, BaselineError> {
-            let data = TrainingData::describe(dataset, dataset_name, cfg.state_scaling)?;
+        |algo, config, data| -> Result<ModuliMeta, BaselineError> {
             if data.obs_dim == 0 || data.act_dim == 0 {
                 return Err(BaselineError::Config(format!(
-                    "{dataset_name}: MODULI needs states and actions (obs_dim {}, act_dim {})",
-                    data.obs_dim, data.act_dim
+                    "{}: MODULI needs states and actions (obs_dim {}, act_dim {})",
+                    request.dataset_name, data.obs_dim, data.act_dim
                 )));
             }
             Ok(ModuliMeta {
-                algo: ALGO.into(),
-                config: cfg.clone(),
+                algo,
+                config,
                 horizon: cfg.resolved_horizon(&data.env_id),
                 neighbourhood_eps: cfg
                     .neighbourhood_eps

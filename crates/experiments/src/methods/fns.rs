@@ -1,11 +1,10 @@
-//! A method given by its crate's two functions, `train(&cfg, dataset, name, run_dir,
-//! resume, device, progress)` and a loader: the shape of every method here, so each is
+//! A method given by its crate's two functions, `train(&request, progress)` and a loader: the shape of every method here, so each is
 //! one `static` of [`MethodFns`] in its own file.
 
 use std::path::Path;
 
 use diffmorl_core::config::RunConfig;
-use diffmorl_data::{Dataset, TrainingData};
+use diffmorl_data::TrainingData;
 use diffmorl_eval::Agent;
 use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 use tch::Device;
@@ -16,12 +15,7 @@ use crate::ExperimentError;
 
 /// The crate function that trains a method with configuration `C`.
 pub type TrainFn<C, E> = fn(
-    &C,
-    &Dataset,
-    &str,
-    &Path,
-    bool,
-    Device,
+    &diffmorl_train::TrainRequest<'_, C>,
     &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, E>;
 
@@ -76,15 +70,7 @@ where
         on_progress: &mut dyn FnMut(&TrainProgress),
     ) -> Result<TrainOutcome, ExperimentError> {
         let cfg: C = resolve(r.config)?;
-        Ok((self.train)(
-            &cfg,
-            r.dataset,
-            r.dataset_name,
-            r.run_dir,
-            r.resume,
-            r.device,
-            on_progress,
-        )?)
+        Ok((self.train)(&r.with_config(&cfg), on_progress)?)
     }
 
     fn load(

@@ -4,8 +4,8 @@
 
 use diffmorl_baselines::mlp_policy::{self, MlpPolicy, MlpPolicyConfig, PolicyKind};
 use diffmorl_baselines::BaselineError;
-use diffmorl_data::Dataset;
 use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
+use diffmorl_train::TrainRequest;
 
 use super::fns::{opened, MethodFns};
 
@@ -31,16 +31,10 @@ const fn of_kind<const K: usize>(label: &'static str) -> MethodFns<MlpPolicyConf
 }
 
 fn train_kind<const K: usize>(
-    cfg: &MlpPolicyConfig,
-    data: &Dataset,
-    name: &str,
-    run: &std::path::Path,
-    resume: bool,
-    device: tch::Device,
+    request: &TrainRequest<'_, MlpPolicyConfig>,
     progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
-    let kind = PolicyKind::ALL[K];
-    mlp_policy::train(kind, cfg, data, name, run, resume, device, progress)
+    mlp_policy::train(PolicyKind::ALL[K], request, progress)
 }
 
 /// Any kind: the checkpoint records which.
