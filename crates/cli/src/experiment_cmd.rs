@@ -151,15 +151,16 @@ pub fn run(cmd: ExperimentCommand) -> anyhow::Result<()> {
         }
         ExperimentCommand::List(a) => {
             let (cfg, out) = load(&a)?;
-            println!("index  state     dataset / algorithm / seed");
+            println!("index  state        dataset / algorithm / seed");
             for c in cfg.cells() {
                 let state = cfg.cell_state(&c, &out)?;
                 let why = match &state {
-                    experiment::CellState::Changed(what) => format!("  ({what})"),
+                    experiment::CellState::Changed(what)
+                    | experiment::CellState::Resample(what) => format!("  ({what})"),
                     _ => String::new(),
                 };
                 println!(
-                    "{:>5}  {:<8}  {} / {} / {}{why}",
+                    "{:>5}  {:<11}  {} / {} / {}{why}",
                     c.index,
                     state.word(),
                     c.dataset,

@@ -936,6 +936,115 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
     );
 }
 
+const TINY_DIFFMORL_EXPERIMENT: &str = r#"
+name = "tiny-diffmorl"
+seeds = [1]
+
+[eval]
+prefs = 3
+seeds = 1
+
+[[dataset]]
+name = "lqr"
+env = "MO-LQR-2obj"
+source = { kind = "collect", trajectories = 20, seed = 3, noise = 0.1 }
+
+[[algorithm]]
+algo = "diffmorl"
+overrides = ["train_steps=20", "dim=8", "dim_mults=[1,2]", "horizon=8", "batch_size=16"]
+"#;
+
+#[test]
+fn a_cell_whose_sampler_settings_changed_is_evaluated_again_without_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let out = p("out");
+    let write = |name: &str, text: String| std::fs::write(dir.path().join(name), text).unwrap();
+    write("a.toml", TINY_DIFFMORL_EXPERIMENT.to_string());
+    ok(&["experiment", "run", &p("a.toml"), "--out", &out]);
+    let cell = dir.path().join("out/cells/lqr/diffmorl/seed-1");
+    let read = |f: &str| std::fs::read(cell.join(f)).unwrap();
+    let (checkpoint, log) = (
+        read("run/checkpoint.safetensors"),
+        read("run/train_log.csv"),
+    );
+    let temperature = |f: &str| {
+        json(&String::from_utf8(read(f)).unwrap())["setup"]["settings"]["sampling"]["temperature"]
+            .as_f64()
+            .unwrap()
+    };
+    let first = temperature("eval/results.json");
+
+    // Another temperature in the configuration: the training is the same, so the cell is
+    // evaluated again from its checkpoint and the earlier evaluation is kept.
+    let other = if first == 0.0 { "0.25" } else { "0.0" };
+    write(
+        "b.toml",
+        TINY_DIFFMORL_EXPERIMENT.replace(
+            "\"batch_size=16\"",
+            &format!("\"batch_size=16\", \"temperature={other}\""),
+        ),
+    );
+    let list = ok(&["experiment", "list", &p("b.toml"), "--out", &out]);
+    assert!(
+        list.contains("re-evaluate") && list.contains("temperature: "),
+        "{list}"
+    );
+    let again = run(&["experiment", "run", &p("b.toml"), "--out", &out]);
+    let stderr = String::from_utf8_lossy(&again.stderr).to_string();
+    assert!(again.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("evaluating again") && !stderr.contains("training"),
+        "{stderr}"
+    );
+    assert_eq!(
+        read("run/checkpoint.safetensors"),
+        checkpoint,
+        "no training"
+    );
+    assert_eq!(read("run/train_log.csv"), log);
+    assert_eq!(
+        temperature("eval/results.json"),
+        other.parse::<f64>().unwrap()
+    );
+    assert_eq!(temperature("eval.previous-1/results.json"), first);
+    assert!(cell.join("cell.previous-1.json").exists());
+    let list = ok(&["experiment", "list", &p("b.toml"), "--out", &out]);
+    assert!(list.contains("finished"), "{list}");
+    // The experiment file's own sampling settings count the same way.
+    write(
+        "c.toml",
+        format!(
+            "{}sampling = {{ guidance = 2.5 }}\n",
+            std::fs::read_to_string(dir.path().join("b.toml")).unwrap()
+        ),
+    );
+    let list = ok(&["experiment", "list", &p("c.toml"), "--out", &out]);
+    assert!(
+        list.contains("re-evaluate") && list.contains("guidance: "),
+        "{list}"
+    );
+    // Without its checkpoint a cell cannot be evaluated again: refused, results kept.
+    std::fs::remove_file(cell.join("run/checkpoint.safetensors")).unwrap();
+    let refused = run(&["experiment", "run", &p("c.toml"), "--out", &out]);
+    let stderr = String::from_utf8_lossy(&refused.stderr).to_string();
+    assert!(!refused.status.success(), "{stderr}");
+    assert!(stderr.contains("checkpoint is not there"), "{stderr}");
+    assert!(cell.join("cell.json").exists());
+    // A training setting is still a change, not a re-evaluation.
+    write(
+        "d.toml",
+        std::fs::read_to_string(dir.path().join("b.toml"))
+            .unwrap()
+            .replace("train_steps=20", "train_steps=21"),
+    );
+    let list = ok(&["experiment", "list", &p("d.toml"), "--out", &out]);
+    assert!(
+        list.contains("changed") && !list.contains("re-evaluate"),
+        "{list}"
+    );
+}
+
 /// Tiny settings per algorithm, so that every method goes through `train` and `eval`
 /// in seconds.
 fn tiny_overrides(algo: &str) -> Vec<&'static str> {

@@ -57,6 +57,14 @@ pub trait Method: Send + Sync + 'static {
         on_progress: &mut dyn FnMut(&TrainProgress),
     ) -> Result<TrainOutcome, ExperimentError>;
 
+    /// The configuration keys that only the sampler reads, at planning time (none by
+    /// default). Each must be a key of [`SamplingOverrides`] and of the sampling settings
+    /// an evaluation records. A finished experiment cell whose configuration differs from
+    /// the file's only in these is re-evaluated from its checkpoint, not retrained.
+    fn sampling_keys(&self) -> &'static [&'static str] {
+        &[]
+    }
+
     /// Opens a run directory (or checkpoint file) this method wrote. `sampling` replaces
     /// sampler settings; methods without a sampler refuse a non-empty one (see
     /// [`refuse_sampling`]).

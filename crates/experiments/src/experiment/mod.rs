@@ -39,7 +39,10 @@
 //! prepared dataset made from a different source is an error, and so is a changed
 //! algorithm configuration: for a started cell, the checkpoint's resume check; for a
 //! finished one, a comparison of its `run/config.json` with the configuration the file gives
-//! now ([`ExperimentConfig::cell_state`], shown as `changed` by `experiment list`).
+//! now ([`ExperimentConfig::cell_state`], shown as `changed` by `experiment list`). A
+//! finished cell that differs only in the sampler settings (DiffMORL's guidance scale and
+//! temperature) is evaluated again from its checkpoint (`re-evaluate`); the earlier
+//! evaluation is kept as `eval.previous-<k>` and `cell.previous-<k>.json`.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -336,7 +339,10 @@ impl ExperimentConfig {
     /// Where `cell` stands under `out`. A finished cell whose run was made with a
     /// configuration other than the one this file now gives is [`CellState::Changed`]:
     /// its results are neither reused as if they answered the new question nor
-    /// overwritten.
+    /// overwritten. Where only the method's sampler settings
+    /// ([`crate::method::Method::sampling_keys`]) differ from the ones its evaluation used,
+    /// the training still answers the question and the cell is
+    /// [`CellState::Resample`]: the runner evaluates it again from its checkpoint.
     pub fn cell_state(&self, cell: &Cell, out: &Path) -> Result<CellState, ExperimentError> {
         let dir = cell.dir(out);
         if !cell.is_finished(out) {
@@ -358,25 +364,80 @@ impl ExperimentConfig {
             }
         };
         let wanted = runs::resolve_config(cell.algo, &self.cell_config(cell))?;
+        let sampling_keys = cell.algo.method().sampling_keys();
+        let show =
+            |v: Option<&serde_json::Value>| v.map_or("(unset)".to_string(), |v| v.to_string());
         let differing: Vec<String> = match (&wanted, &recorded) {
             (serde_json::Value::Object(w), serde_json::Value::Object(r)) => w
                 .keys()
                 .chain(r.keys().filter(|k| !w.contains_key(*k)))
-                .filter(|k| w.get(*k) != r.get(*k))
-                .map(|k| {
-                    let show = |v: Option<&serde_json::Value>| {
-                        v.map_or("(unset)".to_string(), |v| v.to_string())
-                    };
-                    format!("{k}: {} in the run, {} now", show(r.get(k)), show(w.get(k)))
-                })
+                .filter(|k| w.get(*k) != r.get(*k) && !sampling_keys.contains(&k.as_str()))
+                .map(|k| format!("{k}: {} in the run, {} now", show(r.get(k)), show(w.get(k))))
                 .collect(),
             _ if wanted == recorded => Vec::new(),
             _ => vec!["the whole configuration".into()],
         };
-        Ok(if differing.is_empty() {
+        if !differing.is_empty() {
+            return Ok(CellState::Changed(differing.join("; ")));
+        }
+        if sampling_keys.is_empty() {
+            return Ok(CellState::Finished);
+        }
+        // The sampler settings the evaluation used (recorded with its results; a results
+        // file without them used the run's own).
+        let results_path = dir.join("eval/results.json");
+        let results: serde_json::Value = std::fs::read(&results_path)
+            .map_err(ExperimentError::io(&results_path))
+            .and_then(|b| {
+                serde_json::from_slice(&b).map_err(|e| ExperimentError::file(&results_path, e))
+            })?;
+        let evaluated = results.pointer("/setup/settings/sampling");
+        let now = self.cell_sampling(cell, &wanted)?;
+        let now = serde_json::to_value(&now).expect("plain data");
+        let stale: Vec<String> = sampling_keys
+            .iter()
+            .filter_map(|k| {
+                let used = evaluated
+                    .and_then(|e| e.get(*k))
+                    .or_else(|| recorded.get(*k));
+                (used != now.get(*k)).then(|| {
+                    format!(
+                        "{k}: {} in the evaluation, {} now",
+                        show(used),
+                        show(now.get(*k))
+                    )
+                })
+            })
+            .collect();
+        Ok(if stale.is_empty() {
             CellState::Finished
         } else {
-            CellState::Changed(differing.join("; "))
+            CellState::Resample(stale.join("; "))
+        })
+    }
+
+    /// The sampler settings `cell` is evaluated with: the algorithm's `sampling` in this
+    /// file, and for each of the method's sampling keys it leaves unset, the value in the
+    /// cell's resolved configuration `wanted`.
+    pub(crate) fn cell_sampling(
+        &self,
+        cell: &Cell,
+        wanted: &serde_json::Value,
+    ) -> Result<SamplingOverrides, ExperimentError> {
+        let given = &self.algorithm(&cell.label).sampling;
+        let mut merged = serde_json::to_value(given).expect("plain data");
+        for k in cell.algo.method().sampling_keys() {
+            if merged.get(*k).is_none_or(|v| v.is_null()) {
+                if let Some(v) = wanted.get(*k) {
+                    merged[*k] = v.clone();
+                }
+            }
+        }
+        serde_json::from_value(merged).map_err(|e| {
+            ExperimentError::Invalid(format!(
+                "{}: the sampler settings of {} do not read as sampling overrides ({e})",
+                cell.label, self.name
+            ))
         })
     }
 

@@ -14,6 +14,9 @@ pub enum CellState {
     Finished,
     /// Evaluated, but with another configuration (what differs); the runner refuses it.
     Changed(String),
+    /// Trained as the file says, but evaluated with other sampler settings (what
+    /// differs): the runner evaluates it again from its checkpoint.
+    Resample(String),
 }
 
 impl CellState {
@@ -24,6 +27,7 @@ impl CellState {
             CellState::Started => "started",
             CellState::Finished => "finished",
             CellState::Changed(_) => "changed",
+            CellState::Resample(_) => "re-evaluate",
         }
     }
 }
@@ -79,7 +83,9 @@ pub fn run(
     // Data first, once per dataset that a pending cell needs.
     let mut prepared = std::collections::BTreeMap::new();
     for c in &selected {
-        if !c.is_finished(out) && !prepared.contains_key(&c.dataset) {
+        let needs_data =
+            !c.is_finished(out) || matches!(cfg.cell_state(c, out), Ok(CellState::Resample(_)));
+        if needs_data && !prepared.contains_key(&c.dataset) {
             let p = prepare_dataset(cfg.dataset(&c.dataset), out, log)?;
             prepared.insert(c.dataset.clone(), p);
         }
@@ -110,6 +116,15 @@ pub fn run(
                         what,
                         dir: cell.dir(out),
                     })),
+                    Ok(CellState::Resample(what)) => Some(reevaluate_cell(
+                        cfg,
+                        cell,
+                        &prepared[&cell.dataset],
+                        out,
+                        opts,
+                        log,
+                        &what,
+                    )),
                     Ok(CellState::Pending | CellState::Started) => Some(run_cell(
                         cfg,
                         cell,
@@ -196,7 +211,6 @@ pub(super) fn run_cell(
 ) -> Result<(), ExperimentError> {
     let dir = cell.dir(out);
     let run_dir = dir.join("run");
-    let alg = cfg.algorithm(&cell.label);
     let choice = cfg.cell_config(cell);
     let dataset = runs::load_dataset(&cell.env, &data.train)?;
     let resume = run_dir.join("checkpoint.safetensors").exists();
@@ -228,13 +242,43 @@ pub(super) fn run_cell(
             ));
         }
     })?;
+    let trained = Trained {
+        train_steps: outcome.step,
+        final_loss: outcome.final_loss,
+        train_steps_per_sec: outcome.steps_per_sec,
+    };
+    evaluate_cell(cfg, cell, data, out, opts, log, trained)
+}
+
+/// What a cell's training left for its record.
+struct Trained {
+    train_steps: usize,
+    final_loss: f64,
+    train_steps_per_sec: f64,
+}
+
+/// Evaluates a trained cell with the sampler settings the file gives now and writes its
+/// `eval/` and, last, `cell.json`.
+fn evaluate_cell(
+    cfg: &ExperimentConfig,
+    cell: &Cell,
+    data: &PreparedData,
+    out: &Path,
+    opts: &RunOptions,
+    log: &(dyn Fn(&str) + Sync),
+    trained: Trained,
+) -> Result<(), ExperimentError> {
+    let dir = cell.dir(out);
+    let run_dir = dir.join("run");
+    let wanted = runs::resolve_config(cell.algo, &cfg.cell_config(cell))?;
+    let sampling = cfg.cell_sampling(cell, &wanted)?;
     let mut spec = cfg.eval.clone();
     spec.seed = cell.seed;
     spec.label = Some(cell.label.clone());
     if spec.reference.is_none() {
         spec.reference = data.complete.clone();
     }
-    let mut loaded = runs::load_agent(&run_dir, opts.device, &alg.sampling)?;
+    let mut loaded = runs::load_agent(&run_dir, opts.device, &sampling)?;
     let start = std::time::Instant::now();
     let report = runs::evaluate(
         &mut loaded,
@@ -250,9 +294,9 @@ pub(super) fn run_cell(
     diffmorl_eval::write_results(&dir.join("eval"), &report, true)?;
     let record = CellRecord {
         cell: cell.clone(),
-        train_steps: outcome.step,
-        final_loss: outcome.final_loss,
-        train_steps_per_sec: outcome.steps_per_sec,
+        train_steps: trained.train_steps,
+        final_loss: trained.final_loss,
+        train_steps_per_sec: trained.train_steps_per_sec,
         eval_seconds: eval_secs,
         hv: report.hv.mean,
         sp: report.sp.mean,
@@ -268,6 +312,68 @@ pub(super) fn run_cell(
         cell.index, report.hv.mean, report.sp.mean
     ));
     Ok(())
+}
+
+/// Evaluates a finished cell again from its checkpoint, because the sampler settings the
+/// file gives now differ from the ones its evaluation used (`what`). The earlier
+/// evaluation is kept: `cell.json` becomes `cell.previous-<k>.json` and `eval/` becomes
+/// `eval.previous-<k>/`, with the first free `k`. Without a checkpoint (results copied
+/// without it) the cell is refused as changed.
+fn reevaluate_cell(
+    cfg: &ExperimentConfig,
+    cell: &Cell,
+    data: &PreparedData,
+    out: &Path,
+    opts: &RunOptions,
+    log: &(dyn Fn(&str) + Sync),
+    what: &str,
+) -> Result<(), ExperimentError> {
+    let dir = cell.dir(out);
+    if !dir.join("run/checkpoint.safetensors").exists() {
+        return Err(ExperimentError::CellChanged {
+            index: cell.index,
+            cell: format!("{} / {} / seed {}", cell.dataset, cell.label, cell.seed),
+            what: format!(
+                "{what}; only sampler settings differ, but the run's checkpoint is not there to \
+                 evaluate it again"
+            ),
+            dir,
+        });
+    }
+    let cell_json = dir.join("cell.json");
+    let previous: CellRecord = std::fs::read(&cell_json)
+        .map_err(ExperimentError::io(&cell_json))
+        .and_then(|b| {
+            serde_json::from_slice(&b).map_err(|e| ExperimentError::file(&cell_json, e))
+        })?;
+    let k = (1..)
+        .find(|k| {
+            !dir.join(format!("cell.previous-{k}.json")).exists()
+                && !dir.join(format!("eval.previous-{k}")).exists()
+        })
+        .expect("a free index");
+    // cell.json first: interrupted after it, the cell reads as started and its next run
+    // evaluates it (its training is complete).
+    for (from, to) in [
+        (
+            cell_json.clone(),
+            dir.join(format!("cell.previous-{k}.json")),
+        ),
+        (dir.join("eval"), dir.join(format!("eval.previous-{k}"))),
+    ] {
+        std::fs::rename(&from, &to).map_err(ExperimentError::io(&from))?;
+    }
+    log(&format!(
+        "cell {} [{} · {} · seed {}]: evaluating again ({what}); the earlier evaluation is kept \
+         as eval.previous-{k}",
+        cell.index, cell.dataset, cell.label, cell.seed
+    ));
+    let trained = Trained {
+        train_steps: previous.train_steps,
+        final_loss: previous.final_loss,
+        train_steps_per_sec: previous.train_steps_per_sec,
+    };
+    evaluate_cell(cfg, cell, data, out, opts, log, trained)
 }
 
 /// What `cell.json` holds: the cell and a summary of its run (the full results are in

@@ -10,6 +10,7 @@ pub static CQL: MethodFns<CqlConfig, BaselineError> = MethodFns {
     name: "cql",
     label: "CQL(P)",
     has_sampler: false,
+    sampling_keys: &[],
     train: method::train,
     load: |run, device, _| {
         let p = method::CqlPolicy::load(run, device)?;

@@ -12,6 +12,7 @@ pub static DIFFMORL: MethodFns<PlannerConfig, PlannerError> = MethodFns {
     name: "diffmorl",
     label: "DiffMORL",
     has_sampler: true,
+    sampling_keys: &["guidance", "temperature"],
     train: diffmorl_planner::train,
     load: |run, device, sampling| {
         let mut planner = DiffmorlPlanner::load(run, device)?;

@@ -31,6 +31,8 @@ pub struct MethodFns<C: 'static, E: 'static> {
     /// Whether it has sampler settings that `eval --sampler/--steps/--guidance/
     /// --temperature` may replace (others refuse them).
     pub has_sampler: bool,
+    /// Its [`Method::sampling_keys`].
+    pub sampling_keys: &'static [&'static str],
     /// Trains.
     pub train: TrainFn<C, E>,
     /// Opens a run.
@@ -71,6 +73,10 @@ where
     ) -> Result<TrainOutcome, ExperimentError> {
         let cfg: C = resolve(r.config)?;
         Ok((self.train)(&r.with_config(&cfg), on_progress)?)
+    }
+
+    fn sampling_keys(&self) -> &'static [&'static str] {
+        self.sampling_keys
     }
 
     fn load(

@@ -25,6 +25,7 @@ const fn of_kind<const K: usize>(label: &'static str) -> MethodFns<MlpPolicyConf
         name: PolicyKind::ALL[K].algo(),
         label,
         has_sampler: false,
+        sampling_keys: &[],
         train: train_kind::<K>,
         load: load_mlp_policy,
     }

@@ -10,6 +10,7 @@ pub static MODT: MethodFns<ModtConfig, BaselineError> = MethodFns {
     name: "modt",
     label: "MODT(P)",
     has_sampler: false,
+    sampling_keys: &[],
     train: method::train,
     load: |run, device, _| {
         let p = method::Modt::load(run, device)?;

@@ -10,6 +10,7 @@ pub static MODULI: MethodFns<ModuliConfig, BaselineError> = MethodFns {
     name: "moduli",
     label: "MODULI",
     has_sampler: false,
+    sampling_keys: &[],
     train: method::train,
     load: |run, device, _| {
         let p = method::Moduli::load(run, device)?;
