@@ -56,7 +56,9 @@ pub trait DemoHooks {
 }
 
 /// The demo's network and training settings, as the cpu preset and overrides: CPU-sized
-/// for a 2-core machine.
+/// for a 2-core machine. With `mixup`, mixing stops after two thirds of the steps (the
+/// paper's N′, §4.2, which it tunes per task): on this task mixup to the end pulls the
+/// plans at the end preferences inwards (`docs/results/diffmorl-diagnosis.md`, "Mixup").
 pub fn demo_config(steps: usize, seed: u64, mixup: bool) -> ConfigChoice {
     let mut overrides = vec![
         "horizon=8".to_string(),
@@ -69,7 +71,9 @@ pub fn demo_config(steps: usize, seed: u64, mixup: bool) -> ConfigChoice {
         format!("log_every={}", (steps / 10).max(1)),
         format!("seed={seed}"),
     ];
-    if !mixup {
+    if mixup {
+        overrides.push(format!("augmentation.stop_step={}", 2 * steps / 3));
+    } else {
         overrides.push("augmentation.kind=none".into());
     }
     ConfigChoice {
@@ -258,12 +262,11 @@ pub fn run_demo(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use diffmorl_data::mixup::Augmentation;
+    use diffmorl_data::mixup::{Augmentation, MixupConfig};
     use diffmorl_planner::PlannerConfig;
 
-    /// The demo's settings as they were written before the demo trained through the
-    /// method registry: the overrides must resolve to exactly these, or the README's
-    /// demo numbers would change.
+    /// The demo's settings as a struct: the overrides must resolve to exactly these (mixup
+    /// that stops at N′ = 2/3 of the steps), or the README's demo numbers would change.
     fn demo_config_as_a_struct(steps: usize, seed: u64, mixup: bool) -> PlannerConfig {
         let mut cfg = PlannerConfig {
             horizon: 8,
@@ -277,9 +280,14 @@ mod tests {
             seed,
             ..PlannerConfig::default()
         };
-        if !mixup {
-            cfg.augmentation = Augmentation::None;
-        }
+        cfg.augmentation = if mixup {
+            Augmentation::Mixup(MixupConfig {
+                stop_step: Some(2 * steps / 3),
+                ..MixupConfig::default()
+            })
+        } else {
+            Augmentation::None
+        };
         cfg
     }
 

@@ -111,7 +111,8 @@ pub struct PlannerConfig {
     /// Target normalised return: planning conditions on ω ⊙ (target · 1).
     pub target_return: f64,
     /// Scale of the sampler's initial and injected noise (1 = the learned distribution;
-    /// Decision Diffuser plans at 0.5, closer to the mode).
+    /// Decision Diffuser plans at 0.5, closer to the mode; 0, the cpu default, makes DDIM
+    /// deterministic from x_K = 0).
     pub temperature: f64,
     /// Checkpoint every this many steps (and at the end).
     pub checkpoint_every: usize,
@@ -148,7 +149,7 @@ impl Default for PlannerConfig {
             sampler: Sampler::ddim(8),
             guidance: 1.2,
             target_return: 1.0,
-            temperature: 0.5,
+            temperature: 0.0,
             checkpoint_every: 1000,
             log_every: 100,
             seed: 0,
@@ -158,7 +159,8 @@ impl Default for PlannerConfig {
 
 impl PlannerConfig {
     /// The paper's setting: its network (dim 128, mults 1,4,8), 4·10⁵ steps, ε-prediction
-    /// (eq. 7), Decision Diffuser's learning rate 2e-4 and EMA schedule; meant for a GPU.
+    /// (eq. 7), Decision Diffuser's learning rate 2e-4, EMA schedule and sampler
+    /// temperature 0.5; meant for a GPU.
     pub fn paper() -> Self {
         Self {
             dim: 128,
@@ -168,6 +170,7 @@ impl PlannerConfig {
             prediction: Prediction::Epsilon,
             ema: EmaConfig::default(),
             learning_rate: 2e-4,
+            temperature: 0.5,
             ..Self::default()
         }
     }
