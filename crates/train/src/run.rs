@@ -22,7 +22,7 @@ use crate::checkpoint::{self, Checkpoint, CheckpointError};
 /// `config` on `dataset` into `run_dir`. `C` is the method's configuration type (the
 /// experiment runner passes its unresolved `ConfigChoice` the same way).
 ///
-/// ```ignore
+/// ```text
 /// let request = TrainRequest::new(&cfg, &dataset, run_dir).named("demo.safetensors");
 /// diffmorl_baselines::cql::train(&request, &mut |p| println!("{}", p.step))?;
 /// ```
