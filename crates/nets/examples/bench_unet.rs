@@ -12,7 +12,8 @@
 //! PyTorch mirror, which shows the two implementations are the same network (and therefore
 //! that their timings compare like with like).
 //!
-//! The `diffmorl bench` command is meant to call [`diffmorl_nets::bench::time_unet`] the same way.
+//! `diffmorl bench train` and `bench planner` time the whole training step and planner
+//! instead; this example times the bare network, for the comparison with PyTorch.
 
 use diffmorl_nets::bench::{random_inputs, time_unet, BenchOptions};
 use diffmorl_nets::{ConditionMode, TemporalUnet, UnetConfig};

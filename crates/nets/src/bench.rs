@@ -1,8 +1,9 @@
 //! Timing of the U-Net's forward pass and training step.
 //!
-//! Shared by the `bench_unet` example and (later) the `diffmorl bench` command, and mirrored
-//! operation for operation by `benchmarks/pytorch_unet.py`, so numbers from the two are
-//! comparable on the same machine:
+//! Used by the `bench_unet` example and mirrored operation for operation by
+//! `benchmarks/pytorch_unet.py`, so numbers from the two are comparable on the same machine.
+//! (`diffmorl bench train` and `bench planner` time the whole training step, through the
+//! learner's own `TrainStep`, and the whole planner instead.) The two figures:
 //! * **forward**: batch [`BenchOptions::forward_batch`] (1002 = 501 preferences × 2 for the
 //!   conditional and null passes of classifier-free guidance), under `no_grad`;
 //! * **train step**: batch [`BenchOptions::train_batch`], a quarter of the rows with the return
