@@ -120,38 +120,14 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         log_every: 10,
         ..small(40)
     };
-    let straight = dir.path().join("straight");
-    train(
-        &TrainRequest::new(&cfg, &data, &straight).named("d"),
-        &mut quiet,
-    )
-    .unwrap();
-    let halves = dir.path().join("halves");
     let half = ModuliConfig {
         train_steps: 20,
         ..cfg.clone()
     };
-    train(
-        &TrainRequest::new(&half, &data, &halves).named("d"),
-        &mut quiet,
-    )
-    .unwrap();
-    let err = train(
-        &TrainRequest::new(&half, &data, &halves).named("d"),
-        &mut quiet,
-    )
-    .err()
-    .unwrap();
-    assert!(err.to_string().contains("--resume"), "{err}");
-    train(
-        &TrainRequest::new(&cfg, &data, &halves)
-            .named("d")
-            .resume(true),
-        &mut quiet,
-    )
-    .unwrap();
-    let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
-    let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
+    // Includes the check that a second new run into the same directory is refused.
+    let (a, b) =
+        diffmorl_train::testing::straight_and_resumed(train, &cfg, &half, &data, dir.path());
+    let (straight, halves) = (dir.path().join("straight"), dir.path().join("halves"));
     assert!(
         a == b,
         "resumed MODULI run differs from the uninterrupted one"

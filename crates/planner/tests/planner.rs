@@ -68,37 +68,12 @@ fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
     cfg.checkpoint_every = 10;
     cfg.ema.start_step = 0;
     cfg.ema.update_every = 1;
-    let straight = dir.path().join("straight");
-    train(
-        &TrainRequest::new(&cfg, &data, &straight).named("d"),
-        &mut quiet,
-    )
-    .unwrap();
-    let halves = dir.path().join("halves");
     let mut half = cfg.clone();
     half.train_steps = 10;
-    train(
-        &TrainRequest::new(&half, &data, &halves).named("d"),
-        &mut quiet,
-    )
-    .unwrap();
-    // A second fresh run into the same directory is refused; --resume continues it.
-    let err = train(
-        &TrainRequest::new(&half, &data, &halves).named("d"),
-        &mut quiet,
-    )
-    .err()
-    .unwrap();
-    assert!(err.to_string().contains("--resume"), "{err}");
-    train(
-        &TrainRequest::new(&cfg, &data, &halves)
-            .named("d")
-            .resume(true),
-        &mut quiet,
-    )
-    .unwrap();
-    let a = std::fs::read(straight.join("checkpoint.safetensors")).unwrap();
-    let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
+    // Includes the check that a second new run into the same directory is refused.
+    let (a, b) =
+        diffmorl_train::testing::straight_and_resumed(train, &cfg, &half, &data, dir.path());
+    let (straight, halves) = (dir.path().join("straight"), dir.path().join("halves"));
     assert!(a == b, "resumed run differs from the uninterrupted one");
     // The noise-level diagnostic: one row per diffusion step, ᾱ falling, finite numbers.
     let planner = DiffmorlPlanner::load(&straight, Device::Cpu).unwrap();

@@ -14,6 +14,7 @@
 pub mod checkpoint;
 pub mod learner;
 pub mod run;
+pub mod testing;
 
 pub use learner::{fit, restore, AdamRef, Diverged, Schedule, TrainStep, Weights};
 pub use run::{in_temporary_run, load_run, start_run, RunMeta, TrainRequest};
