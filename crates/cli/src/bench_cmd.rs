@@ -1,20 +1,11 @@
 //! `diffmorl bench …`: throughput measurements (not tests). Numbers in BENCHMARKS.md come
-//! from these commands.
+//! from these commands. The measurements live in `diffmorl-bench`; this module parses the
+//! arguments and prints the reports.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
-use anyhow::Context;
 use clap::{Args, Subcommand};
-use diffmorl_core::config::RunConfig;
-use diffmorl_core::OverwritePolicy;
-use diffmorl_data::TrainingData;
-use diffmorl_diffusion::{NoiseRng, SampleOptions};
-use diffmorl_nets::Condition;
-use diffmorl_planner::train::build_model;
-use diffmorl_planner::{parse_device, PlannerConfig};
-use diffmorl_train::TrainStep;
-use tch::{nn::VarStore, Kind, Tensor};
+use diffmorl_bench::{dataset, env, eval, generate, network, policy_dir, python_interpreter};
 
 /// Benchmarks.
 #[derive(Subcommand)]
@@ -111,7 +102,7 @@ pub struct DatasetBench {
     /// Steps per trajectory.
     #[arg(long, default_value_t = 500)]
     steps: usize,
-    /// Python interpreter with numpy for the pickle.load comparison (default: $DIFFMORL_PYTHON).
+    /// Python interpreter with numpy for the pickle.load comparison (default: $DIFFMORL_PYTHON; "none" skips it).
     #[arg(long)]
     python: Option<PathBuf>,
     /// Repetitions (the median is reported).
@@ -142,605 +133,82 @@ pub struct NetBench {
     threads: Option<i32>,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// Runs a benchmark.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
-        BenchCommand::Dataset(a) => dataset(a),
-        BenchCommand::Train(a) => net(a, true),
-        BenchCommand::Planner(a) => net(a, false),
-        BenchCommand::Env(a) => env(a),
-        BenchCommand::Generate(a) => generate(a),
-        BenchCommand::Eval(a) => full_eval(a),
-    }
-}
-
-fn dataset(a: DatasetBench) -> anyhow::Result<()> {
-    use diffmorl_data::pickle::bench::{write_synthetic_d4morl, SyntheticSpec};
-    let dir = tempfile_dir()?;
-    let pkl = dir.join("bench.pkl");
-    let spec = SyntheticSpec {
-        trajectories: a.trajectories,
-        steps: a.steps,
-        obs_dim: 17,
-        act_dim: 6,
-        n_obj: 2,
-    };
-    write_synthetic_d4morl(&pkl, spec, 1).with_context(|| pkl.display().to_string())?;
-    let bytes = std::fs::metadata(&pkl)?.len() as f64;
-    let mb = bytes / 1e6;
-    println!(
-        "synthetic D4MORL pickle: {} trajectories × {} steps (HalfCheetah dims 17/6/2), {mb:.0} MB",
-        a.trajectories, a.steps
-    );
-    let reps = a.reps.max(1);
-    let time = |f: &mut dyn FnMut() -> anyhow::Result<()>| -> anyhow::Result<f64> {
-        let mut t = Vec::new();
-        for _ in 0..reps {
-            let s = Instant::now();
-            f()?;
-            t.push(s.elapsed().as_secs_f64());
+        BenchCommand::Dataset(a) => {
+            let r = dataset::dataset(&dataset::DatasetOptions {
+                trajectories: a.trajectories,
+                steps: a.steps,
+                reps: a.reps,
+                python: python_interpreter(a.python),
+            })?;
+            println!("{r}");
         }
-        Ok(median(t))
-    };
-    let raw = time(&mut || {
-        diffmorl_data::pickle::read_pickle_file(&pkl)
-            .map(drop)
-            .map_err(Into::into)
-    })?;
-    let full = time(&mut || {
-        diffmorl_data::d4morl::read(&pkl)
-            .map(drop)
-            .map_err(Into::into)
-    })?;
-    let d = diffmorl_data::d4morl::read(&pkl)?;
-    let native = dir.join("bench.safetensors");
-    diffmorl_data::native::write(&d, &native, OverwritePolicy::Replace)?;
-    let native_mb = std::fs::metadata(&native)?.len() as f64 / 1e6;
-    let nat = time(&mut || {
-        diffmorl_data::native::read(&native)
-            .map(drop)
-            .map_err(Into::into)
-    })?;
-    println!("| what | seconds (median of {reps}) | MB/s of its file |\n|---|---|---|");
-    println!(
-        "| diffmorl: pickle → values (reader only) | {raw:.3} | {:.0} |",
-        mb / raw
-    );
-    println!(
-        "| diffmorl: pickle → validated Dataset | {full:.3} | {:.0} |",
-        mb / full
-    );
-    println!(
-        "| diffmorl: native ({native_mb:.0} MB) → validated Dataset | {nat:.3} | {:.0} |",
-        native_mb / nat
-    );
-    let py = a
-        .python
-        .or_else(|| std::env::var_os("DIFFMORL_PYTHON").map(PathBuf::from));
-    if let Some(py) = py {
-        let script = "import pickle,sys,time\nts=[]\nfor _ in range(int(sys.argv[2])):\n    t=time.perf_counter(); pickle.load(open(sys.argv[1],'rb')); ts.append(time.perf_counter()-t)\nts.sort(); print(ts[len(ts)//2])";
-        let out = std::process::Command::new(&py)
-            .arg("-c")
-            .arg(script)
-            .arg(&pkl)
-            .arg(reps.to_string())
-            .output()?;
-        if out.status.success() {
-            let s: f64 = String::from_utf8_lossy(&out.stdout)
-                .trim()
-                .parse()
-                .unwrap_or(f64::NAN);
-            println!(
-                "| Python {}: pickle.load (numpy arrays) | {s:.3} | {:.0} |",
-                py.display(),
-                mb / s
-            );
-        } else {
-            println!(
-                "(Python comparison failed: {})",
-                String::from_utf8_lossy(&out.stderr).trim()
-            );
-        }
-    }
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok(())
-}
-
-fn tempfile_dir() -> anyhow::Result<PathBuf> {
-    let d = std::env::temp_dir().join(format!("diffmorl-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&d)?;
-    Ok(d)
-}
-
-/// A synthetic HalfCheetah-shaped dataset (17 obs, 6 act, 2 objectives) for timing.
-fn synthetic_dataset(n_traj: usize, steps: usize) -> anyhow::Result<diffmorl_data::Dataset> {
-    use diffmorl_data::{DatasetBuilder, DatasetMeta, TrajectoryRef};
-    let mut b = DatasetBuilder::new(DatasetMeta::new(17, 6, 2));
-    for i in 0..n_traj {
-        let w = i as f64 / (n_traj - 1).max(1) as f64;
-        let obs: Vec<f32> = (0..steps * 17)
-            .map(|k| ((k * 7 + i) % 13) as f32 * 0.1)
-            .collect();
-        let act: Vec<f32> = (0..steps * 6)
-            .map(|k| ((k + i) % 5) as f32 * 0.2 - 0.4)
-            .collect();
-        let rew: Vec<f64> = (0..steps).flat_map(|_| [w, 1.0 - w]).collect();
-        let mut term = vec![false; steps];
-        term[steps - 1] = true;
-        b.push(TrajectoryRef {
-            preference: &[w, 1.0 - w],
-            observations: &obs,
-            next_observations: &obs,
-            actions: &act,
-            raw_rewards: &rew,
-            terminals: &term,
-        })?;
-    }
-    Ok(b.finish()?)
-}
-
-fn net(a: NetBench, training: bool) -> anyhow::Result<()> {
-    if let Some(t) = a.threads {
-        tch::set_num_threads(t);
-    }
-    let device = parse_device(&a.device)?;
-    let mut cfg = PlannerConfig::preset(&a.size)?;
-    if let Some(h) = a.horizon {
-        cfg.horizon = h;
-    }
-    let (o, u, n) = (17usize, 6usize, 2usize);
-    let reps = a.reps.max(1);
-    if training {
-        let batch = a.batch.unwrap_or(cfg.batch_size);
-        cfg.batch_size = batch;
-        let mut data = synthetic_dataset(64, 200)?;
-        // A label for the run's provenance record; no environment is built from it.
-        data.meta_mut().env_id = Some("synthetic (HalfCheetah-shaped)".into());
-        let described = TrainingData::describe(&data, "synthetic", cfg.state_scaling)?;
-        // The step `train` runs (batch, mixup, condition dropout, loss, Adam, EMA), from
-        // a step at which the paper preset's EMA is already averaging.
-        let mut learner = diffmorl_planner::train::learner(&cfg, &data, &described, device)?;
-        let params = diffmorl_nets::num_parameters(learner.weights().model);
-        let mut times = Vec::new();
-        for step in 0..=reps {
-            let t0 = Instant::now();
-            learner.step(10_000 + step)?;
-            if step > 0 {
-                times.push(t0.elapsed().as_secs_f64());
+        BenchCommand::Train(a) => println!("{}", network::train_step(&a.into())?),
+        BenchCommand::Planner(a) => println!("{}", network::planner(&a.into())?),
+        BenchCommand::Env(a) => {
+            let r = env::env(&env::EnvOptions {
+                envs: a
+                    .envs
+                    .map(|s| s.split(',').map(|x| x.trim().to_string()).collect()),
+                steps: a.steps,
+                copies: a.copies,
+                policy_dir: policy_dir(a.policy_dir),
+                python: python_interpreter(a.python),
+            })?;
+            println!("{r}");
+            if r.python_missing {
+                eprintln!("(no Python reference loop: pass --python or set DIFFMORL_PYTHON)");
             }
         }
-        let t = median(times);
-        println!(
-            "train step | size {} ({params} params) | batch {batch} (+{} mixup) × horizon {} × 23 channels | {:.1} ms/step | {:.2} steps/s | device {}",
-            a.size,
-            batch / 2,
-            cfg.horizon,
-            t * 1e3,
-            1.0 / t,
-            a.device
-        );
-    } else {
-        let vs = VarStore::new(device);
-        let (unet, diffusion) = build_model(&cfg, o, u, n, &vs)?;
-        let params = diffmorl_nets::num_parameters(&vs);
-        let b = a.batch.unwrap_or(501) as i64;
-        let opts = SampleOptions {
-            sampler: cfg.sampler,
-            guidance: Some(cfg.guidance),
-            temperature: cfg.temperature,
-            ..SampleOptions::default()
-        };
-        let cond = Condition {
-            preference: Tensor::rand([b, n as i64], (Kind::Float, device)),
-            weighted_return: Tensor::rand([b, n as i64], (Kind::Float, device)),
-            return_mask: Tensor::ones([b], (Kind::Float, device)),
-        };
-        let state = Tensor::rand([b, o as i64], (Kind::Float, device)) * 2.0 - 1.0;
-        let mut rng = NoiseRng::new(0, device);
-        let mut times = Vec::new();
-        for r in 0..=reps {
-            let t0 = Instant::now();
-            let x = diffusion.sample(
-                unet.as_ref(),
-                &cond,
-                &state,
-                cfg.horizon as i64,
-                &opts,
-                &mut rng,
-            )?;
-            let _ = Vec::<f32>::try_from(
-                &x.select(1, 0)
-                    .narrow(1, o as i64, u as i64)
-                    .to_device(tch::Device::Cpu)
-                    .contiguous()
-                    .view(-1),
-            )?;
-            if r > 0 {
-                times.push(t0.elapsed().as_secs_f64());
-            }
+        BenchCommand::Generate(a) => {
+            let dir = policy_dir(a.policy_dir).ok_or_else(|| {
+                anyhow::anyhow!("pass --policy-dir DIR or set DIFFMORL_PGMORL (a folder of PGMORL <env>.safetensors files)")
+            })?;
+            let r = generate::generate(&generate::GenerateOptions {
+                env: a.env,
+                trajectories: a.trajectories,
+                python_trajectories: a.python_trajectories,
+                quality: a.quality.parse().map_err(anyhow::Error::msg)?,
+                policy_dir: dir,
+                python: python_interpreter(a.python),
+            })?;
+            println!("{r}");
         }
-        let t = median(times);
-        println!(
-            "planner | size {} ({params} params) | {b} preferences (batch {} with guidance) × horizon {} × {:?} | {:.1} ms/plan | {:.0} decisions/s | device {}",
-            a.size,
-            2 * b,
-            cfg.horizon,
-            cfg.sampler,
-            t * 1e3,
-            b as f64 / t,
-            a.device
-        );
+        BenchCommand::Eval(a) => {
+            let opts = eval::EvalOptions {
+                run: a.run,
+                prefs: a.prefs,
+                steps: a.steps,
+                device: a.device,
+                threads: a.threads,
+            };
+            let progress = |p: eval::EvalProgress| {
+                eprintln!(
+                    "step {}/{} | {:.1} s | {:.0} decisions/s | ETA {:.0} s",
+                    p.done,
+                    p.of,
+                    p.seconds,
+                    p.decisions_per_s,
+                    p.seconds / p.done as f64 * (p.of - p.done) as f64
+                );
+            };
+            println!("{}", eval::full_eval(&opts, &progress)?);
+        }
     }
     Ok(())
 }
 
-fn policy_dir(given: &Option<PathBuf>) -> Option<PathBuf> {
-    given
-        .clone()
-        .or_else(|| std::env::var_os("DIFFMORL_PGMORL").map(PathBuf::from))
-}
-
-fn python_for_bench(given: &Option<PathBuf>) -> Option<PathBuf> {
-    match given {
-        Some(p) if p.as_os_str() == "none" => None,
-        Some(p) => Some(p.clone()),
-        None => std::env::var_os("DIFFMORL_PYTHON").map(PathBuf::from),
-    }
-}
-
-/// Runs benchmarks/mujoco_python_loop.py and returns its JSON `results` object.
-fn python_loop(python: &std::path::Path, args: &[String]) -> anyhow::Result<serde_json::Value> {
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../benchmarks/mujoco_python_loop.py");
-    let dir = tempfile::tempdir()?;
-    let json = dir.path().join("python.json");
-    let out = std::process::Command::new(python)
-        .arg("-B")
-        .arg(&script)
-        .args(args)
-        .arg("--json")
-        .arg(&json)
-        // MuJoCo writes MUJOCO_LOG.TXT into the working directory on warnings.
-        .current_dir(dir.path())
-        .output()
-        .with_context(|| format!("running {}", python.display()))?;
-    if !out.status.success() {
-        anyhow::bail!(
-            "the Python reference loop failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json)?)?;
-    Ok(v["results"].clone())
-}
-
-fn env(a: EnvBench) -> anyhow::Result<()> {
-    use diffmorl_data::pgmorl::{PgmorlPolicies, SinglePolicy};
-    let ids: Vec<String> = match &a.envs {
-        Some(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
-        None => diffmorl_envs::env_ids()
-            .iter()
-            .map(|s| s.to_string())
-            .collect(),
-    };
-    let threads = rayon::current_num_threads();
-    let dir = policy_dir(&a.policy_dir);
-    let mujoco: Vec<String> = ids
-        .iter()
-        .filter(|id| {
-            dir.as_ref()
-                .is_some_and(|d| d.join(format!("{id}.safetensors")).is_file())
-        })
-        .cloned()
-        .collect();
-    let python = python_for_bench(&a.python);
-    let py = match (&python, mujoco.is_empty()) {
-        (Some(p), false) => {
-            let mut args = vec!["--envs".to_string()];
-            args.extend(mujoco.iter().cloned());
-            for x in [
-                "--steps",
-                &a.steps.to_string(),
-                "--policy",
-                "-1",
-                "--trajectories",
-                "1",
-            ] {
-                args.push(x.to_string());
-            }
-            Some(python_loop(p, &args)?)
-        }
-        _ => None,
-    };
-    println!(
-        "threads: {threads}; one-copy loops: {} steps; batched: {} copies, full episodes\n",
-        a.steps, a.copies
-    );
-    println!("| env | 1 copy, zero action | 1 copy, policy | physics alone (same actions) | {0} copies, zero action | {0} copies, policy | Python 1 copy, zero action | Python 1 copy, policy | per core vs Python (policy, 1 copy / {0} copies) | best possible (physics alone vs Python) |", a.copies);
-    println!("|---|---|---|---|---|---|---|---|---|---|");
-    let fmt = |x: Option<f64>| x.map_or("–".to_string(), |v| format!("{v:.0}"));
-    for id in &ids {
-        let spec = diffmorl_envs::make_env(id)?.spec().clone();
-        let policies = match &dir {
-            Some(d) if mujoco.contains(id) => {
-                Some(PgmorlPolicies::load(&d.join(format!("{id}.safetensors")))?)
-            }
-            _ => None,
-        };
-        let last = policies.as_ref().map(|p| SinglePolicy {
-            policies: p,
-            index: p.len() - 1,
-        });
-        let zero = vec![0.0; spec.act_dim];
-        // One copy.
-        let single = |policy: Option<&SinglePolicy<'_>>| -> anyhow::Result<f64> {
-            let mut e = diffmorl_envs::make_env(id)?;
-            let mut obs = vec![0.0; spec.obs_dim];
-            let mut rew = vec![0.0; spec.n_objectives];
-            let mut rng = diffmorl_core::SeedStream::new(0, "bench").rng(0);
-            let t0 = Instant::now();
-            e.reset_into(0, &mut obs);
-            for k in 0..a.steps {
-                let act = match policy {
-                    Some(p) => diffmorl_envs::Policy::act(p, &obs, &[], k, &mut rng),
-                    None => zero.clone(),
-                };
-                if e.step_into(&act, &mut obs, &mut rew).done() {
-                    e.reset_into(k as u64 + 1, &mut obs);
-                }
-            }
-            Ok(a.steps as f64 / t0.elapsed().as_secs_f64())
-        };
-        // Many copies, one full episode each per round (finished copies are not stepped);
-        // rounds repeat until 10 × `steps` copy-steps, so that short tasks are timed long
-        // enough.
-        let batched = |policy: Option<&SinglePolicy<'_>>| -> anyhow::Result<f64> {
-            let mut v = diffmorl_envs::VecEnv::new(id, a.copies)?;
-            let prefs = vec![vec![]; a.copies];
-            let acts = vec![0.0; a.copies * spec.act_dim];
-            let (mut steps, mut round) = (0usize, 0u64);
-            let t0 = Instant::now();
-            while round == 0 || steps < 10 * a.steps {
-                let seeds: Vec<u64> = (0..a.copies as u64)
-                    .map(|i| round * a.copies as u64 + i)
-                    .collect();
-                match policy {
-                    Some(p) => {
-                        v.run_policy(p, &prefs, &seeds);
-                    }
-                    None => {
-                        v.reset(&seeds);
-                        while !v.all_done() {
-                            v.step(&acts);
-                        }
-                    }
-                }
-                steps += v.lengths().iter().sum::<usize>();
-                round += 1;
-            }
-            Ok(steps as f64 / t0.elapsed().as_secs_f64())
-        };
-        let s_zero = single(None)?;
-        let s_pol = last.as_ref().map(|p| single(Some(p))).transpose()?;
-        let physics = last
-            .as_ref()
-            .map(|p| physics_only(id, p, a.steps))
-            .transpose()?
-            .flatten();
-        let b_zero = batched(None)?;
-        let b_pol = last.as_ref().map(|p| batched(Some(p))).transpose()?;
-        let py_row = py.as_ref().map(|v| &v[id.as_str()]);
-        let py_zero = py_row.and_then(|r| r["raw_env_steps_per_s"].as_f64());
-        let py_pol = py_row.and_then(|r| r["env_steps_per_s"].as_f64());
-        let ratio = match (s_pol, b_pol, py_pol) {
-            (Some(s), Some(b), Some(p)) => {
-                format!("{:.2}× / {:.2}×", s / p, b / threads as f64 / p)
-            }
-            _ => "–".into(),
-        };
-        let bound = match (physics, py_pol) {
-            (Some(f), Some(p)) => format!("{:.2}×", f / p),
-            _ => "–".into(),
-        };
-        println!(
-            "| {id} | {s_zero:.0} | {} | {} | {b_zero:.0} | {} | {} | {} | {ratio} | {bound} |",
-            fmt(s_pol),
-            fmt(physics),
-            fmt(b_pol),
-            fmt(py_zero),
-            fmt(py_pol)
-        );
-    }
-    if !mujoco.is_empty() && python.is_none() {
-        eprintln!("(no Python reference loop: pass --python or set DIFFMORL_PYTHON)");
-    }
-    Ok(())
-}
-
-/// Steps/s of the physics alone: records the policy loop's actions and reset points,
-/// then replays them through `MujocoEnv::simulate` (the identical trajectory, without
-/// policy, observations or objectives). `None` for tasks that are not MuJoCo tasks.
-#[cfg(feature = "mujoco")]
-fn physics_only(
-    id: &str,
-    policy: &diffmorl_data::pgmorl::SinglePolicy<'_>,
-    steps: usize,
-) -> anyhow::Result<Option<f64>> {
-    use diffmorl_envs::mujoco::{MujocoEnv, Task};
-    use diffmorl_envs::MoEnv;
-    let Some(task) = Task::from_id(id) else {
-        return Ok(None);
-    };
-    let mut e = MujocoEnv::new(task)?;
-    let spec = e.spec().clone();
-    let mut obs = vec![0.0; spec.obs_dim];
-    let mut rew = vec![0.0; spec.n_objectives];
-    let mut rng = diffmorl_core::SeedStream::new(0, "bench").rng(0);
-    let mut actions = Vec::with_capacity(steps);
-    let mut resets = Vec::new();
-    e.reset_into(0, &mut obs);
-    for k in 0..steps {
-        let act = diffmorl_envs::Policy::act(policy, &obs, &[], k, &mut rng);
-        let done = e.step_into(&act, &mut obs, &mut rew).done();
-        actions.push(act);
-        if done {
-            e.reset_into(k as u64 + 1, &mut obs);
-            resets.push(k);
+impl From<NetBench> for network::NetworkOptions {
+    fn from(a: NetBench) -> Self {
+        Self {
+            size: a.size,
+            batch: a.batch,
+            horizon: a.horizon,
+            reps: a.reps,
+            device: a.device,
+            threads: a.threads,
         }
     }
-    let t0 = Instant::now();
-    e.reset_into(0, &mut obs);
-    let mut next_reset = resets.iter().peekable();
-    for (k, act) in actions.iter().enumerate() {
-        e.simulate(act);
-        if next_reset.peek() == Some(&&k) {
-            next_reset.next();
-            e.reset_into(k as u64 + 1, &mut obs);
-        }
-    }
-    Ok(Some(steps as f64 / t0.elapsed().as_secs_f64()))
-}
-
-#[cfg(not(feature = "mujoco"))]
-fn physics_only(
-    _id: &str,
-    _policy: &diffmorl_data::pgmorl::SinglePolicy<'_>,
-    _steps: usize,
-) -> anyhow::Result<Option<f64>> {
-    Ok(None)
-}
-
-fn generate(a: GenerateBench) -> anyhow::Result<()> {
-    use diffmorl_data::pgmorl::{generate, GenerateConfig, PgmorlPolicies, Quality};
-    let dir = policy_dir(&a.policy_dir).ok_or_else(|| {
-        anyhow::anyhow!("pass --policy-dir DIR or set DIFFMORL_PGMORL (a folder of PGMORL <env>.safetensors files)")
-    })?;
-    let policies = PgmorlPolicies::load(&dir.join(format!("{}.safetensors", a.env)))?;
-    let quality: Quality = a.quality.parse().map_err(anyhow::Error::msg)?;
-    let cfg = GenerateConfig {
-        env_id: a.env.clone(),
-        quality,
-        preferences: diffmorl_core::SamplerKind::Uniform,
-        n_trajectories: a.trajectories,
-        seed: 0,
-    };
-    let threads = rayon::current_num_threads();
-    let t0 = Instant::now();
-    let d = generate(&cfg, &policies, &|_| {})?;
-    let secs = t0.elapsed().as_secs_f64();
-    let ours = d.len() as f64 / secs;
-    println!(
-        "diffmorl: {} {} uniform trajectories ({} steps) in {secs:.2} s on {threads} threads: {ours:.1} trajectories/s ({:.1} per thread), {:.0} env steps/s",
-        d.len(),
-        quality.name(),
-        d.n_steps(),
-        ours / threads as f64,
-        d.n_steps() as f64 / secs
-    );
-    if let Some(py) = python_for_bench(&a.python) {
-        let r = python_loop(
-            &py,
-            &[
-                "--envs".into(),
-                a.env.clone(),
-                "--steps".into(),
-                "1000".into(),
-                "--gen-env".into(),
-                a.env.clone(),
-                "--trajectories".into(),
-                a.python_trajectories.to_string(),
-            ],
-        )?;
-        let p = r[a.env.as_str()]["trajectories_per_s"]
-            .as_f64()
-            .unwrap_or(f64::NAN);
-        println!(
-            "Python loop (1 thread, {} expert trajectories): {p:.1} trajectories/s; diffmorl per thread / Python: {:.2}×; diffmorl total / Python: {:.2}×",
-            a.python_trajectories,
-            ours / threads as f64 / p,
-            ours / p
-        );
-    }
-    Ok(())
-}
-
-fn full_eval(a: EvalBench) -> anyhow::Result<()> {
-    use diffmorl_eval::Agent;
-    use rayon::prelude::*;
-    if let Some(t) = a.threads {
-        tch::set_num_threads(t);
-    }
-    let device = parse_device(&a.device)?;
-    let mut planner = diffmorl_planner::DiffmorlPlanner::load(&a.run, device)
-        .with_context(|| format!("loading the planner of {}", a.run.display()))?;
-    let env_id = planner.meta().data.env_id.clone();
-    let n_obj = planner.meta().data.n_objectives;
-    let prefs = diffmorl_core::PreferenceGrid::with_count(n_obj, a.prefs)?
-        .points()
-        .to_vec();
-    let n = prefs.len();
-    let mut envs = (0..n)
-        .map(|_| diffmorl_envs::make_env(&env_id))
-        .collect::<Result<Vec<_>, _>>()?;
-    let (o, u) = (envs[0].spec().obs_dim, envs[0].spec().act_dim);
-    let stream = diffmorl_core::SeedStream::new(0, "bench-eval");
-    let mut resets = 0u64;
-    let mut obs = vec![0.0; n * o];
-    let mut rewards = vec![0.0; n * n_obj];
-    for (i, (e, ob)) in envs.iter_mut().zip(obs.chunks_exact_mut(o)).enumerate() {
-        e.reset_into(stream.seed(i as u64), ob);
-    }
-    planner.reset(&prefs, 0).map_err(|e| anyhow::anyhow!(e))?;
-    let active: Vec<usize> = (0..n).collect();
-    let (mut plan_s, mut env_s) = (0.0, 0.0);
-    let start = Instant::now();
-    for step in 0..a.steps {
-        let t0 = Instant::now();
-        let actions = planner.act(&active, &obs).map_err(|e| anyhow::anyhow!(e))?;
-        plan_s += t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
-        let ended: Vec<bool> = envs
-            .par_iter_mut()
-            .zip(obs.par_chunks_exact_mut(o))
-            .zip(actions.par_chunks_exact(u))
-            .zip(rewards.par_chunks_exact_mut(n_obj))
-            .map(|(((e, ob), act), r)| e.step_into(act, ob, r).done())
-            .collect();
-        // After the last decision nothing follows: an episode that ends there (at its time
-        // limit, typically) is complete, not restarted.
-        let last = step + 1 == a.steps;
-        for (i, _) in ended.iter().enumerate().filter(|(_, d)| **d && !last) {
-            resets += 1;
-            envs[i].reset_into(stream.seed(n as u64 + resets), &mut obs[i * o..(i + 1) * o]);
-        }
-        env_s += t1.elapsed().as_secs_f64();
-        if (step + 1) % 50 == 0 {
-            let el = start.elapsed().as_secs_f64();
-            eprintln!(
-                "step {}/{} | {:.1} s | {:.0} decisions/s | ETA {:.0} s",
-                step + 1,
-                a.steps,
-                el,
-                ((step + 1) * n) as f64 / el,
-                el / (step + 1) as f64 * (a.steps - step - 1) as f64
-            );
-        }
-    }
-    let total = start.elapsed().as_secs_f64();
-    println!(
-        "full evaluation | {env_id} | {n} preferences × {} decisions | {:.1} s ({:.1} min): planning {:.1} s, environments {:.1} s | {:.0} decisions/s | {resets} episodes restarted | device {}",
-        a.steps,
-        total,
-        total / 60.0,
-        plan_s,
-        env_s,
-        (n * a.steps) as f64 / total,
-        a.device
-    );
-    Ok(())
 }
