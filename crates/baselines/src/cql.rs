@@ -392,26 +392,6 @@ fn adam_over(vs: &nn::VarStore, prefixes: &[&str], lr: f64) -> Adam {
     Adam::new(trainable_by_name(vs, prefixes), lr)
 }
 
-/// One optimiser view over several, sharing their moment tensors, for
-/// [`checkpoint::save`], which stores one optimiser's moments (variable names are unique
-/// across the groups, so [`checkpoint::restore_adam`] restores each group by name).
-fn merged_adam(groups: &[&Adam]) -> Adam {
-    let mut params = Vec::new();
-    let (mut m, mut v) = (Vec::new(), Vec::new());
-    for a in groups {
-        for (k, name) in a.names().iter().enumerate() {
-            params.push((name.clone(), a.m[k].shallow_clone()));
-            m.push(a.m[k].shallow_clone());
-            v.push(a.v[k].shallow_clone());
-        }
-    }
-    let mut all = Adam::new(params, 0.0);
-    all.m = m;
-    all.v = v;
-    all.t = groups.first().map_or(0, |a| a.t);
-    all
-}
-
 /// Weight of each transition in the critic losses: 0 for a time-out without a next state
 /// (row 1 padding and `done` 0), else 1.
 fn transition_weights(b: &Batch) -> Vec<f32> {
@@ -675,7 +655,8 @@ impl TrainStep for CqlStep<'_> {
     }
 
     fn weights(&self) -> Weights<'_> {
-        let adam = merged_adam(&[&self.opt.actor, &self.opt.critic, &self.opt.alpha]);
+        let groups = [&self.opt.actor, &self.opt.critic, &self.opt.alpha];
+        let adam = Adam::merged(&groups, self.opt.actor.t);
         Weights {
             model: &self.vs,
             ema: None,

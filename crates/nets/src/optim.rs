@@ -66,6 +66,28 @@ impl Adam {
         }
     }
 
+    /// One optimiser over the parameters of several, in the order given, sharing their
+    /// parameter and moment tensors (shallow copies), with update count `t`. A method with
+    /// several optimisers (actor and critics, or the networks of MODULI) hands this view to
+    /// the checkpoint, which stores one optimiser's moments by parameter name; the names
+    /// must be unique across `groups` so that each group's moments are restored by name.
+    /// The view is for saving: its learning rate is 0.
+    pub fn merged(groups: &[&Adam], t: i64) -> Adam {
+        let shallow = |v: &[Tensor]| v.iter().map(Tensor::shallow_clone).collect::<Vec<_>>();
+        Adam {
+            lr: 0.0,
+            weight_decay: 0.0,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            t,
+            names: groups.iter().flat_map(|a| a.names.clone()).collect(),
+            params: groups.iter().flat_map(|a| shallow(&a.params)).collect(),
+            m: groups.iter().flat_map(|a| shallow(&a.m)).collect(),
+            v: groups.iter().flat_map(|a| shallow(&a.v)).collect(),
+        }
+    }
+
     /// Parameter names, in order.
     pub fn names(&self) -> &[String] {
         &self.names
@@ -229,6 +251,33 @@ fn fused_update_plain(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k:
 mod tests {
     use super::*;
     use tch::Kind;
+
+    #[test]
+    fn a_merged_view_shares_the_groups_moments_in_order() {
+        let a = Tensor::from_slice(&[1.0f32, 2.0]).set_requires_grad(true);
+        let b = Tensor::from_slice(&[3.0f32]).set_requires_grad(true);
+        let mut adam_a = Adam::new(vec![("a".into(), a.shallow_clone())], 0.1);
+        let mut adam_b = Adam::new(vec![("b".into(), b.shallow_clone())], 0.1);
+        for (opt, p) in [(&mut adam_a, &a), (&mut adam_b, &b)] {
+            opt.zero_grad();
+            (p * p).sum(Kind::Float).backward();
+            opt.step();
+        }
+        let merged = Adam::merged(&[&adam_a, &adam_b], 7);
+        assert_eq!(merged.names(), ["a", "b"]);
+        assert_eq!(merged.t, 7);
+        assert_eq!(merged.m.len(), 2);
+        // The view's moments are the groups' tensors, not copies: a later step shows in it.
+        let before = merged.m[1].double_value(&[0]);
+        adam_b.zero_grad();
+        (&b * &b).sum(Kind::Float).backward();
+        adam_b.step();
+        assert_ne!(merged.m[1].double_value(&[0]), before);
+        assert_eq!(
+            merged.v[0].double_value(&[1]),
+            adam_a.v[0].double_value(&[1])
+        );
+    }
 
     #[test]
     fn matches_the_adam_formula_and_minimises() {

@@ -186,27 +186,6 @@ pub(super) fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Tenso
     )
 }
 
-/// One Adam holding every network's moments (shallow copies), for the checkpoint.
-pub(super) fn combined_adam(vs: &VarStore, parts: &[&Adam], t: i64) -> Adam {
-    let vars = vs.variables();
-    let names: Vec<String> = parts.iter().flat_map(|a| a.names().to_vec()).collect();
-    let params = names
-        .iter()
-        .map(|n| (n.clone(), vars[n].shallow_clone()))
-        .collect();
-    let mut all = Adam::new(params, 1.0);
-    all.m = parts
-        .iter()
-        .flat_map(|a| a.m.iter().map(Tensor::shallow_clone))
-        .collect();
-    all.v = parts
-        .iter()
-        .flat_map(|a| a.v.iter().map(Tensor::shallow_clone))
-        .collect();
-    all.t = t;
-    all
-}
-
 /// Copies every variable of `vs` from the checkpoint: the inverse dynamics from
 /// `invdyn_prefix`, the rest from `prefix` (`ema` or `model`).
 pub(super) fn load_store(
@@ -486,7 +465,7 @@ impl TrainStep for ModuliStep<'_> {
 
     fn weights(&self) -> Weights<'_> {
         let adams = [&self.adam_p, &self.adam_i, &self.adam_s];
-        let adam = combined_adam(&self.vs, &adams, self.adam_p.t);
+        let adam = Adam::merged(&adams, self.adam_p.t);
         Weights::with_ema(&self.vs, self.ema.shadow(), AdamRef::Owned(adam))
     }
 }
