@@ -55,7 +55,7 @@ use diffmorl_train::{start_run, Schedule, TrainRequest, TrainStep, Weights};
 /// Which MLP-policy baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PolicyKind {
-    /// BC without the preference: input [s].
+    /// BC without the preference: input \[s\].
     Plain,
     /// BC(P): input [s, ω].
     Bc,
