@@ -50,7 +50,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
-use diffmorl_train::{start_run, Schedule, TrainRequest, TrainStep, Weights};
+use diffmorl_train::{start_run, TrainRequest, TrainStep, Weights};
 
 /// Which MLP-policy baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -283,14 +283,7 @@ pub fn train(
     let mlp = build(&meta, kind, &vs)?;
     let mut adam = Adam::new(trainable_by_name(&vs, &[]), cfg.learning_rate);
     adam.weight_decay = cfg.weight_decay;
-    let schedule = diffmorl_train::restore(
-        previous.as_ref(),
-        run_dir,
-        &mut vs,
-        &mut [&mut adam],
-        device,
-        Schedule::new(cfg.train_steps, cfg.log_every, cfg.checkpoint_every),
-    )?;
+    let schedule = diffmorl_train::restore(previous.as_ref(), request, &mut vs, &mut [&mut adam])?;
     let mut learner = MlpPolicyStep {
         kind,
         cfg,

@@ -18,7 +18,7 @@ use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::config::Network;
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
-use diffmorl_train::{start_run, AdamRef, Schedule, TrainRequest, TrainStep, Weights};
+use diffmorl_train::{start_run, AdamRef, TrainRequest, TrainStep, Weights};
 
 pub use diffmorl_train::checkpoint::{LossLog, TrainOutcome, TrainProgress};
 
@@ -122,11 +122,9 @@ pub fn train(
     }
     let schedule = diffmorl_train::restore(
         previous.as_ref(),
-        run_dir,
+        request,
         &mut learner.vs,
         &mut [&mut learner.adam],
-        device,
-        Schedule::new(cfg.train_steps, cfg.log_every, cfg.checkpoint_every),
     )?;
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }

@@ -16,6 +16,7 @@ use tch::{Device, Tensor};
 use crate::checkpoint::{
     self, Checkpoint, CheckpointError, CheckpointParts, LossLog, TrainOutcome, TrainProgress,
 };
+use crate::run::{RunMeta, TrainRequest};
 
 /// The optimiser state a checkpoint holds: the algorithm's own Adam, or one built for the
 /// checkpoint from several (CQL(P)'s actor, critic and temperature; MODULI's phases).
@@ -163,11 +164,29 @@ pub fn fit<S: TrainStep, M: Serialize>(
 }
 
 /// The resume head: loads `previous`'s live weights into `vs` and its moments into each
-/// of `adams`, and returns `schedule` starting at its step with its loss history
-/// (`schedule` unchanged for a new run). Methods with an average load it
-/// (`previous.load_into("ema", …)`) before this call, since the average is built from the
-/// store's weights.
-pub fn restore<M>(
+/// of `adams`, and returns the run's schedule ([`RunMeta::schedule`] of the request's
+/// configuration) starting at the checkpoint's step with its loss history (from step 0
+/// for a new run). Methods with an average load it (`previous.load_into("ema", …)`)
+/// before this call, since the average is built from the store's weights.
+pub fn restore<M: RunMeta>(
+    previous: Option<&Checkpoint<M>>,
+    request: &TrainRequest<'_, M::Config>,
+    vs: &mut VarStore,
+    adams: &mut [&mut Adam],
+) -> Result<Schedule, CheckpointError> {
+    let schedule = M::schedule(request.config);
+    restore_from(
+        previous,
+        request.run_dir,
+        vs,
+        adams,
+        request.device,
+        schedule,
+    )
+}
+
+/// [`restore`] with the schedule given.
+fn restore_from<M>(
     previous: Option<&Checkpoint<M>>,
     run_dir: &Path,
     vs: &mut VarStore,
@@ -192,7 +211,7 @@ pub fn restore<M>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tch::Kind;
+    use tch::{Device, Kind};
 
     /// Fits w to 3 by gradient descent on (w − 3)²; `poison` makes one step's loss NaN.
     struct Quadratic {
@@ -262,7 +281,7 @@ mod tests {
         fit(&mut first, &meta, &two, schedule(6), &mut |_| {}).unwrap();
         let ckpt: Checkpoint<serde_json::Value> = Checkpoint::load(&two).unwrap();
         let mut resumed = Quadratic::new(None);
-        let rest_schedule = restore(
+        let rest_schedule = restore_from(
             Some(&ckpt),
             &two,
             &mut resumed.vs,

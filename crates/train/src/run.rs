@@ -125,6 +125,9 @@ pub trait RunMeta: Clone + Serialize + DeserializeOwned {
     /// `saved` with the keys that a resumed run may change taken from `requested`
     /// (`train_steps` for every method). `--resume` refuses any other difference.
     fn resumable(saved: &Self::Config, requested: &Self::Config) -> Self::Config;
+    /// The steps of a run of `config` and how often it logs and checkpoints (starting at
+    /// step 0; [`restore`](crate::restore) moves the start of a resumed run).
+    fn schedule(config: &Self::Config) -> crate::Schedule;
     /// Checks of `--resume` beyond the configuration and the data (none by default).
     fn check_resume(
         _previous: &Checkpoint<Self>,
@@ -135,8 +138,9 @@ pub trait RunMeta: Clone + Serialize + DeserializeOwned {
 }
 
 /// Implements [`RunMeta`] for a metadata struct with the fields `algo: String`,
-/// `config` (of a configuration type with `train_steps` and `state_scaling` fields) and `data:
-/// TrainingData`, where `train_steps` is the only key a resumed run may change:
+/// `config` (of a configuration type with `train_steps`, `log_every`, `checkpoint_every` and
+/// `state_scaling` fields) and `data: TrainingData`, where a run is `train_steps` long and
+/// `train_steps` is the only key a resumed run may change:
 /// `run_meta!(CqlMeta, CqlConfig);`. A method with more to check implements the trait
 /// itself.
 #[macro_export]
@@ -163,6 +167,13 @@ macro_rules! run_meta {
                 let mut same = saved.clone();
                 same.train_steps = requested.train_steps;
                 same
+            }
+            fn schedule(config: &$config) -> $crate::Schedule {
+                $crate::Schedule::new(
+                    config.train_steps,
+                    config.log_every,
+                    config.checkpoint_every,
+                )
             }
         }
     };

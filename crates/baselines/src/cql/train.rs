@@ -9,7 +9,7 @@ use diffmorl_diffusion::NoiseRng;
 use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_nets::Mlp;
 use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
-use diffmorl_train::{start_run, AdamRef, Schedule, TrainRequest, TrainStep, Weights};
+use diffmorl_train::{start_run, AdamRef, TrainRequest, TrainStep, Weights};
 use tch::{nn, Device, Kind, Tensor};
 
 use super::network::{build_nets, data_log_prob, q_value, sample_policy, Nets};
@@ -229,14 +229,8 @@ pub fn train(
         critic: adam_over(&vs, &["q1.", "q2."], cfg.critic_lr),
         alpha: adam_over(&vs, &["log_alpha"], cfg.policy_lr),
     };
-    let schedule = diffmorl_train::restore(
-        previous.as_ref(),
-        run_dir,
-        &mut vs,
-        &mut [&mut opt.actor, &mut opt.critic, &mut opt.alpha],
-        device,
-        Schedule::new(cfg.train_steps, cfg.log_every, cfg.checkpoint_every),
-    )?;
+    let adams: &mut [&mut Adam] = &mut [&mut opt.actor, &mut opt.critic, &mut opt.alpha];
+    let schedule = diffmorl_train::restore(previous.as_ref(), request, &mut vs, adams)?;
     let mut learner = CqlStep {
         cfg,
         sampler,

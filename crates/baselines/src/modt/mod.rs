@@ -134,7 +134,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::BaselineError;
 use diffmorl_core::config::RunConfig;
-use diffmorl_train::{start_run, Schedule, TrainRequest, TrainStep, Weights};
+use diffmorl_train::{start_run, TrainRequest, TrainStep, Weights};
 
 /// The `--algo` name and checkpoint `algo` of this baseline.
 pub const ALGO: &str = "modt";

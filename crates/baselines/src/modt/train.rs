@@ -75,14 +75,7 @@ pub fn train(
     let params: Vec<Tensor> = named.iter().map(|(_, t)| t.shallow_clone()).collect();
     let mut adam = Adam::new(named, cfg.learning_rate);
     adam.weight_decay = cfg.weight_decay;
-    let schedule = diffmorl_train::restore(
-        previous.as_ref(),
-        run_dir,
-        &mut vs,
-        &mut [&mut adam],
-        device,
-        Schedule::new(cfg.train_steps, cfg.log_every, cfg.checkpoint_every),
-    )?;
+    let schedule = diffmorl_train::restore(previous.as_ref(), request, &mut vs, &mut [&mut adam])?;
     let mut learner = ModtStep {
         cfg,
         sampler,

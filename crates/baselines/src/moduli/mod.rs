@@ -433,6 +433,14 @@ impl diffmorl_train::RunMeta for ModuliMeta {
         }
         same
     }
+    /// The base phase (planner and inverse dynamics), then the slider phase.
+    fn schedule(config: &ModuliConfig) -> diffmorl_train::Schedule {
+        diffmorl_train::Schedule::new(
+            config.train_steps + config.slider.steps,
+            config.log_every,
+            config.checkpoint_every,
+        )
+    }
     /// The slider trains after the base phase, so once it has started (or the base phase
     /// has passed the new `train_steps`) the base phase can no longer change length.
     fn check_resume(

@@ -339,7 +339,6 @@ pub fn train(
             .to_kind(Kind::Float)
             .to_device(device),
     );
-    let total = cfg.train_steps + meta.config.slider.steps;
     let mut learner = ModuliStep {
         cfg,
         labelled,
@@ -357,7 +356,7 @@ pub fn train(
     let schedule = Schedule {
         start,
         history,
-        ..Schedule::new(total, cfg.log_every, cfg.checkpoint_every)
+        ..<ModuliMeta as diffmorl_train::RunMeta>::schedule(&meta.config)
     };
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }
