@@ -38,10 +38,12 @@ impl Condition {
 }
 
 /// Turns a batch's [`Condition`] into one embedding row per sample, for backbones that
-/// take the condition as a vector added to the diffusion-step embedding (the DiT). Each
-/// method brings its own: DiffMORL's independent preference and return encoders
-/// ([`crate::dit::PreferenceReturnEncoder`]), MODULI's MLP on [ω, value]. The temporal
-/// U-Net keeps its encoders inside its residual blocks (paper Fig. 7).
+/// take the condition as a vector joined to the diffusion-step embedding (the DiT and the
+/// temporal U-Net). Each method brings its own: DiffMORL's independent preference and
+/// return encoders ([`crate::UnetCondition`] in the U-Net, paper Fig. 7;
+/// [`crate::dit::PreferenceReturnEncoder`] in the DiT), MODULI's MLP on \[ω, value\]. Any
+/// encoder plugs into either backbone ([`crate::TemporalUnet::with_condition`],
+/// [`crate::dit::ConditionedDit`]).
 pub trait ConditionEncoder {
     /// Width of the embedding.
     fn dim(&self) -> i64;

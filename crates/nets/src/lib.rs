@@ -60,7 +60,7 @@ pub mod unet;
 pub use condition::{Condition, ConditionEncoder, Denoiser};
 pub use error::NetError;
 pub use mlp::{Activation, Mlp, MlpConfig};
-pub use unet::{ConditionMode, TemporalUnet, UnetConfig};
+pub use unet::{ConditionMode, TemporalUnet, UnetCondition, UnetConfig};
 
 /// Number of scalar trainable parameters in a var store (what papers call the parameter count).
 pub fn num_parameters(vs: &tch::nn::VarStore) -> i64 {

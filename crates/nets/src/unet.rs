@@ -56,7 +56,7 @@ use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
 use crate::activation::mish_owned;
-use crate::condition::{Condition, Denoiser};
+use crate::condition::{Condition, ConditionEncoder, Denoiser};
 use crate::error::NetError;
 use crate::layers;
 
@@ -262,6 +262,11 @@ impl Mlp2 {
     fn forward(&self, x: &Tensor) -> Tensor {
         mish_owned(x.apply(&self.lin0)).apply(&self.lin1)
     }
+
+    /// The dtype of the weights (inputs are converted to it).
+    fn kind(&self) -> Kind {
+        self.lin0.ws.kind()
+    }
 }
 
 /// Conv1d (stride 1, padding k/2) → GroupNorm → Mish.
@@ -357,15 +362,88 @@ struct UpLevel {
     upsample: nn::ConvTranspose1D,
 }
 
-/// The temporal U-Net noise predictor; see the [module docs](self) for the architecture and the
-/// variable names.
+/// DiffMORL's condition encoders inside the U-Net (paper Fig. 7): the independent
+/// preference encoder ([`ConditionMode::Ipe`] only) and the return encoder with its learned
+/// null embedding ([`UnetConfig::return_condition`] only), each an MLP of width `dim`. Their
+/// embeddings are concatenated ([preference, return]); the U-Net puts its diffusion-step
+/// embedding in front and mixes all of them with `cond_mlp`. Variables `pref_enc.*`,
+/// `ret_enc.*` and `ret_null`, directly under the U-Net's path.
 #[derive(Debug)]
-pub struct TemporalUnet {
+pub struct UnetCondition {
+    preference: Option<Mlp2>,
+    ret: Option<(Mlp2, Tensor)>,
+    dim: i64,
+}
+
+impl UnetCondition {
+    /// The encoders `cfg` asks for, under `vs`.
+    pub fn new(vs: &nn::Path, cfg: &UnetConfig) -> Self {
+        let (dim, n_obj) = (cfg.dim as i64, cfg.n_objectives as i64);
+        let preference = (cfg.condition_mode == ConditionMode::Ipe)
+            .then(|| Mlp2::new(vs / "pref_enc", n_obj, dim, dim));
+        let ret = cfg.return_condition.then(|| {
+            // Starts at zero, i.e. exactly DD's "zeroed return embedding"; training then moves
+            // it (see `return_embedding` for why it is learned).
+            let null = vs.var("ret_null", &[dim], nn::Init::Const(0.0));
+            (Mlp2::new(vs / "ret_enc", n_obj, dim, dim), null)
+        });
+        let parts = usize::from(preference.is_some()) + usize::from(ret.is_some());
+        Self {
+            preference,
+            ret,
+            dim: parts as i64 * dim,
+        }
+    }
+
+    /// Return embedding with classifier-free "blocking": rows with `return_mask` 0 get `ret_null`.
+    ///
+    /// The null is a learned vector rather than DD's zero: the return encoder ends in a biased
+    /// Linear, so zero is an ordinary point of its output space that some real return may map
+    /// near, and the network could not tell "no return condition" from that return. A learned
+    /// vector is trained only by the blocked rows and settles wherever the unconditional
+    /// prediction is best served. Rows are selected with `where` rather than multiplied by the
+    /// mask, so a blocked row's output does not depend on its `weighted_return` at all (even NaN
+    /// placeholders are harmless).
+    fn return_embedding(&self, cond: &Condition) -> Option<Tensor> {
+        let (enc, null) = self.ret.as_ref()?;
+        let r = enc.forward(&cond.weighted_return.to_kind(enc.kind()));
+        let keep = cond.return_mask.gt(0.5).unsqueeze(1);
+        Some(r.where_self(&keep, &null.unsqueeze(0)))
+    }
+}
+
+impl ConditionEncoder for UnetCondition {
+    fn dim(&self) -> i64 {
+        self.dim
+    }
+
+    fn embed(&self, cond: &Condition) -> Tensor {
+        let mut parts = Vec::with_capacity(2);
+        if let Some(enc) = &self.preference {
+            parts.push(enc.forward(&cond.preference.to_kind(enc.kind())));
+        }
+        if let Some(ret) = self.return_embedding(cond) {
+            parts.push(ret);
+        }
+        match parts.len() {
+            0 => Tensor::zeros(
+                [cond.batch_size(), 0],
+                (Kind::Float, cond.preference.device()),
+            ),
+            1 => parts.pop().expect("one part"),
+            _ => Tensor::cat(&parts, 1),
+        }
+    }
+}
+
+/// The temporal U-Net noise predictor; see the [module docs](self) for the architecture and the
+/// variable names. The condition encoder `E` embeds ω and the return ([`UnetCondition`],
+/// DiffMORL's, unless built [`with_condition`](TemporalUnet::with_condition)).
+#[derive(Debug)]
+pub struct TemporalUnet<E = UnetCondition> {
     cfg: UnetConfig,
     time_mlp: Mlp2,
-    pref_enc: Option<Mlp2>,
-    ret_enc: Option<Mlp2>,
-    ret_null: Option<Tensor>,
+    condition: E,
     cond_mlp: Mlp2,
     down: Vec<DownLevel>,
     mid: [ResBlock; 2],
@@ -377,27 +455,45 @@ pub struct TemporalUnet {
 impl TemporalUnet {
     /// Validates `cfg` and creates the network's variables under `vs`, initialised like PyTorch's
     /// defaults (U(±1/√fan_in) for weights and biases) from libtorch's global generator, so
-    /// `tch::manual_seed` fixes the initialisation.
+    /// `tch::manual_seed` fixes the initialisation. The condition encoder is DiffMORL's
+    /// ([`UnetCondition`]).
     pub fn new(vs: &nn::Path, cfg: &UnetConfig) -> Result<Self, NetError> {
         cfg.validate()?;
+        // The step embedding's variables come first, then the condition's, as they always
+        // have: the order fixes the initialisation drawn from the global generator.
+        let time_mlp = Self::time_mlp(vs, cfg);
+        let condition = UnetCondition::new(vs, cfg);
+        Self::build(vs, cfg, time_mlp, condition)
+    }
+}
+
+impl<E: ConditionEncoder> TemporalUnet<E> {
+    /// The U-Net of `cfg` under another method's condition encoder (built by the caller; its
+    /// embedding joins the diffusion-step embedding in front of `cond_mlp`).
+    /// `cfg.condition_mode` still decides whether ω is concatenated to the input channels;
+    /// `cfg.return_condition` has no effect.
+    pub fn with_condition(vs: &nn::Path, cfg: &UnetConfig, condition: E) -> Result<Self, NetError> {
+        cfg.validate()?;
+        let time_mlp = Self::time_mlp(vs, cfg);
+        Self::build(vs, cfg, time_mlp, condition)
+    }
+
+    fn time_mlp(vs: &nn::Path, cfg: &UnetConfig) -> Mlp2 {
+        let dim = cfg.dim as i64;
+        Mlp2::new(vs / "time_mlp", dim, 4 * dim, dim)
+    }
+
+    fn build(
+        vs: &nn::Path,
+        cfg: &UnetConfig,
+        time_mlp: Mlp2,
+        condition: E,
+    ) -> Result<Self, NetError> {
         let i = |v: usize| v as i64;
         let dim = i(cfg.dim);
         let k = i(cfg.kernel_size);
         let g = i(cfg.norm_groups);
-        let embed = i(cfg.embed_dim());
-        let n_obj = i(cfg.n_objectives);
-
-        let time_mlp = Mlp2::new(vs / "time_mlp", dim, 4 * dim, dim);
-        let pref_enc = (cfg.condition_mode == ConditionMode::Ipe)
-            .then(|| Mlp2::new(vs / "pref_enc", n_obj, dim, dim));
-        let (ret_enc, ret_null) = if cfg.return_condition {
-            // Starts at zero, i.e. exactly DD's "zeroed return embedding"; training then moves it
-            // (see `return_embedding` for why it is learned).
-            let null = vs.var("ret_null", &[dim], nn::Init::Const(0.0));
-            (Some(Mlp2::new(vs / "ret_enc", n_obj, dim, dim)), Some(null))
-        } else {
-            (None, None)
-        };
+        let embed = dim + condition.dim();
         let cond_mlp = Mlp2::new(vs / "cond_mlp", embed, 4 * dim, embed);
 
         let mut dims = vec![i(cfg.input_channels())];
@@ -447,9 +543,7 @@ impl TemporalUnet {
         Ok(Self {
             cfg: cfg.clone(),
             time_mlp,
-            pref_enc,
-            ret_enc,
-            ret_null,
+            condition,
             cond_mlp,
             down,
             mid,
@@ -457,6 +551,11 @@ impl TemporalUnet {
             final_block,
             final_conv,
         })
+    }
+
+    /// The condition encoder.
+    pub fn condition(&self) -> &E {
+        &self.condition
     }
 
     /// The config this network was built from.
@@ -576,40 +675,23 @@ impl TemporalUnet {
         out.permute([0, 2, 1]).contiguous()
     }
 
-    /// The joint condition embedding `[B, embed_dim]` (before the blocks' Mish + Linear).
+    /// The joint condition embedding `[B, dim + condition.dim()]` (before the blocks' Mish +
+    /// Linear): the diffusion-step embedding and the condition encoder's, mixed by `cond_mlp`.
     pub fn embedding(&self, t: &Tensor, cond: &Condition) -> Tensor {
         let kind = self.final_conv.ws.kind();
-        let mut parts =
-            vec![self
-                .time_mlp
-                .forward(&sinusoidal_embedding(t, self.cfg.dim as i64, kind))];
-        if let Some(enc) = &self.pref_enc {
-            parts.push(enc.forward(&cond.preference.to_kind(kind)));
-        }
-        if let Some(ret) = self.return_embedding(cond, kind) {
-            parts.push(ret);
-        }
-        self.cond_mlp.forward(&Tensor::cat(&parts, 1))
-    }
-
-    /// Return embedding with classifier-free "blocking": rows with `return_mask` 0 get `ret_null`.
-    ///
-    /// The null is a learned vector rather than DD's zero: the return encoder ends in a biased
-    /// Linear, so zero is an ordinary point of its output space that some real return may map
-    /// near, and the network could not tell "no return condition" from that return. A learned
-    /// vector is trained only by the blocked rows and settles wherever the unconditional
-    /// prediction is best served. Rows are selected with `where` rather than multiplied by the
-    /// mask, so a blocked row's output does not depend on its `weighted_return` at all (even NaN
-    /// placeholders are harmless).
-    fn return_embedding(&self, cond: &Condition, kind: Kind) -> Option<Tensor> {
-        let (enc, null) = (self.ret_enc.as_ref()?, self.ret_null.as_ref()?);
-        let r = enc.forward(&cond.weighted_return.to_kind(kind));
-        let keep = cond.return_mask.gt(0.5).unsqueeze(1);
-        Some(r.where_self(&keep, &null.unsqueeze(0)))
+        let step = self
+            .time_mlp
+            .forward(&sinusoidal_embedding(t, self.cfg.dim as i64, kind));
+        let joint = if self.condition.dim() == 0 {
+            step
+        } else {
+            Tensor::cat(&[step, self.condition.embed(cond)], 1)
+        };
+        self.cond_mlp.forward(&joint)
     }
 }
 
-impl Denoiser for TemporalUnet {
+impl<E: ConditionEncoder> Denoiser for TemporalUnet<E> {
     /// The U-Net has no dropout or batch statistics, so `train` has no effect.
     ///
     /// # Panics

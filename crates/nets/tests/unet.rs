@@ -590,3 +590,50 @@ fn crate_doc_example() {
     let eps = net.denoise(&x_t, &t, &cond, false);
     assert_eq!(eps.size(), [4, 32, 23]);
 }
+
+/// The U-Net under another method's condition encoder (here the DiT's independent
+/// preference and return encoders): the embedding width follows the encoder, the variables
+/// are the encoder's, and ω still changes the output.
+#[test]
+fn another_condition_encoder_plugs_into_the_unet() {
+    use diffmorl_nets::dit::PreferenceReturnEncoder;
+    use diffmorl_nets::ConditionEncoder;
+    let _g = rng_lock();
+    tch::manual_seed(3);
+    let cfg = UnetConfig::default();
+    let vs = nn::VarStore::new(Device::Cpu);
+    let enc = PreferenceReturnEncoder::new(&(vs.root() / "condition"), 2, 16);
+    let net = TemporalUnet::with_condition(&vs.root(), &cfg, enc).unwrap();
+    assert_eq!(net.condition().dim(), 16);
+    let names: Vec<String> = vs.variables().into_keys().collect();
+    assert!(names.iter().any(|n| n.starts_with("condition.preference")));
+    assert!(!names
+        .iter()
+        .any(|n| n.starts_with("pref_enc") || n == "ret_null"));
+    let (x, t, cond) = inputs(&cfg, 4);
+    let out = net.denoise(&x, &t, &cond, false);
+    assert_eq!(out.size(), x.size());
+    assert_eq!(net.embedding(&t, &cond).size(), [4, cfg.dim as i64 + 16]);
+    let other = Condition {
+        preference: cond.preference.flip([1]),
+        ..cond.shallow_clone()
+    };
+    assert!(max_abs_diff(&out, &net.denoise(&x, &t, &other, false)) > 1e-6);
+}
+
+/// DiffMORL's own encoder has the width the configuration says (one `dim` per embedding
+/// besides the step's).
+#[test]
+fn the_default_condition_has_the_configured_width() {
+    use diffmorl_nets::ConditionEncoder;
+    let _g = rng_lock();
+    for cfg in [UnetConfig::default(), pc()] {
+        let (_vs, net) = build(&cfg);
+        assert_eq!(
+            net.condition().dim() as usize + cfg.dim,
+            cfg.embed_dim(),
+            "{:?}",
+            cfg.condition_mode
+        );
+    }
+}
