@@ -1335,3 +1335,88 @@ fn output_into_a_closed_pipe_ends_without_a_panic() {
     assert!(!err.contains("panicked"), "{err}");
     assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
 }
+
+/// `eval --reference` takes only a dataset of the run's task: another task's data with as
+/// many objectives (and, for MO-PointMass, other state dimensions) is refused with one line
+/// before anything is evaluated, and no results are written.
+#[test]
+fn an_rm_reference_of_another_task_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("lqr.safetensors");
+    let run_dir = dir.path().join("run");
+    collect_data("MO-LQR-2obj", 6, 0, &data);
+    train_tiny(
+        "MO-LQR-2obj",
+        data.to_str().unwrap(),
+        "bc",
+        run_dir.to_str().unwrap(),
+    );
+    for other in ["MO-PointMass", "MO-Grid"] {
+        let foreign = dir.path().join(format!("{other}.safetensors"));
+        collect_data(other, 4, 0, &foreign);
+        let out = dir.path().join(format!("eval-{other}"));
+        fails(
+            &[
+                "eval",
+                "--run",
+                run_dir.to_str().unwrap(),
+                "--prefs",
+                "3",
+                "--reference",
+                foreign.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &["--reference", other, "not on MO-LQR-2obj"],
+        );
+        assert!(!out.join("results.json").exists());
+    }
+    // The run's own task is accepted.
+    ok(&[
+        "eval",
+        "--run",
+        run_dir.to_str().unwrap(),
+        "--prefs",
+        "3",
+        "--reference",
+        data.to_str().unwrap(),
+        "--out",
+        dir.path().join("eval-own").to_str().unwrap(),
+    ]);
+}
+
+/// A native dataset labelled with a task whose shapes it does not have is refused where it
+/// is loaded (train, dataset stats), naming the file, the field and both values, instead of
+/// training and failing only at evaluation.
+#[test]
+fn a_dataset_labelled_with_the_wrong_task_is_refused_at_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let three = dir.path().join("three.safetensors");
+    collect_data("MO-LQR-3obj", 4, 0, &three);
+    let mut d = diffmorl_data::load(&three).unwrap();
+    d.meta_mut().env_id = Some("MO-LQR-2obj".into());
+    let bad = dir.path().join("bad.safetensors");
+    diffmorl_data::native::write(&d, &bad, diffmorl_core::OverwritePolicy::Refuse).unwrap();
+    let needles = [
+        "bad.safetensors",
+        "labelled MO-LQR-2obj",
+        "obs_dim is 3, but MO-LQR-2obj has 2",
+    ];
+    fails(&["dataset", "stats", bad.to_str().unwrap()], &needles);
+    let run_dir = dir.path().join("run");
+    fails(
+        &[
+            "train",
+            "--env",
+            "MO-LQR-2obj",
+            "--dataset",
+            bad.to_str().unwrap(),
+            "--algo",
+            "bc",
+            "--out",
+            run_dir.to_str().unwrap(),
+        ],
+        &needles,
+    );
+    assert!(!run_dir.join("checkpoint.safetensors").exists());
+}

@@ -45,6 +45,30 @@ impl DatasetMeta {
             lacking: LackingRegion::default(),
         }
     }
+
+    /// Checks the dimensions (and the objective names, when the dataset records them)
+    /// against the task `spec`; the message names the field, the dataset's value and the
+    /// task's. The environment id is the caller's to compare.
+    pub fn check_fits(&self, spec: &diffmorl_envs::EnvSpec) -> Result<(), String> {
+        for (field, have, want) in [
+            ("obs_dim", self.obs_dim, spec.obs_dim),
+            ("act_dim", self.act_dim, spec.act_dim),
+            ("n_objectives", self.n_objectives, spec.n_objectives),
+        ] {
+            if have != want {
+                return Err(format!("{field} is {have}, but {} has {want}", spec.id));
+            }
+        }
+        if !self.objective_names.is_empty() && self.objective_names != spec.objective_names {
+            return Err(format!(
+                "objective_names are [{}], but {} has [{}]",
+                self.objective_names.join(", "),
+                spec.id,
+                spec.objective_names.join(", ")
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// A set of trajectories with one preference each.

@@ -66,10 +66,24 @@ impl Format {
 
 /// Loads a dataset in the format given by the extension of `path`.
 pub fn load(path: &Path) -> Result<Dataset, DataError> {
-    match Format::from_path(path)? {
+    let dataset = match Format::from_path(path)? {
         Format::Native => native::read(path),
         Format::D4morlPickle => d4morl::read(path),
+    }?;
+    // A dataset labelled with a registered task must have that task's shapes: a
+    // mislabelled file would otherwise train and fail (or mislead) only at evaluation.
+    if let Some(id) = &dataset.meta().env_id {
+        if let Ok(env) = diffmorl_envs::make_env(id) {
+            dataset
+                .meta()
+                .check_fits(env.spec())
+                .map_err(|message| DataError::Format {
+                    path: path.to_path_buf(),
+                    message: format!("labelled {id}, but {message}"),
+                })?;
+        }
     }
+    Ok(dataset)
 }
 
 /// Saves a dataset atomically in the format given by the extension of `path`.

@@ -112,6 +112,23 @@ impl EvalSetup {
         name: &str,
         reference: &diffmorl_data::Dataset,
     ) -> Result<Self, EvalError> {
+        if let Some(id) = &reference.meta().env_id {
+            if *id != self.env_id {
+                return Err(EvalError::Invalid(format!(
+                    "RM reference {name} was collected on {id}, not on the task {}",
+                    self.env_id
+                )));
+            }
+        }
+        let names = &reference.meta().objective_names;
+        if !names.is_empty() && *names != self.objective_names {
+            return Err(EvalError::Invalid(format!(
+                "RM reference {name} has objectives [{}], the task {} has [{}]",
+                names.join(", "),
+                self.env_id,
+                self.objective_names.join(", ")
+            )));
+        }
         let (got, want) = (reference.meta().n_objectives, self.objective_names.len());
         if got != want {
             return Err(EvalError::Invalid(format!(

@@ -53,7 +53,7 @@ pub fn load_dataset(env_id: &str, path: &Path) -> Result<Dataset, ExperimentErro
     match dataset.meta().env_id.clone() {
         Some(id) if id != env_id => {
             return Err(ExperimentError::Invalid(format!(
-                "--env {env_id} but {} was collected on {id}",
+                "{} was collected on {id}, not on {env_id}",
                 path.display()
             )))
         }
@@ -61,19 +61,10 @@ pub fn load_dataset(env_id: &str, path: &Path) -> Result<Dataset, ExperimentErro
         None => {
             let env = diffmorl_envs::make_env(env_id)?;
             let s = env.spec();
-            let m = dataset.meta();
-            if (s.obs_dim, s.act_dim, s.n_objectives) != (m.obs_dim, m.act_dim, m.n_objectives) {
-                return Err(ExperimentError::Invalid(format!(
-                    "{} has (obs {}, act {}, objectives {}) but {env_id} has ({}, {}, {})",
-                    path.display(),
-                    m.obs_dim,
-                    m.act_dim,
-                    m.n_objectives,
-                    s.obs_dim,
-                    s.act_dim,
-                    s.n_objectives
-                )));
-            }
+            dataset
+                .meta()
+                .check_fits(s)
+                .map_err(|m| ExperimentError::Invalid(format!("{}: {m}", path.display())))?;
             dataset.meta_mut().env_id = Some(env_id.to_string());
             dataset.meta_mut().objective_names = s.objective_names.clone();
         }
@@ -233,7 +224,11 @@ pub fn evaluate(
         setup.hv_reference = r.clone();
     }
     if let Some(p) = &spec.reference {
-        setup = setup.with_rm_reference(&p.display().to_string(), &diffmorl_data::load(p)?)?;
+        // The reference must be a dataset of the run's task: another task's data with as
+        // many objectives would give a Return Mismatch that means nothing.
+        let reference = load_dataset(&meta.env_id, p)
+            .map_err(|e| ExperimentError::Invalid(format!("--reference: {e}")))?;
+        setup = setup.with_rm_reference(&p.display().to_string(), &reference)?;
     }
     setup.settings = serde_json::json!({
         "run": run.display().to_string(),
