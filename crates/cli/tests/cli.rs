@@ -1420,3 +1420,58 @@ fn a_dataset_labelled_with_the_wrong_task_is_refused_at_load() {
     );
     assert!(!run_dir.join("checkpoint.safetensors").exists());
 }
+
+/// A finished cell whose dataset recipe changed (the behaviour noise here) is `changed`,
+/// not `finished`: `experiment run` refuses before it rewrites `experiment.json`, and the
+/// finished results stay as they were.
+#[test]
+fn a_changed_dataset_recipe_is_refused_not_reported_as_finished() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let out = p("out");
+    let write = |name: &str, text: String| std::fs::write(dir.path().join(name), text).unwrap();
+    write("a.toml", TINY_DIFFMORL_EXPERIMENT.to_string());
+    ok(&["experiment", "run", &p("a.toml"), "--out", &out]);
+    let recorded = std::fs::read(dir.path().join("out/experiment.json")).unwrap();
+    let cell = dir.path().join("out/cells/lqr/diffmorl/seed-1/cell.json");
+    let finished = std::fs::read(&cell).unwrap();
+    assert!(
+        json(&String::from_utf8(finished.clone()).unwrap())["dataset"]["source"]["noise"] == 0.1
+    );
+    write(
+        "b.toml",
+        TINY_DIFFMORL_EXPERIMENT.replace("noise = 0.1", "noise = 0.5"),
+    );
+    let list = ok(&["experiment", "list", &p("b.toml"), "--out", &out]);
+    assert!(
+        list.contains("changed") && list.contains("source.noise: 0.1 then, 0.5 now"),
+        "{list}"
+    );
+    let refused = run(&["experiment", "run", &p("b.toml"), "--out", &out]);
+    let stderr = String::from_utf8_lossy(&refused.stderr).to_string();
+    assert!(!refused.status.success(), "{stderr}");
+    let error: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("error: "))
+        .collect();
+    assert_eq!(error.len(), 1, "{stderr}");
+    assert!(
+        error[0].contains("dataset 'lqr' changed")
+            && error[0].contains("source.noise: 0.1 then, 0.5 now"),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read(dir.path().join("out/experiment.json")).unwrap(),
+        recorded
+    );
+    assert_eq!(std::fs::read(&cell).unwrap(), finished);
+    // A cell finished before cells recorded their dataset is judged by the prepared data's
+    // record.
+    let mut old: serde_json::Value = serde_json::from_slice(&finished).unwrap();
+    old.as_object_mut().unwrap().remove("dataset");
+    std::fs::write(&cell, serde_json::to_vec_pretty(&old).unwrap()).unwrap();
+    let list = ok(&["experiment", "list", &p("b.toml"), "--out", &out]);
+    assert!(list.contains("source.noise: 0.1 then, 0.5 now"), "{list}");
+    let list = ok(&["experiment", "list", &p("a.toml"), "--out", &out]);
+    assert!(list.contains("finished"), "{list}");
+}

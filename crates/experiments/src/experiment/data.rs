@@ -12,6 +12,79 @@ pub struct PreparedData {
     pub complete: Option<PathBuf>,
 }
 
+/// The specification recorded with dataset `name`'s prepared data (`out/data/<name>.json`),
+/// if it has been prepared.
+pub(super) fn recorded_spec(
+    name: &str,
+    out: &Path,
+) -> Result<Option<serde_json::Value>, ExperimentError> {
+    let record = out.join("data").join(format!("{name}.json"));
+    match std::fs::read(&record) {
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .map(Some)
+            .map_err(|e| ExperimentError::file(&record, e)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(ExperimentError::io(&record)(e)),
+    }
+}
+
+/// The keys in which two dataset specifications differ, as `key: A then, B now` (nested
+/// keys joined with dots); empty when they are the same.
+pub(super) fn spec_differences(then: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {
+    fn walk(
+        path: &str,
+        a: Option<&serde_json::Value>,
+        b: Option<&serde_json::Value>,
+        out: &mut Vec<String>,
+    ) {
+        use serde_json::Value::Object;
+        match (a, b) {
+            (Some(Object(x)), Some(Object(y))) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                for k in keys {
+                    let p = if path.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{path}.{k}")
+                    };
+                    walk(&p, x.get(k), y.get(k), out);
+                }
+            }
+            (a, b) if a != b => {
+                let show = |v: Option<&serde_json::Value>| {
+                    v.map_or("(unset)".to_string(), |v| v.to_string())
+                };
+                out.push(format!("{path}: {} then, {} now", show(a), show(b)));
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk("", Some(then), Some(now), &mut out);
+    out
+}
+
+/// Refuses dataset `spec` when `out/data` holds data made from another specification of
+/// the same name (the cells trained on it answer that other question).
+pub fn check_recorded_spec(spec: &DatasetSpec, out: &Path) -> Result<(), ExperimentError> {
+    let Some(had) = recorded_spec(&spec.name, out)? else {
+        return Ok(());
+    };
+    let now = serde_json::to_value(spec).expect("plain data");
+    let differences = spec_differences(&had, &now);
+    if differences.is_empty() {
+        return Ok(());
+    }
+    let record = out.join("data").join(format!("{}.json", spec.name));
+    Err(ExperimentError::Invalid(format!(
+        "dataset '{}' changed since its data was made ({}); its cells were trained on the \
+         old data. Use a new output folder, or remove {} with its data and the cells on it",
+        spec.name,
+        differences.join("; "),
+        record.display()
+    )))
+}
+
 /// Makes (or finds) the files of dataset `spec` under `out/data`. A dataset already there
 /// is reused only if it was made from the same specification (`<name>.json` records it).
 pub fn prepare_dataset(
@@ -30,15 +103,7 @@ pub fn prepare_dataset(
         complete: spec.incomplete.as_ref().map(|_| complete_path.clone()),
     };
     if record.exists() {
-        let had = std::fs::read_to_string(&record).map_err(ExperimentError::io(&record))?;
-        if had != want {
-            return Err(ExperimentError::Invalid(format!(
-                "{} records a different specification of dataset '{}'; remove {} (and its data) or rename the dataset",
-                record.display(),
-                spec.name,
-                record.display()
-            )));
-        }
+        check_recorded_spec(spec, out)?;
         if train_path.exists() && prepared.complete.as_ref().is_none_or(|p| p.exists()) {
             return Ok(prepared);
         }

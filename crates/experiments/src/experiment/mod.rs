@@ -352,6 +352,29 @@ impl ExperimentConfig {
                 CellState::Pending
             });
         }
+        // The data first: a cell trained on another recipe of its dataset answers another
+        // question, whatever its configuration.
+        let cell_json = dir.join("cell.json");
+        let record: serde_json::Value = std::fs::read(&cell_json)
+            .map_err(ExperimentError::io(&cell_json))
+            .and_then(|b| {
+                serde_json::from_slice(&b).map_err(|e| ExperimentError::file(&cell_json, e))
+            })?;
+        let trained_on = match record.get("dataset") {
+            Some(spec) => Some(spec.clone()),
+            None => data::recorded_spec(&cell.dataset, out)?,
+        };
+        if let Some(then) = trained_on {
+            let now = serde_json::to_value(self.dataset(&cell.dataset)).expect("plain data");
+            let differences = data::spec_differences(&then, &now);
+            if !differences.is_empty() {
+                return Ok(CellState::Changed(format!(
+                    "dataset '{}': {}",
+                    cell.dataset,
+                    differences.join("; ")
+                )));
+            }
+        }
         let recorded_path = dir.join("run/config.json");
         let recorded: serde_json::Value = match std::fs::read(&recorded_path) {
             Ok(bytes) => serde_json::from_slice(&bytes)

@@ -80,6 +80,11 @@ pub fn run(
         .filter(|c| opts.only.is_empty() || opts.only.contains(&c.index))
         .collect();
     std::fs::create_dir_all(out).map_err(ExperimentError::io(out))?;
+    // A dataset whose recipe changed since its data was made is refused before anything
+    // else, finished cells or not: their results answer the old recipe.
+    for c in &selected {
+        super::data::check_recorded_spec(cfg.dataset(&c.dataset), out)?;
+    }
     // Data first, once per dataset that a pending cell needs.
     let mut prepared = std::collections::BTreeMap::new();
     for c in &selected {
@@ -300,6 +305,7 @@ fn evaluate_cell(
         eval_seconds: eval_secs,
         hv: report.hv.mean,
         sp: report.sp.mean,
+        dataset: Some(cfg.dataset(&cell.dataset).clone()),
     };
     let json = serde_json::to_vec_pretty(&record).expect("plain data");
     let cell_json = dir.join("cell.json");
@@ -394,4 +400,9 @@ pub struct CellRecord {
     pub hv: f64,
     /// Sparsity (mean over the cell's evaluation seeds).
     pub sp: f64,
+    /// The specification of the dataset the cell was trained and evaluated on (absent in
+    /// cells finished before it was recorded: their dataset's `data/<name>.json` stands
+    /// in).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset: Option<DatasetSpec>,
 }
