@@ -1475,3 +1475,129 @@ fn a_changed_dataset_recipe_is_refused_not_reported_as_finished() {
     let list = ok(&["experiment", "list", &p("a.toml"), "--out", &out]);
     assert!(list.contains("finished"), "{list}");
 }
+
+/// Two `train` processes into one `--out`: the second is refused with one line naming the
+/// directory and the first's process id, and writes nothing there. A killed holder leaves
+/// no lock behind: the next `train --resume` gets past it.
+#[cfg(unix)]
+#[test]
+fn a_second_writer_into_a_run_directory_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 6, 0, &data);
+    let run_dir = dir.path().join("run");
+    let long = |resume: bool| {
+        let mut c = bin();
+        c.args([
+            "train",
+            "--env",
+            "MO-LQR-2obj",
+            "--dataset",
+            data.to_str().unwrap(),
+            "--algo",
+            "bc",
+            "--out",
+            run_dir.to_str().unwrap(),
+            "--set",
+            "train_steps=100000000",
+            "--set",
+            "hidden=[16]",
+            "--set",
+            "checkpoint_every=20",
+        ]);
+        if resume {
+            c.arg("--resume");
+        }
+        c.stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let wait_for = |f: &Path| {
+        for _ in 0..600 {
+            if f.exists() {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        panic!("{} never appeared", f.display());
+    };
+    let mut first = long(false);
+    wait_for(&run_dir.join("checkpoint.safetensors"));
+    let config = std::fs::read(run_dir.join("config.json")).unwrap();
+    let pid = first.id().to_string();
+    for resume in [false, true] {
+        let mut args = vec![
+            "train",
+            "--env",
+            "MO-LQR-2obj",
+            "--dataset",
+            data.to_str().unwrap(),
+            "--algo",
+            "bc",
+            "--out",
+            run_dir.to_str().unwrap(),
+            "--set",
+            "train_steps=100",
+        ];
+        if resume {
+            args.push("--resume");
+        }
+        fails(&args, &["run", "in use by another diffmorl process", &pid]);
+    }
+    assert_eq!(std::fs::read(run_dir.join("config.json")).unwrap(), config);
+    first.kill().unwrap();
+    first.wait().unwrap();
+    // The lock went with the process.
+    let mut second = long(true);
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let still_running = second.try_wait().unwrap().is_none();
+    second.kill().ok();
+    let out = second.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(still_running, "the resumed run stopped: {stderr}");
+    assert!(!stderr.contains("in use"), "{stderr}");
+}
+
+/// `train --resume` to fewer steps than the checkpoint holds is refused, and `config.json`
+/// keeps the length the checkpoint was trained to.
+#[test]
+fn resuming_to_fewer_steps_than_trained_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 6, 0, &data);
+    let run_dir = dir.path().join("run");
+    let train = |steps: &str, resume: bool| {
+        let mut args = vec![
+            "train",
+            "--env",
+            "MO-LQR-2obj",
+            "--dataset",
+            data.to_str().unwrap(),
+            "--algo",
+            "bc",
+            "--out",
+            run_dir.to_str().unwrap(),
+            "--set",
+            "hidden=[16]",
+            "--set",
+            steps,
+        ];
+        if resume {
+            args.push("--resume");
+        }
+        args.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let args = train("train_steps=40", false);
+    ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let config = std::fs::read(run_dir.join("config.json")).unwrap();
+    let args = train("train_steps=20", true);
+    fails(
+        &args.iter().map(String::as_str).collect::<Vec<_>>(),
+        &["--resume", "has trained 40 steps", "more than the 20"],
+    );
+    assert_eq!(std::fs::read(run_dir.join("config.json")).unwrap(), config);
+    // As long as it has trained is accepted (nothing left to do).
+    let args = train("train_steps=40", true);
+    ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+}

@@ -113,3 +113,86 @@ mod tests {
         );
     }
 }
+
+/// The name of the lock file [`lock_dir`] keeps in a directory.
+pub const LOCK_FILE: &str = ".diffmorl.lock";
+
+/// Locks `dir` (an existing directory) for writing by this process until it exits: an
+/// exclusive advisory lock on `dir/.diffmorl.lock`, which records the holder's process id.
+/// A second diffmorl process that asks for the same directory (two `train` runs into one
+/// `--out`, two experiment runners on one output folder) gets an error naming the holder
+/// (the caller adds the directory), instead of both writing into it. The operating system drops the lock
+/// when the holder exits, however it ends (`kill -9` included), so a stale lock file
+/// blocks nothing. Asking again for a directory this process already holds succeeds.
+pub fn lock_dir(dir: &Path) -> io::Result<()> {
+    use std::collections::BTreeMap;
+    use std::sync::Mutex;
+    // The open lock files of this process, by directory: kept open (and so locked) until
+    // the process exits.
+    static HELD: Mutex<BTreeMap<PathBuf, fs::File>> = Mutex::new(BTreeMap::new());
+    let key = fs::canonicalize(dir)?;
+    let mut held = HELD.lock().unwrap_or_else(|e| e.into_inner());
+    if held.contains_key(&key) {
+        return Ok(());
+    }
+    let path = key.join(LOCK_FILE);
+    let mut file = fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)?;
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(fs::TryLockError::WouldBlock) => {
+            let holder = fs::read_to_string(&path).unwrap_or_default();
+            let holder = holder.trim();
+            let who = if holder.is_empty() {
+                "another diffmorl process".to_string()
+            } else {
+                format!("another diffmorl process (pid {holder})")
+            };
+            return Err(io::Error::new(
+                io::ErrorKind::WouldBlock,
+                format!("in use by {who}; wait for it to finish or choose another directory"),
+            ));
+        }
+        Err(fs::TryLockError::Error(e)) => return Err(e),
+    }
+    file.set_len(0)?;
+    write!(file, "{}", std::process::id())?;
+    held.insert(key, file);
+    Ok(())
+}
+
+#[cfg(test)]
+mod lock_tests {
+    use super::*;
+
+    #[test]
+    fn a_directory_locked_by_this_process_can_be_asked_for_again() {
+        let dir = tempfile::tempdir().unwrap();
+        lock_dir(dir.path()).unwrap();
+        lock_dir(dir.path()).unwrap();
+        let pid = fs::read_to_string(dir.path().join(LOCK_FILE)).unwrap();
+        assert_eq!(pid, std::process::id().to_string());
+    }
+
+    #[test]
+    fn another_open_file_description_cannot_take_a_held_lock() {
+        // What a second process meets: the held lock refuses another open of the file.
+        let dir = tempfile::tempdir().unwrap();
+        lock_dir(dir.path()).unwrap();
+        let other = fs::File::open(dir.path().join(LOCK_FILE)).unwrap();
+        assert!(matches!(
+            other.try_lock(),
+            Err(fs::TryLockError::WouldBlock)
+        ));
+    }
+
+    #[test]
+    fn a_missing_directory_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(lock_dir(&dir.path().join("absent")).is_err());
+    }
+}

@@ -212,6 +212,11 @@ where
 {
     let (run_dir, config, resume) = (request.run_dir, request.config, request.resume);
     config.validate()?;
+    // One writer per run directory: a second process training into it is refused here,
+    // before it reads or writes anything there.
+    std::fs::create_dir_all(run_dir)
+        .and_then(|()| diffmorl_core::io::lock_dir(run_dir))
+        .map_err(|e| CheckpointError(format!("{}: {e}", run_dir.display())))?;
     let refuse = |found: &str| {
         CheckpointError(format!(
             "--resume: {} holds a '{found}' run, not '{algo}'",
@@ -239,6 +244,19 @@ where
                 request.dataset.fingerprint(),
             )?;
             M::check_resume(p, config)?;
+            // A run cannot be resumed to fewer steps than it has: config.json would record
+            // a length the checkpoint already exceeds.
+            let total = M::schedule(config).total;
+            if total < p.step {
+                return Err(CheckpointError(format!(
+                    "--resume: {} has trained {} steps, more than the {total} this \
+                     configuration runs; set train_steps so that the run is at least {} steps",
+                    p.path.display(),
+                    p.step,
+                    p.step
+                ))
+                .into());
+            }
             let mut meta = p.meta.clone();
             meta.set_config(config.clone());
             meta

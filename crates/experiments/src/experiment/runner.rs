@@ -80,6 +80,9 @@ pub fn run(
         .filter(|c| opts.only.is_empty() || opts.only.contains(&c.index))
         .collect();
     std::fs::create_dir_all(out).map_err(ExperimentError::io(out))?;
+    // One runner per output folder (cells of two runners would train into the same run
+    // directories).
+    diffmorl_core::io::lock_dir(out).map_err(ExperimentError::io(out))?;
     // A dataset whose recipe changed since its data was made is refused before anything
     // else, finished cells or not: their results answer the old recipe.
     for c in &selected {
