@@ -187,7 +187,7 @@ impl UnetConfig {
             return bad("n_objectives", "must be at least 1".into());
         }
         // The sinusoidal embedding divides by half−1 = dim/2 − 1.
-        if self.dim < 4 || self.dim % 2 != 0 {
+        if self.dim < 4 || !self.dim.is_multiple_of(2) {
             return bad("dim", format!("{} must be even and at least 4", self.dim));
         }
         if self.dim_mults.is_empty() {
@@ -197,7 +197,7 @@ impl UnetConfig {
             return bad("dim_mults", format!("multiplier {i} is 0"));
         }
         // An even kernel with padding k/2 grows the sequence by one, and the skips no longer align.
-        if self.kernel_size == 0 || self.kernel_size % 2 == 0 {
+        if self.kernel_size == 0 || self.kernel_size.is_multiple_of(2) {
             return bad("kernel_size", format!("{} must be odd", self.kernel_size));
         }
         if self.norm_groups == 0 {
@@ -210,7 +210,7 @@ impl UnetConfig {
             );
         }
         let factor = self.horizon_factor();
-        if self.horizon % factor != 0 {
+        if !self.horizon.is_multiple_of(factor) {
             return Err(NetError::HorizonNotDivisible {
                 horizon: self.horizon,
                 levels: self.levels(),
@@ -220,7 +220,7 @@ impl UnetConfig {
         let groups = self.norm_groups;
         for (i, &m) in self.dim_mults.iter().enumerate() {
             let channels = self.dim * m;
-            if channels % groups != 0 {
+            if !channels.is_multiple_of(groups) {
                 return Err(NetError::GroupNormChannels {
                     channels,
                     groups,
@@ -228,7 +228,7 @@ impl UnetConfig {
                 });
             }
         }
-        if self.dim % groups != 0 {
+        if !self.dim.is_multiple_of(groups) {
             return Err(NetError::GroupNormChannels {
                 channels: self.dim,
                 groups,

@@ -410,7 +410,7 @@ impl LossLog {
     pub fn record(&mut self, done: usize, loss: f64, on_progress: &mut dyn FnMut(&TrainProgress)) {
         self.window_sum += loss;
         self.window_n += 1;
-        if done % self.log_every == 0 || done == self.total {
+        if done.is_multiple_of(self.log_every) || done == self.total {
             self.last = self.window_sum / self.window_n as f64;
             self.history.push((done, self.last));
             let secs = self.window_start.elapsed().as_secs_f64().max(1e-9);
@@ -434,7 +434,7 @@ impl LossLog {
     /// Whether a loop with `done` steps complete writes its checkpoint now: every
     /// `every` steps and after the last, so that a finished run always has one.
     pub fn checkpoint_due(&self, done: usize, every: usize) -> bool {
-        done % every.max(1) == 0 || done == self.total
+        done.is_multiple_of(every.max(1)) || done == self.total
     }
 
     /// Writes the checkpoint and, beside it, `train_log.csv` with the history so far, so
