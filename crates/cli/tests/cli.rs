@@ -1601,3 +1601,29 @@ fn resuming_to_fewer_steps_than_trained_is_refused() {
     let args = train("train_steps=40", true);
     ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
 }
+
+/// A U-Net too large for the machine is refused with one line before any allocation,
+/// instead of a panic inside libtorch's variable store.
+#[test]
+fn a_network_too_large_for_memory_is_refused_with_one_line() {
+    if !Path::new("/proc/meminfo").exists() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 4, 0, &data);
+    fails(
+        &[
+            "train",
+            "--env",
+            "MO-LQR-2obj",
+            "--dataset",
+            data.to_str().unwrap(),
+            "--set",
+            "dim=100000",
+            "--out",
+            dir.path().join("run").to_str().unwrap(),
+        ],
+        &["parameters", "GiB of memory is available", "lower dim"],
+    );
+}

@@ -34,6 +34,20 @@ pub enum NetError {
         /// Which layer, e.g. `level 1 (dim * dim_mults[1])`.
         location: String,
     },
+    /// The network's parameters alone would not fit in the memory this machine has free.
+    #[error(
+        "the network would have {parameters} parameters, {gib:.1} GiB for weights, gradients, \
+         Adam moments and the average, but {available_gib:.1} GiB of memory is available; \
+         lower dim or dim_mults"
+    )]
+    TooLarge {
+        /// Parameters the configuration asks for.
+        parameters: u64,
+        /// Memory training would need for them (GiB).
+        gib: f64,
+        /// Memory available now (GiB).
+        available_gib: f64,
+    },
     /// Inputs given to a network do not have the shapes or dtypes it was built for.
     #[error("bad network input: {0}")]
     Shape(String),

@@ -81,3 +81,34 @@ pub fn with_seeded_init<T>(seed: u64, build: impl FnOnce() -> T) -> T {
     tch::manual_seed(seed as i64);
     build()
 }
+
+/// Bytes per parameter while training: the float32 weight, its gradient, Adam's two moments
+/// and the exponential moving average.
+const TRAINING_BYTES_PER_PARAMETER: u64 = 5 * 4;
+
+/// Refuses `parameters` when training them would not fit in the memory available now
+/// (`MemAvailable` of `/proc/meminfo`; on systems without it nothing is checked), instead
+/// of letting libtorch fail (or panic) on an allocation of that size.
+pub fn check_fits_in_memory(parameters: u64) -> Result<(), NetError> {
+    let Some(available) = available_memory_bytes() else {
+        return Ok(());
+    };
+    let need = parameters.saturating_mul(TRAINING_BYTES_PER_PARAMETER);
+    if need > available {
+        let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+        return Err(NetError::TooLarge {
+            parameters,
+            gib: gib(need),
+            available_gib: gib(available),
+        });
+    }
+    Ok(())
+}
+
+/// `MemAvailable` of `/proc/meminfo` in bytes, where the system has it.
+fn available_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}

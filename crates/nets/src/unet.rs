@@ -157,6 +157,49 @@ impl UnetConfig {
         }
     }
 
+    /// The number of parameters of the U-Net this configuration builds with DiffMORL's
+    /// condition encoders, computed from the sizes alone (nothing is allocated), so that a
+    /// configuration too large for the machine is refused before libtorch tries.
+    pub fn parameter_count(&self) -> u64 {
+        let u = |v: usize| v as u64;
+        let (dim, k, n) = (u(self.dim), u(self.kernel_size), u(self.n_objectives));
+        let linear = |i: u64, o: u64| i * o + o;
+        let conv = |i: u64, o: u64, k: u64| i * o * k + o;
+        let mlp2 = |i: u64, h: u64, o: u64| linear(i, h) + linear(h, o);
+        let conv_block = |i: u64, o: u64| conv(i, o, k) + 2 * o;
+        let embed = u(self.embed_dim());
+        let res_block = |i: u64, o: u64| {
+            conv_block(i, o)
+                + conv_block(o, o)
+                + linear(embed, o)
+                + if i != o { conv(i, o, 1) } else { 0 }
+        };
+        let mut total = mlp2(dim, 4 * dim, dim) + mlp2(embed, 4 * dim, embed);
+        if self.condition_mode == ConditionMode::Ipe {
+            total += mlp2(n, dim, dim);
+        }
+        if self.return_condition {
+            total += mlp2(n, dim, dim) + dim;
+        }
+        let mut dims = vec![u(self.input_channels())];
+        dims.extend(self.dim_mults.iter().map(|&m| dim * u(m)));
+        let levels = dims.len() - 1;
+        for l in 0..levels {
+            let (din, dout) = (dims[l], dims[l + 1]);
+            total += res_block(din, dout) + res_block(dout, dout);
+            if l + 1 < levels {
+                total += conv(dout, dout, 3);
+            }
+        }
+        let widest = dims[levels];
+        total += 2 * res_block(widest, widest);
+        for l in (1..levels).rev() {
+            let (din, dout) = (dims[l], dims[l + 1]);
+            total += res_block(2 * dout, din) + res_block(din, din) + din * din * 4 + din;
+        }
+        total + conv_block(dims[1], dim) + conv(dim, u(self.transition_dim), 1)
+    }
+
     /// Number of condition embeddings concatenated before `cond_mlp` (step, preference, return).
     pub fn n_embeddings(&self) -> usize {
         1 + usize::from(self.condition_mode == ConditionMode::Ipe)
@@ -459,6 +502,9 @@ impl TemporalUnet {
     /// ([`UnetCondition`]).
     pub fn new(vs: &nn::Path, cfg: &UnetConfig) -> Result<Self, NetError> {
         cfg.validate()?;
+        if vs.device() == tch::Device::Cpu {
+            crate::check_fits_in_memory(cfg.parameter_count())?;
+        }
         // The step embedding's variables come first, then the condition's, as they always
         // have: the order fixes the initialisation drawn from the global generator.
         let time_mlp = Self::time_mlp(vs, cfg);

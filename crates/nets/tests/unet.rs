@@ -637,3 +637,58 @@ fn the_default_condition_has_the_configured_width() {
         );
     }
 }
+
+/// The parameter count computed from the configuration is the one the built network has.
+#[test]
+fn the_computed_parameter_count_matches_the_built_network() {
+    let _g = rng_lock();
+    let configs = [
+        UnetConfig::default(),
+        pc(),
+        UnetConfig {
+            return_condition: false,
+            ..UnetConfig::default()
+        },
+        UnetConfig {
+            dim_mults: vec![1, 2],
+            horizon: 8,
+            transition_dim: 5,
+            n_objectives: 3,
+            kernel_size: 3,
+            ..UnetConfig::default()
+        },
+        UnetConfig {
+            dim_mults: vec![2, 4, 8],
+            dim: 16,
+            ..pc()
+        },
+    ];
+    for cfg in configs {
+        let (vs, _net) = build(&cfg);
+        assert_eq!(cfg.parameter_count(), num_parameters(&vs) as u64, "{cfg:?}");
+    }
+}
+
+/// A configuration whose training memory exceeds what the machine has is refused before
+/// anything is allocated (on systems that report their available memory).
+#[test]
+fn a_network_too_large_for_the_machine_is_refused_before_allocation() {
+    let cfg = UnetConfig {
+        dim: 100_000,
+        norm_groups: 8,
+        ..UnetConfig::default()
+    };
+    assert!(cfg.parameter_count() > 100_000_000_000);
+    if !std::path::Path::new("/proc/meminfo").exists() {
+        return; // nothing to check against: building it would try to allocate it
+    }
+    let vs = nn::VarStore::new(Device::Cpu);
+    match TemporalUnet::new(&vs.root(), &cfg) {
+        Err(NetError::TooLarge { parameters, .. }) => {
+            assert_eq!(parameters, cfg.parameter_count())
+        }
+        Err(e) => panic!("unexpected error {e}"),
+        Ok(_) => panic!("built a {}-parameter network", cfg.parameter_count()),
+    }
+    assert!(vs.variables().is_empty());
+}
