@@ -47,6 +47,15 @@ pub enum MetricsError {
         /// Length of the reference point.
         got: usize,
     },
+    /// A metric of finite inputs came out infinite or NaN: the values are too large for
+    /// `f64` (a hypervolume multiplies coordinates together).
+    #[error("the {metric} is {value}: it overflows 64-bit floats; rescale the returns (divide them by a constant) and compute it again")]
+    NotRepresentable {
+        /// Which metric, e.g. `"hypervolume"`.
+        metric: &'static str,
+        /// What came out.
+        value: f64,
+    },
     /// A coordinate of the reference point is NaN or infinite.
     #[error("reference[{coordinate}] is not finite ({value})")]
     NonFiniteReference {
@@ -72,4 +81,13 @@ pub enum MetricsError {
         /// Number of evaluated preferences that could not be matched.
         n_eval: usize,
     },
+}
+
+/// `value` of `metric`, or [`MetricsError::NotRepresentable`] when it is not finite.
+pub(crate) fn representable(metric: &'static str, value: f64) -> Result<f64, MetricsError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(MetricsError::NotRepresentable { metric, value })
+    }
 }

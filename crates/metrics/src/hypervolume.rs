@@ -49,7 +49,7 @@ pub fn hypervolume<P: AsRef<[f64]>>(points: &[P], reference: &[f64]) -> Result<f
     let all = flat::validate("points", points, None)?;
     flat::check_reference(reference, all.d)?;
     let (shifted, _) = flat::above_reference(&all, reference, true);
-    Ok(hv_origin(&shifted))
+    crate::error::representable("hypervolume", hv_origin(&shifted))
 }
 
 /// Hypervolume of points that are all `>= 0`, reference at the origin.

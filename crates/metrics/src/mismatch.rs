@@ -163,11 +163,16 @@ where
         Some(v.eval_prefs.d)
     };
     let eval_returns = flat::validate("eval_returns", eval_returns, d)?;
-    Ok(matches(&v)
+    matches(&v)
         .into_iter()
         .enumerate()
-        .map(|(e, r)| l1(v.reference_returns.row(r), eval_returns.row(e)))
-        .collect())
+        .map(|(e, r)| {
+            crate::error::representable(
+                "return mismatch",
+                l1(v.reference_returns.row(r), eval_returns.row(e)),
+            )
+        })
+        .collect()
 }
 
 /// Mean of the `values` whose `mask` entry is `true`; `Ok(None)` when the mask

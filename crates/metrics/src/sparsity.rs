@@ -44,7 +44,7 @@ use crate::MetricsError;
 pub fn sparsity<P: AsRef<[f64]>>(points: &[P]) -> Result<f64, MetricsError> {
     let all = flat::validate("points", points, None)?;
     let zero = vec![0.0; all.d];
-    Ok(formula(&front_rows(&all, &zero)))
+    crate::error::representable("sparsity", formula(&front_rows(&all, &zero)))
 }
 
 /// [`sparsity`] with points below `reference` (in any coordinate) dropped
@@ -58,7 +58,7 @@ pub fn sparsity_with_reference<P: AsRef<[f64]>>(
 ) -> Result<f64, MetricsError> {
     let all = flat::validate("points", points, None)?;
     flat::check_reference(reference, all.d)?;
-    Ok(formula(&front_rows(&all, reference)))
+    crate::error::representable("sparsity", formula(&front_rows(&all, reference)))
 }
 
 /// Indices (ascending) of the points [`sparsity_with_reference`] is computed
@@ -89,7 +89,10 @@ pub fn sparsity_front<P: AsRef<[f64]>>(
 /// # Errors
 /// [`MetricsError`] if the points are ragged, zero-dimensional or non-finite.
 pub fn sparsity_of_set<P: AsRef<[f64]>>(points: &[P]) -> Result<f64, MetricsError> {
-    Ok(formula(&flat::validate("points", points, None)?))
+    crate::error::representable(
+        "sparsity",
+        formula(&flat::validate("points", points, None)?),
+    )
 }
 
 fn front_rows(all: &Flat, reference: &[f64]) -> Flat {

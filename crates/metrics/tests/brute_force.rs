@@ -363,3 +363,33 @@ fn return_mismatch_at_spec_size() {
     assert!(mean_over(&rm, &lacking).unwrap().is_some());
     assert!(mean(&rm).unwrap() >= 0.0);
 }
+
+/// Finite points whose metrics overflow f64 are refused with the metric's name, not
+/// returned as infinity (which JSON would write as null).
+#[test]
+fn metrics_that_overflow_are_refused() {
+    use diffmorl_metrics::MetricsError;
+    let huge = vec![vec![1e308, 1e308], vec![1.5e308, 0.5e308]];
+    for e in [
+        diffmorl_metrics::hypervolume(&huge, &[0.0, 0.0]).unwrap_err(),
+        diffmorl_metrics::sparsity(&huge).unwrap_err(),
+    ] {
+        assert!(matches!(e, MetricsError::NotRepresentable { .. }), "{e}");
+        assert!(e.to_string().contains("overflows"), "{e}");
+    }
+    let far = vec![vec![-1e308, -1e308]];
+    let e = diffmorl_metrics::return_mismatch_per_preference(
+        &[vec![0.5, 0.5]],
+        &[vec![1e308, 1e308]],
+        &[vec![0.5, 0.5]],
+        &far,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("return mismatch"), "{e}");
+    // Large but representable values still work.
+    assert!(
+        diffmorl_metrics::hypervolume(&[vec![1e150, 1e150]], &[0.0, 0.0])
+            .unwrap()
+            .is_finite()
+    );
+}
