@@ -163,6 +163,15 @@ pub fn from_value(path: &Path, value: Value) -> Result<Dataset, DataError> {
         };
         let term = terminal_flags(path, i, &get("terminals")?)?;
         let t = term.len();
+        if t == 0 {
+            // The message a native file's empty trajectory gets (`DatasetBuilder::push`).
+            return Err(bad(
+                path,
+                i,
+                "terminals",
+                "trajectory has 0 steps (expected at least 1)",
+            ));
+        }
         for (field, rows) in [
             ("observations", t_obs),
             ("next_observations", t_next),

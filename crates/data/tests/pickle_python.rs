@@ -493,3 +493,63 @@ fn rust_written_values_load_in_python() {
     assert_eq!(tagged(&read_pickle_file(&path).unwrap()), tagged(&expect));
     check_with_python(&path, &expect, false);
 }
+
+/// Writes `script` (Python, with `out` the output path) and runs it.
+fn python_writes(script: &str, out: &Path) {
+    let file = out.with_extension("py");
+    std::fs::write(&file, script).unwrap();
+    run_python(&[file.as_os_str(), out.as_os_str()]);
+}
+
+const TRAJECTORIES_PY: &str = r#"
+import pickle, sys
+import numpy as np
+
+def traj(t, seed):
+    r = np.random.default_rng(seed)
+    return {
+        "observations": r.normal(size=(t, 2)),
+        "actions": r.normal(size=(t, 2)),
+        "next_observations": r.normal(size=(t, 2)),
+        "raw_rewards": r.normal(size=(t, 2)),
+        "preference": np.tile([0.3, 0.7], (t, 1)),
+        "terminals": np.ones(t, dtype=bool),
+    }
+
+LENGTHS = [1, 1]
+with open(sys.argv[1], "wb") as f:
+    pickle.dump([traj(t, i) for i, t in enumerate(LENGTHS)], f, protocol=4)
+"#;
+
+/// CPython pickles the 1-byte `terminals` of two one-step trajectories as one bytes
+/// object (single bytes are cached) that the second array reaches through the memo; the
+/// reader accepts it, and each trajectory gets its own copy.
+#[test]
+fn arrays_sharing_a_small_buffer_through_the_memo_are_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("one-step.pkl");
+    python_writes(TRAJECTORIES_PY, &out);
+    // The file really has the back-reference this test is about.
+    let bytes = std::fs::read(&out).unwrap();
+    let d = diffmorl_data::d4morl::read(&out).unwrap();
+    assert_eq!(d.len(), 2);
+    for i in 0..2 {
+        assert_eq!(d.trajectory(i).terminals, [true]);
+    }
+}
+
+/// A length-0 trajectory gets the same message from a pickle as from a native file.
+#[test]
+fn an_empty_trajectory_gets_the_same_message_from_a_pickle_and_a_native_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("empty.pkl");
+    python_writes(&TRAJECTORIES_PY.replace("[1, 1]", "[3, 0, 2]"), &out);
+    let e = diffmorl_data::d4morl::read(&out).unwrap_err().to_string();
+    assert!(
+        e.ends_with(
+            "trajectory 1, field 'terminals': trajectory has 0 steps (expected at least 1)"
+        ),
+        "{e}"
+    );
+    assert!(!e.contains("already"), "{e}");
+}

@@ -169,11 +169,17 @@ impl Node {
             Node::Global(_) => "global",
             Node::Dtype(_) => "numpy.dtype",
             Node::PendingArray => "numpy.ndarray (before BUILD)",
-            Node::Consumed => "bytes (already used as array data)",
+            Node::Consumed => {
+                "bytes already moved into another array (a buffer larger than 64 bytes that two \
+                 arrays share through the pickle memo is not supported)"
+            }
             Node::Busy | Node::Done => "object",
         }
     }
 }
+
+/// Array buffers up to this many bytes are copied rather than moved (see `take_raw`).
+const SMALL_BUFFER: usize = 64;
 
 /// The memo: dense for the sequential keys every real pickler uses, sparse otherwise,
 /// so a huge key cannot force a huge allocation.
@@ -704,7 +710,15 @@ impl Machine<'_> {
     /// container also refers to them. New allocations are charged, freed ones refunded,
     /// so the byte budget tracks what is really held.
     fn take_raw(&mut self, item: Item) -> Result<Vec<u8>> {
-        let shared = self.is_shared(item);
+        // Buffers of at most SMALL_BUFFER bytes are copied and stay readable: CPython keeps
+        // one bytes object for b'' and for each single byte, so its pickler memoizes it once
+        // and refers back to it for every array with that data (two one-step trajectories'
+        // `terminals`, every empty array). Copying those costs nothing worth moving.
+        let small = matches!(
+            self.node(item),
+            Some(Node::Bytes(b)) | Some(Node::Latin1(b)) if b.len() <= SMALL_BUFFER
+        );
+        let shared = small || self.is_shared(item);
         let raw = match self.node(item) {
             Some(Node::Bytes(b)) | Some(Node::Latin1(b)) if shared => {
                 let copy = b.clone();
