@@ -529,8 +529,6 @@ fn arrays_sharing_a_small_buffer_through_the_memo_are_read() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("one-step.pkl");
     python_writes(TRAJECTORIES_PY, &out);
-    // The file really has the back-reference this test is about.
-    let bytes = std::fs::read(&out).unwrap();
     let d = diffmorl_data::d4morl::read(&out).unwrap();
     assert_eq!(d.len(), 2);
     for i in 0..2 {
