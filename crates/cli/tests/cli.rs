@@ -1627,3 +1627,33 @@ fn a_network_too_large_for_memory_is_refused_with_one_line() {
         &["parameters", "GiB of memory is available", "lower dim"],
     );
 }
+
+/// A pickle of ten million empty lists (20 MB) is refused within a 600 MB data-segment
+/// limit, instead of growing to about 1.5 GB (about 150 bytes of memory per object) and
+/// dying there: every object is charged to the same budget as array data.
+#[cfg(unix)]
+#[test]
+fn a_pickle_of_tiny_objects_is_refused_within_a_memory_limit() {
+    use diffmorl_data::pickle::{write_pickle, Value};
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("empties.pkl");
+    let empties = Value::List(vec![Value::List(Vec::new()); 10_000_000]);
+    let mut out = std::io::BufWriter::new(std::fs::File::create(&file).unwrap());
+    write_pickle(&mut out, &empties).unwrap();
+    drop(out);
+    drop(empties);
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -d 600000; exec \"$0\" dataset stats \"$1\"")
+        .arg(env!("CARGO_BIN_EXE_diffmorl"))
+        .arg(&file)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.starts_with("error: ") && err.contains("pickle limit exceeded"),
+        "{err}"
+    );
+    assert!(err.contains("memory for objects"), "{err}");
+}

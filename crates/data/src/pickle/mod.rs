@@ -86,7 +86,9 @@ pub struct Limits {
     /// Longest list, tuple or dict, and the deepest the unpickling stack may grow.
     pub max_container_len: usize,
     /// Most bytes of strings, bytes and array data, counting copies made for objects
-    /// the pickle references more than once.
+    /// the pickle references more than once, plus a fixed cost per object (160 bytes) and
+    /// per value on the unpickling stack (48 bytes), so that memory stays within this bound
+    /// for a file of tiny objects too.
     pub max_total_bytes: u64,
     /// Most objects created, counting copies made for shared references.
     pub max_total_elements: u64,

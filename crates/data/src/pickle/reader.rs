@@ -178,6 +178,15 @@ impl Node {
     }
 }
 
+/// Memory an object of the pickle costs besides its payload, as charged to the byte budget
+/// (measured: a 20 MB pickle of 10⁷ empty lists took 1.5 GB, about 150 bytes per object).
+const OBJECT_OVERHEAD_BYTES: u64 = 160;
+
+/// Memory a value pushed on the unpickling stack costs (its slot there, in its container and
+/// in the converted value), charged to the byte budget: a file of small ints is held to the
+/// same bound as one of arrays.
+const SLOT_BYTES: u64 = 48;
+
 /// Array buffers up to this many bytes are copied rather than moved (see `take_raw`).
 const SMALL_BUFFER: usize = 64;
 
@@ -340,7 +349,7 @@ impl Machine<'_> {
         let total = self.bytes_used.saturating_add(n);
         if total > self.limits.max_total_bytes {
             return Err(self.limit(
-                "total bytes of strings, bytes and array data",
+                "memory for objects, strings, bytes and array data (input size + 64 MiB)",
                 total,
                 self.limits.max_total_bytes,
             ));
@@ -419,7 +428,7 @@ impl Machine<'_> {
         let room = self.limits.max_total_bytes.saturating_sub(self.bytes_used);
         if len > room {
             return Err(self.limit(
-                "length field (total bytes of strings, bytes and array data)",
+                "length field (memory for objects, strings, bytes and array data)",
                 self.bytes_used.saturating_add(len),
                 self.limits.max_total_bytes,
             ));
@@ -498,6 +507,8 @@ impl Machine<'_> {
                 self.limits.max_container_len as u64,
             ));
         }
+        // A slot on the stack, in the container it ends up in and in the value it becomes.
+        self.charge_bytes(SLOT_BYTES)?;
         self.stack.push(item);
         Ok(())
     }
@@ -535,6 +546,11 @@ impl Machine<'_> {
 
     fn new_node(&mut self, node: Node) -> Result<Item> {
         self.charge_elements(1)?;
+        // What an object costs beyond its payload (its node, offset and reference count,
+        // its slot in a container and in the memo, the value it becomes, and vector growth),
+        // charged to the byte budget so that a file of tiny objects (empty lists) is held to
+        // the same bound as one of large arrays.
+        self.charge_bytes(OBJECT_OVERHEAD_BYTES)?;
         let id = u32::try_from(self.nodes.len()).map_err(|_| {
             self.limit(
                 "number of objects",
