@@ -34,6 +34,54 @@ fn temp_path(dest: &Path) -> PathBuf {
     dest.with_file_name(unique)
 }
 
+/// Whether process `pid` is running. Without a way to tell (no `/proc`), every process
+/// counts as running, so nothing is removed.
+fn process_alive(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    !proc.is_dir() || proc.join(pid.to_string()).exists()
+}
+
+/// Removes the temporary files of `dest` (`.NAME.PID.NANOS.tmp`, see `temp_path`) that a
+/// process which has since died left behind (killed while writing, say), and says so on
+/// stderr. Files of running processes, this one included, are left alone.
+fn remove_stale_temporaries(dest: &Path) {
+    let Some(name) = dest.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return;
+    };
+    let dir = match dest.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let Ok(entries) = fs::read_dir(dir) else {
+        return;
+    };
+    let prefix = format!(".{name}.");
+    for entry in entries.flatten() {
+        let file = entry.file_name().to_string_lossy().into_owned();
+        let Some(rest) = file
+            .strip_prefix(&prefix)
+            .and_then(|r| r.strip_suffix(".tmp"))
+        else {
+            continue;
+        };
+        let Some(pid) = rest.split('.').next().and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        if pid == std::process::id() || process_alive(pid) {
+            continue;
+        }
+        let path = entry.path();
+        let size = entry.metadata().map(|m| m.len()).unwrap_or(0);
+        if fs::remove_file(&path).is_ok() {
+            eprintln!(
+                "removed {} ({size} bytes), a temporary file of {} left by process {pid}, which is no longer running",
+                path.display(),
+                dest.display()
+            );
+        }
+    }
+}
+
 /// Writes a file atomically. `write` receives a buffered writer on a temporary file next
 /// to `dest`; on success the temporary file is synced and renamed to `dest`; on any error
 /// (from `write` or from the file system) it is removed and `dest` is left untouched.
@@ -57,6 +105,7 @@ where
             fs::create_dir_all(dir)?;
         }
     }
+    remove_stale_temporaries(dest);
     let tmp = temp_path(dest);
     let result = (|| -> Result<(), E> {
         let file = fs::File::create(&tmp)?;
@@ -163,6 +212,33 @@ pub fn lock_dir(dir: &Path) -> io::Result<()> {
     write!(file, "{}", std::process::id())?;
     held.insert(key, file);
     Ok(())
+}
+
+#[cfg(test)]
+mod stale_tests {
+    use super::*;
+
+    #[test]
+    fn temporaries_of_dead_processes_are_removed_and_live_ones_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let dest = dir.path().join("data.safetensors");
+        // A pid no process has (above the kernel's maximum), and this process's own.
+        let dead = dir.path().join(".data.safetensors.4294967294.123.tmp");
+        let live = dir
+            .path()
+            .join(format!(".data.safetensors.{}.456.tmp", std::process::id()));
+        let other = dir.path().join(".other.safetensors.4294967294.1.tmp");
+        for f in [&dead, &live, &other] {
+            fs::write(f, b"partial").unwrap();
+        }
+        write_bytes_atomic(&dest, OverwritePolicy::Refuse, b"done").unwrap();
+        assert_eq!(fs::read(&dest).unwrap(), b"done");
+        if Path::new("/proc").is_dir() {
+            assert!(!dead.exists());
+        }
+        assert!(live.exists(), "a running process's file is kept");
+        assert!(other.exists(), "another output's file is kept");
+    }
 }
 
 #[cfg(test)]
