@@ -144,6 +144,13 @@ pub struct EvalArgs {
 
 /// Evaluates a trained run; returns the report (also written to `--out`).
 pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
+    // Checked before the (long) evaluation, not when its results are written.
+    if a.out.exists() && !a.out.is_dir() {
+        bail!(
+            "--out {} is a file; the results go into a directory (choose another --out)",
+            a.out.display()
+        );
+    }
     if !a.force && a.out.join("results.json").exists() {
         bail!(
             "{} already holds results; choose another --out or pass --force",

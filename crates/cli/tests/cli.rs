@@ -1657,3 +1657,68 @@ fn a_pickle_of_tiny_objects_is_refused_within_a_memory_limit() {
     );
     assert!(err.contains("memory for objects"), "{err}");
 }
+
+/// Bad arguments are refused before any work, with one line: a directory or a FIFO as a
+/// dataset, a config file of an unknown format, `demo --steps 0` (no folder left behind),
+/// `eval --out` naming a file, `train_steps=0`.
+#[cfg(unix)]
+#[test]
+fn bad_arguments_are_refused_before_work_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let fifo = p("fifo.safetensors");
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    fails(
+        &["dataset", "stats", &fifo],
+        &["fifo.safetensors", "not a regular file"],
+    );
+    fails(
+        &["dataset", "stats", dir.path().to_str().unwrap()],
+        &["is a directory", "expected a dataset file"],
+    );
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 4, 0, &data);
+    std::fs::write(p("c.yaml"), "train_steps: 5\n").unwrap();
+    let train = |extra: &[&str]| {
+        let mut args = vec![
+            "train".to_string(),
+            "--env".into(),
+            "MO-LQR-2obj".into(),
+            "--dataset".into(),
+            data.to_str().unwrap().into(),
+            "--out".into(),
+            p("run"),
+        ];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        args
+    };
+    let a = train(&["--config", &p("c.yaml")]);
+    fails(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        &[
+            "c.yaml",
+            ".yaml config files are not read",
+            ".toml or .json",
+        ],
+    );
+    let a = train(&["--set", "train_steps=0"]);
+    fails(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        &["train_steps is 0"],
+    );
+    assert!(!dir.path().join("run/checkpoint.safetensors").exists());
+    fails(
+        &["demo", "--steps", "0", "--out", &p("demo")],
+        &["--steps 0", "at least 1 training step"],
+    );
+    assert!(!dir.path().join("demo").exists(), "no folder left behind");
+    std::fs::write(p("file"), "x").unwrap();
+    fails(
+        &["eval", "--run", &p("no-run"), "--out", &p("file")],
+        &["--out", "is a file"],
+    );
+}

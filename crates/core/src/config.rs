@@ -52,11 +52,26 @@ pub trait RunConfig: Serialize + DeserializeOwned + Sized {
     }
 }
 
-/// Reads a config file (`.json`, else TOML); keys it does not set take the type's serde
-/// defaults. Errors name the file.
+/// Reads a config file (`.json` or `.toml`; any other extension is refused); keys it does
+/// not set take the type's serde defaults. Errors name the file.
 pub fn read_config_file<T: DeserializeOwned>(path: &std::path::Path) -> Result<T, String> {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    // Known formats only: a YAML file read as TOML could parse into something else.
+    let json = match ext.as_deref() {
+        Some("json") => true,
+        Some("toml") => false,
+        other => {
+            return Err(format!(
+                "{}: {} config files are not read; expected a .toml or .json file",
+                path.display(),
+                other.map_or("extension-less".to_string(), |e| format!(".{e}"))
+            ))
+        }
+    };
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    if path.extension().is_some_and(|e| e == "json") {
+    if json {
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
     } else {
         toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))

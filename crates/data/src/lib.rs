@@ -66,6 +66,23 @@ impl Format {
 
 /// Loads a dataset in the format given by the extension of `path`.
 pub fn load(path: &Path) -> Result<Dataset, DataError> {
+    // A folder or a FIFO would otherwise fail deep inside the reader with an OS message
+    // ("No such device").
+    if let Ok(m) = std::fs::metadata(path) {
+        let what = if m.is_dir() {
+            Some("a directory")
+        } else if !m.is_file() {
+            Some("not a regular file (a FIFO, socket or device)")
+        } else {
+            None
+        };
+        if let Some(what) = what {
+            return Err(DataError::Format {
+                path: path.to_path_buf(),
+                message: format!("is {what}; expected a dataset file (.safetensors or .pkl)"),
+            });
+        }
+    }
     let dataset = match Format::from_path(path)? {
         Format::Native => native::read(path),
         Format::D4morlPickle => d4morl::read(path),

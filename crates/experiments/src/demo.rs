@@ -91,6 +91,22 @@ pub fn run_demo(
     hooks: &mut dyn DemoHooks,
 ) -> Result<String, ExperimentError> {
     let start = std::time::Instant::now();
+    // Every option is checked before the folder is made and data collected, so a bad one
+    // leaves nothing behind that would block the corrected rerun.
+    if a.steps == 0 || a.trajectories < 2 || a.seeds == 0 {
+        return Err(ExperimentError::Invalid(format!(
+            "the demo needs at least 1 training step, 2 trajectories and 1 evaluation seed \
+             (got --steps {}, --trajectories {}, --seeds {})",
+            a.steps, a.trajectories, a.seeds
+        )));
+    }
+    PreferenceGrid::with_count(2, a.prefs)
+        .map_err(|e| ExperimentError::Invalid(format!("prefs: {e}")))?;
+    let diffmorl = Algorithm::parse("diffmorl")?;
+    for mixup in [true, false] {
+        runs::resolve_config(diffmorl, &demo_config(a.steps, a.seed, mixup))
+            .map_err(|e| ExperimentError::Invalid(format!("--steps {}: {e}", a.steps)))?;
+    }
     crate::create_fresh_dir(out)?;
     hooks.log(&format!("demo: writing everything to {}", out.display()));
 
@@ -118,7 +134,6 @@ pub fn run_demo(
     ));
 
     // 3–4. Train and evaluate MT and CT.
-    let diffmorl = Algorithm::parse("diffmorl")?;
     let grid = PreferenceGrid::with_count(2, a.prefs)
         .map_err(|e| ExperimentError::Invalid(format!("prefs: {e}")))?;
     let mut reports: Vec<(String, EvalReport, f64)> = Vec::new();

@@ -212,6 +212,12 @@ where
 {
     let (run_dir, config, resume) = (request.run_dir, request.config, request.resume);
     config.validate()?;
+    if M::schedule(config).total == 0 {
+        return Err(CheckpointError(
+            "train_steps is 0: a run needs at least 1 step (it would leave no checkpoint)".into(),
+        )
+        .into());
+    }
     // One writer per run directory: a second process training into it is refused here,
     // before it reads or writes anything there.
     std::fs::create_dir_all(run_dir)
