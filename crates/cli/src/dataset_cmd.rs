@@ -471,7 +471,17 @@ fn collect_cmd(a: CollectArgs) -> anyhow::Result<()> {
                             .parse::<usize>()
                             .map_err(|_| anyhow::anyhow!("--goals: '{x}' is not a goal number"))
                     })
-                    .collect::<anyhow::Result<_>>()?,
+                    .collect::<anyhow::Result<Vec<usize>>>()
+                    .and_then(|goals| {
+                        // The grid the collector steps is 4 × 4 (goal_of_return(4, …) below).
+                        let n = diffmorl_envs::grid::n_goals(4);
+                        match goals.iter().find(|&&k| k == 0 || k > n) {
+                            Some(k) => {
+                                bail!("--goals: MO-Grid has goals 1 to {n}, there is no goal {k}")
+                            }
+                            None => Ok(goals),
+                        }
+                    })?,
             )
         }
         None => None,

@@ -1721,4 +1721,19 @@ fn bad_arguments_are_refused_before_work_starts() {
         &["eval", "--run", &p("no-run"), "--out", &p("file")],
         &["--out", "is a file"],
     );
+    fails(
+        &[
+            "dataset",
+            "collect",
+            "--env",
+            "MO-Grid",
+            "--goals",
+            "2,9",
+            "--trajectories",
+            "5",
+            "--out",
+            &p("grid.safetensors"),
+        ],
+        &["--goals", "goals 1 to 5", "no goal 9"],
+    );
 }
