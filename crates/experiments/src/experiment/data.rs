@@ -77,8 +77,11 @@ pub fn check_recorded_spec(spec: &DatasetSpec, out: &Path) -> Result<(), Experim
     }
     let record = out.join("data").join(format!("{}.json", spec.name));
     Err(ExperimentError::Invalid(format!(
-        "dataset '{}' changed since its data was made ({}); its cells were trained on the \
-         old data. Use a new output folder, or remove {} with its data and the cells on it",
+        "dataset '{}' changed since its data was made: {} records a different specification \
+         of dataset '{}' ({}), and its cells were trained on that data. Use a new output \
+         folder, or remove {} with its data and the cells on it",
+        spec.name,
+        record.display(),
         spec.name,
         differences.join("; "),
         record.display()
