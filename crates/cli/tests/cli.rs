@@ -1737,3 +1737,51 @@ fn bad_arguments_are_refused_before_work_starts() {
         &["--goals", "goals 1 to 5", "no goal 9"],
     );
 }
+
+/// Two experiment runners on one folder: the second is refused on the cell the first is
+/// training (one writer per cell directory), and says who holds it.
+#[cfg(unix)]
+#[test]
+fn a_second_runner_on_a_cell_in_training_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let out = p("out");
+    std::fs::write(
+        dir.path().join("long.toml"),
+        TINY_DIFFMORL_EXPERIMENT.replace("train_steps=20", "train_steps=100000000"),
+    )
+    .unwrap();
+    let mut first = bin()
+        .args(["experiment", "run", &p("long.toml"), "--out", &out])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let config = dir
+        .path()
+        .join("out/cells/lqr/diffmorl/seed-1/run/config.json");
+    for _ in 0..1200 {
+        if config.exists() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(config.exists(), "the first runner never started training");
+    let second = run(&[
+        "experiment",
+        "run",
+        &p("long.toml"),
+        "--out",
+        &out,
+        "--cell",
+        "0",
+    ]);
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success(), "{err}");
+    assert!(
+        err.contains("in use by another diffmorl process") && err.contains(&first.id().to_string()),
+        "{err}"
+    );
+}

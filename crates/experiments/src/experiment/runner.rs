@@ -80,9 +80,6 @@ pub fn run(
         .filter(|c| opts.only.is_empty() || opts.only.contains(&c.index))
         .collect();
     std::fs::create_dir_all(out).map_err(ExperimentError::io(out))?;
-    // One runner per output folder (cells of two runners would train into the same run
-    // directories).
-    diffmorl_core::io::lock_dir(out).map_err(ExperimentError::io(out))?;
     // A dataset whose recipe changed since its data was made is refused before anything
     // else, finished cells or not: their results answer the old recipe.
     for c in &selected {
@@ -209,6 +206,14 @@ pub fn record_config(
 }
 
 /// Trains (resuming a checkpoint if one is there) and evaluates one cell.
+/// One writer per cell: a second runner on the same output folder (or a Slurm array task
+/// given the same cell) is refused on that cell, while different cells of one folder still
+/// run side by side, as the tasks of a Slurm array do.
+fn lock_cell(dir: &Path) -> Result<(), ExperimentError> {
+    std::fs::create_dir_all(dir).map_err(ExperimentError::io(dir))?;
+    diffmorl_core::io::lock_dir(dir).map_err(ExperimentError::io(dir))
+}
+
 pub(super) fn run_cell(
     cfg: &ExperimentConfig,
     cell: &Cell,
@@ -218,6 +223,7 @@ pub(super) fn run_cell(
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<(), ExperimentError> {
     let dir = cell.dir(out);
+    lock_cell(&dir)?;
     let run_dir = dir.join("run");
     let choice = cfg.cell_config(cell);
     let dataset = runs::load_dataset(&cell.env, &data.train)?;
@@ -338,6 +344,7 @@ fn reevaluate_cell(
     what: &str,
 ) -> Result<(), ExperimentError> {
     let dir = cell.dir(out);
+    lock_cell(&dir)?;
     if !dir.join("run/checkpoint.safetensors").exists() {
         return Err(ExperimentError::CellChanged {
             index: cell.index,
