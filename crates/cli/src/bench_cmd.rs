@@ -43,9 +43,6 @@ pub struct EvalBench {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
-    /// libtorch intra-op threads (default: libtorch's choice).
-    #[arg(long)]
-    threads: Option<i32>,
 }
 
 /// Options of `bench env`.
@@ -128,9 +125,6 @@ pub struct NetBench {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
-    /// libtorch intra-op threads (default: libtorch's choice).
-    #[arg(long)]
-    threads: Option<i32>,
 }
 
 /// Runs a benchmark.
@@ -182,7 +176,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 prefs: a.prefs,
                 steps: a.steps,
                 device: a.device,
-                threads: a.threads,
+                // The global --threads was applied before the command ran.
+                threads: None,
             };
             let progress = |p: eval::EvalProgress| {
                 eprintln!(
@@ -208,7 +203,7 @@ impl From<NetBench> for network::NetworkOptions {
             horizon: a.horizon,
             reps: a.reps,
             device: a.device,
-            threads: a.threads,
+            threads: None,
         }
     }
 }

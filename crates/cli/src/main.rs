@@ -16,6 +16,13 @@ use clap::{Parser, Subcommand};
 #[derive(Parser)]
 #[command(name = "diffmorl", version, about, long_about = None)]
 struct Cli {
+    /// libtorch threads for training and planning (default: libtorch's choice, every core).
+    /// On a machine shared with other CPU-bound work use 1: spinning threads that wait for
+    /// a core another process holds train several times slower (BENCHMARKS.md). The count
+    /// changes results in their last digits, so compare runs made with the same one.
+    /// `experiment run --jobs N` divides the cores between its cells itself.
+    #[arg(long, global = true, value_parser = clap::value_parser!(i32).range(1..=1024))]
+    threads: Option<i32>,
     #[command(subcommand)]
     command: Command,
 }
@@ -54,6 +61,9 @@ enum Command {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
+    if let Some(t) = cli.threads {
+        tch::set_num_threads(t);
+    }
     match cli.command {
         Command::Metrics(a) => metrics_cmd::run(a),
         Command::Dataset(c) => dataset_cmd::run(c),

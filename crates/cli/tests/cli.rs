@@ -1785,3 +1785,33 @@ fn a_second_runner_on_a_cell_in_training_is_refused() {
         "{err}"
     );
 }
+
+/// The global `--threads` sets libtorch's thread count: a run with `--threads 1` equals, byte
+/// for byte, the run made with `OMP_NUM_THREADS=1` (the count changes results, so a flag that
+/// were ignored would give the default's numbers on a machine with more than one core).
+#[test]
+fn the_threads_flag_sets_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 10, 0, &data);
+    let train = |out: &str, flag: bool| {
+        let mut c = bin();
+        if flag {
+            c.args(["--threads", "1"]);
+        } else {
+            c.env("OMP_NUM_THREADS", "1");
+        }
+        let run_dir = dir.path().join(out);
+        let o = c
+            .args(["train", "--env", "MO-LQR-2obj", "--dataset"])
+            .arg(&data)
+            .args(["--out"])
+            .arg(&run_dir)
+            .args(["--set", "train_steps=30"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read(run_dir.join("checkpoint.safetensors")).unwrap()
+    };
+    assert!(train("flag", true) == train("env", false));
+}
