@@ -100,7 +100,7 @@ pub fn run_demo(
             a.steps, a.trajectories, a.seeds
         )));
     }
-    PreferenceGrid::with_count(2, a.prefs)
+    let grid = PreferenceGrid::with_count(2, a.prefs)
         .map_err(|e| ExperimentError::Invalid(format!("prefs: {e}")))?;
     let diffmorl = Algorithm::parse("diffmorl")?;
     for mixup in [true, false] {
@@ -134,8 +134,6 @@ pub fn run_demo(
     ));
 
     // 3–4. Train and evaluate MT and CT.
-    let grid = PreferenceGrid::with_count(2, a.prefs)
-        .map_err(|e| ExperimentError::Invalid(format!("prefs: {e}")))?;
     let mut reports: Vec<(String, EvalReport, f64)> = Vec::new();
     for (label, mixup) in [
         ("DiffMORL (MT: mixup)", true),

@@ -50,6 +50,15 @@ pub trait ConditionEncoder {
     /// The embedding `[B, dim]` of `cond`; the null condition (return mask 0) must embed
     /// the way the method's classifier-free guidance expects.
     fn embed(&self, cond: &Condition) -> Tensor;
+    /// Appends the embedding to `parts` in pieces whose concatenation along dimension 1 is
+    /// [`ConditionEncoder::embed`] (none for a zero-width encoder). A backbone that joins the
+    /// condition to embeddings of its own concatenates everything once; an encoder made of
+    /// several embeddings overrides this to push each.
+    fn push_parts(&self, cond: &Condition, parts: &mut Vec<Tensor>) {
+        if self.dim() > 0 {
+            parts.push(self.embed(cond));
+        }
+    }
 }
 
 /// A network that denoises a noisy trajectory: it predicts the noise ε in it, or the

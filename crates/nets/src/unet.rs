@@ -462,12 +462,7 @@ impl ConditionEncoder for UnetCondition {
 
     fn embed(&self, cond: &Condition) -> Tensor {
         let mut parts = Vec::with_capacity(2);
-        if let Some(enc) = &self.preference {
-            parts.push(enc.forward(&cond.preference.to_kind(enc.kind())));
-        }
-        if let Some(ret) = self.return_embedding(cond) {
-            parts.push(ret);
-        }
+        self.push_parts(cond, &mut parts);
         match parts.len() {
             0 => Tensor::zeros(
                 [cond.batch_size(), 0],
@@ -475,6 +470,16 @@ impl ConditionEncoder for UnetCondition {
             ),
             1 => parts.pop().expect("one part"),
             _ => Tensor::cat(&parts, 1),
+        }
+    }
+
+    /// [preference, return], each present only if configured.
+    fn push_parts(&self, cond: &Condition, parts: &mut Vec<Tensor>) {
+        if let Some(enc) = &self.preference {
+            parts.push(enc.forward(&cond.preference.to_kind(enc.kind())));
+        }
+        if let Some(ret) = self.return_embedding(cond) {
+            parts.push(ret);
         }
     }
 }
@@ -725,15 +730,14 @@ impl<E: ConditionEncoder> TemporalUnet<E> {
     /// Linear): the diffusion-step embedding and the condition encoder's, mixed by `cond_mlp`.
     pub fn embedding(&self, t: &Tensor, cond: &Condition) -> Tensor {
         let kind = self.final_conv.ws.kind();
-        let step = self
-            .time_mlp
-            .forward(&sinusoidal_embedding(t, self.cfg.dim as i64, kind));
-        let joint = if self.condition.dim() == 0 {
-            step
-        } else {
-            Tensor::cat(&[step, self.condition.embed(cond)], 1)
-        };
-        self.cond_mlp.forward(&joint)
+        // One concatenation of [step, condition parts], as before the encoder was a part.
+        let mut parts = Vec::with_capacity(3);
+        parts.push(
+            self.time_mlp
+                .forward(&sinusoidal_embedding(t, self.cfg.dim as i64, kind)),
+        );
+        self.condition.push_parts(cond, &mut parts);
+        self.cond_mlp.forward(&Tensor::cat(&parts, 1))
     }
 }
 

@@ -212,7 +212,8 @@ where
 {
     let (run_dir, config, resume) = (request.run_dir, request.config, request.resume);
     config.validate()?;
-    if M::schedule(config).total == 0 {
+    let total = M::schedule(config).total;
+    if total == 0 {
         return Err(CheckpointError(
             "train_steps is 0: a run needs at least 1 step (it would leave no checkpoint)".into(),
         )
@@ -252,7 +253,6 @@ where
             M::check_resume(p, config)?;
             // A run cannot be resumed to fewer steps than it has: config.json would record
             // a length the checkpoint already exceeds.
-            let total = M::schedule(config).total;
             if total < p.step {
                 return Err(CheckpointError(format!(
                     "--resume: {} has trained {} steps, more than the {total} this \

@@ -82,8 +82,10 @@ pub fn run(
     std::fs::create_dir_all(out).map_err(ExperimentError::io(out))?;
     // A dataset whose recipe changed since its data was made is refused before anything
     // else, finished cells or not: their results answer the old recipe.
-    for c in &selected {
-        super::data::check_recorded_spec(cfg.dataset(&c.dataset), out)?;
+    let names: std::collections::BTreeSet<&str> =
+        selected.iter().map(|c| c.dataset.as_str()).collect();
+    for name in names {
+        super::data::check_recorded_spec(cfg.dataset(name), out)?;
     }
     // Data first, once per dataset that a pending cell needs.
     let mut prepared = std::collections::BTreeMap::new();
@@ -205,7 +207,6 @@ pub fn record_config(
         .map_err(|e| io_err(&path, e))
 }
 
-/// Trains (resuming a checkpoint if one is there) and evaluates one cell.
 /// One writer per cell: a second runner on the same output folder (or a Slurm array task
 /// given the same cell) is refused on that cell, while different cells of one folder still
 /// run side by side, as the tasks of a Slurm array do.
@@ -214,6 +215,7 @@ fn lock_cell(dir: &Path) -> Result<(), ExperimentError> {
     diffmorl_core::io::lock_dir(dir).map_err(ExperimentError::io(dir))
 }
 
+/// Trains (resuming a checkpoint if one is there) and evaluates one cell.
 pub(super) fn run_cell(
     cfg: &ExperimentConfig,
     cell: &Cell,
