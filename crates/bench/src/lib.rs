@@ -14,6 +14,8 @@
 //!   next to the Python loop of `benchmarks/mujoco_python_loop.py`.
 //! * [`generate::generate`]: D4MORL generation speed next to the Python loop.
 //! * [`eval::full_eval`]: the cost of a whole evaluation of a trained planner.
+//! * [`metrics::metrics`]: the non-dominated filter, hypervolume and sparsity on large
+//!   seeded fronts.
 //!
 //! These are measurements, not tests: the numbers depend on the machine and its load.
 
@@ -23,6 +25,7 @@ pub mod dataset;
 pub mod env;
 pub mod eval;
 pub mod generate;
+pub mod metrics;
 pub mod network;
 mod python;
 

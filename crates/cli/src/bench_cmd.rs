@@ -5,7 +5,9 @@
 use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
-use diffmorl_bench::{dataset, env, eval, generate, network, policy_dir, python_interpreter};
+use diffmorl_bench::{
+    dataset, env, eval, generate, metrics, network, policy_dir, python_interpreter,
+};
 
 /// Benchmarks.
 #[derive(Subcommand)]
@@ -26,6 +28,26 @@ pub enum BenchCommand {
     /// restarted so the batch stays full (the cost an agent whose episodes all last
     /// `--steps` would have).
     Eval(EvalBench),
+    /// Non-dominated filter, hypervolume and sparsity on large seeded point sets (on the
+    /// sphere every point is on the front).
+    Metrics(MetricsBench),
+}
+
+/// Options of `bench metrics`.
+#[derive(Args)]
+pub struct MetricsBench {
+    /// Objectives.
+    #[arg(long, default_value_t = 4)]
+    objectives: usize,
+    /// Point counts, comma-separated.
+    #[arg(long, default_value = "1000,10000,100000", value_delimiter = ',')]
+    points: Vec<usize>,
+    /// sphere (every point on the front) or uniform (in the unit cube).
+    #[arg(long, default_value = "sphere")]
+    shape: String,
+    /// Seed of the points.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
 }
 
 /// Options of `bench eval`.
@@ -190,6 +212,15 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 );
             };
             println!("{}", eval::full_eval(&opts, &progress)?);
+        }
+        BenchCommand::Metrics(a) => {
+            let r = metrics::metrics(&metrics::MetricsOptions {
+                objectives: a.objectives,
+                points: a.points,
+                shape: a.shape.parse().map_err(anyhow::Error::msg)?,
+                seed: a.seed,
+            })?;
+            println!("{r}");
         }
     }
     Ok(())

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Arguments of `diffmorl metrics`.
 #[derive(Args)]
@@ -34,8 +35,23 @@ pub fn run(a: MetricsArgs) -> anyhow::Result<()> {
             a.file.display()
         );
     }
-    let s = diffmorl_metrics::summarize(&points, &reference)
+    // Large fronts of 4+ objectives take seconds to minutes; the bar shows
+    // the hypervolume sweep (drawn only on a terminal, and only once it runs).
+    let bar = ProgressBar::hidden();
+    bar.set_style(
+        ProgressStyle::with_template("hypervolume {bar:40} {pos}/{len} points  ETA {eta}")
+            .expect("template"),
+    );
+    let mut progress = |done: usize, total: usize| {
+        if bar.is_hidden() && done < total {
+            bar.set_draw_target(ProgressDrawTarget::stderr());
+        }
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    };
+    let s = diffmorl_metrics::summarize_with_progress(&points, &reference, &mut progress)
         .with_context(|| a.file.display().to_string())?;
+    bar.finish_and_clear();
     if a.json {
         println!("{}", serde_json::to_string_pretty(&s)?);
     } else {

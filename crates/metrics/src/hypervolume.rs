@@ -19,14 +19,30 @@
 //! * d = 3: dimension sweep over z (Fonseca et al. 2006, Beume et al. 2009)
 //!   with a `BTreeMap` staircase of the (x, y) front whose area is updated
 //!   incrementally, O(n log n);
-//! * d >= 4: HSO-style slicing along the last objective down to the 3-D
-//!   sweep, after removing dominated points at every level. O(n^(d-2) log n)
-//!   in the worst case: fine for a few hundred points in 4-D or 5-D.
+//! * d = 4: sweep over the last objective (the scheme of Guerreiro, Fonseca
+//!   and Emmerich's HV4D, 2012): the points enter in decreasing order of it,
+//!   and the 3-D volume of the projections so far grows by each one's
+//!   exclusive 3-D contribution, computed by a z-sweep over the projections
+//!   already in (kept sorted and free of dominated ones) with the 2-D
+//!   staircase below. O(n · m log m) for n front points of which m
+//!   projections stay non-dominated (m ≤ n), with an early stop once a
+//!   projection covers the new point's box. Far faster than re-computing the
+//!   3-D volume at every slice, which the slicing below would do;
+//! * d >= 5: the same sweep one level up, each point's exclusive (d-1)-D
+//!   contribution computed as its box minus the hypervolume of its limit set
+//!   (WFG's recursion, While, Bradstreet and Barone 2012), down to the 4-D
+//!   sweep. Exponential in d in the worst case; BENCHMARKS.md has its cost
+//!   on whole 5-D fronts.
+//!
+//! [`hypervolume_with_progress`] reports the sweep's progress over the
+//! points of the top level, for the long runs that large 4+-D fronts are
+//! (BENCHMARKS.md, "Hypervolume").
 
 use std::collections::BTreeMap;
 use std::ops::Bound;
 
 use crate::flat::{self, Flat};
+use crate::front3::Front3;
 use crate::pareto::{nondominated_groups, Key};
 use crate::MetricsError;
 
@@ -46,10 +62,35 @@ use crate::MetricsError;
 /// assert_eq!(hv, 6.0);
 /// ```
 pub fn hypervolume<P: AsRef<[f64]>>(points: &[P], reference: &[f64]) -> Result<f64, MetricsError> {
+    hypervolume_with_progress(points, reference, &mut |_, _| {})
+}
+
+/// [`hypervolume`], calling `progress(done, total)` as the sweep of the top
+/// level advances (for 4 or more objectives, where large fronts take seconds
+/// to minutes; 1 to 3 objectives finish in O(n log n) and report once).
+/// `total` is the number of points the sweep visits (the non-dominated ones
+/// above the reference); the last call has `done == total`.
+///
+/// # Errors
+/// As [`hypervolume`].
+pub fn hypervolume_with_progress<P: AsRef<[f64]>>(
+    points: &[P],
+    reference: &[f64],
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<f64, MetricsError> {
     let all = flat::validate("points", points, None)?;
     flat::check_reference(reference, all.d)?;
     let (shifted, _) = flat::above_reference(&all, reference, true);
-    crate::error::representable("hypervolume", hv_origin(&shifted))
+    let hv = match shifted.d {
+        4 => hv4(&shifted, progress),
+        d if d > 4 && shifted.n() > 0 => hv_slicing(&shifted, progress),
+        _ => {
+            let hv = hv_origin(&shifted);
+            progress(shifted.n(), shifted.n());
+            hv
+        }
+    };
+    crate::error::representable("hypervolume", hv)
 }
 
 /// Hypervolume of points that are all `>= 0`, reference at the origin.
@@ -62,7 +103,8 @@ pub(crate) fn hv_origin(points: &Flat) -> f64 {
         1 => points.data.iter().copied().fold(0.0, f64::max),
         2 => hv2(points),
         3 => hv3(points),
-        _ => hv_slicing(points),
+        4 => hv4(points, &mut |_, _| {}),
+        _ => hv_slicing(points, &mut |_, _| {}),
     }
 }
 
@@ -151,27 +193,120 @@ fn hv3(points: &Flat) -> f64 {
     volume + stairs.area * last_z
 }
 
-fn hv_slicing(points: &Flat) -> f64 {
+/// Points of a front in decreasing order of their last coordinate, dominated
+/// points and duplicates removed.
+fn sweep_order(points: &Flat) -> Vec<usize> {
     let d = points.d;
-    // Dropping dominated points first keeps the recursion small; the
-    // projections below are filtered again at their own level.
-    let front = nondominated_groups(points).representatives();
-    let mut order = front;
+    let mut order = nondominated_groups(points).representatives();
     order.sort_unstable_by(|&a, &b| points.row(b)[d - 1].total_cmp(&points.row(a)[d - 1]));
-    let mut slice = Flat::new(d - 1);
+    order
+}
+
+/// How often (in points) the sweeps report progress.
+const PROGRESS_EVERY: usize = 256;
+
+/// 4-D sweep over the last coordinate: `volume3` is the 3-D hypervolume of
+/// the projections of the points entered so far, and it grows by each new
+/// point's exclusive contribution ([`exclusive_contribution`]). Dominated
+/// points need no filter first: their projection is weakly dominated by one
+/// already in (entered earlier, or a later one that dominates that), so they
+/// add nothing.
+fn hv4(points: &Flat, progress: &mut dyn FnMut(usize, usize)) -> f64 {
+    let mut order: Vec<usize> = (0..points.n()).collect();
+    order.sort_unstable_by(|&a, &b| points.row(b)[3].total_cmp(&points.row(a)[3]));
+    let mut projections = Front3::default();
+    let mut volume3 = 0.0;
     let mut volume = 0.0;
     for (k, &i) in order.iter().enumerate() {
         let p = points.row(i);
-        slice.push(&p[..d - 1]);
+        let p3 = [p[0], p[1], p[2]];
+        let gain = exclusive_contribution(&projections, p3);
+        if gain > 0.0 {
+            volume3 += gain;
+            projections.add(p3);
+        }
+        // Between this point's last coordinate and the next lower one, the
+        // cross-section is the 3-D union of the first k+1 projections.
+        let next = order.get(k + 1).map_or(0.0, |&j| points.row(j)[3]);
+        volume += (p[3] - next) * volume3;
+        if (k + 1) % PROGRESS_EVERY == 0 {
+            progress(k + 1, order.len());
+        }
+    }
+    progress(order.len(), order.len());
+    volume
+}
+
+/// The volume `p` would add to the union of the boxes `[0, q]` of the points
+/// in `front`: the integral over z in [0, p_z] of the part of p's (x, y) box
+/// that the points with q_z ≥ z leave uncovered. Those points enter a 2-D
+/// staircase of their (x, y) clipped to p's box in decreasing z, so one pass
+/// computes it; it stops at the first point whose (x, y) covers p's. Zero
+/// when `p` is weakly dominated.
+fn exclusive_contribution(front: &Front3, p: [f64; 3]) -> f64 {
+    let [x, y, z] = p;
+    let full = x * y;
+    let mut covered = Staircase::default();
+    let mut level = z;
+    let mut gain = 0.0;
+    for q in front.by_decreasing_z() {
+        if q[2] < level {
+            gain += (level - q[2]) * (full - covered.area);
+            level = q[2];
+        }
+        if q[0] >= x && q[1] >= y {
+            // q covers p's whole box from q_z down (all of it if q_z ≥ z).
+            return gain;
+        }
+        covered.insert(q[0].min(x), q[1].min(y));
+    }
+    gain + level * (full - covered.area)
+}
+
+/// d ≥ 5: the same sweep over the last coordinate as [`hv4`], one level up.
+/// The (d-1)-D volume of the projections entered so far grows by each new
+/// point's exclusive contribution, the volume of its box minus the (d-1)-D
+/// hypervolume of its *limit set* (the component-wise minima of it and each
+/// projection kept; While, Bradstreet and Barone's WFG, 2012). Limit sets are
+/// mostly dominated, so that hypervolume is small. The projections kept are
+/// the non-dominated ones (a dominated one adds nothing to any limit set).
+fn hv_slicing(points: &Flat, progress: &mut dyn FnMut(usize, usize)) -> f64 {
+    let d = points.d;
+    let order = sweep_order(points);
+    let mut kept = Flat::new(d - 1);
+    let mut limit = Flat::new(d - 1);
+    let mut below = vec![0.0; d - 1];
+    let mut volume_low = 0.0;
+    let mut volume = 0.0;
+    for (k, &i) in order.iter().enumerate() {
+        let p = &points.row(i)[..d - 1];
+        limit.data.clear();
+        for j in 0..kept.n() {
+            for ((b, &a), &q) in below.iter_mut().zip(p).zip(kept.row(j)) {
+                *b = a.min(q);
+            }
+            limit.push(&below);
+        }
+        let gain = p.iter().product::<f64>() - hv_origin(&limit);
+        if gain > 0.0 {
+            volume_low += gain;
+            let rows: Vec<f64> = (0..kept.n())
+                .filter(|&j| !kept.row(j).iter().zip(p).all(|(q, a)| q <= a))
+                .flat_map(|j| kept.row(j).to_vec())
+                .collect();
+            kept.data = rows;
+            kept.push(p);
+        }
         // Between this point's last coordinate and the next lower one, the
         // cross-section is the (d-1)-dimensional union of the first k+1
         // points' projections.
         let next = order.get(k + 1).map_or(0.0, |&j| points.row(j)[d - 1]);
-        let height = p[d - 1] - next;
-        if height > 0.0 {
-            volume += height * hv_origin(&slice);
+        volume += (points.row(i)[d - 1] - next) * volume_low;
+        if (k + 1) % PROGRESS_EVERY == 0 {
+            progress(k + 1, order.len());
         }
     }
+    progress(order.len(), order.len());
     volume
 }
 

@@ -3,7 +3,8 @@
 //! * [`non_dominated`]: indices of the strictly non-dominated points,
 //!   O(n log n) sweeps for 2 and 3 objectives;
 //! * [`hypervolume`] (HV): exact, w.r.t. a reference point (PEDA's: the
-//!   origin), points below it dropped; sweeps for 2-D / 3-D, slicing above;
+//!   origin), points below it dropped; sweeps for 2-D, 3-D and 4-D, slicing above
+//!   ([`hypervolume_with_progress`] reports progress on large fronts);
 //! * [`sparsity()`] (SP): PGMORL/PEDA sparsity of the strictly non-dominated
 //!   points (see the [`sparsity`](mod@sparsity) module for how we follow PEDA);
 //! * [`return_mismatch_per_preference`] (RM): L1 distance between each
@@ -23,6 +24,7 @@
 mod error;
 mod flat;
 mod following;
+mod front3;
 mod hypervolume;
 mod mismatch;
 mod pareto;
@@ -31,10 +33,10 @@ mod summary;
 
 pub use error::MetricsError;
 pub use following::{end_distances, spearman, spearman_per_objective};
-pub use hypervolume::hypervolume;
+pub use hypervolume::{hypervolume, hypervolume_with_progress};
 pub use mismatch::{
     match_reference, mean, mean_over, return_mismatch_per_preference, PREFERENCE_TIE_TOLERANCE,
 };
 pub use pareto::{non_dominated, try_non_dominated};
 pub use sparsity::{sparsity, sparsity_front, sparsity_of_set, sparsity_with_reference};
-pub use summary::{summarize, FrontSummary};
+pub use summary::{summarize, summarize_with_progress, FrontSummary};

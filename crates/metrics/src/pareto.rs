@@ -19,6 +19,7 @@ use std::collections::BTreeMap;
 use std::ops::Range;
 
 use crate::flat::{self, Flat};
+use crate::front3::Front3;
 use crate::MetricsError;
 
 /// Total order on validated (finite, -0.0-free) values, for sorting and
@@ -143,14 +144,38 @@ pub(crate) fn nondominated_groups(points: &Flat) -> Groups {
                 })
                 .collect()
         }
+        4 => {
+            // Every earlier group is lexicographically greater, so its first
+            // coordinate is >= ours: a group is dominated iff an earlier one
+            // is >= in the other three, which the non-dominated set of the
+            // earlier groups' (y, z, w) answers.
+            let mut seen = Front3::default();
+            groups
+                .into_iter()
+                .filter(|g| {
+                    let r = rep(g);
+                    let tail = [r[1], r[2], r[3]];
+                    let keep = !seen.weakly_dominates(tail);
+                    if keep {
+                        seen.add(tail);
+                    }
+                    keep
+                })
+                .collect()
+        }
         _ => {
+            // As for 4: only the last d - 1 coordinates need comparing. The
+            // kept values are copied into one contiguous buffer because this
+            // scan is the whole cost on large fronts (O(n · |front|)).
             let mut kept: Vec<Range<usize>> = Vec::new();
+            let mut kept_tails: Vec<f64> = Vec::new();
             for g in groups {
-                let p = rep(&g);
-                let dominated = kept
-                    .iter()
-                    .any(|k| rep(k).iter().zip(p).all(|(a, b)| a >= b));
+                let tail = &rep(&g)[1..];
+                let dominated = kept_tails
+                    .chunks_exact(d - 1)
+                    .any(|k| k.iter().zip(tail).all(|(a, b)| a >= b));
                 if !dominated {
+                    kept_tails.extend_from_slice(tail);
                     kept.push(g);
                 }
             }
@@ -172,7 +197,9 @@ pub(crate) fn nondominated_groups(points: &Flat) -> Groups {
 /// (never returned, never dominating). Use [`try_non_dominated`] to get an
 /// error for such input instead.
 ///
-/// Runs in O(n log n) for 1 to 3 objectives and O(n · |front|) above.
+/// Runs in O(n log n) for 1 to 3 objectives, O(n · m) for 4 (m: the points whose
+/// last three coordinates no earlier point's dominate, usually far fewer than the
+/// front) and O(n · |front|) above.
 pub fn non_dominated<P: AsRef<[f64]>>(points: &[P]) -> Vec<usize> {
     let (flat, original) = flat::lenient(points);
     let mut out: Vec<usize> = nondominated_groups(&flat)

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{hypervolume, sparsity_with_reference, try_non_dominated, MetricsError};
+use crate::{hypervolume_with_progress, sparsity_with_reference, try_non_dominated, MetricsError};
 
 /// Hypervolume, sparsity and point counts of one evaluated point set.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -30,8 +30,22 @@ pub fn summarize<P: AsRef<[f64]>>(
     points: &[P],
     reference: &[f64],
 ) -> Result<FrontSummary, MetricsError> {
+    summarize_with_progress(points, reference, &mut |_, _| {})
+}
+
+/// [`summarize`], reporting the hypervolume sweep's progress as
+/// [`hypervolume_with_progress`] does (the part that takes long on large
+/// fronts of 4 or more objectives).
+///
+/// # Errors
+/// As [`summarize`].
+pub fn summarize_with_progress<P: AsRef<[f64]>>(
+    points: &[P],
+    reference: &[f64],
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<FrontSummary, MetricsError> {
     Ok(FrontSummary {
-        hv: hypervolume(points, reference)?,
+        hv: hypervolume_with_progress(points, reference, progress)?,
         sp: sparsity_with_reference(points, reference)?,
         n_points: points.len(),
         n_nondominated: try_non_dominated(points)?.len(),

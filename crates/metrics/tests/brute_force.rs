@@ -2,7 +2,8 @@
 //! brute-force versions on seeded random inputs, plus hand-computed cases.
 
 use diffmorl_metrics::{
-    hypervolume, non_dominated, sparsity, summarize, try_non_dominated, FrontSummary, MetricsError,
+    hypervolume, hypervolume_with_progress, non_dominated, sparsity, summarize, try_non_dominated,
+    FrontSummary, MetricsError,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -120,8 +121,8 @@ fn hypervolume_matches_brute_force() {
         (1, 30, 50),
         (2, 30, 300),
         (3, 30, 300),
-        (4, 14, 80),
-        (5, 8, 30),
+        (4, 16, 200),
+        (5, 8, 40),
     ] {
         for trial in 0..trials {
             let n = rng.random_range(0..=max_n);
@@ -301,6 +302,86 @@ fn large_fronts_are_not_quadratic() {
     // HV of a fine sphere sample approaches the octant volume π/6 from below.
     let hv = hypervolume(&pts, &[0.0; 3]).unwrap();
     assert!(hv < std::f64::consts::PI / 6.0 && hv > 0.45, "{hv}");
+}
+
+/// Slicing along the last coordinate with the (separately tested) (d-1)-D
+/// hypervolume at every slice: for 4-D the algorithm this crate used before its
+/// 4-D sweep, kept here as an independent check at sizes brute force cannot
+/// reach (and, one level up, of the 5-D and 6-D sweeps).
+fn sliced_hypervolume(points: &[Vec<f64>]) -> f64 {
+    let d = points[0].len();
+    let mut order: Vec<&Vec<f64>> = points.iter().collect();
+    order.sort_by(|a, b| b[d - 1].total_cmp(&a[d - 1]));
+    let mut slice: Vec<Vec<f64>> = Vec::new();
+    let mut volume = 0.0;
+    for (k, p) in order.iter().enumerate() {
+        slice.push(p[..d - 1].to_vec());
+        let next = order.get(k + 1).map_or(0.0, |q| q[d - 1]);
+        volume += (p[d - 1] - next) * hypervolume(&slice, &vec![0.0; d - 1]).unwrap();
+    }
+    volume
+}
+
+/// 5 and 6 objectives: the limit-set sweep against slicing over the 4-D (5-D)
+/// sweep, on whole fronts and tie-heavy sets.
+#[test]
+fn five_and_six_objective_sweeps_match_slicing() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    for (d, n) in [(5, 150), (5, 150), (6, 60), (6, 60)] {
+        for pts in [
+            sphere_points(&mut rng, n, d),
+            random_points(&mut rng, n, d, true)
+                .into_iter()
+                .map(|p| p.into_iter().map(|v| v.max(0.0)).collect())
+                .collect(),
+        ] {
+            let fast = hypervolume(&pts, &vec![0.0; d]).unwrap();
+            assert_close(fast, sliced_hypervolume(&pts), &format!("d={d}"));
+        }
+    }
+}
+
+/// The 4-D sweep against slicing, and the 4-D non-dominated filter against the
+/// definition, on whole fronts (every point non-dominated), on tie-heavy integer
+/// sets and on uniform ones, with progress reported up to the end.
+#[test]
+fn four_objective_sweep_matches_slicing() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    for trial in 0..12 {
+        let pts = match trial % 3 {
+            0 => sphere_points(&mut rng, 400, 4),
+            1 => random_points(&mut rng, 400, 4, true)
+                .into_iter()
+                .map(|p| p.into_iter().map(|v| v.max(0.0)).collect())
+                .collect(),
+            _ => random_points(&mut rng, 2000, 4, false)
+                .into_iter()
+                .map(|p| p.into_iter().map(|v| v.max(0.0)).collect())
+                .collect(),
+        };
+        let mut calls = Vec::new();
+        let fast = hypervolume_with_progress(&pts, &[0.0; 4], &mut |done, total| {
+            calls.push((done, total))
+        })
+        .unwrap();
+        assert_close(fast, sliced_hypervolume(&pts), &format!("trial={trial}"));
+        assert_eq!(
+            non_dominated(&pts),
+            naive_non_dominated(&pts),
+            "trial={trial}"
+        );
+        let &(done, total) = calls.last().unwrap();
+        assert_eq!(done, total, "the last progress call reports the end");
+        assert!(calls
+            .windows(2)
+            .all(|w| w[0].0 < w[1].0 && w[0].1 == w[1].1));
+    }
+    // A fine sphere sample's HV approaches the 4-ball's orthant volume π²/32
+    // from below.
+    let pts = sphere_points(&mut rng, 20_000, 4);
+    let hv = hypervolume(&pts, &[0.0; 4]).unwrap();
+    let orthant = std::f64::consts::PI.powi(2) / 32.0;
+    assert!(hv < orthant && hv > 0.8 * orthant, "{hv} against {orthant}");
 }
 
 /// The paper's sizes: 501 evaluated preferences against a 50 000-trajectory dataset.
