@@ -131,8 +131,8 @@ pub fn planner(opts: &NetworkOptions) -> Result<NetworkReport, BenchError> {
     };
     let cond = Condition {
         preference: Tensor::rand([b, OBJ as i64], (Kind::Float, device)),
-        weighted_return: Tensor::rand([b, OBJ as i64], (Kind::Float, device)),
-        return_mask: Tensor::ones([b], (Kind::Float, device)),
+        value: Tensor::rand([b, OBJ as i64], (Kind::Float, device)),
+        value_mask: Tensor::ones([b], (Kind::Float, device)),
     };
     let state = Tensor::rand([b, OBS as i64], (Kind::Float, device)) * 2.0 - 1.0;
     let mut rng = NoiseRng::new(0, device);

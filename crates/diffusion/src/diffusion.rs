@@ -299,7 +299,7 @@ impl GaussianDiffusion {
 
     /// Classifier-free training mask: float32 `[batch]`, 1 with probability 1 − p
     /// (`config.cond_drop_prob`), drawn from `rng` so that training is reproducible.
-    pub fn cfg_return_mask(&self, batch: i64, rng: &mut NoiseRng) -> Tensor {
+    pub fn cfg_value_mask(&self, batch: i64, rng: &mut NoiseRng) -> Tensor {
         rng.bernoulli(1.0 - self.config.cond_drop_prob, &[batch])
     }
 
@@ -307,11 +307,11 @@ impl GaussianDiffusion {
     /// samples, each with probability p; samples already masked stay masked. The
     /// preference is never dropped (paper eq. 7).
     pub fn drop_return_condition(&self, cond: &Condition, rng: &mut NoiseRng) -> Condition {
-        let keep = self.cfg_return_mask(cond.batch_size(), rng);
+        let keep = self.cfg_value_mask(cond.batch_size(), rng);
         Condition {
             preference: cond.preference.shallow_clone(),
-            weighted_return: cond.weighted_return.shallow_clone(),
-            return_mask: cond.return_mask.to_kind(Kind::Float) * keep,
+            value: cond.value.shallow_clone(),
+            value_mask: cond.value_mask.to_kind(Kind::Float) * keep,
         }
     }
 }
@@ -349,8 +349,8 @@ mod tests {
         let t = Tensor::from_slice(&[0i64, 7, 19]);
         let cond = Condition {
             preference: Tensor::ones([B, 2], (Kind::Float, Device::Cpu)) * 0.5,
-            weighted_return: Tensor::ones([B, 2], (Kind::Float, Device::Cpu)) * 0.3,
-            return_mask: Tensor::ones([B], (Kind::Float, Device::Cpu)),
+            value: Tensor::ones([B, 2], (Kind::Float, Device::Cpu)) * 0.3,
+            value_mask: Tensor::ones([B], (Kind::Float, Device::Cpu)),
         };
         (d, x0, cond, eps, t)
     }
@@ -537,14 +537,14 @@ mod tests {
         let d = GaussianDiffusion::new(DiffusionConfig::new(2, 1), Device::Cpu).unwrap();
         let mut r1 = NoiseRng::new(99, Device::Cpu);
         let mut r2 = NoiseRng::new(99, Device::Cpu);
-        let m1 = d.cfg_return_mask(40_000, &mut r1);
-        assert!(m1.equal(&d.cfg_return_mask(40_000, &mut r2)));
+        let m1 = d.cfg_value_mask(40_000, &mut r1);
+        assert!(m1.equal(&d.cfg_value_mask(40_000, &mut r2)));
         let keep = m1.mean(Kind::Float).double_value(&[]);
         assert!((keep - 0.75).abs() < 0.01, "keep fraction {keep}");
         let cond = Condition {
             preference: Tensor::ones([1000, 2], (Kind::Float, Device::Cpu)),
-            weighted_return: Tensor::ones([1000, 2], (Kind::Float, Device::Cpu)),
-            return_mask: Tensor::cat(
+            value: Tensor::ones([1000, 2], (Kind::Float, Device::Cpu)),
+            value_mask: Tensor::cat(
                 &[
                     Tensor::zeros([500], (Kind::Float, Device::Cpu)),
                     Tensor::ones([500], (Kind::Float, Device::Cpu)),
@@ -556,14 +556,14 @@ mod tests {
         assert!(dropped.preference.equal(&cond.preference));
         assert_eq!(
             dropped
-                .return_mask
+                .value_mask
                 .narrow(0, 0, 500)
                 .sum(Kind::Float)
                 .double_value(&[]),
             0.0
         );
         let kept = dropped
-            .return_mask
+            .value_mask
             .narrow(0, 500, 500)
             .mean(Kind::Float)
             .double_value(&[]);

@@ -412,8 +412,8 @@ impl GaussianDiffusion {
         // The network sees [conditional; null] stacked: built once, reused every step.
         let guided_cond = opts.guidance.map(|_| Condition {
             preference: Tensor::cat(&[&cond.preference, &cond.preference], 0),
-            weighted_return: Tensor::cat(&[&cond.weighted_return, &cond.weighted_return], 0),
-            return_mask: Tensor::cat(
+            value: Tensor::cat(&[&cond.value, &cond.value], 0),
+            value_mask: Tensor::cat(
                 &[
                     Tensor::ones([b], (Kind::Float, device)),
                     Tensor::zeros([b], (Kind::Float, device)),
@@ -496,15 +496,12 @@ mod tests {
             self.calls.borrow_mut().push((
                 x.size()[0],
                 Vec::try_from(t).unwrap(),
-                Vec::try_from(&c.return_mask).unwrap(),
+                Vec::try_from(&c.value_mask).unwrap(),
             ));
             let tt = (t.to_kind(Kind::Float) + 1.0).view([-1, 1, 1]) * 0.05;
-            let r = c
-                .weighted_return
-                .mean_dim(-1, true, Kind::Float)
-                .unsqueeze(-1);
+            let r = c.value.mean_dim(-1, true, Kind::Float).unsqueeze(-1);
             let p = c.preference.mean_dim(-1, true, Kind::Float).unsqueeze(-1);
-            let m = c.return_mask.view([-1, 1, 1]);
+            let m = c.value_mask.view([-1, 1, 1]);
             x.tanh() * 0.8 + x * tt + m * r + p * 0.1
         }
     }
@@ -514,8 +511,8 @@ mod tests {
         let mut rng = NoiseRng::new(2024, Device::Cpu);
         let cond = Condition {
             preference: rng.uniform(&[b, 2]),
-            weighted_return: rng.uniform(&[b, 2]) * 2.0 - 1.0,
-            return_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),
+            value: rng.uniform(&[b, 2]) * 2.0 - 1.0,
+            value_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),
         };
         let state = rng.uniform(&[b, OBS]) * 2.0 - 1.0;
         let x_k = rng.normal(&[b, 16, OBS + ACT]);
@@ -525,8 +522,8 @@ mod tests {
     fn with_mask(c: &Condition, m: f64) -> Condition {
         Condition {
             preference: c.preference.shallow_clone(),
-            weighted_return: c.weighted_return.shallow_clone(),
-            return_mask: c.return_mask.ones_like() * m,
+            value: c.value.shallow_clone(),
+            value_mask: c.value_mask.ones_like() * m,
         }
     }
 
@@ -817,8 +814,8 @@ mod tests {
         let state = Tensor::zeros([b, OBS], (Kind::Float, Device::Cpu));
         let cond = Condition {
             preference: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
-            weighted_return: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
-            return_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),
+            value: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
+            value_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),
         };
         // Both samplers end with x̂_0 at their least noisy step t_min (trailing spacing:
         // t_min = 4 for 4 of 20 steps), the posterior mean there. Had the solver moved

@@ -46,8 +46,8 @@ fn single_thread() {
 fn null_condition(b: i64) -> Condition {
     Condition {
         preference: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
-        weighted_return: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
-        return_mask: Tensor::zeros([b], (Kind::Float, Device::Cpu)),
+        value: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
+        value_mask: Tensor::zeros([b], (Kind::Float, Device::Cpu)),
     }
 }
 

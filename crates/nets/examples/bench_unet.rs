@@ -95,8 +95,8 @@ fn export(path: &str, pc: bool) -> Result<(), Box<dyn std::error::Error>> {
         ("input.x".to_string(), x),
         ("input.t".to_string(), t),
         ("input.preference".to_string(), cond.preference),
-        ("input.weighted_return".to_string(), cond.weighted_return),
-        ("input.return_mask".to_string(), cond.return_mask),
+        ("input.value".to_string(), cond.value),
+        ("input.value_mask".to_string(), cond.value_mask),
         ("output.eps".to_string(), eps),
     ]);
     Tensor::write_safetensors(&named, path)?;

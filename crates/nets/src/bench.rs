@@ -90,8 +90,8 @@ pub fn random_inputs(cfg: &UnetConfig, b: usize, device: Device) -> (Tensor, Ten
     let t = Tensor::randint(20, [b], (Kind::Int64, device));
     let preference = Tensor::rand([b, n], (Kind::Float, device));
     let preference = &preference / preference.sum_dim_intlist(1, true, Kind::Float);
-    let weighted_return = &preference * Tensor::rand([b, n], (Kind::Float, device));
-    let return_mask = Tensor::rand([b], (Kind::Float, device))
+    let value = &preference * Tensor::rand([b, n], (Kind::Float, device));
+    let value_mask = Tensor::rand([b], (Kind::Float, device))
         .ge(0.25)
         .to_kind(Kind::Float);
     (
@@ -99,8 +99,8 @@ pub fn random_inputs(cfg: &UnetConfig, b: usize, device: Device) -> (Tensor, Ten
         t,
         Condition {
             preference,
-            weighted_return,
-            return_mask,
+            value,
+            value_mask,
         },
     )
 }

@@ -8,17 +8,28 @@
 
 use tch::Tensor;
 
-/// Conditioning of one batch: the preference ω is always given; the return condition
-/// ω ⊙ R/R_max can be masked out (classifier-free guidance's "null" condition).
+/// Conditioning of one batch: a preference ω and a return-like *value*, which can be
+/// masked out per row (classifier-free guidance's "null" condition).
+///
+/// The fields are method-neutral; each method decides what its value is and what its
+/// encoder does with the mask:
+/// * DiffMORL (paper Eq. 5): the weighted normalised return ω ⊙ R / R_max,
+///   `[B, n_objectives]`; a masked row keeps ω and gets the null return embedding.
+/// * MODULI: its normalised value label per objective, `[B, n_objectives]`; a masked
+///   row drops ω too.
+///
+/// A method that needs more than these builds its own condition type and its own
+/// [`ConditionEncoder`]-like embedding; the diffusion process only passes `Condition`
+/// through to the [`Denoiser`].
 #[derive(Debug)]
 pub struct Condition {
     /// Preferences ω, shape `[B, n_objectives]`, float32.
     pub preference: Tensor,
-    /// Weighted normalised returns ω ⊙ R / R_max, shape `[B, n_objectives]`, float32.
-    pub weighted_return: Tensor,
-    /// Shape `[B]`, float32: 1 where the return condition is used, 0 where the network
-    /// must use its null return embedding instead.
-    pub return_mask: Tensor,
+    /// The return-like value, shape `[B, n_objectives]`, float32.
+    pub value: Tensor,
+    /// Shape `[B]`, float32: 1 where the value is used, 0 where the network must use
+    /// its null condition instead.
+    pub value_mask: Tensor,
 }
 
 impl Condition {
@@ -31,8 +42,8 @@ impl Condition {
     pub fn shallow_clone(&self) -> Self {
         Self {
             preference: self.preference.shallow_clone(),
-            weighted_return: self.weighted_return.shallow_clone(),
-            return_mask: self.return_mask.shallow_clone(),
+            value: self.value.shallow_clone(),
+            value_mask: self.value_mask.shallow_clone(),
         }
     }
 }

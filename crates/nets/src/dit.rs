@@ -246,8 +246,8 @@ impl ConditionEncoder for PreferenceReturnEncoder {
     fn embed(&self, cond: &Condition) -> Tensor {
         let mlp = |(a, b): &(nn::Linear, nn::Linear), x: &Tensor| x.apply(a).mish().apply(b);
         let w = mlp(&self.preference, &cond.preference);
-        let r = mlp(&self.ret, &cond.weighted_return);
-        w + r * cond.return_mask.to_kind(Kind::Float).unsqueeze(1)
+        let r = mlp(&self.ret, &cond.value);
+        w + r * cond.value_mask.to_kind(Kind::Float).unsqueeze(1)
     }
 }
 
@@ -332,8 +332,8 @@ mod tests {
         let pref = Tensor::from_slice2(&[[0.2f32, 0.8], [0.2, 0.8], [0.9, 0.1]]);
         let cond = |mask: [f32; 3], ret: f32| Condition {
             preference: pref.shallow_clone(),
-            weighted_return: Tensor::full([3, 2], ret as f64, (Kind::Float, Device::Cpu)),
-            return_mask: Tensor::from_slice(&mask),
+            value: Tensor::full([3, 2], ret as f64, (Kind::Float, Device::Cpu)),
+            value_mask: Tensor::from_slice(&mask),
         };
         let e = net.condition.embed(&cond([1.0, 0.0, 0.0], 0.5));
         // Rows 0 and 1 share ω and differ only in the mask; row 2 has another ω.

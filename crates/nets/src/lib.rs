@@ -34,9 +34,9 @@
 //! let t = Tensor::from_slice(&[0i64, 5, 10, 19]);
 //! let preference = Tensor::from_slice2(&[[0.2f32, 0.8], [0.5, 0.5], [1.0, 0.0], [0.0, 1.0]]);
 //! let cond = Condition {
-//!     weighted_return: &preference * 0.9,
+//!     value: &preference * 0.9,
 //!     preference,
-//!     return_mask: Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0]), // last two: null condition
+//!     value_mask: Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0]), // last two: null condition
 //! };
 //! let eps = net.denoise(&x_t, &t, &cond, false);
 //! assert_eq!(eps.size(), [4, 32, 23]);

@@ -23,7 +23,7 @@
 //! * preference ω (**independent preference encoder**, [`ConditionMode::Ipe`] only):
 //!   Linear(n_obj, dim) → Mish → Linear(dim, dim);
 //! * weighted return ω ⊙ R/R_max (if [`UnetConfig::return_condition`]): same shape of MLP; rows whose
-//!   `return_mask` is 0 use the learned null embedding `ret_null` instead (classifier-free guidance).
+//!   `value_mask` is 0 use the learned null embedding `ret_null` instead (classifier-free guidance).
 //!
 //! then `cond_mlp` = Linear(k·dim, 4·dim) → Mish → Linear(4·dim, k·dim) with k the number of
 //! embeddings. The preference is never dropped: CFG only contrasts "this return" with "any return".
@@ -101,7 +101,7 @@ pub struct UnetConfig {
     /// How ω enters the network.
     pub condition_mode: ConditionMode,
     /// Whether the network has the return encoder (and null embedding) for ω ⊙ R/R_max. When off,
-    /// `weighted_return` and `return_mask` are ignored.
+    /// `value` and `value_mask` are ignored.
     pub return_condition: bool,
 }
 
@@ -438,19 +438,19 @@ impl UnetCondition {
         }
     }
 
-    /// Return embedding with classifier-free "blocking": rows with `return_mask` 0 get `ret_null`.
+    /// Return embedding with classifier-free "blocking": rows with `value_mask` 0 get `ret_null`.
     ///
     /// The null is a learned vector rather than DD's zero: the return encoder ends in a biased
     /// Linear, so zero is an ordinary point of its output space that some real return may map
     /// near, and the network could not tell "no return condition" from that return. A learned
     /// vector is trained only by the blocked rows and settles wherever the unconditional
     /// prediction is best served. Rows are selected with `where` rather than multiplied by the
-    /// mask, so a blocked row's output does not depend on its `weighted_return` at all (even NaN
+    /// mask, so a blocked row's output does not depend on its `value` at all (even NaN
     /// placeholders are harmless).
     fn return_embedding(&self, cond: &Condition) -> Option<Tensor> {
         let (enc, null) = self.ret.as_ref()?;
-        let r = enc.forward(&cond.weighted_return.to_kind(enc.kind()));
-        let keep = cond.return_mask.gt(0.5).unsqueeze(1);
+        let r = enc.forward(&cond.value.to_kind(enc.kind()));
+        let keep = cond.value_mask.gt(0.5).unsqueeze(1);
         Some(r.where_self(&keep, &null.unsqueeze(0)))
     }
 }
@@ -648,10 +648,7 @@ impl<E: ConditionEncoder> TemporalUnet<E> {
             return shape(format!("t must be [B] = [{b}], got {:?}", t.size()));
         }
         let n = self.cfg.n_objectives as i64;
-        for (name, tensor) in [
-            ("preference", &cond.preference),
-            ("weighted_return", &cond.weighted_return),
-        ] {
+        for (name, tensor) in [("preference", &cond.preference), ("value", &cond.value)] {
             if tensor.size() != [b, n] {
                 return shape(format!(
                     "cond.{name} must be [B, n_objectives] = [{b}, {n}], got {:?}",
@@ -659,10 +656,10 @@ impl<E: ConditionEncoder> TemporalUnet<E> {
                 ));
             }
         }
-        if cond.return_mask.size() != [b] {
+        if cond.value_mask.size() != [b] {
             return shape(format!(
-                "cond.return_mask must be [B] = [{b}], got {:?}",
-                cond.return_mask.size()
+                "cond.value_mask must be [B] = [{b}], got {:?}",
+                cond.value_mask.size()
             ));
         }
         Ok(())

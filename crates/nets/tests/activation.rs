@@ -92,9 +92,9 @@ fn unet_plans_with_the_function_it_trains_with() {
     let w = Tensor::rand([b, 2], (Kind::Float, Device::Cpu)) + 0.1;
     let preference = &w / w.sum_dim_intlist(1, true, Kind::Float);
     let cond = Condition {
-        weighted_return: &preference * 0.7,
+        value: &preference * 0.7,
         preference,
-        return_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),
+        value_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),
     };
     let trained = net.denoise(&x, &t, &cond, true);
     assert!(trained.requires_grad());

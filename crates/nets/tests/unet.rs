@@ -33,15 +33,15 @@ fn inputs(cfg: &UnetConfig, b: i64) -> (Tensor, Tensor, Condition) {
     let t = Tensor::randint(20, [b], (Kind::Int64, Device::Cpu));
     let w = Tensor::rand([b, n], (Kind::Float, Device::Cpu)) + 0.1;
     let preference = &w / w.sum_dim_intlist(1, true, Kind::Float);
-    let weighted_return = &preference * Tensor::rand([b, n], (Kind::Float, Device::Cpu));
-    let return_mask = Tensor::arange(b, (Kind::Float, Device::Cpu)).remainder(2.0);
+    let value = &preference * Tensor::rand([b, n], (Kind::Float, Device::Cpu));
+    let value_mask = Tensor::arange(b, (Kind::Float, Device::Cpu)).remainder(2.0);
     (
         x,
         t,
         Condition {
             preference,
-            weighted_return,
-            return_mask,
+            value,
+            value_mask,
         },
     )
 }
@@ -192,7 +192,7 @@ fn gradients_reach_every_parameter() {
 }
 
 #[test]
-fn return_mask_switches_the_output() {
+fn value_mask_switches_the_output() {
     let _g = rng_lock();
     let cfg = UnetConfig::default();
     let (vs, net) = build(&cfg);
@@ -204,9 +204,9 @@ fn return_mask_switches_the_output() {
             .copy_(&Tensor::randn([cfg.dim as i64], (Kind::Float, Device::Cpu)))
     });
     let (x, t, mut cond) = inputs(&cfg, 4);
-    cond.return_mask = Tensor::ones([4], (Kind::Float, Device::Cpu));
+    cond.value_mask = Tensor::ones([4], (Kind::Float, Device::Cpu));
     let on = net.forward(&x, &t, &cond);
-    cond.return_mask = Tensor::zeros([4], (Kind::Float, Device::Cpu));
+    cond.value_mask = Tensor::zeros([4], (Kind::Float, Device::Cpu));
     let off = net.forward(&x, &t, &cond);
     assert!(
         max_abs_diff(&on, &off) > 1e-4,
@@ -215,22 +215,22 @@ fn return_mask_switches_the_output() {
 
     // Blocked rows ignore the weighted return entirely, even a NaN placeholder.
     let mut other = cond.shallow_clone();
-    other.weighted_return = Tensor::rand([4, 2], (Kind::Float, Device::Cpu)) * 5.0;
+    other.value = Tensor::rand([4, 2], (Kind::Float, Device::Cpu)) * 5.0;
     assert_eq!(max_abs_diff(&off, &net.forward(&x, &t, &other)), 0.0);
-    other.weighted_return = Tensor::full([4, 2], f64::NAN, (Kind::Float, Device::Cpu));
+    other.value = Tensor::full([4, 2], f64::NAN, (Kind::Float, Device::Cpu));
     assert_eq!(max_abs_diff(&off, &net.forward(&x, &t, &other)), 0.0);
 
     // Unblocked rows do depend on it.
     let mut on_cond = cond.shallow_clone();
-    on_cond.return_mask = Tensor::ones([4], (Kind::Float, Device::Cpu));
+    on_cond.value_mask = Tensor::ones([4], (Kind::Float, Device::Cpu));
     let mut on_other = other.shallow_clone();
-    on_other.return_mask = on_cond.return_mask.shallow_clone();
-    on_other.weighted_return = Tensor::rand([4, 2], (Kind::Float, Device::Cpu)) * 5.0;
+    on_other.value_mask = on_cond.value_mask.shallow_clone();
+    on_other.value = Tensor::rand([4, 2], (Kind::Float, Device::Cpu)) * 5.0;
     assert!(max_abs_diff(&on, &net.forward(&x, &t, &on_other)) > 1e-4);
 
     // A mixed mask treats each row on its own.
     let mut mixed = on_cond.shallow_clone();
-    mixed.return_mask = Tensor::from_slice(&[1.0f32, 0.0, 1.0, 0.0]);
+    mixed.value_mask = Tensor::from_slice(&[1.0f32, 0.0, 1.0, 0.0]);
     let m = net.forward(&x, &t, &mixed);
     assert!(max_abs_diff(&m.get(0), &on.get(0)) < 1e-5);
     assert!(max_abs_diff(&m.get(1), &off.get(1)) < 1e-5);
@@ -249,7 +249,7 @@ fn preference_changes_the_output_even_with_the_return_blocked() {
     ] {
         let (_vs, net) = build(&cfg);
         let (x, t, mut cond) = inputs(&cfg, 4);
-        cond.return_mask = Tensor::zeros([4], (Kind::Float, Device::Cpu));
+        cond.value_mask = Tensor::zeros([4], (Kind::Float, Device::Cpu));
         let a = net.forward(&x, &t, &cond);
         cond.preference = cond.preference.flip([1]);
         let b = net.forward(&x, &t, &cond);
@@ -278,8 +278,8 @@ fn rows_are_independent() {
     let all = net.forward(&x, &t, &cond);
     let one = Condition {
         preference: cond.preference.narrow(0, 2, 1),
-        weighted_return: cond.weighted_return.narrow(0, 2, 1),
-        return_mask: cond.return_mask.narrow(0, 2, 1),
+        value: cond.value.narrow(0, 2, 1),
+        value_mask: cond.value_mask.narrow(0, 2, 1),
     };
     let single = net.forward(&x.narrow(0, 2, 1), &t.narrow(0, 2, 1), &one);
     assert!(max_abs_diff(&all.narrow(0, 2, 1), &single) < 1e-5);
@@ -427,7 +427,7 @@ fn input_checks() {
         matches!(net.check_inputs(&x, &t, &bad), Err(NetError::Shape(m)) if m.contains("preference"))
     );
     let mut bad = cond.shallow_clone();
-    bad.return_mask = Tensor::ones([3, 1], (Kind::Float, Device::Cpu));
+    bad.value_mask = Tensor::ones([3, 1], (Kind::Float, Device::Cpu));
     assert!(net.check_inputs(&x, &t, &bad).is_err());
 }
 
@@ -583,9 +583,9 @@ fn crate_doc_example() {
     let t = Tensor::from_slice(&[0i64, 5, 10, 19]);
     let preference = Tensor::from_slice2(&[[0.2f32, 0.8], [0.5, 0.5], [1.0, 0.0], [0.0, 1.0]]);
     let cond = Condition {
-        weighted_return: &preference * 0.9,
+        value: &preference * 0.9,
         preference,
-        return_mask: Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0]),
+        value_mask: Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0]),
     };
     let eps = net.denoise(&x_t, &t, &cond, false);
     assert_eq!(eps.size(), [4, 32, 23]);

@@ -56,8 +56,8 @@ impl DiffmorlPlanner {
         let (x0, _mask, cond) = batch_tensors(&b, self.device);
         let rolled = Condition {
             preference: cond.preference.roll([1], [0]),
-            weighted_return: cond.weighted_return.roll([1], [0]),
-            return_mask: cond.return_mask.shallow_clone(),
+            value: cond.value.roll([1], [0]),
+            value_mask: cond.value_mask.shallow_clone(),
         };
         let (o, u) = (m.data.obs_dim as i64, m.data.act_dim as i64);
         let n = x0.size()[0];

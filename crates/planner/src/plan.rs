@@ -149,10 +149,10 @@ impl DiffmorlPlanner {
             preference: Tensor::from_slice(&pref)
                 .view([bi, ki])
                 .to_device(self.device),
-            weighted_return: Tensor::from_slice(&wret)
+            value: Tensor::from_slice(&wret)
                 .view([bi, ki])
                 .to_device(self.device),
-            return_mask: Tensor::ones([bi], (Kind::Float, self.device)),
+            value_mask: Tensor::ones([bi], (Kind::Float, self.device)),
         };
         let state_t = Tensor::from_slice(&state)
             .view([bi, o as i64])

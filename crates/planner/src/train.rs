@@ -92,10 +92,10 @@ pub fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Condition) {
         preference: Tensor::from_slice(&b.preference)
             .view([n, k])
             .to_device(device),
-        weighted_return: Tensor::from_slice(&b.weighted_return())
+        value: Tensor::from_slice(&b.weighted_return())
             .view([n, k])
             .to_device(device),
-        return_mask: Tensor::ones([n], (Kind::Float, device)),
+        value_mask: Tensor::ones([n], (Kind::Float, device)),
     };
     (x, mask, cond)
 }

@@ -121,12 +121,8 @@ impl Moduli {
             preference: Tensor::from_slice(&flat(&|t: &SlideTarget| t.condition.clone()))
                 .view([bi, ni])
                 .to_device(dev),
-            weighted_return: Tensor::full(
-                [bi, ni],
-                self.meta.config.target_value,
-                (Kind::Float, dev),
-            ),
-            return_mask: Tensor::ones([bi], (Kind::Float, dev)),
+            value: Tensor::full([bi, ni], self.meta.config.target_value, (Kind::Float, dev)),
+            value_mask: Tensor::ones([bi], (Kind::Float, dev)),
         };
         let s0 = Tensor::from_slice(&state)
             .view([bi, o as i64])

@@ -39,13 +39,13 @@ impl ConditionEncoder for ConditionMlp {
     }
 
     /// The embedding `[B, emb_dim]` of `cond`: MLP([ω, value]) · mask. The value is
-    /// carried in [`Condition::weighted_return`] (MODULI's value label, not ω ⊙ R), and
-    /// `return_mask` = 0 drops ω together with the value: unlike DiffMORL, whose null
+    /// carried in [`Condition::value`] (MODULI's value label, not ω ⊙ R), and
+    /// `value_mask` = 0 drops ω together with the value: unlike DiffMORL, whose null
     /// condition keeps ω, MODULI's unconditional model knows neither.
     fn embed(&self, cond: &Condition) -> Tensor {
-        let input = Tensor::cat(&[&cond.preference, &cond.weighted_return], 1);
+        let input = Tensor::cat(&[&cond.preference, &cond.value], 1);
         let e = input.apply(&self.lin0).silu().apply(&self.lin2);
-        e * cond.return_mask.to_kind(Kind::Float).unsqueeze(1)
+        e * cond.value_mask.to_kind(Kind::Float).unsqueeze(1)
     }
 }
 
@@ -92,8 +92,8 @@ mod tests {
         let t = Tensor::from_slice(&[0i64, 7]);
         let cond = Condition {
             preference: Tensor::from_slice2(&[[0.2f32, 0.8], [0.5, 0.5]]),
-            weighted_return: Tensor::ones([2, 2], (Kind::Float, Device::Cpu)),
-            return_mask: Tensor::from_slice(&[1.0f32, 0.0]),
+            value: Tensor::ones([2, 2], (Kind::Float, Device::Cpu)),
+            value_mask: Tensor::from_slice(&[1.0f32, 0.0]),
         };
         let y = net.denoise(&x, &t, &cond, false);
         assert_eq!(y.size(), [2, 5, 3]);

@@ -17,8 +17,8 @@
 //!    Row 0 is inpainted with the current state (excluded from the loss); row 1, the
 //!    next state, has loss weight 10.
 //!    Classifier-free training replaces the whole condition embedding by zeros with
-//!    probability 0.25 (`return_mask` = 0; unlike DiffMORL, whose null condition keeps
-//!    ω, MODULI's drops ω too). The value travels in `Condition::weighted_return`.
+//!    probability 0.25 (`value_mask` = 0; unlike DiffMORL, whose null condition keeps
+//!    ω, MODULI's drops ω too). The value travels in `Condition::value`.
 //! 3. **Inverse dynamics** (`MlpInvDynamic`): a_t = tanh(MLP([s_t, s_{t+1}])), trained by
 //!    the same `train` call on the same batches (rows 0 and 1 of each fragment, pairs
 //!    whose row 1 is padding left out), with its own Adam.

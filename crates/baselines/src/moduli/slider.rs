@@ -218,8 +218,8 @@ pub fn slider_loss(
         let shift = &dir * bias.unsqueeze(1);
         let both = Condition {
             preference: Tensor::cat(&[&cond.preference + &shift, &cond.preference - &shift], 0),
-            weighted_return: Tensor::cat(&[&cond.weighted_return, &cond.weighted_return], 0),
-            return_mask: Tensor::ones([2 * b], (Kind::Float, x0.device())),
+            value: Tensor::cat(&[&cond.value, &cond.value], 0),
+            value_mask: Tensor::ones([2 * b], (Kind::Float, x0.device())),
         };
         let f = base.denoise(
             &Tensor::cat(&[&xt, &xt], 0),
@@ -229,8 +229,8 @@ pub fn slider_loss(
         );
         let emb = base.condition.embed(&Condition {
             preference: cond.preference.shallow_clone(),
-            weighted_return: cond.weighted_return.shallow_clone(),
-            return_mask: keep,
+            value: cond.value.shallow_clone(),
+            value_mask: keep,
         });
         (f.narrow(0, 0, b) - f.narrow(0, b, b), emb)
     });

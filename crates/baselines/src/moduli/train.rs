@@ -156,7 +156,7 @@ impl LabelledSampler {
 }
 
 /// Tensors of a batch: (states `[B, H, o]`, actions `[B, H, u]`, mask `[B, H]`, condition
-/// with the value in `weighted_return` and mask 1).
+/// with the value in `value` and mask 1).
 pub(super) fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Tensor, Condition) {
     let (rows, h, o, u, n) = (
         b.size as i64,
@@ -175,8 +175,8 @@ pub(super) fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Tenso
         preference: Tensor::from_slice(&b.preference)
             .view([rows, n])
             .to_device(device),
-        weighted_return: Tensor::from_slice(&b.ret).view([rows, n]).to_device(device),
-        return_mask: Tensor::ones([rows], (Kind::Float, device)),
+        value: Tensor::from_slice(&b.ret).view([rows, n]).to_device(device),
+        value_mask: Tensor::ones([rows], (Kind::Float, device)),
     };
     (
         x.narrow(2, 0, o).contiguous(),
