@@ -77,14 +77,18 @@
 //! `(seed, s)`; nothing else is random.
 
 mod agent;
+mod batch;
 pub mod dit;
+mod network;
 pub mod slider;
 mod train;
 pub mod value;
 
 pub use agent::Moduli;
-use train::{build, diffusion_of, load_store, Nets};
-pub use train::{train, training_batch};
+pub use batch::training_batch;
+use batch::{batch_tensors, preference_support, LabelledSampler};
+use network::{build, diffusion_of, load_store, Nets};
+pub use train::train;
 
 use std::path::Path;
 

@@ -1,0 +1,240 @@
+//! Tables and figures from finished experiment cells, in the paper's layout.
+//!
+//! [`collect_cells`] finds every `cell.json` under the given directories (each next to its
+//! `eval/results.json`); [`build_tables`] groups the cells into rows (environment and
+//! dataset) and columns (algorithm labels) and summarises each metric over the training
+//! seeds as mean ± standard error, marking the best entry of each row and counting the
+//! marks per column ("Best Count", as the paper's tables do). [`write_report`] writes the
+//! tables as Markdown and CSV and one Pareto-front figure per (dataset, algorithm).
+//!
+//! The tables themselves are in [`table`] (re-exported here).
+
+mod table;
+
+pub use table::{build_tables, Metric, Row, Table};
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use diffmorl_core::OverwritePolicy;
+use diffmorl_eval::EvalReport;
+use diffmorl_plot::{EvaluatedPoint, ParetoPlot, PlotOptions};
+
+use crate::experiment::{slug, CellRecord};
+use crate::ExperimentError;
+
+/// One finished cell with its full evaluation.
+#[derive(Debug, Clone)]
+pub struct FinishedCell {
+    /// `cell.json`.
+    pub record: CellRecord,
+    /// `eval/results.json`.
+    pub report: EvalReport,
+    /// The cell's directory.
+    pub dir: PathBuf,
+}
+
+/// Every finished cell under `roots` (searched recursively), sorted by experiment,
+/// dataset, label and seed. A `cell.json` without a readable `eval/results.json` is an
+/// error naming the file.
+pub fn collect_cells(roots: &[PathBuf]) -> Result<Vec<FinishedCell>, ExperimentError> {
+    let mut found = Vec::new();
+    for root in roots {
+        if !root.is_dir() {
+            return Err(ExperimentError::Invalid(format!(
+                "{}: not a directory of experiment results",
+                root.display()
+            )));
+        }
+        walk(root, &mut found)?;
+    }
+    let mut cells = Vec::new();
+    for dir in found {
+        let read = |p: PathBuf| std::fs::read(&p).map_err(ExperimentError::io(&p));
+        let cell_path = dir.join("cell.json");
+        let record: CellRecord = serde_json::from_slice(&read(cell_path.clone())?)
+            .map_err(|e| ExperimentError::file(&cell_path, e))?;
+        let results = dir.join("eval").join("results.json");
+        let mut report: EvalReport = serde_json::from_slice(&read(results.clone())?)
+            .map_err(|e| ExperimentError::file(&results, e))?;
+        // Results written before the preference-following measures existed get them here.
+        report
+            .score_preference_following()
+            .map_err(|e| ExperimentError::file(&results, e))?;
+        cells.push(FinishedCell {
+            record,
+            report,
+            dir,
+        });
+    }
+    cells.sort_by(|a, b| {
+        let k = |c: &FinishedCell| {
+            (
+                c.record.cell.experiment.clone(),
+                c.record.cell.dataset.clone(),
+                c.record.cell.label.clone(),
+                c.record.cell.seed,
+            )
+        };
+        k(a).cmp(&k(b))
+    });
+    Ok(cells)
+}
+
+fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), ExperimentError> {
+    if dir.join("cell.json").is_file() {
+        out.push(dir.to_path_buf());
+        return Ok(());
+    }
+    let entries = std::fs::read_dir(dir).map_err(ExperimentError::io(dir))?;
+    let mut subdirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    subdirs.sort();
+    for d in subdirs {
+        walk(&d, out)?;
+    }
+    Ok(())
+}
+
+fn write_text(path: &Path, text: &str, policy: OverwritePolicy) -> Result<(), ExperimentError> {
+    diffmorl_core::write_atomic(path, policy, |w| {
+        std::io::Write::write_all(w, text.as_bytes())
+    })
+    .map_err(|e: std::io::Error| ExperimentError::io(path)(e))
+}
+
+/// What [`write_report`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WrittenReport {
+    /// `tables.md`.
+    pub markdown: PathBuf,
+    /// `tables.csv`.
+    pub csv: PathBuf,
+    /// The figures' PNG files.
+    pub figures: Vec<PathBuf>,
+}
+
+/// Writes `tables.md`, `tables.csv` and `figures/<dataset>__<label>.{png,svg}` (the
+/// cell of median HV among the seeds) into `out`. Refuses to replace files unless
+/// `force`.
+pub fn write_report(
+    cells: &[FinishedCell],
+    out: &Path,
+    force: bool,
+) -> Result<WrittenReport, ExperimentError> {
+    if cells.is_empty() {
+        return Err(ExperimentError::Invalid(
+            "no finished cells (no cell.json) under the given directories".into(),
+        ));
+    }
+    let policy = if force {
+        OverwritePolicy::Replace
+    } else {
+        OverwritePolicy::Refuse
+    };
+    std::fs::create_dir_all(out.join("figures")).map_err(ExperimentError::io(out))?;
+    let tables = build_tables(cells);
+    let experiments: BTreeSet<&str> = cells
+        .iter()
+        .map(|c| c.record.cell.experiment.as_str())
+        .collect();
+    let mut md = format!(
+        "# Results: {}\n\n{} finished cells; entries are mean ± standard error over training seeds \
+         (each seed's value is the mean over its evaluation seeds); **bold** is the best of a row. \
+         An SP of 0 (a front of one point) is never marked best; the paper omits such entries. \
+         B is the behaviour data's HV.\n\n",
+        experiments.into_iter().collect::<Vec<_>>().join(", "),
+        cells.len()
+    );
+    let mut csv = String::from("env,dataset,algorithm,metric,mean,se,seeds,best\n");
+    for t in &tables {
+        md += &t.to_markdown();
+        md += "\n";
+        csv += &t.to_csv_rows();
+    }
+    // Timing: what each column cost.
+    md += "### Cost\n\n";
+    let mut cost = diffmorl_core::markdown::Table::new([
+        "Env",
+        "Dataset",
+        "Algorithm",
+        "train steps",
+        "train steps/s",
+        "eval s",
+    ]);
+    let mut groups: BTreeMap<(String, String, String), Vec<&FinishedCell>> = BTreeMap::new();
+    for c in cells {
+        let k = &c.record.cell;
+        groups
+            .entry((k.env.clone(), k.dataset.clone(), k.label.clone()))
+            .or_default()
+            .push(c);
+    }
+    for ((env, dataset, label), g) in &groups {
+        let n = g.len() as f64;
+        cost.row([
+            env.clone(),
+            dataset.clone(),
+            label.clone(),
+            g[0].record.train_steps.to_string(),
+            format!(
+                "{:.1}",
+                g.iter().map(|c| c.record.train_steps_per_sec).sum::<f64>() / n
+            ),
+            format!(
+                "{:.0}",
+                g.iter().map(|c| c.record.eval_seconds).sum::<f64>() / n
+            ),
+        ]);
+    }
+    md += &cost.render();
+    let mut figures = Vec::new();
+    for ((_, dataset, label), g) in &groups {
+        let mut by_hv = g.clone();
+        by_hv.sort_by(|a, b| a.report.hv.mean.total_cmp(&b.report.hv.mean));
+        let c = by_hv[by_hv.len() / 2];
+        let r = &c.report;
+        let mut plot = ParetoPlot::new(
+            format!(
+                "{} · {dataset} · {label} (seed {}, median HV)",
+                r.setup.env_id, c.record.cell.seed
+            ),
+            r.setup.objective_names.clone(),
+        );
+        plot.dataset_front = r.setup.dataset_front.clone();
+        plot.true_front = r.setup.optimal.clone();
+        plot.evaluated = r
+            .mean_returns()
+            .into_iter()
+            .zip(&r.kinds)
+            .map(|(v, &k)| EvaluatedPoint::new(v, k))
+            .collect();
+        let stem = out
+            .join("figures")
+            .join(format!("{dataset}__{}", slug(label)));
+        let written = plot.write(
+            &stem,
+            &PlotOptions {
+                overwrite: policy,
+                ..Default::default()
+            },
+        )?;
+        figures.push(written.png);
+    }
+    md += "\n### Figures\n\n";
+    for f in &figures {
+        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        md += &format!("![{name}](figures/{name})\n");
+    }
+    let markdown = out.join("tables.md");
+    let csv_path = out.join("tables.csv");
+    write_text(&markdown, &md, policy)?;
+    write_text(&csv_path, &csv, policy)?;
+    Ok(WrittenReport {
+        markdown,
+        csv: csv_path,
+        figures,
+    })
+}
