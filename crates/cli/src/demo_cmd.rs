@@ -40,6 +40,8 @@ struct Terminal;
 
 impl DemoHooks for Terminal {
     fn log(&mut self, line: &str) {
+        // The first line comes after every argument check, when the work starts.
+        crate::busy::warn_once();
         eprintln!("{line}");
     }
 

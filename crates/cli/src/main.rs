@@ -2,6 +2,7 @@
 //! calls one library function and prints or writes the result.
 
 mod bench_cmd;
+mod busy;
 mod case_study_cmd;
 mod dataset_cmd;
 mod demo_cmd;
@@ -63,12 +64,8 @@ enum Command {
 fn run(cli: Cli) -> anyhow::Result<()> {
     if let Some(t) = cli.threads {
         tch::set_num_threads(t);
-    } else if matches!(
-        cli.command,
-        Command::Train(_) | Command::Eval(_) | Command::Demo(_)
-    ) && std::env::var_os("OMP_NUM_THREADS").is_none()
-    {
-        warn_if_busy();
+    } else if std::env::var_os("OMP_NUM_THREADS").is_none() {
+        busy::CHECK.store(true, std::sync::atomic::Ordering::Relaxed);
     }
     match cli.command {
         Command::Metrics(a) => metrics_cmd::run(a),
@@ -105,39 +102,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-/// Warns on stderr when the machine already runs other CPU-bound work and libtorch would
-/// use every core: its threads then spin on cores the other work holds and train several
-/// times slower (BENCHMARKS.md, "Training under a competing load"). The default is not
-/// changed from the load, because the thread count changes results in their last digits
-/// and "same seed, same build, same numbers" must not depend on what else runs.
-fn warn_if_busy() {
-    let Ok(text) = std::fs::read_to_string("/proc/loadavg") else {
-        return;
-    };
-    let Some(load) = text.split_whitespace().next().and_then(|v| v.parse().ok()) else {
-        return;
-    };
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let threads = usize::try_from(tch::get_num_threads()).unwrap_or(1);
-    if let Some(w) = busy_machine_warning(load, cores, threads) {
-        eprintln!("{w}");
-    }
-}
-
-/// The warning of [`warn_if_busy`] for a 1-minute load average `load` (other processes;
-/// this one has only just started), or `None` when `threads` fit in the idle cores.
-fn busy_machine_warning(load: f64, cores: usize, threads: usize) -> Option<String> {
-    let idle = cores as f64 - load;
-    (threads > 1 && threads as f64 > idle + 0.5).then(|| {
-        format!(
-            "warning: this machine is busy (load average {load:.2} on {cores} cores) and libtorch \
-             will use {threads} threads; under a competing load they train several times slower \
-             (BENCHMARKS.md). Pass --threads 1 (or as many as there are idle cores) to avoid it; \
-             the thread count changes results in their last digits, so keep it when comparing runs"
-        )
-    })
-}
-
 /// Output piped into a reader that stops early (`diffmorl experiment list … | head`) ends
 /// the process quietly, as for other Unix tools, instead of panicking in `println!`: Rust
 /// ignores SIGPIPE by default, which turns the closed pipe into a write error.
@@ -156,24 +120,5 @@ fn main() {
         // One line: the cause chain joined, as the issue asks for.
         eprintln!("error: {e:#}");
         std::process::exit(1);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::busy_machine_warning;
-
-    #[test]
-    fn warns_only_when_the_threads_do_not_fit_in_the_idle_cores() {
-        // Idle 2-core machine, 2 threads: fine.
-        assert!(busy_machine_warning(0.2, 2, 2).is_none());
-        // One CPU-bound process elsewhere (the case BENCHMARKS.md measures).
-        let w = busy_machine_warning(1.1, 2, 2).unwrap();
-        assert!(w.contains("--threads 1") && w.contains("load average 1.10 on 2 cores"));
-        // One thread never spins on another's core.
-        assert!(busy_machine_warning(5.0, 2, 1).is_none());
-        // 16 cores, 4 busy, 16 threads: warn; 8 threads fit.
-        assert!(busy_machine_warning(4.0, 16, 16).is_some());
-        assert!(busy_machine_warning(4.0, 16, 8).is_none());
     }
 }

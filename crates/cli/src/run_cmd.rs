@@ -59,6 +59,7 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
             .expect("template"),
     );
     let mut report = |p: &diffmorl_planner::TrainProgress| {
+        crate::busy::warn_once();
         bar.set_length(p.total as u64);
         bar.set_position(p.step as u64);
         bar.set_message(format!(
@@ -213,6 +214,7 @@ pub fn evaluate_with_progress(
         spec,
         device_name,
         &mut |seed, p| {
+            crate::busy::warn_once();
             bar.set_prefix(seed.to_string());
             bar.set_position((p.episode * max_steps + p.step) as u64);
             bar.set_message(format!("{}/{} running", p.running, p.total));
