@@ -118,7 +118,16 @@ fn set_path(
     let (first, rest) = parts.split_first().ok_or_else(|| "empty key".to_string())?;
     // In a tagged object (an enum variant) any field may be named: a variant just chosen
     // may not list its fields yet, and deserialising the result rejects unknown ones.
-    let variant_field = rest.is_empty() && obj.contains_key("kind");
+    let variant_field = rest.is_empty() && (obj.contains_key("kind") || *first == "kind");
+    if !obj.contains_key(*first) && rest == ["kind"] {
+        // A tagged field left out of the serialised defaults (written only when it is
+        // not its default, like a planner's `network`): choosing its variant creates it.
+        // Deserialising the result refuses a key that is no field at all.
+        obj.insert(
+            first.to_string(),
+            serde_json::Value::Object(Default::default()),
+        );
+    }
     if !obj.contains_key(*first) && !variant_field {
         return Err(format!(
             "unknown key '{first}' (known here: {})",

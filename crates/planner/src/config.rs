@@ -52,6 +52,33 @@ fn dit_default_depth() -> usize {
     2
 }
 
+/// Where a planner's executed action comes from (see [`PlannerConfig::action`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
+pub enum ActionSource {
+    /// The first action of the plan.
+    #[default]
+    Plan,
+    /// `tanh(MLP([s_t, ŝ_{t+1}]))` with two ReLU layers of `hidden` units (CleanDiffuser's
+    /// `MlpInvDynamic`), ŝ_{t+1} the plan's second state.
+    InverseDynamics {
+        /// Hidden width (MODULI: 256).
+        #[serde(default = "default_inverse_dynamics_hidden")]
+        hidden: usize,
+    },
+}
+
+fn default_inverse_dynamics_hidden() -> usize {
+    256
+}
+
+impl ActionSource {
+    /// Whether this is the default, the plan's own action.
+    pub fn is_plan(&self) -> bool {
+        *self == Self::Plan
+    }
+}
+
 /// Hyper-parameters of training and planning. Defaults are CPU-sized; [`Self::paper`]
 /// gives the paper's network. Unknown keys are rejected (typos fail loudly).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -98,6 +125,15 @@ pub struct PlannerConfig {
     /// keeps Decision Diffuser's (every 10 steps from step 2000), whose lag is negligible at
     /// 4·10⁵ steps but holds weights from thousands of steps back in a short run.
     pub ema: EmaConfig,
+    /// Where the executed action comes from: the plan's first action (the paper's §4.3,
+    /// as in Diffuser; the default) or an inverse-dynamics MLP on the current and the
+    /// planned next state (Decision Diffuser's, which the paper builds on, and MODULI's),
+    /// trained beside the planner on the un-augmented part of each batch. Written
+    /// `action = { kind = "inverse_dynamics", hidden = 256 }`, `--set
+    /// action.kind=inverse_dynamics`. Not written into `config.json` when it is the plan's,
+    /// so runs recorded before this key existed compare equal.
+    #[serde(skip_serializing_if = "ActionSource::is_plan")]
+    pub action: ActionSource,
     /// Batch augmentation: mixup (MT, the default), none (CT) or noise.
     pub augmentation: Augmentation,
     /// State normalisation.
@@ -127,6 +163,7 @@ impl Default for PlannerConfig {
         Self {
             horizon: 32,
             network: Network::Unet,
+            action: ActionSource::Plan,
             dim: 32,
             dim_mults: vec![1, 2, 4],
             kernel_size: 5,
@@ -208,6 +245,15 @@ impl RunConfig for PlannerConfig {
         }
         if self.checkpoint_every == 0 || self.log_every == 0 {
             return bad("checkpoint_every and log_every must be at least 1".into());
+        }
+        if let ActionSource::InverseDynamics { hidden } = self.action {
+            if self.horizon < 2 || hidden == 0 {
+                return bad(format!(
+                    "action.kind = inverse_dynamics needs horizon >= 2 (a planned next state) \
+                     and action.hidden >= 1 (got horizon {}, hidden {hidden})",
+                    self.horizon
+                ));
+            }
         }
         if let Network::Dit {
             emb_dim,
@@ -356,5 +402,37 @@ mod network_key_tests {
         let v = serde_json::to_value(&dit).unwrap();
         assert_eq!(v["network"]["kind"], "dit");
         assert_eq!(serde_json::from_value::<PlannerConfig>(v).unwrap(), dit);
+    }
+
+    /// Keys left out of the serialised defaults (`network`, `action`) can still be chosen
+    /// with `--set KEY.kind=…`, as their docs say; a key that is no field is refused.
+    #[test]
+    fn omitted_tagged_keys_are_set_by_their_kind() {
+        let base = PlannerConfig::default();
+        let set = |o: &[&str]| {
+            let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+            diffmorl_core::config::apply_overrides(&base, &o)
+        };
+        let dit = set(&["network.kind=dit"]).unwrap();
+        assert!(matches!(dit.network, Network::Dit { .. }), "{dit:?}");
+        let inv = set(&["action.kind=inverse_dynamics", "action.hidden=64"]).unwrap();
+        assert_eq!(inv.action, ActionSource::InverseDynamics { hidden: 64 });
+        let default_hidden = set(&["action.kind=inverse_dynamics"]).unwrap();
+        assert_eq!(
+            default_hidden.action,
+            ActionSource::InverseDynamics { hidden: 256 }
+        );
+        let typo = set(&["netwrk.kind=dit"]).unwrap_err();
+        assert!(typo.contains("netwrk"), "{typo}");
+        // horizon 1 has no planned next state.
+        let mut h1 = inv.clone();
+        h1.horizon = 1;
+        assert!(h1
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("horizon >= 2"));
+        assert_eq!(base.action, ActionSource::Plan);
+        assert!(serde_json::to_value(&base).unwrap().get("action").is_none());
     }
 }

@@ -19,7 +19,7 @@ pub mod plan;
 pub mod train;
 
 pub use checkpoint::{Checkpoint, PlannerMeta};
-pub use config::{Network, PlannerConfig};
+pub use config::{ActionSource, Network, PlannerConfig};
 pub use plan::DiffmorlPlanner;
 pub use train::{train, TrainOutcome, TrainProgress};
 

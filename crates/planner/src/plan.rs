@@ -6,11 +6,12 @@ use std::path::Path;
 
 use diffmorl_diffusion::{GaussianDiffusion, NoiseRng, SampleOptions, Sampler};
 use diffmorl_eval::{Agent, AgentError};
+use diffmorl_nets::inverse_dynamics::InvDynamics;
 use diffmorl_nets::Condition;
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{self, PlannerMeta};
-use crate::train::{build_model, PlannerNetwork};
+use crate::train::{build_inverse_dynamics, build_model, PlannerNetwork};
 use crate::PlannerError;
 
 /// A trained DiffMORL planner (EMA weights), usable as an evaluation [`Agent`].
@@ -19,6 +20,8 @@ pub struct DiffmorlPlanner {
     _vs: VarStore,
     pub(crate) unet: PlannerNetwork,
     pub(crate) diffusion: GaussianDiffusion,
+    /// The inverse-dynamics model when the configuration's `action` asks for it.
+    invdyn: Option<InvDynamics>,
     opts: SampleOptions,
     target_return: f64,
     pub(crate) device: Device,
@@ -41,6 +44,8 @@ impl DiffmorlPlanner {
             meta.data.n_objectives,
             &vs,
         )?;
+        let invdyn =
+            build_inverse_dynamics(&meta.config, meta.data.obs_dim, meta.data.act_dim, &vs);
         ckpt.load_into("ema", &mut vs)?;
         vs.freeze();
         let opts = SampleOptions {
@@ -55,6 +60,7 @@ impl DiffmorlPlanner {
             _vs: vs,
             unet,
             diffusion,
+            invdyn,
             opts,
             device,
             prefs: Vec::new(),
@@ -91,6 +97,40 @@ impl DiffmorlPlanner {
             self.opts.guidance = Some(w);
         }
         Ok(())
+    }
+
+    /// The inverse-dynamics model's action (raw units) between the raw states `obs` and
+    /// `next_obs` (`obs_dim` values each), or `None` when this planner executes its plans'
+    /// own actions. For diagnostics: how well the model recovers recorded actions.
+    pub fn inverse_dynamics_action(
+        &self,
+        obs: &[f64],
+        next_obs: &[f64],
+    ) -> Result<Option<Vec<f64>>, PlannerError> {
+        let Some(invdyn) = &self.invdyn else {
+            return Ok(None);
+        };
+        let o = self.meta.data.obs_dim;
+        if obs.len() != o || next_obs.len() != o {
+            return Err(PlannerError::Config(format!(
+                "inverse_dynamics_action needs two states of obs_dim {o} values (got {} and {})",
+                obs.len(),
+                next_obs.len()
+            )));
+        }
+        let norm = |x: &[f64]| {
+            let mut out = vec![0f32; o];
+            self.meta.data.normaliser.normalise_obs_into(x, &mut out);
+            Tensor::from_slice(&out)
+                .view([1, o as i64])
+                .to_device(self.device)
+        };
+        let a = invdyn
+            .forward(&norm(obs), &norm(next_obs))
+            .to_device(Device::Cpu)
+            .view(-1);
+        let a: Vec<f32> = Vec::<f32>::try_from(&a)?;
+        Ok(Some(self.meta.data.normaliser.denormalise_action(&a)))
     }
 
     /// The current sampling options.
@@ -165,12 +205,12 @@ impl DiffmorlPlanner {
             &self.opts,
             &mut self.rng,
         )?;
-        let first = x0
-            .select(1, 0)
-            .narrow(1, o as i64, u as i64)
-            .to_device(Device::Cpu)
-            .contiguous()
-            .view(-1);
+        let first = match &self.invdyn {
+            // The action between the current state and the plan's next one.
+            Some(invdyn) => invdyn.forward(&state_t, &x0.select(1, 1).narrow(1, 0, o as i64)),
+            None => x0.select(1, 0).narrow(1, o as i64, u as i64),
+        };
+        let first = first.to_device(Device::Cpu).contiguous().view(-1);
         let a: Vec<f32> = Vec::<f32>::try_from(&first)?;
         let mut out = Vec::with_capacity(b * u);
         for row in a.chunks_exact(u) {

@@ -1,4 +1,6 @@
-//! Training (paper Alg. 1): fragments → augmentation → classifier-free ε-loss → Adam → EMA.
+//! Training (paper Alg. 1): fragments → augmentation → classifier-free ε-loss → Adam → EMA
+//! (plus, with `action.kind = inverse_dynamics`, the inverse-dynamics loss on the drawn
+//! fragments, in the same Adam step).
 //!
 //! Every random choice of step s derives from `(seed, s)`: the batch and its mixup from
 //! stream s of `SeedStream(seed, "batch")`, the diffusion noise, steps and condition
@@ -11,11 +13,12 @@ use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler};
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_diffusion::{DiffusionConfig, Ema, GaussianDiffusion, NoiseRng};
 use diffmorl_nets::dit::{ConditionedDit, DitConfig, PreferenceReturnEncoder};
+use diffmorl_nets::inverse_dynamics::InvDynamics;
 use diffmorl_nets::{Condition, Denoiser, TemporalUnet, UnetConfig};
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
-use crate::config::Network;
+use crate::config::{ActionSource, Network};
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
 use diffmorl_train::{start_run, AdamRef, TrainRequest, TrainStep, Weights};
@@ -76,6 +79,48 @@ pub fn build_model(
     dcfg.prediction = cfg.prediction;
     let diffusion = GaussianDiffusion::new(dcfg, vs.device())?;
     Ok((net, diffusion))
+}
+
+/// The inverse-dynamics model of `cfg` under `invdyn` (`None` when the plan's own action
+/// is executed). Built after the denoising network, so the network's initialisation does
+/// not depend on it.
+pub fn build_inverse_dynamics(
+    cfg: &PlannerConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    vs: &VarStore,
+) -> Option<InvDynamics> {
+    match cfg.action {
+        ActionSource::Plan => None,
+        ActionSource::InverseDynamics { hidden } => Some(InvDynamics::new(
+            &(vs.root() / "invdyn"),
+            obs_dim as i64,
+            act_dim as i64,
+            hidden as i64,
+        )),
+    }
+}
+
+/// The inverse-dynamics loss on the first `rows` fragments of `x` (`[B, H, obs + act]`,
+/// normalised): mean squared error of the predicted a_0 from (s_0, s_1) over the fragments
+/// whose row 1 is real (`mask`).
+fn inverse_dynamics_loss(
+    invdyn: &InvDynamics,
+    x: &Tensor,
+    mask: &Tensor,
+    rows: i64,
+    obs_dim: i64,
+) -> Tensor {
+    let x = x.narrow(0, 0, rows);
+    let act_dim = x.size()[2] - obs_dim;
+    let s0 = x.select(1, 0).narrow(1, 0, obs_dim);
+    let s1 = x.select(1, 1).narrow(1, 0, obs_dim);
+    let a0 = x.select(1, 0).narrow(1, obs_dim, act_dim);
+    let real = mask.narrow(0, 0, rows).select(1, 1).to_kind(Kind::Float);
+    let per_row = (invdyn.forward(&s0, &s1) - a0)
+        .square()
+        .mean_dim(1, false, Kind::Float);
+    (per_row * &real).sum(Kind::Float) / real.sum(Kind::Float).clamp_min(1.0)
 }
 
 /// Tensors of a batch: (x [B,H,C], row mask [B,H], condition with the return kept).
@@ -154,8 +199,11 @@ fn build_learner<'a>(
         FragmentConfig::new(cfg.horizon, cfg.return_label),
     )?;
     let vs = VarStore::new(device);
-    let (unet, diffusion) = diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {
-        build_model(cfg, data.obs_dim, data.act_dim, data.n_objectives, &vs)
+    let (unet, diffusion, invdyn) = diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {
+        let (unet, diffusion) =
+            build_model(cfg, data.obs_dim, data.act_dim, data.n_objectives, &vs)?;
+        let invdyn = build_inverse_dynamics(cfg, data.obs_dim, data.act_dim, &vs);
+        Ok::<_, PlannerError>((unet, diffusion, invdyn))
     })?;
     let adam = Adam::new(crate::optim::trainable_by_name(&vs, &[]), cfg.learning_rate);
     let ema = Ema::new(&vs, cfg.ema.clone())?;
@@ -164,6 +212,8 @@ fn build_learner<'a>(
         sampler,
         unet,
         diffusion,
+        invdyn,
+        obs_dim: data.obs_dim as i64,
         vs,
         adam,
         ema,
@@ -179,6 +229,8 @@ struct DiffmorlStep<'a> {
     sampler: FragmentSampler,
     unet: PlannerNetwork,
     diffusion: GaussianDiffusion,
+    invdyn: Option<InvDynamics>,
+    obs_dim: i64,
     vs: VarStore,
     adam: Adam,
     ema: Ema,
@@ -200,9 +252,14 @@ impl TrainStep for DiffmorlStep<'_> {
         let (x, mask, cond) = batch_tensors(&batch, self.device);
         let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
         let cond = self.diffusion.drop_return_condition(&cond, &mut noise);
-        let loss = self
+        let mut loss = self
             .diffusion
             .loss(self.unet.as_ref(), &x, &cond, &mask, &mut noise)?;
+        if let Some(invdyn) = &self.invdyn {
+            // Only the drawn fragments: mixed ones are not transitions of the task.
+            let drawn = cfg.batch_size.min(batch.size) as i64;
+            loss += inverse_dynamics_loss(invdyn, &x, &mask, drawn, self.obs_dim);
+        }
         self.adam.zero_grad();
         loss.backward();
         self.adam.step();

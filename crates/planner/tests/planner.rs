@@ -7,7 +7,7 @@ use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, Sampler
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{collect, CollectConfig, Dataset};
 use diffmorl_eval::{known_front, run_episodes};
-use diffmorl_planner::{train, DiffmorlPlanner, PlannerConfig};
+use diffmorl_planner::{train, ActionSource, DiffmorlPlanner, PlannerConfig};
 use diffmorl_train::TrainRequest;
 use tch::Device;
 
@@ -70,6 +70,20 @@ fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
     cfg.ema.update_every = 1;
     let mut half = cfg.clone();
     half.train_steps = 10;
+    // The inverse-dynamics model's weights, EMA and Adam state resume exactly too.
+    let inv_dir = tempfile::tempdir().unwrap();
+    let with_inv = |c: &PlannerConfig| PlannerConfig {
+        action: ActionSource::InverseDynamics { hidden: 16 },
+        ..c.clone()
+    };
+    let (a, b) = diffmorl_train::testing::straight_and_resumed(
+        train,
+        &with_inv(&cfg),
+        &with_inv(&half),
+        &data,
+        inv_dir.path(),
+    );
+    assert!(a == b, "resumed run with inverse dynamics differs");
     // Includes the check that a second new run into the same directory is refused.
     let (a, b) =
         diffmorl_train::testing::straight_and_resumed(train, &cfg, &half, &data, dir.path());
@@ -97,6 +111,68 @@ fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
 
 #[test]
 fn tiny_planner_overfits_one_trajectory_and_replays_it() {
+    replays_one_trajectory(ActionSource::Plan);
+}
+
+/// With the executed action from the inverse-dynamics model, the model must learn the
+/// action between recorded states (teacher-forced: a replay also depends on how exactly
+/// the plan's next state is planned, which the inverse model amplifies on MO-LQR).
+#[test]
+fn tiny_planner_with_inverse_dynamics_recovers_the_recorded_actions() {
+    one_thread();
+    let bounds = PreferenceBounds::new(vec![0.3, 0.7], vec![0.3, 0.7]).unwrap();
+    let data = lqr_data(1, 0.0, 2, SamplerKind::Wide, bounds);
+    let t = data.trajectory(0);
+    let (o, u) = (data.meta().obs_dim, data.meta().act_dim);
+    let row = |k: usize| -> Vec<f64> {
+        t.observations[k * o..(k + 1) * o]
+            .iter()
+            .map(|&v| v as f64)
+            .collect()
+    };
+    // Mean |â − a| over every recorded transition (s_t, s_{t+1}) → a_t, after `steps`.
+    let action_error = |steps: usize| -> f64 {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = small_config(steps);
+        cfg.augmentation = Augmentation::None;
+        cfg.action = ActionSource::InverseDynamics { hidden: 64 };
+        train(
+            &TrainRequest::new(&cfg, &data, dir.path()).named("one"),
+            &mut quiet,
+        )
+        .unwrap();
+        let planner = DiffmorlPlanner::load(dir.path(), Device::Cpu).unwrap();
+        let mut err = 0.0;
+        for k in 0..t.len() - 1 {
+            let a = planner
+                .inverse_dynamics_action(&row(k), &row(k + 1))
+                .unwrap()
+                .expect("the planner has the model");
+            for (j, &pred) in a.iter().enumerate() {
+                err += (pred - t.actions[k * u + j] as f64).abs();
+            }
+        }
+        err / ((t.len() - 1) * u) as f64
+    };
+    let untrained = action_error(1);
+    let trained = action_error(1500);
+    assert!(
+        trained < untrained / 4.0,
+        "mean |â − a| {trained} after 1500 steps against {untrained} after 1"
+    );
+    // A planner without the model has none.
+    let plain = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(1);
+    cfg.augmentation = Augmentation::None;
+    train(&TrainRequest::new(&cfg, &data, plain.path()), &mut quiet).unwrap();
+    let planner = DiffmorlPlanner::load(plain.path(), Device::Cpu).unwrap();
+    assert!(planner
+        .inverse_dynamics_action(&row(0), &row(1))
+        .unwrap()
+        .is_none());
+}
+
+fn replays_one_trajectory(action: ActionSource) {
     one_thread();
     // One noise-free trajectory of the optimal policy for ω = (0.3, 0.7).
     // Degenerate bounds: the wide sampler's affine map sends every draw to exactly (0.3, 0.7).
@@ -107,6 +183,7 @@ fn tiny_planner_overfits_one_trajectory_and_replays_it() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = small_config(1500);
     cfg.augmentation = Augmentation::None;
+    cfg.action = action;
     train(
         &TrainRequest::new(&cfg, &data, dir.path()).named("one"),
         &mut quiet,
@@ -121,7 +198,7 @@ fn tiny_planner_overfits_one_trajectory_and_replays_it() {
         .collect();
     assert!(
         rel.iter().all(|&r| r < 0.05),
-        "replayed {:?}, recorded {target:?}",
+        "{action:?}: replayed {:?}, recorded {target:?}",
         returns[0]
     );
 }
