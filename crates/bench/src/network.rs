@@ -130,6 +130,7 @@ pub fn planner(opts: &NetworkOptions) -> Result<NetworkReport, BenchError> {
         ..SampleOptions::default()
     };
     let cond = Condition {
+        extra: Vec::new(),
         preference: Tensor::rand([b, OBJ as i64], (Kind::Float, device)),
         value: Tensor::rand([b, OBJ as i64], (Kind::Float, device)),
         value_mask: Tensor::ones([b], (Kind::Float, device)),

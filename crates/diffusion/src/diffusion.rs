@@ -308,11 +308,7 @@ impl GaussianDiffusion {
     /// preference is never dropped (paper eq. 7).
     pub fn drop_return_condition(&self, cond: &Condition, rng: &mut NoiseRng) -> Condition {
         let keep = self.cfg_value_mask(cond.batch_size(), rng);
-        Condition {
-            preference: cond.preference.shallow_clone(),
-            value: cond.value.shallow_clone(),
-            value_mask: cond.value_mask.to_kind(Kind::Float) * keep,
-        }
+        cond.with_value_mask(cond.value_mask.to_kind(Kind::Float) * keep)
     }
 }
 
@@ -348,6 +344,7 @@ mod tests {
         let eps = rng.normal(&[B, H, OBS + ACT]);
         let t = Tensor::from_slice(&[0i64, 7, 19]);
         let cond = Condition {
+            extra: Vec::new(),
             preference: Tensor::ones([B, 2], (Kind::Float, Device::Cpu)) * 0.5,
             value: Tensor::ones([B, 2], (Kind::Float, Device::Cpu)) * 0.3,
             value_mask: Tensor::ones([B], (Kind::Float, Device::Cpu)),
@@ -542,6 +539,7 @@ mod tests {
         let keep = m1.mean(Kind::Float).double_value(&[]);
         assert!((keep - 0.75).abs() < 0.01, "keep fraction {keep}");
         let cond = Condition {
+            extra: Vec::new(),
             preference: Tensor::ones([1000, 2], (Kind::Float, Device::Cpu)),
             value: Tensor::ones([1000, 2], (Kind::Float, Device::Cpu)),
             value_mask: Tensor::cat(

@@ -410,16 +410,17 @@ impl GaussianDiffusion {
         let state = state.to_kind(x_init.kind());
 
         // The network sees [conditional; null] stacked: built once, reused every step.
-        let guided_cond = opts.guidance.map(|_| Condition {
-            preference: Tensor::cat(&[&cond.preference, &cond.preference], 0),
-            value: Tensor::cat(&[&cond.value, &cond.value], 0),
-            value_mask: Tensor::cat(
-                &[
-                    Tensor::ones([b], (Kind::Float, device)),
-                    Tensor::zeros([b], (Kind::Float, device)),
-                ],
-                0,
-            ),
+        let guided_cond = opts.guidance.map(|_| {
+            cond.stacked(
+                Tensor::cat(
+                    &[
+                        Tensor::ones([b], (Kind::Float, device)),
+                        Tensor::zeros([b], (Kind::Float, device)),
+                    ],
+                    0,
+                ),
+                None,
+            )
         });
         let net_batch = if opts.guidance.is_some() { 2 * b } else { b };
 
@@ -510,6 +511,7 @@ mod tests {
         let d = GaussianDiffusion::new(DiffusionConfig::new(OBS, ACT), Device::Cpu).unwrap();
         let mut rng = NoiseRng::new(2024, Device::Cpu);
         let cond = Condition {
+            extra: Vec::new(),
             preference: rng.uniform(&[b, 2]),
             value: rng.uniform(&[b, 2]) * 2.0 - 1.0,
             value_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),
@@ -521,6 +523,7 @@ mod tests {
 
     fn with_mask(c: &Condition, m: f64) -> Condition {
         Condition {
+            extra: Vec::new(),
             preference: c.preference.shallow_clone(),
             value: c.value.shallow_clone(),
             value_mask: c.value_mask.ones_like() * m,
@@ -539,6 +542,36 @@ mod tests {
         let mut rng = NoiseRng::new(seed, Device::Cpu);
         d.sample_from(model, c, s, x_k.copy(), opts, &mut rng, None)
             .unwrap()
+    }
+
+    /// A denoiser whose output depends on a method-specific input in `Condition::extra`:
+    /// it checks that the input comes with every row the network sees.
+    struct ReadsExtra;
+    impl Denoiser for ReadsExtra {
+        fn denoise(&self, x: &Tensor, _t: &Tensor, c: &Condition, _train: bool) -> Tensor {
+            assert_eq!(c.extra.len(), 1, "the extra input is passed on");
+            assert_eq!(c.extra[0].size()[0], x.size()[0], "one extra row per sample");
+            x * 0.5 + c.extra[0].view([-1, 1, 1])
+        }
+    }
+
+    #[test]
+    fn extra_condition_inputs_reach_the_network_with_and_without_guidance() {
+        let (d, mut cond, state, x_k) = setup(3);
+        cond.extra = vec![Tensor::from_slice(&[0.1f32, -0.2, 0.3])];
+        for guidance in [None, Some(1.2)] {
+            let opts = SampleOptions {
+                guidance,
+                ..SampleOptions::default()
+            };
+            let x0 = run(&d, &ReadsExtra, &cond, &state, &x_k, &opts, 5);
+            assert_eq!(x0.size()[0], 3);
+        }
+        // The null copy keeps the extras; only the mask differs.
+        let both = cond.stacked(Tensor::from_slice(&[1f32, 1., 1., 0., 0., 0.]), None);
+        assert_eq!(both.extra[0].size(), [6]);
+        assert!(both.extra[0].narrow(0, 3, 3).equal(&cond.extra[0]));
+        assert_eq!(cond.with_value_mask(cond.value_mask.zeros_like()).extra.len(), 1);
     }
 
     #[test]
@@ -813,6 +846,7 @@ mod tests {
         let x_k = rng.normal(&[b, 4, OBS + ACT]);
         let state = Tensor::zeros([b, OBS], (Kind::Float, Device::Cpu));
         let cond = Condition {
+            extra: Vec::new(),
             preference: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
             value: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
             value_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),

@@ -45,6 +45,7 @@ fn single_thread() {
 
 fn null_condition(b: i64) -> Condition {
     Condition {
+        extra: Vec::new(),
         preference: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
         value: Tensor::zeros([b, 2], (Kind::Float, Device::Cpu)),
         value_mask: Tensor::zeros([b], (Kind::Float, Device::Cpu)),

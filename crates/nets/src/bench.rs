@@ -98,6 +98,7 @@ pub fn random_inputs(cfg: &UnetConfig, b: usize, device: Device) -> (Tensor, Ten
         x,
         t,
         Condition {
+            extra: Vec::new(),
             preference,
             value,
             value_mask,

@@ -18,9 +18,11 @@ use tch::Tensor;
 /// * MODULI: its normalised value label per objective, `[B, n_objectives]`; a masked
 ///   row drops ω too.
 ///
-/// A method that needs more than these builds its own condition type and its own
-/// [`ConditionEncoder`]-like embedding; the diffusion process only passes `Condition`
-/// through to the [`Denoiser`].
+/// A method that needs more inputs than these puts them in `extra` (one row per sample
+/// each) and reads them in its own [`ConditionEncoder`] or [`Denoiser`]; no method borrows
+/// another's fields. The diffusion process passes a `Condition` to the denoiser as it is,
+/// except that classifier-free guidance stacks the batch with its null copy, extras
+/// included ([`Condition::stacked`]).
 #[derive(Debug)]
 pub struct Condition {
     /// Preferences ω, shape `[B, n_objectives]`, float32.
@@ -30,6 +32,8 @@ pub struct Condition {
     /// Shape `[B]`, float32: 1 where the value is used, 0 where the network must use
     /// its null condition instead.
     pub value_mask: Tensor,
+    /// Method-specific inputs, each `[B, …]` (none for DiffMORL and MODULI).
+    pub extra: Vec<Tensor>,
 }
 
 impl Condition {
@@ -38,12 +42,43 @@ impl Condition {
         self.preference.size()[0]
     }
 
+    /// A condition of preferences and values with every value used and no extras.
+    pub fn new(preference: Tensor, value: Tensor) -> Self {
+        let b = preference.size()[0];
+        let value_mask = Tensor::ones([b], (tch::Kind::Float, preference.device()));
+        Self {
+            preference,
+            value,
+            value_mask,
+            extra: Vec::new(),
+        }
+    }
+
     /// A shallow copy (tensors share storage).
     pub fn shallow_clone(&self) -> Self {
+        self.with_value_mask(self.value_mask.shallow_clone())
+    }
+
+    /// A shallow copy with another value mask (`[B]`).
+    pub fn with_value_mask(&self, value_mask: Tensor) -> Self {
         Self {
             preference: self.preference.shallow_clone(),
             value: self.value.shallow_clone(),
-            value_mask: self.value_mask.shallow_clone(),
+            value_mask,
+            extra: self.extra.iter().map(Tensor::shallow_clone).collect(),
+        }
+    }
+
+    /// The batch twice, `[self; self]` row-wise, with `value_mask` for the `2B` rows (how
+    /// classifier-free guidance stacks a batch with its null copy) and `preference` for
+    /// them when given (default: the preferences twice).
+    pub fn stacked(&self, value_mask: Tensor, preference: Option<Tensor>) -> Self {
+        let twice = |t: &Tensor| Tensor::cat(&[t, t], 0);
+        Self {
+            preference: preference.unwrap_or_else(|| twice(&self.preference)),
+            value: twice(&self.value),
+            value_mask,
+            extra: self.extra.iter().map(twice).collect(),
         }
     }
 }

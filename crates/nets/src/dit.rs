@@ -331,6 +331,7 @@ mod tests {
         let net = ConditionedDit::new(&vs.root(), cfg(), enc);
         let pref = Tensor::from_slice2(&[[0.2f32, 0.8], [0.2, 0.8], [0.9, 0.1]]);
         let cond = |mask: [f32; 3], ret: f32| Condition {
+            extra: Vec::new(),
             preference: pref.shallow_clone(),
             value: Tensor::full([3, 2], ret as f64, (Kind::Float, Device::Cpu)),
             value_mask: Tensor::from_slice(&mask),

@@ -37,6 +37,7 @@
 //!     value: &preference * 0.9,
 //!     preference,
 //!     value_mask: Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0]), // last two: null condition
+//!     extra: Vec::new(),
 //! };
 //! let eps = net.denoise(&x_t, &t, &cond, false);
 //! assert_eq!(eps.size(), [4, 32, 23]);

@@ -92,6 +92,7 @@ fn unet_plans_with_the_function_it_trains_with() {
     let w = Tensor::rand([b, 2], (Kind::Float, Device::Cpu)) + 0.1;
     let preference = &w / w.sum_dim_intlist(1, true, Kind::Float);
     let cond = Condition {
+        extra: Vec::new(),
         value: &preference * 0.7,
         preference,
         value_mask: Tensor::ones([b], (Kind::Float, Device::Cpu)),

@@ -39,6 +39,7 @@ fn inputs(cfg: &UnetConfig, b: i64) -> (Tensor, Tensor, Condition) {
         x,
         t,
         Condition {
+            extra: Vec::new(),
             preference,
             value,
             value_mask,
@@ -277,6 +278,7 @@ fn rows_are_independent() {
     let (x, t, cond) = inputs(&cfg, 4);
     let all = net.forward(&x, &t, &cond);
     let one = Condition {
+        extra: Vec::new(),
         preference: cond.preference.narrow(0, 2, 1),
         value: cond.value.narrow(0, 2, 1),
         value_mask: cond.value_mask.narrow(0, 2, 1),
@@ -583,6 +585,7 @@ fn crate_doc_example() {
     let t = Tensor::from_slice(&[0i64, 5, 10, 19]);
     let preference = Tensor::from_slice2(&[[0.2f32, 0.8], [0.5, 0.5], [1.0, 0.0], [0.0, 1.0]]);
     let cond = Condition {
+        extra: Vec::new(),
         value: &preference * 0.9,
         preference,
         value_mask: Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0]),
@@ -615,6 +618,7 @@ fn another_condition_encoder_plugs_into_the_unet() {
     assert_eq!(out.size(), x.size());
     assert_eq!(net.embedding(&t, &cond).size(), [4, cfg.dim as i64 + 16]);
     let other = Condition {
+        extra: Vec::new(),
         preference: cond.preference.flip([1]),
         ..cond.shallow_clone()
     };

@@ -58,6 +58,7 @@ impl DiffmorlPlanner {
             preference: cond.preference.roll([1], [0]),
             value: cond.value.roll([1], [0]),
             value_mask: cond.value_mask.shallow_clone(),
+            extra: cond.extra.iter().map(|e| e.roll([1], [0])).collect(),
         };
         let (o, u) = (m.data.obs_dim as i64, m.data.act_dim as i64);
         let n = x0.size()[0];

@@ -186,6 +186,7 @@ impl DiffmorlPlanner {
         };
         let (bi, ki) = (b as i64, k as i64);
         let cond = Condition {
+            extra: Vec::new(),
             preference: Tensor::from_slice(&pref)
                 .view([bi, ki])
                 .to_device(self.device),

@@ -118,6 +118,7 @@ impl Moduli {
         let (bi, ni) = (b as i64, n as i64);
         let dev = self.device;
         let cond = Condition {
+            extra: Vec::new(),
             preference: Tensor::from_slice(&flat(&|t: &SlideTarget| t.condition.clone()))
                 .view([bi, ni])
                 .to_device(dev),

@@ -75,6 +75,7 @@ pub(super) fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Tenso
         .view([rows, h])
         .to_device(device);
     let cond = Condition {
+        extra: Vec::new(),
         preference: Tensor::from_slice(&b.preference)
             .view([rows, n])
             .to_device(device),

@@ -91,6 +91,7 @@ mod tests {
         let x = Tensor::randn([2, 5, 3], (Kind::Float, Device::Cpu));
         let t = Tensor::from_slice(&[0i64, 7]);
         let cond = Condition {
+            extra: Vec::new(),
             preference: Tensor::from_slice2(&[[0.2f32, 0.8], [0.5, 0.5]]),
             value: Tensor::ones([2, 2], (Kind::Float, Device::Cpu)),
             value_mask: Tensor::from_slice(&[1.0f32, 0.0]),

@@ -216,22 +216,20 @@ pub fn slider_loss(
     let keep = noise.bernoulli(1.0 - cond_drop_prob, &[b]);
     let (target, emb) = tch::no_grad(|| {
         let shift = &dir * bias.unsqueeze(1);
-        let both = Condition {
-            preference: Tensor::cat(&[&cond.preference + &shift, &cond.preference - &shift], 0),
-            value: Tensor::cat(&[&cond.value, &cond.value], 0),
-            value_mask: Tensor::ones([2 * b], (Kind::Float, x0.device())),
-        };
+        let both = cond.stacked(
+            Tensor::ones([2 * b], (Kind::Float, x0.device())),
+            Some(Tensor::cat(
+                &[&cond.preference + &shift, &cond.preference - &shift],
+                0,
+            )),
+        );
         let f = base.denoise(
             &Tensor::cat(&[&xt, &xt], 0),
             &Tensor::cat(&[&t, &t], 0),
             &both,
             false,
         );
-        let emb = base.condition.embed(&Condition {
-            preference: cond.preference.shallow_clone(),
-            value: cond.value.shallow_clone(),
-            value_mask: keep,
-        });
+        let emb = base.condition.embed(&cond.with_value_mask(keep));
         (f.narrow(0, 0, b) - f.narrow(0, b, b), emb)
     });
     let s = slider.forward(&xt, &t, &emb, &dir);
