@@ -550,7 +550,11 @@ mod tests {
     impl Denoiser for ReadsExtra {
         fn denoise(&self, x: &Tensor, _t: &Tensor, c: &Condition, _train: bool) -> Tensor {
             assert_eq!(c.extra.len(), 1, "the extra input is passed on");
-            assert_eq!(c.extra[0].size()[0], x.size()[0], "one extra row per sample");
+            assert_eq!(
+                c.extra[0].size()[0],
+                x.size()[0],
+                "one extra row per sample"
+            );
             x * 0.5 + c.extra[0].view([-1, 1, 1])
         }
     }
@@ -571,7 +575,12 @@ mod tests {
         let both = cond.stacked(Tensor::from_slice(&[1f32, 1., 1., 0., 0., 0.]), None);
         assert_eq!(both.extra[0].size(), [6]);
         assert!(both.extra[0].narrow(0, 3, 3).equal(&cond.extra[0]));
-        assert_eq!(cond.with_value_mask(cond.value_mask.zeros_like()).extra.len(), 1);
+        assert_eq!(
+            cond.with_value_mask(cond.value_mask.zeros_like())
+                .extra
+                .len(),
+            1
+        );
     }
 
     #[test]
