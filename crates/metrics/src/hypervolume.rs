@@ -68,8 +68,9 @@ pub fn hypervolume<P: AsRef<[f64]>>(points: &[P], reference: &[f64]) -> Result<f
 /// [`hypervolume`], calling `progress(done, total)` as the sweep of the top
 /// level advances (for 4 or more objectives, where large fronts take seconds
 /// to minutes; 1 to 3 objectives finish in O(n log n) and report once).
-/// `total` is the number of points the sweep visits (the non-dominated ones
-/// above the reference); the last call has `done == total`.
+/// `total` is the number of points the sweep visits (those above the
+/// reference; for 5 or more objectives only the non-dominated ones among
+/// them); the last call has `done == total`.
 ///
 /// # Errors
 /// As [`hypervolume`].
