@@ -54,6 +54,9 @@ pub enum BenchError {
     /// Sampling failed.
     #[error(transparent)]
     Diffusion(#[from] diffmorl_diffusion::DiffusionError),
+    /// A metric could not be computed.
+    #[error(transparent)]
+    Metrics(#[from] diffmorl_metrics::MetricsError),
     /// libtorch failed.
     #[error("libtorch: {0}")]
     Tch(#[from] tch::TchError),

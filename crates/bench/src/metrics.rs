@@ -121,10 +121,10 @@ pub fn metrics(opts: &MetricsOptions) -> Result<MetricsReport, BenchError> {
         let non_dominated = diffmorl_metrics::non_dominated(&pts).len();
         let filter_seconds = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let hypervolume = diffmorl_metrics::hypervolume(&pts, &reference).map_err(metric)?;
+        let hypervolume = diffmorl_metrics::hypervolume(&pts, &reference)?;
         let hypervolume_seconds = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        diffmorl_metrics::sparsity(&pts).map_err(metric)?;
+        diffmorl_metrics::sparsity(&pts)?;
         let sparsity_seconds = t.elapsed().as_secs_f64();
         rows.push(MetricsRow {
             points: n,
@@ -141,10 +141,6 @@ pub fn metrics(opts: &MetricsOptions) -> Result<MetricsReport, BenchError> {
         seed: opts.seed,
         rows,
     })
-}
-
-fn metric(e: diffmorl_metrics::MetricsError) -> BenchError {
-    BenchError::Io(e.to_string())
 }
 
 impl fmt::Display for MetricsReport {

@@ -129,12 +129,10 @@ pub fn planner(opts: &NetworkOptions) -> Result<NetworkReport, BenchError> {
         temperature: cfg.temperature,
         ..SampleOptions::default()
     };
-    let cond = Condition {
-        extra: Vec::new(),
-        preference: Tensor::rand([b, OBJ as i64], (Kind::Float, device)),
-        value: Tensor::rand([b, OBJ as i64], (Kind::Float, device)),
-        value_mask: Tensor::ones([b], (Kind::Float, device)),
-    };
+    let cond = Condition::new(
+        Tensor::rand([b, OBJ as i64], (Kind::Float, device)),
+        Tensor::rand([b, OBJ as i64], (Kind::Float, device)),
+    );
     let state = Tensor::rand([b, OBS as i64], (Kind::Float, device)) * 2.0 - 1.0;
     let mut rng = NoiseRng::new(0, device);
     let mut times = Vec::new();

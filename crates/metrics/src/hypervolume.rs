@@ -82,31 +82,24 @@ pub fn hypervolume_with_progress<P: AsRef<[f64]>>(
     let all = flat::validate("points", points, None)?;
     flat::check_reference(reference, all.d)?;
     let (shifted, _) = flat::above_reference(&all, reference, true);
-    let hv = match shifted.d {
-        4 => hv4(&shifted, progress),
-        d if d > 4 && shifted.n() > 0 => hv_slicing(&shifted, progress),
-        _ => {
-            let hv = hv_origin(&shifted);
-            progress(shifted.n(), shifted.n());
-            hv
-        }
-    };
-    crate::error::representable("hypervolume", hv)
+    crate::error::representable("hypervolume", hv_origin(&shifted, progress))
 }
 
-/// Hypervolume of points that are all `>= 0`, reference at the origin.
-pub(crate) fn hv_origin(points: &Flat) -> f64 {
-    if points.n() == 0 {
-        return 0.0;
-    }
-    match points.d {
+/// Hypervolume of points that are all `>= 0`, reference at the origin, with the
+/// sweeps' progress (1 to 3 objectives report once, at the end).
+pub(crate) fn hv_origin(points: &Flat, progress: &mut dyn FnMut(usize, usize)) -> f64 {
+    let n = points.n();
+    let hv = match points.d {
+        _ if n == 0 => 0.0,
         0 => 0.0,
         1 => points.data.iter().copied().fold(0.0, f64::max),
         2 => hv2(points),
         3 => hv3(points),
-        4 => hv4(points, &mut |_, _| {}),
-        _ => hv_slicing(points, &mut |_, _| {}),
-    }
+        4 => return hv4(points, progress),
+        _ => return hv_slicing(points, progress),
+    };
+    progress(n, n);
+    hv
 }
 
 fn hv2(points: &Flat) -> f64 {
@@ -288,13 +281,16 @@ fn hv_slicing(points: &Flat, progress: &mut dyn FnMut(usize, usize)) -> f64 {
             }
             limit.push(&below);
         }
-        let gain = p.iter().product::<f64>() - hv_origin(&limit);
+        let gain = p.iter().product::<f64>() - hv_origin(&limit, &mut |_, _| {});
         if gain > 0.0 {
             volume_low += gain;
-            let rows: Vec<f64> = (0..kept.n())
-                .filter(|&j| !kept.row(j).iter().zip(p).all(|(q, a)| q <= a))
-                .flat_map(|j| kept.row(j).to_vec())
-                .collect();
+            // Drop the kept projections p dominates, then keep p.
+            let mut rows = Vec::with_capacity(kept.data.len() + p.len());
+            for q in kept.data.chunks_exact(d - 1) {
+                if !q.iter().zip(p).all(|(q, a)| q <= a) {
+                    rows.extend_from_slice(q);
+                }
+            }
             kept.data = rows;
             kept.push(p);
         }

@@ -8,7 +8,7 @@ use diffmorl_diffusion::{GaussianDiffusion, NoiseRng, SampleOptions, Sampler};
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::inverse_dynamics::InvDynamics;
 use diffmorl_nets::Condition;
-use tch::{nn::VarStore, Device, Kind, Tensor};
+use tch::{nn::VarStore, Device, Tensor};
 
 use crate::checkpoint::{self, PlannerMeta};
 use crate::train::{build_inverse_dynamics, build_model, PlannerNetwork};
@@ -185,16 +185,14 @@ impl DiffmorlPlanner {
                 .collect(),
         };
         let (bi, ki) = (b as i64, k as i64);
-        let cond = Condition {
-            extra: Vec::new(),
-            preference: Tensor::from_slice(&pref)
+        let cond = Condition::new(
+            Tensor::from_slice(&pref)
                 .view([bi, ki])
                 .to_device(self.device),
-            value: Tensor::from_slice(&wret)
+            Tensor::from_slice(&wret)
                 .view([bi, ki])
                 .to_device(self.device),
-            value_mask: Tensor::ones([bi], (Kind::Float, self.device)),
-        };
+        );
         let state_t = Tensor::from_slice(&state)
             .view([bi, o as i64])
             .to_device(self.device);

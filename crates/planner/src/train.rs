@@ -133,16 +133,14 @@ pub fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Condition) {
     );
     let x = Tensor::from_slice(&b.x).view([n, h, c]).to_device(device);
     let mask = Tensor::from_slice(&b.mask).view([n, h]).to_device(device);
-    let cond = Condition {
-        extra: Vec::new(),
-        preference: Tensor::from_slice(&b.preference)
+    let cond = Condition::new(
+        Tensor::from_slice(&b.preference)
             .view([n, k])
             .to_device(device),
-        value: Tensor::from_slice(&b.weighted_return())
+        Tensor::from_slice(&b.weighted_return())
             .view([n, k])
             .to_device(device),
-        value_mask: Tensor::ones([n], (Kind::Float, device)),
-    };
+    );
     (x, mask, cond)
 }
 

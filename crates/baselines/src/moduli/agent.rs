@@ -117,14 +117,12 @@ impl Moduli {
         };
         let (bi, ni) = (b as i64, n as i64);
         let dev = self.device;
-        let cond = Condition {
-            extra: Vec::new(),
-            preference: Tensor::from_slice(&flat(&|t: &SlideTarget| t.condition.clone()))
+        let cond = Condition::new(
+            Tensor::from_slice(&flat(&|t: &SlideTarget| t.condition.clone()))
                 .view([bi, ni])
                 .to_device(dev),
-            value: Tensor::full([bi, ni], self.meta.config.target_value, (Kind::Float, dev)),
-            value_mask: Tensor::ones([bi], (Kind::Float, dev)),
-        };
+            Tensor::full([bi, ni], self.meta.config.target_value, (Kind::Float, dev)),
+        );
         let s0 = Tensor::from_slice(&state)
             .view([bi, o as i64])
             .to_device(dev);

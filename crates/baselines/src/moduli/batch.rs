@@ -74,14 +74,12 @@ pub(super) fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Tenso
     let mask = Tensor::from_slice(&b.mask)
         .view([rows, h])
         .to_device(device);
-    let cond = Condition {
-        extra: Vec::new(),
-        preference: Tensor::from_slice(&b.preference)
+    let cond = Condition::new(
+        Tensor::from_slice(&b.preference)
             .view([rows, n])
             .to_device(device),
-        value: Tensor::from_slice(&b.ret).view([rows, n]).to_device(device),
-        value_mask: Tensor::ones([rows], (Kind::Float, device)),
-    };
+        Tensor::from_slice(&b.ret).view([rows, n]).to_device(device),
+    );
     (
         x.narrow(2, 0, o).contiguous(),
         x.narrow(2, o, u).contiguous(),
