@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 use diffmorl_core::PreferenceGrid;
-use diffmorl_experiments::diagnose::first_actions;
+use diffmorl_experiments::diagnose::{action_errors, first_actions};
 use diffmorl_experiments::runs::{self, SamplingOverrides};
 
 /// The diagnostics.
@@ -14,6 +14,39 @@ pub enum DiagnoseCommand {
     FirstAction(FirstActionArgs),
     /// DiffMORL: per diffusion step, the first-action error of x̂0 and how much it moves with ω.
     NoiseLevels(NoiseLevelsArgs),
+    /// Any method: the agent's action at dataset states (with their trajectory's ω) against
+    /// the recorded action, overall and by ω0.
+    ActionError(ActionErrorArgs),
+}
+
+/// Arguments of `diffmorl diagnose action-error`.
+#[derive(Args)]
+pub struct ActionErrorArgs {
+    /// Run directory written by `diffmorl train` (any method).
+    #[arg(long)]
+    run: PathBuf,
+    /// Dataset to draw states from (normally the run's training data, or its complete
+    /// version to include the lacking region).
+    #[arg(long)]
+    dataset: PathBuf,
+    /// States drawn.
+    #[arg(long, default_value_t = 2048)]
+    samples: usize,
+    /// Equal bins of ω0 over the dataset's preference range.
+    #[arg(long, default_value_t = 6)]
+    bins: usize,
+    /// Seed of the draw and of the agent.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Guidance scale w (default: the run's).
+    #[arg(long)]
+    guidance: Option<f64>,
+    /// Sampler noise scale (default: the run's).
+    #[arg(long)]
+    temperature: Option<f64>,
+    /// Print JSON instead of Markdown.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `diffmorl diagnose noise-levels`.
@@ -79,6 +112,22 @@ pub fn run(c: DiagnoseCommand) -> anyhow::Result<()> {
             let env = loaded.data.env_id.clone();
             let grid = PreferenceGrid::with_count(loaded.data.n_objectives, a.prefs)?;
             let s = first_actions(loaded.agent.as_mut(), &env, grid.points(), a.seed)?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&s)?);
+            } else {
+                println!("{}", s.to_markdown());
+            }
+            Ok(())
+        }
+        DiagnoseCommand::ActionError(a) => {
+            let sampling = SamplingOverrides {
+                guidance: a.guidance,
+                temperature: a.temperature,
+                ..SamplingOverrides::default()
+            };
+            let mut loaded = runs::load_agent(&a.run, tch::Device::Cpu, &sampling)?;
+            let dataset = runs::load_dataset(&loaded.data.env_id, &a.dataset)?;
+            let s = action_errors(loaded.agent.as_mut(), &dataset, a.samples, a.bins, a.seed)?;
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&s)?);
             } else {

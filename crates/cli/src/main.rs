@@ -56,7 +56,7 @@ enum Command {
     Experiment(experiment_cmd::ExperimentCommand),
     /// Tables (Markdown, CSV) and Pareto figures from finished experiment cells.
     Report(experiment_cmd::ReportArgs),
-    /// Diagnostics of a trained agent (MO-LQR: first action against the optimum).
+    /// Diagnostics of a trained agent (MO-LQR first action, noise levels, action error on a dataset).
     #[command(subcommand)]
     Diagnose(diagnose_cmd::DiagnoseCommand),
 }

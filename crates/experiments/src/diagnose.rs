@@ -1,12 +1,20 @@
-//! Diagnostics for a trained agent on MO-LQR, whose optimal policy is known per ω.
+//! Diagnostics for a trained agent.
 //!
-//! [`first_actions`] asks the agent for its first action at the task's initial state for
-//! every preference of a grid and sets it against the Riccati-optimal first action
-//! u*(ω) = −K_0(ω) x_0. A planner that ignores ω plans nearly the same action for every
-//! ω: its actions' spread over the grid is then far below the optimum's, which
-//! [`FirstActionSummary::spread_ratio`] measures (1 = the optimum's spread). Used by
-//! docs/results/diffmorl-diagnosis.md (`diffmorl diagnose first-action`).
+//! [`first_actions`] (MO-LQR, whose optimal policy is known per ω) asks the agent for its
+//! first action at the task's initial state for every preference of a grid and sets it
+//! against the Riccati-optimal first action u*(ω) = −K_0(ω) x_0. A planner that ignores ω
+//! plans nearly the same action for every ω: its actions' spread over the grid is then far
+//! below the optimum's, which [`FirstActionSummary::spread_ratio`] measures (1 = the
+//! optimum's spread).
+//!
+//! [`action_errors`] (any task) asks the agent for its action at states drawn from a
+//! dataset, each with its trajectory's preference, and sets it against the recorded
+//! (behaviour) action: on the D4MORL expert data a planner that imitates well reproduces the
+//! behaviour policies, which do not fall. Both are used by docs/results/diffmorl-diagnosis.md
+//! (`diffmorl diagnose first-action`, `diffmorl diagnose action-error`).
 
+use diffmorl_core::seed::SeedStream;
+use diffmorl_data::Dataset;
 use diffmorl_envs::lqr::{LqrSolution, MoLqrConfig};
 use diffmorl_eval::Agent;
 use serde::Serialize;
@@ -145,6 +153,177 @@ impl FirstActionSummary {
     }
 }
 
+/// One bin of ω0 over the data's preference range.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ActionErrorBin {
+    /// Lower edge of ω0.
+    pub omega0_lo: f64,
+    /// Upper edge of ω0 (the last bin includes it).
+    pub omega0_hi: f64,
+    /// States drawn from trajectories in the bin.
+    pub samples: usize,
+    /// Their normalised mean squared error (see [`ActionErrorSummary::nmse`]).
+    pub nmse: f64,
+}
+
+/// The agent's actions at dataset states against the recorded actions.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ActionErrorSummary {
+    /// States drawn.
+    pub samples: usize,
+    /// Mean over action dimensions of E[(a − a_data)²] / Var_data(a): 0 = the recorded
+    /// actions, 1 = as far off as always playing the data's mean action.
+    pub nmse: f64,
+    /// The same per action dimension.
+    pub per_dimension: Vec<f64>,
+    /// By ω0 of the state's trajectory (bins without samples are left out).
+    pub bins: Vec<ActionErrorBin>,
+}
+
+/// The agent's actions at `samples` states drawn uniformly (with replacement, from `seed`)
+/// over the steps of `data`, each conditioned on its trajectory's preference, against the
+/// recorded actions; errors are split into `bins` equal bins of ω0 over the data's range.
+/// Every state is shown to the agent as the first of an episode (agents that condition on a
+/// history, MODT and MORvS, see none).
+pub fn action_errors(
+    agent: &mut dyn Agent,
+    data: &Dataset,
+    samples: usize,
+    bins: usize,
+    seed: u64,
+) -> Result<ActionErrorSummary, ExperimentError> {
+    if samples == 0 || bins == 0 {
+        return Err(ExperimentError::Invalid(
+            "the action-error diagnostic needs at least one sample and one bin".into(),
+        ));
+    }
+    if data.n_steps() == 0 {
+        return Err(ExperimentError::Invalid(
+            "the dataset has no steps to draw states from".into(),
+        ));
+    }
+    let meta = data.meta();
+    let (o, u, n) = (meta.obs_dim, meta.act_dim, meta.n_objectives);
+    let stream = SeedStream::new(seed, "action-error");
+    let offsets = data.offsets();
+    let steps: Vec<(usize, usize)> = (0..samples as u64)
+        .map(|i| {
+            let step = (stream.seed(i) % data.n_steps() as u64) as usize;
+            // The trajectory whose steps hold `step`: offsets[k] <= step < offsets[k + 1].
+            let traj = offsets.partition_point(|&a| a <= step) - 1;
+            (traj, step)
+        })
+        .collect();
+    let prefs: Vec<Vec<f64>> = steps
+        .iter()
+        .map(|&(t, _)| data.preferences()[t * n..(t + 1) * n].to_vec())
+        .collect();
+    let obs: Vec<f64> = steps
+        .iter()
+        .flat_map(|&(_, s)| {
+            data.observations()[s * o..(s + 1) * o]
+                .iter()
+                .map(|&v| f64::from(v))
+        })
+        .collect();
+    agent
+        .reset(&prefs, seed)
+        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let active: Vec<usize> = (0..samples).collect();
+    let actions = agent
+        .act(&active, &obs)
+        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    if actions.len() != samples * u {
+        return Err(ExperimentError::Invalid(format!(
+            "the agent returned {} action values for {samples} states of action dimension {u}",
+            actions.len()
+        )));
+    }
+    // The recorded actions' variance per dimension, over every step of the data.
+    let all = data.actions();
+    let variance: Vec<f64> = (0..u)
+        .map(|j| {
+            let col = all.iter().skip(j).step_by(u).map(|&v| f64::from(v));
+            let m = col.clone().sum::<f64>() / data.n_steps() as f64;
+            (col.map(|v| (v - m).powi(2)).sum::<f64>() / data.n_steps() as f64)
+                .max(f64::MIN_POSITIVE)
+        })
+        .collect();
+    // Per sample: the mean over dimensions of the squared error in units of the variance.
+    let mut per_dimension = vec![0.0; u];
+    let per_sample: Vec<f64> = steps
+        .iter()
+        .zip(actions.chunks_exact(u))
+        .map(|(&(_, s), a)| {
+            let recorded = &all[s * u..(s + 1) * u];
+            let mut e = 0.0;
+            for j in 0..u {
+                let d = (a[j] - f64::from(recorded[j])).powi(2) / variance[j];
+                per_dimension[j] += d / samples as f64;
+                e += d / u as f64;
+            }
+            e
+        })
+        .collect();
+    let (lo, hi) = data.preference_range();
+    let (lo0, hi0) = (lo[0], hi[0]);
+    let width = (hi0 - lo0) / bins as f64;
+    let mut sums = vec![(0usize, 0.0f64); bins];
+    for (&(t, _), e) in steps.iter().zip(&per_sample) {
+        let w0 = data.preferences()[t * n];
+        let b = if width > 0.0 {
+            (((w0 - lo0) / width) as usize).min(bins - 1)
+        } else {
+            0
+        };
+        sums[b].0 += 1;
+        sums[b].1 += e;
+    }
+    let bins = sums
+        .iter()
+        .enumerate()
+        .filter(|(_, (c, _))| *c > 0)
+        .map(|(b, &(c, e))| ActionErrorBin {
+            omega0_lo: lo0 + b as f64 * width,
+            omega0_hi: lo0 + (b + 1) as f64 * width,
+            samples: c,
+            nmse: e / c as f64,
+        })
+        .collect();
+    Ok(ActionErrorSummary {
+        samples,
+        nmse: per_sample.iter().sum::<f64>() / samples as f64,
+        per_dimension,
+        bins,
+    })
+}
+
+impl ActionErrorSummary {
+    /// A Markdown table, one row per ω0 bin, and the overall numbers.
+    pub fn to_markdown(&self) -> String {
+        let mut table = diffmorl_core::markdown::Table::new(["ω0", "states", "normalised MSE"]);
+        for b in &self.bins {
+            table.row([
+                format!("{:.3}–{:.3}", b.omega0_lo, b.omega0_hi),
+                b.samples.to_string(),
+                format!("{:.4}", b.nmse),
+            ]);
+        }
+        let dims = self
+            .per_dimension
+            .iter()
+            .map(|v| format!("{v:.4}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let mut s = table.render();
+        s += &format!(
+            "\nNormalised MSE of the agent's action against the recorded one over {} dataset states: {:.4} (per action dimension {dims}; 0 = the recorded actions, 1 = the data's mean action).\n",
+            self.samples, self.nmse
+        );
+        s
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,5 +379,105 @@ mod tests {
         assert!(s.mean_relative_error > 0.0);
         assert!(s.to_markdown().contains("| ω | planned a_0"));
         assert!(first_actions(&mut fixed, "MO-Grid", &prefs, 0).is_err());
+    }
+
+    /// A dataset whose recorded action is a known function of the state: a = 3·s0 − ω0.
+    fn action_data() -> diffmorl_data::Dataset {
+        use diffmorl_data::{DatasetBuilder, DatasetMeta, TrajectoryRef};
+        let mut b = DatasetBuilder::new(DatasetMeta::new(2, 1, 2));
+        for t in 0..8 {
+            let w0 = 0.2 + 0.6 * t as f64 / 7.0;
+            let obs: Vec<f32> = (0..10)
+                .flat_map(|k| [k as f32 / 10.0 + t as f32, 0.5])
+                .collect();
+            let act: Vec<f32> = obs.chunks(2).map(|s| 3.0 * s[0] - w0 as f32).collect();
+            let mut terminals = vec![false; 10];
+            terminals[9] = true;
+            b.push(TrajectoryRef {
+                preference: &[w0, 1.0 - w0],
+                observations: &obs,
+                next_observations: &obs,
+                actions: &act,
+                raw_rewards: &[0.0; 20],
+                terminals: &terminals,
+            })
+            .unwrap();
+        }
+        b.finish().unwrap()
+    }
+
+    /// Plays the data's rule exactly (`shift = 0`) or shifted by a constant.
+    struct Rule {
+        prefs: Vec<Vec<f64>>,
+        shift: f64,
+    }
+
+    impl Agent for Rule {
+        fn reset(&mut self, prefs: &[Vec<f64>], _seed: u64) -> Result<(), AgentError> {
+            self.prefs = prefs.to_vec();
+            Ok(())
+        }
+        fn act(&mut self, active: &[usize], obs: &[f64]) -> Result<Vec<f64>, AgentError> {
+            Ok(active
+                .iter()
+                .enumerate()
+                .map(|(k, &i)| {
+                    f64::from((3.0 * obs[2 * k] as f32) - self.prefs[i][0] as f32) + self.shift
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn the_recorded_rule_has_no_action_error_and_a_shift_costs_its_square_over_the_variance() {
+        let data = action_data();
+        let mut exact = Rule {
+            prefs: vec![],
+            shift: 0.0,
+        };
+        let s = action_errors(&mut exact, &data, 500, 4, 3).unwrap();
+        assert_eq!(s.samples, 500);
+        assert!(s.nmse < 1e-10, "{}", s.nmse);
+        assert_eq!(s.bins.iter().map(|b| b.samples).sum::<usize>(), 500);
+        assert_eq!(
+            s.bins.len(),
+            4,
+            "8 trajectories over [0.2, 0.8] fill 4 bins"
+        );
+        assert!((s.bins[0].omega0_lo - 0.2).abs() < 1e-12);
+        assert!((s.bins[3].omega0_hi - 0.8).abs() < 1e-12);
+        // A constant offset c costs c² / Var(a) at every state.
+        let a: Vec<f64> = data.actions().iter().map(|&v| f64::from(v)).collect();
+        let m = a.iter().sum::<f64>() / a.len() as f64;
+        let var = a.iter().map(|v| (v - m).powi(2)).sum::<f64>() / a.len() as f64;
+        let mut shifted = Rule {
+            prefs: vec![],
+            shift: 2.0,
+        };
+        let s = action_errors(&mut shifted, &data, 500, 4, 3).unwrap();
+        assert!(
+            (s.nmse - 4.0 / var).abs() < 1e-5 * (4.0 / var),
+            "{} vs {}",
+            s.nmse,
+            4.0 / var
+        );
+        for b in &s.bins {
+            assert!((b.nmse - 4.0 / var).abs() < 1e-5 * (4.0 / var));
+        }
+        assert!(s.to_markdown().contains("| ω0 | states | normalised MSE |"));
+        // Same seed, same draw; another seed, another draw.
+        let mut e = Rule {
+            prefs: vec![],
+            shift: 0.0,
+        };
+        let a1 = action_errors(&mut e, &data, 50, 4, 3).unwrap();
+        let a2 = action_errors(&mut e, &data, 50, 4, 3).unwrap();
+        let a3 = action_errors(&mut e, &data, 50, 4, 5).unwrap();
+        assert_eq!(a1.bins, a2.bins);
+        assert_ne!(
+            a1.bins.iter().map(|b| b.samples).collect::<Vec<_>>(),
+            a3.bins.iter().map(|b| b.samples).collect::<Vec<_>>()
+        );
+        assert!(action_errors(&mut e, &data, 0, 4, 3).is_err());
     }
 }
