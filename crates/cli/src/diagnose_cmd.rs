@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 use diffmorl_core::PreferenceGrid;
-use diffmorl_experiments::diagnose::{action_errors, first_actions};
+use diffmorl_experiments::diagnose::{action_errors, first_actions, rollout_errors};
 use diffmorl_experiments::runs::{self, SamplingOverrides};
 
 /// The diagnostics.
@@ -17,6 +17,35 @@ pub enum DiagnoseCommand {
     /// Any method: the agent's action at dataset states (with their trajectory's ω) against
     /// the recorded action, overall and by ω0.
     ActionError(ActionErrorArgs),
+    /// D4MORL tasks: the agent's own episodes, its action against the PGMORL expert's at every
+    /// state it visits, and when its states leave the data's range.
+    RolloutError(RolloutErrorArgs),
+}
+
+/// Arguments of `diffmorl diagnose rollout-error`.
+#[derive(Args)]
+pub struct RolloutErrorArgs {
+    /// Run directory written by `diffmorl train` (any method) on a D4MORL task.
+    #[arg(long)]
+    run: PathBuf,
+    /// Dataset whose recorded actions set the error's unit and whose states set the range.
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Number of preferences (a linspace grid for 2 objectives).
+    #[arg(long, default_value_t = 51)]
+    prefs: usize,
+    /// Seed of the episodes, as `diffmorl eval --seed`.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Guidance scale w (default: the run's).
+    #[arg(long)]
+    guidance: Option<f64>,
+    /// Sampler noise scale (default: the run's).
+    #[arg(long)]
+    temperature: Option<f64>,
+    /// Print JSON instead of Markdown.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Arguments of `diffmorl diagnose action-error`.
@@ -128,6 +157,39 @@ pub fn run(c: DiagnoseCommand) -> anyhow::Result<()> {
             let mut loaded = runs::load_agent(&a.run, tch::Device::Cpu, &sampling)?;
             let dataset = runs::load_dataset(&loaded.data.env_id, &a.dataset)?;
             let s = action_errors(loaded.agent.as_mut(), &dataset, a.samples, a.bins, a.seed)?;
+            if a.json {
+                println!("{}", serde_json::to_string_pretty(&s)?);
+            } else {
+                println!("{}", s.to_markdown());
+            }
+            Ok(())
+        }
+        DiagnoseCommand::RolloutError(a) => {
+            let sampling = SamplingOverrides {
+                guidance: a.guidance,
+                temperature: a.temperature,
+                ..SamplingOverrides::default()
+            };
+            let mut loaded = runs::load_agent(&a.run, tch::Device::Cpu, &sampling)?;
+            let env = loaded.data.env_id.clone();
+            let dataset = runs::load_dataset(&env, &a.dataset)?;
+            let file = diffmorl_data::pgmorl::policy_file_from_env(&env).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "the rollout-error diagnostic needs {env}'s PGMORL policies: set DIFFMORL_PGMORL to the folder holding {env}.safetensors (see `diffmorl dataset generate --help`)"
+                )
+            })?;
+            let policies = diffmorl_data::pgmorl::PgmorlPolicies::load(&file)?;
+            policies.check_fits(diffmorl_envs::make_env(&env)?.spec())?;
+            let expert = |s: &[f64], w: &[f64], _t: usize| policies.action(policies.nearest(w), s);
+            let grid = PreferenceGrid::with_count(loaded.data.n_objectives, a.prefs)?;
+            let s = rollout_errors(
+                loaded.agent.as_mut(),
+                &env,
+                grid.points(),
+                a.seed,
+                &dataset,
+                &expert,
+            )?;
             if a.json {
                 println!("{}", serde_json::to_string_pretty(&s)?);
             } else {

@@ -10,8 +10,14 @@
 //! [`action_errors`] (any task) asks the agent for its action at states drawn from a
 //! dataset, each with its trajectory's preference, and sets it against the recorded
 //! (behaviour) action: on the D4MORL expert data a planner that imitates well reproduces the
-//! behaviour policies, which do not fall. Both are used by docs/results/diffmorl-diagnosis.md
-//! (`diffmorl diagnose first-action`, `diffmorl diagnose action-error`).
+//! behaviour policies, which do not fall.
+//!
+//! [`rollout_errors`] (any task with a known expert, the D4MORL tasks' PGMORL policies) lets
+//! the agent run its own episodes and sets its action at every state it visits against the
+//! expert's action there, and notes when its states leave the data's range: whether an agent
+//! that imitates the data well drifts off it before it fails. All three are used by
+//! docs/results/diffmorl-diagnosis.md (`diffmorl diagnose first-action`, `action-error`,
+//! `rollout-error`).
 
 use diffmorl_core::seed::SeedStream;
 use diffmorl_data::Dataset;
@@ -180,6 +186,19 @@ pub struct ActionErrorSummary {
     pub bins: Vec<ActionErrorBin>,
 }
 
+/// The recorded actions' variance per dimension, over every step of `data` (at least the
+/// smallest positive number, so that a constant dimension divides).
+fn action_variance(data: &Dataset) -> Vec<f64> {
+    let (all, u, n) = (data.actions(), data.meta().act_dim, data.n_steps() as f64);
+    (0..u)
+        .map(|j| {
+            let col = all.iter().skip(j).step_by(u).map(|&v| f64::from(v));
+            let m = col.clone().sum::<f64>() / n;
+            (col.map(|v| (v - m).powi(2)).sum::<f64>() / n).max(f64::MIN_POSITIVE)
+        })
+        .collect()
+}
+
 /// The agent's actions at `samples` states drawn uniformly (with replacement, from `seed`)
 /// over the steps of `data`, each conditioned on its trajectory's preference, against the
 /// recorded actions; errors are split into `bins` equal bins of ω0 over the data's range.
@@ -239,16 +258,8 @@ pub fn action_errors(
             actions.len()
         )));
     }
-    // The recorded actions' variance per dimension, over every step of the data.
     let all = data.actions();
-    let variance: Vec<f64> = (0..u)
-        .map(|j| {
-            let col = all.iter().skip(j).step_by(u).map(|&v| f64::from(v));
-            let m = col.clone().sum::<f64>() / data.n_steps() as f64;
-            (col.map(|v| (v - m).powi(2)).sum::<f64>() / data.n_steps() as f64)
-                .max(f64::MIN_POSITIVE)
-        })
-        .collect();
+    let variance = action_variance(data);
     // Per sample: the mean over dimensions of the squared error in units of the variance.
     let mut per_dimension = vec![0.0; u];
     let per_sample: Vec<f64> = steps
@@ -320,6 +331,193 @@ impl ActionErrorSummary {
             "\nNormalised MSE of the agent's action against the recorded one over {} dataset states: {:.4} (per action dimension {dims}; 0 = the recorded actions, 1 = the data's mean action).\n",
             self.samples, self.nmse
         );
+        s
+    }
+}
+
+/// Records every state an agent is shown and the action it returns.
+struct Recording<'a> {
+    inner: &'a mut dyn Agent,
+    obs_dim: usize,
+    /// Per environment: (state, action) at every step it acted.
+    steps: Vec<Vec<(Vec<f64>, Vec<f64>)>>,
+}
+
+impl Agent for Recording<'_> {
+    fn reset(&mut self, prefs: &[Vec<f64>], seed: u64) -> Result<(), diffmorl_eval::AgentError> {
+        self.steps = vec![Vec::new(); prefs.len()];
+        self.inner.reset(prefs, seed)
+    }
+    fn act(
+        &mut self,
+        active: &[usize],
+        obs: &[f64],
+    ) -> Result<Vec<f64>, diffmorl_eval::AgentError> {
+        let a = self.inner.act(active, obs)?;
+        let u = a.len() / active.len().max(1);
+        for (k, &i) in active.iter().enumerate() {
+            self.steps[i].push((
+                obs[k * self.obs_dim..(k + 1) * self.obs_dim].to_vec(),
+                a[k * u..(k + 1) * u].to_vec(),
+            ));
+        }
+        Ok(a)
+    }
+    fn observe(&mut self, active: &[usize], rewards: &[f64]) {
+        self.inner.observe(active, rewards);
+    }
+}
+
+/// One preference's episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RolloutError {
+    /// The preference.
+    pub preference: Vec<f64>,
+    /// The episode's vector return.
+    pub returns: Vec<f64>,
+    /// Steps the agent acted (the episode's length).
+    pub steps: usize,
+    /// Normalised MSE of the agent's action against the expert's at the agent's own states,
+    /// over the whole episode (units of [`ActionErrorSummary::nmse`]).
+    pub nmse: f64,
+    /// The same over the episode's first [`ROLLOUT_WINDOW`] steps.
+    pub nmse_first: f64,
+    /// The same over its last [`ROLLOUT_WINDOW`] steps.
+    pub nmse_last: f64,
+    /// The first step whose state lies outside the data's per-dimension [min, max] (none if
+    /// every state stayed inside).
+    pub first_step_outside: Option<usize>,
+}
+
+/// Steps at the start and at the end of an episode whose errors [`RolloutError`] reports
+/// on their own.
+pub const ROLLOUT_WINDOW: usize = 20;
+
+/// Every preference's episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RolloutErrorSummary {
+    /// One row per preference.
+    pub rows: Vec<RolloutError>,
+}
+
+/// Runs one episode of `agent` on `env_id` per preference of `prefs` (environment and agent
+/// seeds as `diffmorl eval --seed seed`) and compares its action at every state it visits
+/// with `expert(state, ω, t)`, in units of the recorded actions' variance in `data`; the
+/// data's state range marks when the agent's states leave it. Both actions are clipped to
+/// the task's bounds first, as the environment clips them.
+pub fn rollout_errors(
+    agent: &mut dyn Agent,
+    env_id: &str,
+    prefs: &[Vec<f64>],
+    seed: u64,
+    data: &Dataset,
+    expert: &dyn Fn(&[f64], &[f64], usize) -> Vec<f64>,
+) -> Result<RolloutErrorSummary, ExperimentError> {
+    let spec = diffmorl_envs::make_env(env_id)?.spec().clone();
+    let meta = data.meta();
+    if meta.obs_dim != spec.obs_dim || meta.act_dim != spec.act_dim {
+        return Err(ExperimentError::Invalid(format!(
+            "the dataset has states of {} and actions of {} values; {env_id} has {} and {}",
+            meta.obs_dim, meta.act_dim, spec.obs_dim, spec.act_dim
+        )));
+    }
+    let (o, u) = (spec.obs_dim, spec.act_dim);
+    let variance = action_variance(data);
+    let (mut lo, mut hi) = (vec![f64::INFINITY; o], vec![f64::NEG_INFINITY; o]);
+    for row in data.observations().chunks_exact(o) {
+        for (k, &v) in row.iter().enumerate() {
+            lo[k] = lo[k].min(f64::from(v));
+            hi[k] = hi[k].max(f64::from(v));
+        }
+    }
+    let mut rec = Recording {
+        inner: agent,
+        obs_dim: o,
+        steps: Vec::new(),
+    };
+    let returns = diffmorl_eval::run_episodes(&mut rec, env_id, prefs, seed, 1, &mut |_| {})
+        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let clip = |a: &[f64]| -> Vec<f64> {
+        a.iter()
+            .zip(spec.action_low.iter().zip(&spec.action_high))
+            .map(|(&x, (&l, &h))| x.clamp(l, h))
+            .collect()
+    };
+    let rows = prefs
+        .iter()
+        .zip(&rec.steps)
+        .zip(returns)
+        .map(|((p, steps), returns)| {
+            let errors: Vec<f64> = steps
+                .iter()
+                .enumerate()
+                .map(|(t, (s, a))| {
+                    let (a, e) = (clip(a), clip(&expert(s, p, t)));
+                    (0..u)
+                        .map(|j| (a[j] - e[j]).powi(2) / variance[j])
+                        .sum::<f64>()
+                        / u as f64
+                })
+                .collect();
+            let mean = |e: &[f64]| {
+                if e.is_empty() {
+                    f64::NAN
+                } else {
+                    e.iter().sum::<f64>() / e.len() as f64
+                }
+            };
+            let w = ROLLOUT_WINDOW.min(errors.len());
+            RolloutError {
+                preference: p.clone(),
+                returns,
+                steps: steps.len(),
+                nmse: mean(&errors),
+                nmse_first: mean(&errors[..w]),
+                nmse_last: mean(&errors[errors.len() - w..]),
+                first_step_outside: steps.iter().position(|(s, _)| {
+                    s.iter()
+                        .zip(lo.iter().zip(&hi))
+                        .any(|(&v, (&l, &h))| v < l || v > h)
+                }),
+            }
+        })
+        .collect();
+    Ok(RolloutErrorSummary { rows })
+}
+
+impl RolloutErrorSummary {
+    /// A Markdown table, one row per preference.
+    pub fn to_markdown(&self) -> String {
+        let fmt = |v: &[f64], d: usize| {
+            v.iter()
+                .map(|x| format!("{x:.d$}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let w = ROLLOUT_WINDOW;
+        let mut table = diffmorl_core::markdown::Table::new([
+            "ω".to_string(),
+            "return".to_string(),
+            "steps".to_string(),
+            "NMSE".to_string(),
+            format!("NMSE, first {w}"),
+            format!("NMSE, last {w}"),
+            "first step outside the data's range".to_string(),
+        ]);
+        for r in &self.rows {
+            table.row([
+                fmt(&r.preference, 3),
+                fmt(&r.returns, 0),
+                r.steps.to_string(),
+                format!("{:.4}", r.nmse),
+                format!("{:.4}", r.nmse_first),
+                format!("{:.4}", r.nmse_last),
+                r.first_step_outside
+                    .map_or("–".to_string(), |s| s.to_string()),
+            ]);
+        }
+        let mut s = table.render();
+        s += "\nNMSE: the agent's action against the expert's at the agent's own states, in units of the recorded actions' variance (0 = the expert's action).\n";
         s
     }
 }
@@ -479,5 +677,94 @@ mod tests {
             a3.bins.iter().map(|b| b.samples).collect::<Vec<_>>()
         );
         assert!(action_errors(&mut e, &data, 0, 4, 3).is_err());
+    }
+
+    /// Plays −0.5·s (+ `shift` on every action value) on a 2-state, 2-action task.
+    struct Gain {
+        shift: f64,
+    }
+
+    impl Agent for Gain {
+        fn reset(&mut self, _prefs: &[Vec<f64>], _seed: u64) -> Result<(), AgentError> {
+            Ok(())
+        }
+        fn act(&mut self, _active: &[usize], obs: &[f64]) -> Result<Vec<f64>, AgentError> {
+            Ok(obs.iter().map(|s| -0.5 * s + self.shift).collect())
+        }
+    }
+
+    #[test]
+    fn rollout_errors_score_the_agent_against_the_expert_on_its_own_states() {
+        use diffmorl_data::{DatasetBuilder, DatasetMeta, TrajectoryRef};
+        // Recorded actions ±1 (variance 1 per dimension); states within ±1000, or ±0.
+        let data = |box_half: f32| {
+            let mut b = DatasetBuilder::new(DatasetMeta::new(2, 2, 2));
+            let obs = [-box_half, -box_half, box_half, box_half];
+            b.push(TrajectoryRef {
+                preference: &[0.5, 0.5],
+                observations: &obs,
+                next_observations: &obs,
+                actions: &[-1.0, -1.0, 1.0, 1.0],
+                raw_rewards: &[0.0; 4],
+                terminals: &[false, true],
+            })
+            .unwrap();
+            b.finish().unwrap()
+        };
+        let prefs = vec![vec![0.2, 0.8], vec![0.7, 0.3]];
+        let expert = |s: &[f64], _: &[f64], _: usize| s.iter().map(|v| -0.5 * v).collect();
+        let wide = data(1000.0);
+        let s = rollout_errors(
+            &mut Gain { shift: 0.0 },
+            "MO-LQR-2obj",
+            &prefs,
+            0,
+            &wide,
+            &expert,
+        )
+        .unwrap();
+        assert_eq!(s.rows.len(), 2);
+        for r in &s.rows {
+            assert!(r.steps > ROLLOUT_WINDOW, "{}", r.steps);
+            assert!(r.nmse < 1e-20 && r.nmse_first < 1e-20 && r.nmse_last < 1e-20);
+            assert_eq!(r.first_step_outside, None);
+        }
+        // An offset of 0.3 on every action costs 0.3² / 1 at every state (no clipping here).
+        let s = rollout_errors(
+            &mut Gain { shift: 0.3 },
+            "MO-LQR-2obj",
+            &prefs,
+            0,
+            &wide,
+            &expert,
+        )
+        .unwrap();
+        for r in &s.rows {
+            assert!((r.nmse - 0.09).abs() < 1e-9, "{}", r.nmse);
+            assert!((r.nmse_last - 0.09).abs() < 1e-9);
+        }
+        // The task's initial state (10, 10) lies outside a data range of ±0.
+        let s = rollout_errors(
+            &mut Gain { shift: 0.0 },
+            "MO-LQR-2obj",
+            &prefs,
+            0,
+            &data(0.0),
+            &expert,
+        )
+        .unwrap();
+        assert!(s.rows.iter().all(|r| r.first_step_outside == Some(0)));
+        assert!(s
+            .to_markdown()
+            .contains("first step outside the data's range"));
+        assert!(rollout_errors(
+            &mut Gain { shift: 0.0 },
+            "MO-Hopper-v2",
+            &prefs,
+            0,
+            &wide,
+            &expert
+        )
+        .is_err());
     }
 }
