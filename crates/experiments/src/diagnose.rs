@@ -400,6 +400,9 @@ pub struct RolloutErrorSummary {
     pub rows: Vec<RolloutError>,
 }
 
+/// An expert's action for (state, ω, step t).
+pub type ExpertPolicy<'a> = dyn Fn(&[f64], &[f64], usize) -> Vec<f64> + 'a;
+
 /// Runs one episode of `agent` on `env_id` per preference of `prefs` (environment and agent
 /// seeds as `diffmorl eval --seed seed`) and compares its action at every state it visits
 /// with `expert(state, ω, t)`, in units of the recorded actions' variance in `data`; the
@@ -411,7 +414,7 @@ pub fn rollout_errors(
     prefs: &[Vec<f64>],
     seed: u64,
     data: &Dataset,
-    expert: &dyn Fn(&[f64], &[f64], usize) -> Vec<f64>,
+    expert: &ExpertPolicy<'_>,
 ) -> Result<RolloutErrorSummary, ExperimentError> {
     let spec = diffmorl_envs::make_env(env_id)?.spec().clone();
     let meta = data.meta();
