@@ -22,21 +22,18 @@ pub enum DiagnoseCommand {
     RolloutError(RolloutErrorArgs),
 }
 
-/// Arguments of `diffmorl diagnose rollout-error`.
+/// The trained agent a diagnostic loads, with the sampler settings `diffmorl eval` takes.
 #[derive(Args)]
-pub struct RolloutErrorArgs {
-    /// Run directory written by `diffmorl train` (any method) on a D4MORL task.
+pub struct AgentArgs {
+    /// Run directory written by `diffmorl train`.
     #[arg(long)]
     run: PathBuf,
-    /// Dataset whose recorded actions set the error's unit and whose states set the range.
+    /// ddim or ddpm (DiffMORL; default: the run's).
     #[arg(long)]
-    dataset: PathBuf,
-    /// Number of preferences (a linspace grid for 2 objectives).
-    #[arg(long, default_value_t = 51)]
-    prefs: usize,
-    /// Seed of the episodes, as `diffmorl eval --seed`.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    sampler: Option<String>,
+    /// DDIM steps (default: the run's).
+    #[arg(long)]
+    steps: Option<usize>,
     /// Guidance scale w (default: the run's).
     #[arg(long)]
     guidance: Option<f64>,
@@ -48,12 +45,54 @@ pub struct RolloutErrorArgs {
     json: bool,
 }
 
+impl AgentArgs {
+    /// The run's agent on the CPU with these sampler settings.
+    fn load(&self) -> anyhow::Result<runs::LoadedAgent> {
+        let sampling = SamplingOverrides {
+            sampler: self.sampler.clone(),
+            steps: self.steps,
+            guidance: self.guidance,
+            temperature: self.temperature,
+        };
+        Ok(runs::load_agent(&self.run, tch::Device::Cpu, &sampling)?)
+    }
+
+    /// Prints `value` as JSON with `--json`, else as `markdown` renders it.
+    fn print<T: serde::Serialize>(
+        &self,
+        value: &T,
+        markdown: impl FnOnce(&T) -> String,
+    ) -> anyhow::Result<()> {
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(value)?);
+        } else {
+            println!("{}", markdown(value));
+        }
+        Ok(())
+    }
+}
+
+/// Arguments of `diffmorl diagnose rollout-error`.
+#[derive(Args)]
+pub struct RolloutErrorArgs {
+    #[command(flatten)]
+    agent: AgentArgs,
+    /// Dataset whose recorded actions set the error's unit and whose states set the range.
+    #[arg(long)]
+    dataset: PathBuf,
+    /// Number of preferences (a linspace grid for 2 objectives).
+    #[arg(long, default_value_t = 51)]
+    prefs: usize,
+    /// Seed of the episodes, as `diffmorl eval --seed`.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
 /// Arguments of `diffmorl diagnose action-error`.
 #[derive(Args)]
 pub struct ActionErrorArgs {
-    /// Run directory written by `diffmorl train` (any method).
-    #[arg(long)]
-    run: PathBuf,
+    #[command(flatten)]
+    agent: AgentArgs,
     /// Dataset to draw states from (normally the run's training data, or its complete
     /// version to include the lacking region).
     #[arg(long)]
@@ -67,15 +106,6 @@ pub struct ActionErrorArgs {
     /// Seed of the draw and of the agent.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Guidance scale w (default: the run's).
-    #[arg(long)]
-    guidance: Option<f64>,
-    /// Sampler noise scale (default: the run's).
-    #[arg(long)]
-    temperature: Option<f64>,
-    /// Print JSON instead of Markdown.
-    #[arg(long)]
-    json: bool,
 }
 
 /// Arguments of `diffmorl diagnose noise-levels`.
@@ -101,76 +131,34 @@ pub struct NoiseLevelsArgs {
 /// Arguments of `diffmorl diagnose first-action`.
 #[derive(Args)]
 pub struct FirstActionArgs {
-    /// Run directory written by `diffmorl train`.
-    #[arg(long)]
-    run: PathBuf,
+    #[command(flatten)]
+    agent: AgentArgs,
     /// Number of preferences (a linspace grid for 2 objectives).
     #[arg(long, default_value_t = 11)]
     prefs: usize,
     /// Seed of the reset and the sampler.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// ddim or ddpm (DiffMORL; default: the run's).
-    #[arg(long)]
-    sampler: Option<String>,
-    /// DDIM steps (default: the run's).
-    #[arg(long)]
-    steps: Option<usize>,
-    /// Guidance scale w (default: the run's).
-    #[arg(long)]
-    guidance: Option<f64>,
-    /// Sampler noise scale (default: the run's).
-    #[arg(long)]
-    temperature: Option<f64>,
-    /// Print JSON instead of Markdown.
-    #[arg(long)]
-    json: bool,
 }
 
 /// Runs a diagnostic.
 pub fn run(c: DiagnoseCommand) -> anyhow::Result<()> {
     match c {
         DiagnoseCommand::FirstAction(a) => {
-            let sampling = SamplingOverrides {
-                sampler: a.sampler,
-                steps: a.steps,
-                guidance: a.guidance,
-                temperature: a.temperature,
-            };
-            let mut loaded = runs::load_agent(&a.run, tch::Device::Cpu, &sampling)?;
+            let mut loaded = a.agent.load()?;
             let env = loaded.data.env_id.clone();
             let grid = PreferenceGrid::with_count(loaded.data.n_objectives, a.prefs)?;
             let s = first_actions(loaded.agent.as_mut(), &env, grid.points(), a.seed)?;
-            if a.json {
-                println!("{}", serde_json::to_string_pretty(&s)?);
-            } else {
-                println!("{}", s.to_markdown());
-            }
-            Ok(())
+            a.agent.print(&s, |s| s.to_markdown())
         }
         DiagnoseCommand::ActionError(a) => {
-            let sampling = SamplingOverrides {
-                guidance: a.guidance,
-                temperature: a.temperature,
-                ..SamplingOverrides::default()
-            };
-            let mut loaded = runs::load_agent(&a.run, tch::Device::Cpu, &sampling)?;
+            let mut loaded = a.agent.load()?;
             let dataset = runs::load_dataset(&loaded.data.env_id, &a.dataset)?;
             let s = action_errors(loaded.agent.as_mut(), &dataset, a.samples, a.bins, a.seed)?;
-            if a.json {
-                println!("{}", serde_json::to_string_pretty(&s)?);
-            } else {
-                println!("{}", s.to_markdown());
-            }
-            Ok(())
+            a.agent.print(&s, |s| s.to_markdown())
         }
         DiagnoseCommand::RolloutError(a) => {
-            let sampling = SamplingOverrides {
-                guidance: a.guidance,
-                temperature: a.temperature,
-                ..SamplingOverrides::default()
-            };
-            let mut loaded = runs::load_agent(&a.run, tch::Device::Cpu, &sampling)?;
+            let mut loaded = a.agent.load()?;
             let env = loaded.data.env_id.clone();
             let dataset = runs::load_dataset(&env, &a.dataset)?;
             let file = diffmorl_data::pgmorl::policy_file_from_env(&env).ok_or_else(|| {
@@ -190,12 +178,7 @@ pub fn run(c: DiagnoseCommand) -> anyhow::Result<()> {
                 &dataset,
                 &expert,
             )?;
-            if a.json {
-                println!("{}", serde_json::to_string_pretty(&s)?);
-            } else {
-                println!("{}", s.to_markdown());
-            }
-            Ok(())
+            a.agent.print(&s, |s| s.to_markdown())
         }
         DiagnoseCommand::NoiseLevels(a) => {
             let planner = diffmorl_planner::DiffmorlPlanner::load(&a.run, tch::Device::Cpu)?;
