@@ -166,9 +166,10 @@ pub fn run(c: DiagnoseCommand) -> anyhow::Result<()> {
                     "the rollout-error diagnostic needs {env}'s PGMORL policies: set DIFFMORL_PGMORL to the folder holding {env}.safetensors (see `diffmorl dataset generate --help`)"
                 )
             })?;
-            let policies = diffmorl_data::pgmorl::PgmorlPolicies::load(&file)?;
-            policies.check_fits(diffmorl_envs::make_env(&env)?.spec())?;
-            let expert = |s: &[f64], w: &[f64], _t: usize| policies.action(policies.nearest(w), s);
+            use diffmorl_data::pgmorl::{D4morlBehaviour, PgmorlPolicies, Quality};
+            let policies = PgmorlPolicies::load(&file)?;
+            let spec = diffmorl_envs::make_env(&env)?.spec().clone();
+            let expert = D4morlBehaviour::new(&policies, &spec, Quality::Expert)?;
             let grid = PreferenceGrid::with_count(loaded.data.n_objectives, a.prefs)?;
             let s = rollout_errors(
                 loaded.agent.as_mut(),

@@ -67,7 +67,8 @@ pub struct Normaliser {
     pub r_max: Vec<f64>,
 }
 
-fn min_max<T: Copy + Into<f64>>(values: &[T], width: usize) -> (Vec<f64>, Vec<f64>) {
+/// Per column of row-major `values` (`width` columns): the smallest and the largest value.
+pub fn min_max<T: Copy + Into<f64>>(values: &[T], width: usize) -> (Vec<f64>, Vec<f64>) {
     let mut lo = vec![f64::INFINITY; width];
     let mut hi = vec![f64::NEG_INFINITY; width];
     for row in values.chunks_exact(width) {

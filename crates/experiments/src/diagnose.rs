@@ -22,6 +22,7 @@
 use diffmorl_core::seed::SeedStream;
 use diffmorl_data::Dataset;
 use diffmorl_envs::lqr::{LqrSolution, MoLqrConfig};
+use diffmorl_envs::Policy;
 use diffmorl_eval::Agent;
 use serde::Serialize;
 
@@ -199,6 +200,18 @@ fn action_variance(data: &Dataset) -> Vec<f64> {
         .collect()
 }
 
+/// Per action dimension j: (a_j − b_j)² / variance_j.
+fn scaled_squared_errors<'a>(
+    a: &'a [f64],
+    b: impl IntoIterator<Item = f64> + 'a,
+    variance: &'a [f64],
+) -> impl Iterator<Item = f64> + 'a {
+    a.iter()
+        .zip(b)
+        .zip(variance)
+        .map(|((x, y), v)| (x - y).powi(2) / v)
+}
+
 /// The agent's actions at `samples` states drawn uniformly (with replacement, from `seed`)
 /// over the steps of `data`, each conditioned on its trajectory's preference, against the
 /// recorded actions; errors are split into `bins` equal bins of ω0 over the data's range.
@@ -266,10 +279,9 @@ pub fn action_errors(
         .iter()
         .zip(actions.chunks_exact(u))
         .map(|(&(_, s), a)| {
-            let recorded = &all[s * u..(s + 1) * u];
+            let recorded = all[s * u..(s + 1) * u].iter().map(|&v| f64::from(v));
             let mut e = 0.0;
-            for j in 0..u {
-                let d = (a[j] - f64::from(recorded[j])).powi(2) / variance[j];
+            for (j, d) in scaled_squared_errors(a, recorded, &variance).enumerate() {
                 per_dimension[j] += d / samples as f64;
                 e += d / u as f64;
             }
@@ -400,12 +412,9 @@ pub struct RolloutErrorSummary {
     pub rows: Vec<RolloutError>,
 }
 
-/// An expert's action for (state, ω, step t).
-pub type ExpertPolicy<'a> = dyn Fn(&[f64], &[f64], usize) -> Vec<f64> + 'a;
-
 /// Runs one episode of `agent` on `env_id` per preference of `prefs` (environment and agent
 /// seeds as `diffmorl eval --seed seed`) and compares its action at every state it visits
-/// with `expert(state, ω, t)`, in units of the recorded actions' variance in `data`; the
+/// with `expert`'s there (any noise it draws comes from `seed` too), in units of the recorded actions' variance in `data`; the
 /// data's state range marks when the agent's states leave it. Both actions are clipped to
 /// the task's bounds first, as the environment clips them.
 pub fn rollout_errors(
@@ -414,7 +423,7 @@ pub fn rollout_errors(
     prefs: &[Vec<f64>],
     seed: u64,
     data: &Dataset,
-    expert: &ExpertPolicy<'_>,
+    expert: &dyn Policy,
 ) -> Result<RolloutErrorSummary, ExperimentError> {
     let spec = diffmorl_envs::make_env(env_id)?.spec().clone();
     let meta = data.meta();
@@ -426,13 +435,7 @@ pub fn rollout_errors(
     }
     let (o, u) = (spec.obs_dim, spec.act_dim);
     let variance = action_variance(data);
-    let (mut lo, mut hi) = (vec![f64::INFINITY; o], vec![f64::NEG_INFINITY; o]);
-    for row in data.observations().chunks_exact(o) {
-        for (k, &v) in row.iter().enumerate() {
-            lo[k] = lo[k].min(f64::from(v));
-            hi[k] = hi[k].max(f64::from(v));
-        }
-    }
+    let (lo, hi) = diffmorl_data::fragments::min_max(data.observations(), o);
     let mut rec = Recording {
         inner: agent,
         obs_dim: o,
@@ -446,6 +449,7 @@ pub fn rollout_errors(
             .map(|(&x, (&l, &h))| x.clamp(l, h))
             .collect()
     };
+    let mut rng = SeedStream::new(seed, "rollout-expert").rng(0);
     let rows = prefs
         .iter()
         .zip(&rec.steps)
@@ -455,11 +459,8 @@ pub fn rollout_errors(
                 .iter()
                 .enumerate()
                 .map(|(t, (s, a))| {
-                    let (a, e) = (clip(a), clip(&expert(s, p, t)));
-                    (0..u)
-                        .map(|j| (a[j] - e[j]).powi(2) / variance[j])
-                        .sum::<f64>()
-                        / u as f64
+                    let e = clip(&expert.act(s, p, t, &mut rng));
+                    scaled_squared_errors(&clip(a), e, &variance).sum::<f64>() / u as f64
                 })
                 .collect();
             let mean = |e: &[f64]| {
@@ -715,7 +716,19 @@ mod tests {
             b.finish().unwrap()
         };
         let prefs = vec![vec![0.2, 0.8], vec![0.7, 0.3]];
-        let expert = |s: &[f64], _: &[f64], _: usize| s.iter().map(|v| -0.5 * v).collect();
+        struct Expert;
+        impl Policy for Expert {
+            fn act(
+                &self,
+                s: &[f64],
+                _: &[f64],
+                _: usize,
+                _: &mut diffmorl_core::seed::Rng,
+            ) -> Vec<f64> {
+                s.iter().map(|v| -0.5 * v).collect()
+            }
+        }
+        let expert = Expert;
         let wide = data(1000.0);
         let s = rollout_errors(
             &mut Gain { shift: 0.0 },
