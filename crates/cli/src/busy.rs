@@ -1,24 +1,18 @@
-//! The warning for a busy machine: libtorch's default thread count (every core) on a
-//! machine where other CPU-bound work already holds cores trains several times slower,
-//! because its threads spin on cores the other work holds (BENCHMARKS.md, "Training under
-//! a competing load"). The default is not changed from the load: the thread count changes
-//! results in their last digits, and "same seed, same build, same numbers" must not depend
-//! on what else runs. So `train`, `eval` and `demo` say it once, when their work starts
-//! (after every argument check, so that a refusal stays one line), and the user chooses.
+//! The warning for a busy machine: more than one libtorch thread (`--threads N` or
+//! `OMP_NUM_THREADS`; the default is 1) on a machine where other CPU-bound work already
+//! holds cores trains several times slower, because the threads spin on cores the other
+//! work holds (BENCHMARKS.md, "Training under a competing load"). The count is not changed
+//! from the load: it changes results in their last digits, and "same seed, same build, same
+//! numbers" must not depend on what else runs. So `train`, `eval` and `demo` say it once,
+//! when their work starts (after every argument check, so that a refusal stays one line),
+//! and the user chooses.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Once;
 
-/// Set by `main` when neither `--threads` nor `OMP_NUM_THREADS` chose the thread count.
-pub static CHECK: AtomicBool = AtomicBool::new(false);
-
-/// Prints the warning of [`busy_machine_warning`] once per process, if [`CHECK`] is set
-/// and the machine is busy now.
+/// Prints the warning of [`busy_machine_warning`] once per process, if the machine is
+/// busy now.
 pub fn warn_once() {
     static ONCE: Once = Once::new();
-    if !CHECK.load(Ordering::Relaxed) {
-        return;
-    }
     ONCE.call_once(|| {
         let Ok(text) = std::fs::read_to_string("/proc/loadavg") else {
             return;
@@ -43,8 +37,9 @@ pub fn busy_machine_warning(load: f64, cores: usize, threads: usize) -> Option<S
         format!(
             "warning: this machine is busy (load average {load:.2} on {cores} cores) and libtorch \
              uses {threads} threads; under a competing load they train several times slower \
-             (BENCHMARKS.md). Pass --threads 1 (or as many as there are idle cores) to avoid it; \
-             the thread count changes results in their last digits, so keep it when comparing runs"
+             (BENCHMARKS.md). Pass --threads 1 (the default when OMP_NUM_THREADS is unset) or \
+             as many as there are idle cores; the thread count changes results in their last \
+             digits, so keep it when comparing runs"
         )
     })
 }

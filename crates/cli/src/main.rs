@@ -17,11 +17,11 @@ use clap::{Parser, Subcommand};
 #[derive(Parser)]
 #[command(name = "diffmorl", version, about, long_about = None)]
 struct Cli {
-    /// libtorch threads for training and planning (default: libtorch's choice, every core).
-    /// On a machine shared with other CPU-bound work use 1: spinning threads that wait for
-    /// a core another process holds train several times slower (BENCHMARKS.md). The count
-    /// changes results in their last digits, so compare runs made with the same one.
-    /// `experiment run --jobs N` divides the cores between its cells itself.
+    /// libtorch threads for training and planning (default 1, or `OMP_NUM_THREADS` where
+    /// set). More train faster on an idle machine (2 on 2 cores: about 1.5×) but several
+    /// times slower where other work holds cores, because waiting threads spin on them
+    /// (BENCHMARKS.md); and the count changes results in their last digits, so compare
+    /// runs made with the same one. `experiment run --jobs N` gives every cell this many.
     #[arg(long, global = true, value_parser = clap::value_parser!(i32).range(1..=1024))]
     threads: Option<i32>,
     #[command(subcommand)]
@@ -62,10 +62,12 @@ enum Command {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    if let Some(t) = cli.threads {
-        tch::set_num_threads(t);
-    } else if std::env::var_os("OMP_NUM_THREADS").is_none() {
-        busy::CHECK.store(true, std::sync::atomic::Ordering::Relaxed);
+    // One thread unless asked for more: throughput then falls no more than the share of
+    // cores other work takes, and the numbers do not depend on the machine's core count.
+    match (cli.threads, std::env::var_os("OMP_NUM_THREADS")) {
+        (Some(t), _) => tch::set_num_threads(t),
+        (None, Some(_)) => {} // libtorch reads it
+        (None, None) => tch::set_num_threads(1),
     }
     match cli.command {
         Command::Metrics(a) => metrics_cmd::run(a),

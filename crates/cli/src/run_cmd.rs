@@ -85,12 +85,14 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     };
     let outcome = runs::train_run(algo, &request, &mut report)?;
     bar.finish_and_clear();
+    let threads = tch::get_num_threads();
     eprintln!(
-        "trained {} {} steps (final loss {:.5}, {:.1} steps/s); run directory {}",
+        "trained {} {} steps (final loss {:.5}, {:.1} steps/s on {threads} libtorch thread{}); run directory {}",
         algo.label(),
         outcome.step,
         outcome.final_loss,
         outcome.steps_per_sec,
+        if threads == 1 { "" } else { "s" },
         a.out.display()
     );
     Ok(())

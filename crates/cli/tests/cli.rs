@@ -1815,3 +1815,44 @@ fn the_threads_flag_sets_the_thread_count() {
     };
     assert!(train("flag", true) == train("env", false));
 }
+
+/// Training uses one libtorch thread unless `--threads` or `OMP_NUM_THREADS` asks for more
+/// (BENCHMARKS.md, "Training under a competing load": only one thread keeps its speed when
+/// another process takes a core), and a run with the default equals one with `--threads 1`.
+#[test]
+fn training_uses_one_thread_unless_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 20, 0, &data);
+    let data = data.to_str().unwrap();
+    let train = |out: &str, extra: &[&str], omp: Option<&str>| -> String {
+        let mut cmd = bin();
+        cmd.env_remove("OMP_NUM_THREADS");
+        if let Some(n) = omp {
+            cmd.env("OMP_NUM_THREADS", n);
+        }
+        let run_dir = dir.path().join(out);
+        cmd.args(extra).args([
+            "train",
+            "--env",
+            "MO-LQR-2obj",
+            "--dataset",
+            data,
+            "--out",
+            run_dir.to_str().unwrap(),
+        ]);
+        for o in tiny_overrides("diffmorl") {
+            cmd.args(["--set", o]);
+        }
+        let o = cmd.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stderr).unwrap()
+    };
+    assert!(train("default", &[], None).contains("on 1 libtorch thread)"));
+    assert!(train("one", &["--threads", "1"], None).contains("on 1 libtorch thread)"));
+    assert!(train("two", &["--threads", "2"], None).contains("on 2 libtorch threads)"));
+    assert!(train("omp", &[], Some("2")).contains("on 2 libtorch threads)"));
+    let ckpt =
+        |run: &str| std::fs::read(dir.path().join(run).join("checkpoint.safetensors")).unwrap();
+    assert_eq!(ckpt("default"), ckpt("one"));
+}

@@ -3,7 +3,7 @@
 //! 1. collect an MO-LQR (2 objectives) dataset from the Riccati-optimal policy with
 //!    action noise, over uniformly sampled preferences;
 //! 2. remove the preferences ω0 ∈ [0.4, 0.6] (centre [0.5, 0.5], radius 0.1);
-//! 3. train DiffMORL with mixup (MT) and without (CT) on the incomplete data;
+//! 3. train DiffMORL with mixup (MT) and without (CT) on the incomplete data, side by side;
 //! 4. evaluate both over a preference grid against the exact Pareto front;
 //! 5. summarise the comparison and say whether mixup helped in the lacking region.
 
@@ -133,35 +133,63 @@ pub fn run_demo(
         incomplete.len()
     ));
 
-    // 3–4. Train and evaluate MT and CT.
+    // 3. Train MT and CT side by side, one libtorch thread each as every command uses by
+    // default: each run's numbers are those of a run alone, and two cores train both in
+    // the time of one. Their progress lines come to this thread, which logs them.
+    let variants = [
+        ("DiffMORL (MT: mixup)", "mt", true),
+        ("DiffMORL (CT: no mixup)", "ct", false),
+    ];
+    let (lines, received) = std::sync::mpsc::channel::<String>();
+    let trained: Vec<Result<f64, ExperimentError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = variants
+            .iter()
+            .map(|&(_, name, mixup)| {
+                let lines = lines.clone();
+                let (incomplete, out) = (&incomplete, out);
+                scope.spawn(move || {
+                    let cfg = demo_config(a.steps, a.seed, mixup);
+                    let run_dir = out.join(format!("run-{name}"));
+                    let t0 = std::time::Instant::now();
+                    let request = runs::TrainRequest {
+                        config: &cfg,
+                        dataset: incomplete,
+                        dataset_name: "incomplete.safetensors",
+                        run_dir: &run_dir,
+                        resume: false,
+                        device: tch::Device::Cpu,
+                    };
+                    let outcome = runs::train_run(diffmorl, &request, &mut |p| {
+                        // The receiver lives until every trainer has ended.
+                        let _ = lines.send(format!(
+                            "train {name} step {}/{} loss {:.5} {:.1} steps/s",
+                            p.step, p.total, p.loss, p.steps_per_sec
+                        ));
+                    })?;
+                    let secs = t0.elapsed().as_secs_f64();
+                    let _ = lines.send(format!(
+                        "demo: trained {name} in {secs:.0} s ({:.1} steps/s)",
+                        outcome.steps_per_sec
+                    ));
+                    Ok(secs)
+                })
+            })
+            .collect();
+        drop(lines);
+        for line in received {
+            hooks.log(&line);
+        }
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a training thread panicked"))
+            .collect()
+    });
+
+    // 4. Evaluate both.
     let mut reports: Vec<(String, EvalReport, f64)> = Vec::new();
-    for (label, mixup) in [
-        ("DiffMORL (MT: mixup)", true),
-        ("DiffMORL (CT: no mixup)", false),
-    ] {
-        let name = if mixup { "mt" } else { "ct" };
-        let cfg = demo_config(a.steps, a.seed, mixup);
+    for ((label, name, _), result) in variants.into_iter().zip(trained) {
+        let train_secs = result?;
         let run_dir = out.join(format!("run-{name}"));
-        let t0 = std::time::Instant::now();
-        let request = runs::TrainRequest {
-            config: &cfg,
-            dataset: &incomplete,
-            dataset_name: "incomplete.safetensors",
-            run_dir: &run_dir,
-            resume: false,
-            device: tch::Device::Cpu,
-        };
-        let outcome = runs::train_run(diffmorl, &request, &mut |p| {
-            hooks.log(&format!(
-                "train {name} step {}/{} loss {:.5} {:.1} steps/s",
-                p.step, p.total, p.loss, p.steps_per_sec
-            ));
-        })?;
-        let train_secs = t0.elapsed().as_secs_f64();
-        hooks.log(&format!(
-            "demo: trained {name} in {train_secs:.0} s ({:.1} steps/s)",
-            outcome.steps_per_sec
-        ));
         let mut loaded =
             runs::load_agent(&run_dir, tch::Device::Cpu, &SamplingOverrides::default())?;
         let spec = EvalSpec {

@@ -46,7 +46,7 @@ pub enum CellOutcome {
 /// Options of [`run`].
 #[derive(Debug, Clone)]
 pub struct RunOptions {
-    /// Cells in parallel (each then uses `threads / jobs` libtorch threads).
+    /// Cells in parallel, each on the process's libtorch thread count (`tch::set_num_threads`).
     pub jobs: usize,
     /// Only these cell indices (all when empty).
     pub only: Vec<usize>,
@@ -100,12 +100,10 @@ pub fn run(
     // After the data: a configuration whose datasets conflict with the prepared ones is refused
     // there and not recorded.
     record_config(cfg, out, log)?;
+    // Every cell uses the process's libtorch thread count (the CLI's `--threads`, 1 by
+    // default), whatever `jobs` is: a cell's numbers then do not depend on how many ran
+    // beside it or on the machine's core count.
     let jobs = opts.jobs.max(1);
-    if jobs > 1 {
-        // One libtorch pool is shared by all cells: split the cores between them.
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        tch::set_num_threads((cores / jobs).max(1) as i32);
-    }
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<CellOutcome>>> =
         Mutex::new((0..selected.len()).map(|_| None).collect());
