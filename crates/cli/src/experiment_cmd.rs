@@ -188,6 +188,10 @@ pub fn run(cmd: ExperimentCommand) -> anyhow::Result<()> {
                 .with_context(|| a.common.config.display().to_string())?;
             let out = std::path::absolute(&out).with_context(|| out.display().to_string())?;
             let script = experiment::slurm_script(&cfg, &config, &out, &a.device, &lines);
+            // Slurm opens each task's `--output` file before the script runs, so a log
+            // folder the script would make itself is too late (every task fails).
+            let logs = out.join("slurm");
+            std::fs::create_dir_all(&logs).with_context(|| logs.display().to_string())?;
             let path = a.script.clone().unwrap_or_else(|| out.join("slurm.sh"));
             if let Some(dir) = path.parent() {
                 std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;

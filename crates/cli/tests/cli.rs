@@ -920,6 +920,10 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
     ]);
     let script = std::fs::read_to_string(dir.path().join("out/slurm.sh")).unwrap();
     assert!(script.contains("#SBATCH --array=0-3"), "{script}");
+    // The log folder of `--output` exists before any task starts (Slurm opens it first;
+    // scripts/slurm-check.sh runs the array on a real scheduler).
+    assert!(script.contains(&format!("#SBATCH --output={out}/slurm/%A_%a.log")));
+    assert!(dir.path().join("out/slurm").is_dir());
     assert!(script.contains("#SBATCH --time=01:00:00"), "{script}");
     assert!(
         script.contains("experiment run") && script.contains("--cell \"$SLURM_ARRAY_TASK_ID\"")

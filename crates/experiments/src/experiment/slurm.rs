@@ -5,7 +5,9 @@ use super::*;
 /// A Slurm job-array script that runs every cell of the experiment in `config` as one
 /// array task (`diffmorl experiment run CONFIG --out OUT --cell $SLURM_ARRAY_TASK_ID`),
 /// with the same outputs as a local run. `extra` lines (e.g. `#SBATCH --gres=gpu:1`) go
-/// into the header.
+/// into the header. The tasks' logs go to `OUT/slurm/`, which must exist before the array
+/// is submitted (Slurm opens `--output` before the script runs; `diffmorl experiment
+/// slurm` makes it).
 pub fn slurm_script(
     cfg: &ExperimentConfig,
     config: &Path,
