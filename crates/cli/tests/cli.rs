@@ -903,6 +903,22 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
     assert!(csv.contains("MO-LQR-2obj,lqr,BC(P),HV,"), "{csv}");
     assert!(dir.path().join("report/figures/lqr__bc-p.png").exists());
     assert!(dir.path().join("report/figures/lqr__morvs-p.svg").exists());
+    // Every method's front on one figure per dataset, linked from the report.
+    assert!(dir
+        .path()
+        .join("report/figures/lqr__all-methods.png")
+        .exists());
+    assert!(dir
+        .path()
+        .join("report/figures/lqr__all-methods.svg")
+        .exists());
+    assert!(md.contains("(figures/lqr__all-methods.png)"), "{md}");
+    let all =
+        std::fs::read_to_string(dir.path().join("report/figures/lqr__all-methods.svg")).unwrap();
+    assert!(
+        all.contains("BC(P)") && all.contains("MORvS(P)"),
+        "both methods in the legend"
+    );
     fails(
         &["report", &out, "--out", &p("report")],
         &["already exists"],

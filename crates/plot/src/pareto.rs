@@ -12,6 +12,7 @@ use crate::render::{render_png, render_svg, write_figure, Figure};
 use crate::style::{
     below_title, draw_chart_markers, draw_legend, font, legend_height, padded_range, scale_for,
     tick_label, LegendEntry, Marker, DATASET_GREY, EXTRAP_COLOR, INTERP_COLOR, IN_DIST_COLOR,
+    PALETTE,
 };
 use crate::{PlotError, PlotOptions, RenderError, WrittenFiles};
 
@@ -31,19 +32,34 @@ fn kind_style(kind: PreferenceKind) -> (&'static str, RGBColor, Marker) {
     }
 }
 
-/// One evaluated preference: its (undiscounted) return vector and its kind.
+/// Colour of the evaluated points outside their series' colour: the kinds' legend when
+/// the colour says the series.
+const KIND_GREY: RGBColor = RGBColor(90, 90, 90);
+
+/// One evaluated preference: its (undiscounted) return vector, its kind and its series.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EvaluatedPoint {
     /// Return per objective, in the order of [`ParetoPlot::objective_names`].
     pub returns: Vec<f64>,
     /// Where the preference that produced it lies relative to the training data.
     pub kind: PreferenceKind,
+    /// Index into [`ParetoPlot::series`] (ignored when that is empty).
+    pub series: usize,
 }
 
 impl EvaluatedPoint {
-    /// Bundles a return vector with its preference kind.
+    /// Bundles a return vector with its preference kind (series 0).
     pub fn new(returns: Vec<f64>, kind: PreferenceKind) -> Self {
-        Self { returns, kind }
+        Self {
+            returns,
+            kind,
+            series: 0,
+        }
+    }
+
+    /// The same point in series `series` of [`ParetoPlot::series`].
+    pub fn in_series(self, series: usize) -> Self {
+        Self { series, ..self }
     }
 }
 
@@ -53,6 +69,10 @@ impl EvaluatedPoint {
 ///
 /// Non-finite coordinates are skipped rather than drawn (the input is expected to be
 /// NaN-free; skipping keeps one bad episode from breaking the whole figure).
+///
+/// The colour of an evaluated point says its preference kind, or, where
+/// [`ParetoPlot::series`] names series (several methods on one figure), its series; the
+/// marker's shape always says the kind.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ParetoPlot {
     /// Figure title (e.g. task, dataset and algorithm).
@@ -66,8 +86,11 @@ pub struct ParetoPlot {
     /// sorted by the first objective for 2 objectives, small black dots in the 3-objective
     /// projections (where a surface's projection is an area, not a line).
     pub true_front: Option<Vec<Vec<f64>>>,
-    /// The evaluated return vectors, coloured and shaped by kind.
+    /// The evaluated return vectors, shaped by kind and coloured by kind or series.
     pub evaluated: Vec<EvaluatedPoint>,
+    /// Names of the series that colour the evaluated points (for example one per method);
+    /// empty: the colour says the kind.
+    pub series: Vec<String>,
 }
 
 impl ParetoPlot {
@@ -131,6 +154,13 @@ impl ParetoPlot {
                 },
             });
         }
+        for (i, name) in self.series.iter().enumerate() {
+            entries.push(LegendEntry {
+                label: name.clone(),
+                color: self.point_color(i, PreferenceKind::InDistribution),
+                marker: Marker::Circle,
+            });
+        }
         // All three kinds always appear, with their counts, so that figures of different
         // runs read the same and "0 extrapolation points" is visible rather than implied.
         for kind in KINDS {
@@ -138,11 +168,24 @@ impl ParetoPlot {
             let n = self.evaluated.iter().filter(|e| e.kind == kind).count();
             entries.push(LegendEntry {
                 label: format!("{name} ({n})"),
-                color,
+                color: if self.series.is_empty() {
+                    color
+                } else {
+                    KIND_GREY
+                },
                 marker,
             });
         }
         entries
+    }
+
+    /// The colour of a point of `series` and `kind`.
+    fn point_color(&self, series: usize, kind: PreferenceKind) -> RGBColor {
+        if self.series.is_empty() {
+            kind_style(kind).1
+        } else {
+            PALETTE[series % PALETTE.len()]
+        }
     }
 
     fn draw_panel<DB: DrawingBackend>(
@@ -194,16 +237,22 @@ impl ParetoPlot {
             }
         }
 
-        for kind in KINDS {
-            let (_, color, marker) = kind_style(kind);
-            let pts = project(
-                &mut self
-                    .evaluated
-                    .iter()
-                    .filter(|e| e.kind == kind)
-                    .map(|e| e.returns.as_slice()),
-            );
-            draw_chart_markers(&mut chart, marker, &pts, r(4.5), color)?;
+        // Series in order (later ones on top), and within each the kinds in KINDS' order.
+        for series in 0..self.series.len().max(1) {
+            for kind in KINDS {
+                let (_, _, marker) = kind_style(kind);
+                let pts = project(
+                    &mut self
+                        .evaluated
+                        .iter()
+                        .filter(|e| {
+                            e.kind == kind && (self.series.is_empty() || e.series == series)
+                        })
+                        .map(|e| e.returns.as_slice()),
+                );
+                let color = self.point_color(series, kind);
+                draw_chart_markers(&mut chart, marker, &pts, r(4.5), color)?;
+            }
         }
         Ok(())
     }
@@ -215,6 +264,17 @@ impl Figure for ParetoPlot {
         if n != 2 && n != 3 {
             return Err(RenderError::Input(format!(
                 "a Pareto plot needs 2 or 3 objective names, got {n}"
+            )));
+        }
+        if let Some(e) = self
+            .evaluated
+            .iter()
+            .find(|e| !self.series.is_empty() && e.series >= self.series.len())
+        {
+            return Err(RenderError::Input(format!(
+                "a point is in series {} but only {} series are named",
+                e.series,
+                self.series.len()
             )));
         }
         if let Some(p) = self.all_points().find(|p| p.len() != n) {

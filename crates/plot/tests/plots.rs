@@ -239,6 +239,65 @@ fn pareto_degenerate_inputs_render() {
     }
 }
 
+/// Several methods on one figure: the colour says the series, and a point of a series that
+/// has no name is refused.
+#[test]
+fn pareto_series_colour_the_points_by_method() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = lqr2();
+    p.series = vec!["Method A".into(), "Method B".into()];
+    let second: Vec<EvaluatedPoint> = p
+        .evaluated
+        .iter()
+        .map(|e| {
+            EvaluatedPoint::new(e.returns.iter().map(|x| x - 3.0).collect(), e.kind).in_series(1)
+        })
+        .collect();
+    p.evaluated.extend(second);
+    let files = p
+        .write(&dir.path().join("all"), &PlotOptions::default())
+        .unwrap();
+    let svg = svg_text(&files.svg);
+    let n = |k: PreferenceKind| p.evaluated.iter().filter(|e| e.kind == k).count();
+    let counted = [
+        format!("in-distribution ({})", n(PreferenceKind::InDistribution)),
+        format!("extrapolation ({})", n(PreferenceKind::Extrapolation)),
+    ];
+    assert_eq!(
+        n(PreferenceKind::InDistribution),
+        2 * {
+            let q = lqr2();
+            q.evaluated
+                .iter()
+                .filter(|e| e.kind == PreferenceKind::InDistribution)
+                .count()
+        }
+    );
+    for label in ["Method A", "Method B"]
+        .into_iter()
+        .chain(counted.iter().map(String::as_str))
+    {
+        assert!(svg.contains(label), "SVG lacks {label:?}");
+    }
+    // Series 0 takes the palette's first colour and series 1 its second, in place of the
+    // kinds' colours (the palette's first three).
+    let mut single = lqr2();
+    single.series = vec!["only".into()];
+    let one = single.to_svg(None).unwrap();
+    let kinds = lqr2().to_svg(None).unwrap();
+    let count = |svg: &str, rgb: &str| svg.matches(rgb).count();
+    // #FF7F0E (the second palette colour) marks interpolation points by kind, and no point
+    // of a single series.
+    assert!(count(&kinds, "#FF7F0E") > 0 && count(&one, "#FF7F0E") == 0);
+    assert!(
+        count(&svg, "#FF7F0E") > 0,
+        "series 1 is drawn in the second colour"
+    );
+    p.evaluated[0].series = 2;
+    let err = p.to_png(None).unwrap_err();
+    assert!(err.to_string().contains("series 2"), "{err}");
+}
+
 #[test]
 fn pareto_rejects_bad_dimensions() {
     let p = ParetoPlot::new("one objective", ["a"]);

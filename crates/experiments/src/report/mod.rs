@@ -112,12 +112,13 @@ pub struct WrittenReport {
     pub markdown: PathBuf,
     /// `tables.csv`.
     pub csv: PathBuf,
-    /// The figures' PNG files.
+    /// The figures' PNG files: the every-method figures first, then one per dataset and method.
     pub figures: Vec<PathBuf>,
 }
 
-/// Writes `tables.md`, `tables.csv` and `figures/<dataset>__<label>.{png,svg}` (the
-/// cell of median HV among the seeds) into `out`. Refuses to replace files unless
+/// Writes `tables.md`, `tables.csv`, `figures/<dataset>__<label>.{png,svg}` (the cell of
+/// median HV among the seeds) and `figures/<dataset>__all-methods.{png,svg}` (those cells
+/// of every method on one figure) into `out`. Refuses to replace files unless
 /// `force`.
 pub fn write_report(
     cells: &[FinishedCell],
@@ -190,11 +191,58 @@ pub fn write_report(
         ]);
     }
     md += &cost.render();
+    // Each (dataset, method)'s figure shows its cell of median HV among the seeds.
+    fn median<'a>(g: &[&'a FinishedCell]) -> &'a FinishedCell {
+        let mut by_hv = g.to_vec();
+        by_hv.sort_by(|a, b| a.report.hv.mean.total_cmp(&b.report.hv.mean));
+        by_hv[by_hv.len() / 2]
+    }
+    let points = |c: &FinishedCell, series: usize| -> Vec<EvaluatedPoint> {
+        c.report
+            .mean_returns()
+            .into_iter()
+            .zip(&c.report.kinds)
+            .map(|(v, &k)| EvaluatedPoint::new(v, k).in_series(series))
+            .collect()
+    };
+    let write_plot = |plot: &ParetoPlot, stem: String| -> Result<PathBuf, ExperimentError> {
+        let written = plot.write(
+            &out.join("figures").join(stem),
+            &PlotOptions {
+                overwrite: policy,
+                ..Default::default()
+            },
+        )?;
+        Ok(written.png)
+    };
+    // First, per dataset, every method's front on one figure.
+    let mut overviews = Vec::new();
+    let mut datasets: BTreeMap<(String, String), Vec<(&String, &FinishedCell)>> = BTreeMap::new();
+    for ((env, dataset, label), g) in &groups {
+        datasets
+            .entry((env.clone(), dataset.clone()))
+            .or_default()
+            .push((label, median(g)));
+    }
+    for ((env, dataset), methods) in &datasets {
+        let first = &methods[0].1.report.setup;
+        let mut plot = ParetoPlot::new(
+            format!("{env} · {dataset} · every method (median-HV seed each)"),
+            first.objective_names.clone(),
+        );
+        plot.dataset_front = first.dataset_front.clone();
+        plot.true_front = first.optimal.clone();
+        plot.series = methods.iter().map(|(l, _)| (*l).clone()).collect();
+        plot.evaluated = methods
+            .iter()
+            .enumerate()
+            .flat_map(|(i, (_, c))| points(c, i))
+            .collect();
+        overviews.push(write_plot(&plot, format!("{dataset}__all-methods"))?);
+    }
     let mut figures = Vec::new();
     for ((_, dataset, label), g) in &groups {
-        let mut by_hv = g.clone();
-        by_hv.sort_by(|a, b| a.report.hv.mean.total_cmp(&b.report.hv.mean));
-        let c = by_hv[by_hv.len() / 2];
+        let c = median(g);
         let r = &c.report;
         let mut plot = ParetoPlot::new(
             format!(
@@ -205,25 +253,18 @@ pub fn write_report(
         );
         plot.dataset_front = r.setup.dataset_front.clone();
         plot.true_front = r.setup.optimal.clone();
-        plot.evaluated = r
-            .mean_returns()
-            .into_iter()
-            .zip(&r.kinds)
-            .map(|(v, &k)| EvaluatedPoint::new(v, k))
-            .collect();
-        let stem = out
-            .join("figures")
-            .join(format!("{dataset}__{}", slug(label)));
-        let written = plot.write(
-            &stem,
-            &PlotOptions {
-                overwrite: policy,
-                ..Default::default()
-            },
-        )?;
-        figures.push(written.png);
+        plot.evaluated = points(c, 0);
+        figures.push(write_plot(&plot, format!("{dataset}__{}", slug(label)))?);
     }
-    md += "\n### Figures\n\n";
+    md += "\n### Every method's front, per dataset\n\n";
+    md += "Colour: the method (its training seed of median HV); shape: where the preference lies \
+           (circle in the data's range, triangle in a lacking region, square outside); grey: \
+           the behaviour data's returns.\n\n";
+    for f in &overviews {
+        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        md += &format!("![{name}](figures/{name})\n");
+    }
+    md += "\n### Figures, per dataset and method\n\n";
     for f in &figures {
         let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default();
         md += &format!("![{name}](figures/{name})\n");
@@ -232,9 +273,10 @@ pub fn write_report(
     let csv_path = out.join("tables.csv");
     write_text(&markdown, &md, policy)?;
     write_text(&csv_path, &csv, policy)?;
+    overviews.extend(figures);
     Ok(WrittenReport {
         markdown,
         csv: csv_path,
-        figures,
+        figures: overviews,
     })
 }
