@@ -215,14 +215,16 @@ pub fn write_report(
         )?;
         Ok(written.png)
     };
+    let medians: Vec<(&(String, String, String), &FinishedCell)> =
+        groups.iter().map(|(k, g)| (k, median(g))).collect();
     // First, per dataset, every method's front on one figure.
     let mut overviews = Vec::new();
     let mut datasets: BTreeMap<(String, String), Vec<(&String, &FinishedCell)>> = BTreeMap::new();
-    for ((env, dataset, label), g) in &groups {
+    for &((env, dataset, label), c) in &medians {
         datasets
             .entry((env.clone(), dataset.clone()))
             .or_default()
-            .push((label, median(g)));
+            .push((label, c));
     }
     for ((env, dataset), methods) in &datasets {
         let first = &methods[0].1.report.setup;
@@ -241,8 +243,7 @@ pub fn write_report(
         overviews.push(write_plot(&plot, format!("{dataset}__all-methods"))?);
     }
     let mut figures = Vec::new();
-    for ((_, dataset, label), g) in &groups {
-        let c = median(g);
+    for &((_, dataset, label), c) in &medians {
         let r = &c.report;
         let mut plot = ParetoPlot::new(
             format!(
@@ -260,15 +261,18 @@ pub fn write_report(
     md += "Colour: the method (its training seed of median HV); shape: where the preference lies \
            (circle in the data's range, triangle in a lacking region, square outside); grey: \
            the behaviour data's returns.\n\n";
-    for f in &overviews {
-        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-        md += &format!("![{name}](figures/{name})\n");
-    }
+    let links = |files: &[PathBuf]| -> String {
+        files
+            .iter()
+            .map(|f| {
+                let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+                format!("![{name}](figures/{name})\n")
+            })
+            .collect()
+    };
+    md += &links(&overviews);
     md += "\n### Figures, per dataset and method\n\n";
-    for f in &figures {
-        let name = f.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-        md += &format!("![{name}](figures/{name})\n");
-    }
+    md += &links(&figures);
     let markdown = out.join("tables.md");
     let csv_path = out.join("tables.csv");
     write_text(&markdown, &md, policy)?;
