@@ -81,6 +81,26 @@ pub enum MetricsError {
         /// Number of evaluated preferences that could not be matched.
         n_eval: usize,
     },
+    /// A metric that is undefined on an empty set got one (the expected utility of no
+    /// points or over no weights, the IGD against an empty reference front).
+    #[error("{what} is empty: the {metric} needs at least one")]
+    Empty {
+        /// Which argument, e.g. `"weights"` or `"reference_front"`.
+        what: &'static str,
+        /// Which metric, e.g. `"expected utility"`.
+        metric: &'static str,
+    },
+    /// A utility weight has a negative coordinate (weights are non-negative, as on the
+    /// preference simplex).
+    #[error("weights[{index}][{coordinate}] is negative ({value}); utility weights must be >= 0")]
+    NegativeWeight {
+        /// Row index of the offending weight vector.
+        index: usize,
+        /// Coordinate (objective) index inside it.
+        coordinate: usize,
+        /// The offending value.
+        value: f64,
+    },
 }
 
 /// `value` of `metric`, or [`MetricsError::NotRepresentable`] when it is not finite.

@@ -12,6 +12,10 @@
 //!   with [`mean_over`] to report it inside a lacking region and over all;
 //! * [`spearman_per_objective`] and [`end_distances`]: whether the achieved return
 //!   follows the preference, and how far the end preferences land from a known optimum;
+//! * [`expected_utility`] (EUM) over a stated weight set, [`igd`] against a reference
+//!   front and [`cardinality`], as morl-baselines defines them, and
+//!   [`multi_policy_metrics`] to compute them on the non-dominated points as
+//!   morl-baselines does (see the [`utility`](mod@utility) module);
 //! * [`summarize`]: HV, SP and counts in one serialisable [`FrontSummary`].
 //!
 //! Point sets are slices of anything `AsRef<[f64]>` (`Vec<Vec<f64>>`,
@@ -30,6 +34,7 @@ mod mismatch;
 mod pareto;
 pub mod sparsity;
 mod summary;
+pub mod utility;
 
 pub use error::MetricsError;
 pub use following::{end_distances, spearman, spearman_per_objective};
@@ -40,3 +45,4 @@ pub use mismatch::{
 pub use pareto::{non_dominated, try_non_dominated};
 pub use sparsity::{sparsity, sparsity_front, sparsity_of_set, sparsity_with_reference};
 pub use summary::{summarize, summarize_with_progress, FrontSummary};
+pub use utility::{cardinality, expected_utility, igd, multi_policy_metrics, MultiPolicyMetrics};

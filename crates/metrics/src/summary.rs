@@ -7,7 +7,7 @@ use crate::{hypervolume_with_progress, sparsity_with_reference, try_non_dominate
 /// Hypervolume, sparsity and point counts of one evaluated point set.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FrontSummary {
-    /// Exact hypervolume w.r.t. the reference ([`hypervolume`]).
+    /// Exact hypervolume w.r.t. the reference ([`crate::hypervolume`]).
     pub hv: f64,
     /// PEDA-compatible sparsity with points below the same reference dropped
     /// ([`sparsity_with_reference`]).
@@ -24,7 +24,7 @@ pub struct FrontSummary {
 /// (PEDA's evaluation, which the paper's §5.1 follows, uses the origin).
 ///
 /// # Errors
-/// As [`hypervolume`]: ragged, zero-dimensional or non-finite points, or a bad
+/// As [`crate::hypervolume`]: ragged, zero-dimensional or non-finite points, or a bad
 /// reference.
 pub fn summarize<P: AsRef<[f64]>>(
     points: &[P],

@@ -474,3 +474,70 @@ fn metrics_that_overflow_are_refused() {
             .is_finite()
     );
 }
+
+/// EUM, IGD and cardinality against their definitions written out as loops, on seeded
+/// random sets with ties, duplicates and dominated points; and the equalities
+/// morl-baselines relies on when it computes them on the filtered front.
+#[test]
+fn eum_igd_and_cardinality_match_their_definitions() {
+    use diffmorl_metrics::{cardinality, expected_utility, igd, multi_policy_metrics};
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    for d in 1..=4 {
+        for trial in 0..100 {
+            let n = rng.random_range(1..30);
+            let pts = random_points(&mut rng, n, d, trial % 2 == 0);
+            let weights: Vec<Vec<f64>> = (0..rng.random_range(1..12))
+                .map(|_| {
+                    let raw: Vec<f64> = (0..d).map(|_| rng.random_range(0.0..1.0)).collect();
+                    let s: f64 = raw.iter().sum();
+                    raw.into_iter().map(|v| v / s).collect()
+                })
+                .collect();
+            let n_ref = rng.random_range(1..15);
+            let reference = random_points(&mut rng, n_ref, d, false);
+            // mean over weights of max over points of w · p
+            let mut eum = 0.0;
+            for w in &weights {
+                let mut best = f64::NEG_INFINITY;
+                for p in &pts {
+                    best = best.max(w.iter().zip(p).map(|(a, b)| a * b).sum::<f64>());
+                }
+                eum += best;
+            }
+            eum /= weights.len() as f64;
+            // mean over reference points of min Euclidean distance
+            let naive_igd = |est: &[Vec<f64>]| {
+                reference
+                    .iter()
+                    .map(|r| {
+                        est.iter()
+                            .map(|p| {
+                                r.iter()
+                                    .zip(p)
+                                    .map(|(a, b)| (a - b).powi(2))
+                                    .sum::<f64>()
+                                    .sqrt()
+                            })
+                            .fold(f64::INFINITY, f64::min)
+                    })
+                    .sum::<f64>()
+                    / reference.len() as f64
+            };
+            let front: Vec<Vec<f64>> = naive_non_dominated(&pts)
+                .into_iter()
+                .map(|i| pts[i].clone())
+                .collect();
+            let what = format!("d={d} trial={trial}");
+            assert_close(expected_utility(&pts, &weights).unwrap(), eum, &what);
+            assert_close(expected_utility(&front, &weights).unwrap(), eum, &what);
+            assert_close(igd(&reference, &pts).unwrap(), naive_igd(&pts), &what);
+            assert_eq!(cardinality(&pts).unwrap(), front.len(), "{what}");
+            let m = multi_policy_metrics(&pts, &weights, Some(&reference[..])).unwrap();
+            assert_eq!(m.cardinality, front.len(), "{what}");
+            assert_close(m.eum, eum, &what);
+            assert_close(m.igd.unwrap(), naive_igd(&front), &what);
+            // The front never lies closer to the reference than all the points do.
+            assert!(m.igd.unwrap() >= igd(&reference, &pts).unwrap());
+        }
+    }
+}
