@@ -272,6 +272,46 @@ fn f64_array(shape: Vec<usize>, data: Vec<f64>) -> Value {
     })
 }
 
+/// One trajectory as the dict a D4MORL pickle holds for it (float64 arrays, the
+/// preference repeated on every row, bool terminals): what [`write`] writes and what the
+/// Python package hands out as a trajectory.
+pub fn trajectory_value(meta: &DatasetMeta, t: TrajectoryRef<'_>) -> Value {
+    let steps = t.len();
+    let widen = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
+    let pref_rows: Vec<f64> = (0..steps)
+        .flat_map(|_| t.preference.iter().copied())
+        .collect();
+    Value::Dict(vec![
+        (
+            Value::Str("observations".into()),
+            f64_array(vec![steps, meta.obs_dim], widen(t.observations)),
+        ),
+        (
+            Value::Str("next_observations".into()),
+            f64_array(vec![steps, meta.obs_dim], widen(t.next_observations)),
+        ),
+        (
+            Value::Str("actions".into()),
+            f64_array(vec![steps, meta.act_dim], widen(t.actions)),
+        ),
+        (
+            Value::Str("preference".into()),
+            f64_array(vec![steps, meta.n_objectives], pref_rows),
+        ),
+        (
+            Value::Str("terminals".into()),
+            Value::Array(NdArray {
+                shape: vec![steps],
+                data: ArrayData::Bool(t.terminals.to_vec()),
+            }),
+        ),
+        (
+            Value::Str("raw_rewards".into()),
+            f64_array(vec![steps, meta.n_objectives], t.raw_rewards.to_vec()),
+        ),
+    ])
+}
+
 /// Writes `dataset` as a D4MORL pickle (float64 arrays, bool terminals), atomically.
 pub fn write(dataset: &Dataset, path: &Path, policy: OverwritePolicy) -> Result<(), DataError> {
     let m = dataset.meta();
@@ -279,40 +319,7 @@ pub fn write(dataset: &Dataset, path: &Path, policy: OverwritePolicy) -> Result<
         let mut pw = PickleWriter::new(w)?;
         pw.begin_list()?;
         for t in dataset.iter() {
-            let steps = t.len();
-            let widen = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<f64>>();
-            let pref_rows: Vec<f64> = (0..steps)
-                .flat_map(|_| t.preference.iter().copied())
-                .collect();
-            let dict = Value::Dict(vec![
-                (
-                    Value::Str("observations".into()),
-                    f64_array(vec![steps, m.obs_dim], widen(t.observations)),
-                ),
-                (
-                    Value::Str("next_observations".into()),
-                    f64_array(vec![steps, m.obs_dim], widen(t.next_observations)),
-                ),
-                (
-                    Value::Str("actions".into()),
-                    f64_array(vec![steps, m.act_dim], widen(t.actions)),
-                ),
-                (
-                    Value::Str("preference".into()),
-                    f64_array(vec![steps, m.n_objectives], pref_rows),
-                ),
-                (
-                    Value::Str("terminals".into()),
-                    Value::Array(NdArray {
-                        shape: vec![steps],
-                        data: ArrayData::Bool(t.terminals.to_vec()),
-                    }),
-                ),
-                (
-                    Value::Str("raw_rewards".into()),
-                    f64_array(vec![steps, m.n_objectives], t.raw_rewards.to_vec()),
-                ),
-            ]);
+            let dict = trajectory_value(m, t);
             pw.write_value(&dict)?;
         }
         pw.end_list()?;

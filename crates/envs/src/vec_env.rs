@@ -125,25 +125,48 @@ impl VecEnv {
     /// # Panics
     /// If `seeds.len() != self.len()`.
     pub fn reset(&mut self, seeds: &[u64]) -> &[f64] {
+        let all = vec![true; self.envs.len()];
+        self.reset_masked(seeds, &all)
+    }
+
+    /// [`VecEnv::reset`] of only the copies `i` with `mask[i]` (Gymnasium's `reset_mask`,
+    /// and the automatic reset of finished copies); the others keep their state, return
+    /// and flags. `seeds[i]` is read only where `mask[i]` is set.
+    ///
+    /// # Panics
+    /// If `seeds` or `mask` do not have one entry per copy.
+    pub fn reset_masked(&mut self, seeds: &[u64], mask: &[bool]) -> &[f64] {
+        let n = self.envs.len();
         assert_eq!(
             seeds.len(),
-            self.envs.len(),
+            n,
             "VecEnv::reset needs one seed per environment"
         );
-        let od = self.spec.obs_dim;
+        assert_eq!(
+            mask.len(),
+            n,
+            "VecEnv::reset_masked needs one flag per environment"
+        );
+        let (od, no) = (self.spec.obs_dim, self.spec.n_objectives);
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(od))
-            .zip(seeds.par_iter())
+            .zip(seeds.par_iter().zip(mask.par_iter()))
             .with_min_len(self.min_chunk)
-            .for_each(|((env, obs), &seed)| env.reset_into(seed, obs));
-        self.rewards.fill(0.0);
-        self.returns.fill(0.0);
-        self.lengths.fill(0);
-        self.done.fill(false);
-        self.terminated.fill(false);
-        self.truncated.fill(false);
-        self.stepped.fill(false);
+            .for_each(|((env, obs), (&seed, &reset))| {
+                if reset {
+                    env.reset_into(seed, obs)
+                }
+            });
+        for i in (0..n).filter(|&i| mask[i]) {
+            self.rewards[i * no..(i + 1) * no].fill(0.0);
+            self.returns[i * no..(i + 1) * no].fill(0.0);
+            self.lengths[i] = 0;
+            self.done[i] = false;
+            self.terminated[i] = false;
+            self.truncated[i] = false;
+            self.stepped[i] = false;
+        }
         &self.obs
     }
 
@@ -406,6 +429,37 @@ mod tests {
         assert!(venv.all_done());
         assert_eq!(venv.return_vectors(), vec![vec![2.0, 0.0], vec![4.0, 0.0]]);
         assert_eq!(venv.lengths(), &[2, 4]);
+    }
+
+    #[test]
+    fn masked_reset_resets_only_the_masked_copies() {
+        let mut venv = VecEnv::new("MO-PointMass", 3).unwrap();
+        let spec = venv.spec().clone();
+        venv.reset(&[1, 2, 3]);
+        let actions = vec![0.3; 3 * spec.act_dim];
+        venv.step(&actions);
+        venv.step(&actions);
+        let before = venv.observations().to_vec();
+        let returns = venv.returns().to_vec();
+        venv.reset_masked(&[0, 7, 0], &[false, true, false]);
+        let od = spec.obs_dim;
+        let fresh = make_env("MO-PointMass").unwrap().reset(7);
+        assert_eq!(venv.observation(1), &fresh[..]);
+        assert_ne!(venv.observation(1), &before[od..2 * od]);
+        assert_eq!(venv.observation(0), &before[..od]);
+        assert_eq!(venv.observation(2), &before[2 * od..]);
+        assert_eq!(venv.lengths(), &[2, 0, 2]);
+        let no = spec.n_objectives;
+        assert_eq!(&venv.returns()[no..2 * no], &vec![0.0; no][..]);
+        assert_eq!(&venv.returns()[..no], &returns[..no]);
+        // The reset copy then steps exactly as a fresh environment does.
+        venv.step(&actions);
+        let mut single = make_env("MO-PointMass").unwrap();
+        single.reset(7);
+        assert_eq!(
+            venv.observation(1),
+            &single.step(&actions[..spec.act_dim]).obs[..]
+        );
     }
 
     #[test]

@@ -16,7 +16,7 @@ pub mod write;
 
 pub use agent::{Agent, AgentError};
 pub use report::{EvalReport, EvalSetup, MeanSe, SeedResult};
-pub use rollout::run_episodes;
+pub use rollout::{episode_seeds, run_episodes};
 pub use write::write_results;
 
 /// Errors of evaluation.

@@ -18,6 +18,18 @@ pub struct RolloutProgress {
     pub total: usize,
 }
 
+/// The seeds of episode `episode` of an evaluation with base seed `seed` over `n`
+/// preferences: one environment seed per preference and the agent's seed. Outside
+/// callers (the Python package) use it to reproduce `diffmorl eval` exactly.
+pub fn episode_seeds(seed: u64, n: usize, episode: usize) -> (Vec<u64>, u64) {
+    let env = SeedStream::new(seed, "eval-env");
+    let seeds = (0..n).map(|i| env.seed((episode * n + i) as u64)).collect();
+    (
+        seeds,
+        SeedStream::new(seed, "eval-agent").seed(episode as u64),
+    )
+}
+
 /// Runs `episodes` episodes per preference of `prefs` on `env_id` and returns, per
 /// preference, the mean undiscounted return vector over its episodes. Environment `i` of
 /// episode `e` resets with seed `SeedStream(seed, "eval-env").seed(e·n + i)`.
@@ -42,15 +54,12 @@ pub fn run_episodes(
             .map_err(|e| EvalError::Invalid(format!("preference {i}: {e}")))?;
     }
     let (obs_dim, act_dim, n_obj) = (spec.obs_dim, spec.act_dim, spec.n_objectives);
-    let stream = SeedStream::new(seed, "eval-env");
     let mut sum = vec![vec![0.0; n_obj]; n];
     let mut actions = vec![0.0; n * act_dim];
     for e in 0..episodes {
-        let seeds: Vec<u64> = (0..n).map(|i| stream.seed((e * n + i) as u64)).collect();
+        let (seeds, agent_seed) = episode_seeds(seed, n, e);
         envs.reset(&seeds);
-        agent
-            .reset(prefs, SeedStream::new(seed, "eval-agent").seed(e as u64))
-            .map_err(EvalError::Agent)?;
+        agent.reset(prefs, agent_seed).map_err(EvalError::Agent)?;
         let mut step = 0;
         while !envs.all_done() {
             let active: Vec<usize> = (0..n).filter(|&i| !envs.done()[i]).collect();

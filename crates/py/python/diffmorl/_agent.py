@@ -1,0 +1,112 @@
+"""`diffmorl.load_agent`: trained agents, from the separate `diffmorl_agent` module that
+links libtorch (so the rest of the package imports without it)."""
+
+import os as _os
+
+import numpy as _np
+
+from ._core import DiffmorlError
+
+_TORCH_VERSION = "2.11"
+
+
+def _import_agent_module():
+    # torch first, where installed: its libtorch is then the one the agent module binds
+    # to (one libtorch per process). It must be the version diffmorl was built on.
+    try:
+        import torch
+    except ImportError:
+        torch = None
+    if torch is not None and not torch.__version__.startswith(_TORCH_VERSION):
+        raise ImportError(
+            f"diffmorl.load_agent needs torch {_TORCH_VERSION} (diffmorl's libtorch), "
+            f"but torch {torch.__version__} is imported"
+        )
+    try:
+        import diffmorl_agent
+    except ImportError as e:
+        raise ImportError(
+            "diffmorl.load_agent needs the diffmorl-agent wheel (it links libtorch): "
+            "./scripts/python-install.sh builds and installs it with diffmorl"
+        ) from e
+    return diffmorl_agent
+
+
+class Agent:
+    """A trained diffmorl agent (DiffMORL or a baseline) acting for a batch of
+    environments, one preference each. Use `load_agent`.
+
+        agent.reset(preferences, seed)        # starts a batch (n, n_objectives)
+        actions = agent.act(observations)     # (n, obs_dim) -> (n, act_dim)
+        agent.observe(rewards)                # for MODT(P) / MORvS(P) returns-to-go
+
+    `act(observations, preferences)` starts a batch by itself when the preferences differ
+    from the current batch's. `active` (ascending indices) acts for a subset, e.g. the
+    environments still running.
+    """
+
+    def __init__(self, inner, module):
+        self._inner = inner
+        self._error = module.AgentError
+        self._prefs = None
+        self._seed = 0
+        self.env_id = inner.env_id
+        self.algo = inner.algo
+        self.obs_dim = inner.obs_dim
+        self.act_dim = inner.act_dim
+        self.n_objectives = inner.n_objectives
+
+    def _call(self, f, *args):
+        try:
+            return f(*args)
+        except self._error as e:
+            raise DiffmorlError(str(e)) from None
+
+    def reset(self, preferences, seed=0):
+        """Starts a batch: environment i is conditioned on `preferences[i]`."""
+        p = _np.ascontiguousarray(_np.atleast_2d(preferences), dtype=_np.float64)
+        self._call(self._inner.reset, p, int(seed))
+        self._prefs = p.copy()
+        self._seed = int(seed)
+
+    def act(self, observations, preferences=None, active=None):
+        """Actions (k, act_dim) for observations (k, obs_dim) of the environments `active`
+        (default: the whole batch). With `preferences`, a new batch starts first unless
+        they equal the current batch's (seeded with the last `reset`'s seed)."""
+        if preferences is not None:
+            p = _np.ascontiguousarray(_np.atleast_2d(preferences), dtype=_np.float64)
+            if self._prefs is None or p.shape != self._prefs.shape or not _np.array_equal(p, self._prefs):
+                self.reset(p, self._seed)
+        obs = _np.ascontiguousarray(_np.atleast_2d(observations), dtype=_np.float64)
+        act = None if active is None else [int(i) for i in active]
+        return self._call(self._inner.act, obs, act)
+
+    def observe(self, rewards, active=None):
+        """The vector rewards (k, n_objectives) the last actions of `active` earned."""
+        r = _np.ascontiguousarray(_np.atleast_2d(rewards), dtype=_np.float64)
+        act = None if active is None else [int(i) for i in active]
+        self._call(self._inner.observe, r, act)
+
+    def __repr__(self):
+        return repr(self._inner)
+
+
+def load_agent(run_dir, device="cpu", sampler=None, steps=None, guidance=None, temperature=None, threads=None):
+    """Opens a trained run (`diffmorl train`'s output directory, any method) for acting.
+
+    `sampler`, `steps`, `guidance` and `temperature` override DiffMORL's sampling as
+    `diffmorl eval` does. `threads` sets libtorch's thread count (the command line uses 1;
+    pass threads=1 to reproduce its numbers to the last digit). Needs the diffmorl-agent
+    wheel and libtorch 2.11 (torch==2.11.0)."""
+    module = _import_agent_module()
+    try:
+        inner = module.load(
+            _os.fspath(run_dir), device, sampler,
+            None if steps is None else int(steps),
+            None if guidance is None else float(guidance),
+            None if temperature is None else float(temperature),
+            None if threads is None else int(threads),
+        )
+    except module.AgentError as e:
+        raise DiffmorlError(str(e)) from None
+    return Agent(inner, module)

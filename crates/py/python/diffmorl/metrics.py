@@ -1,0 +1,68 @@
+"""Multi-objective metrics (maximisation; one row per point), computed in Rust.
+
+Definitions follow PEDA/PGMORL for HV and SP and morl-baselines
+(`common/performance_indicators.py`) for EUM, IGD and cardinality. The hypervolume's
+reference point is always an explicit argument.
+"""
+
+import numpy as _np
+
+from . import _core
+
+__all__ = [
+    "hypervolume",
+    "sparsity",
+    "non_dominated",
+    "pareto_front",
+    "return_mismatch",
+]
+
+
+def _points(x, name="points"):
+    a = _np.ascontiguousarray(x, dtype=_np.float64)
+    if a.ndim == 1:
+        a = a.reshape(1, -1) if a.size else a.reshape(0, 1)
+    if a.ndim != 2:
+        raise _core.DiffmorlError(f"{name}: has shape {a.shape}, expected (n_points, n_objectives)")
+    return a
+
+
+def _vector(x, name):
+    a = _np.ascontiguousarray(x, dtype=_np.float64)
+    if a.ndim != 1:
+        raise _core.DiffmorlError(f"{name}: has shape {a.shape}, expected (n_objectives,)")
+    return a
+
+
+def hypervolume(points, ref):
+    """Exact hypervolume dominated by `points` (n, d) above the reference point `ref` (d,)."""
+    return _core.hypervolume(_points(points), _vector(ref, "ref"))
+
+
+def sparsity(points, ref=None):
+    """PGMORL/PEDA sparsity of the non-dominated points (those not above `ref` dropped
+    first, where it is given)."""
+    return _core.sparsity(_points(points), None if ref is None else _vector(ref, "ref"))
+
+
+def non_dominated(points):
+    """Indices (ascending) of the strictly non-dominated rows (of equal rows, the first)."""
+    return _core.non_dominated(_points(points))
+
+
+def pareto_front(points):
+    """The strictly non-dominated rows of `points`."""
+    p = _points(points)
+    return p[non_dominated(p)]
+
+
+def return_mismatch(preferences, returns, reference_preferences, reference_returns):
+    """Return Mismatch per evaluated preference (the paper's §5.1): the L1 distance from
+    each return to the return of the reference trajectory whose preference is L1-nearest
+    (ties to the larger ωᵀR). Its mean is the RM of the tables."""
+    return _core.return_mismatch(
+        _points(preferences, "preferences"),
+        _points(returns, "returns"),
+        _points(reference_preferences, "reference_preferences"),
+        _points(reference_returns, "reference_returns"),
+    )
