@@ -1,11 +1,28 @@
-//! Scoring evaluated returns: HV, SP, RM, preference kinds, distance to a known front.
+//! Scoring evaluated returns: HV, SP, RM, preference kinds, distance to a known front, and
+//! the indicators morl-baselines logs (EUM, cardinality, IGD).
+//!
+//! EUM, cardinality and IGD follow morl-baselines' `log_all_multi_policy_metrics`: all
+//! three are computed on the distinct non-dominated returns of a seed
+//! ([`diffmorl_metrics::multi_policy_metrics`]).
+//!
+//! * **EUM** (expected utility) uses the evaluated preferences ([`EvalSetup::prefs`]) as
+//!   its weights: the uniform simplex lattice `{ω : ω_i = k_i/(L − 1), Σ k_i = L − 1}` of
+//!   the evaluation grid (501 points for 2 objectives, 325 for 3 by default;
+//!   [`diffmorl_core::PreferenceGrid`]). Its size is recorded as
+//!   [`EvalReport::eum_weights`]. (morl-baselines samples its weights with pymoo's
+//!   Riesz-energy method instead, which cannot be reproduced without pymoo.)
+//! * **IGD** needs a reference front ([`IgdReference`]): the exact optimal front where the
+//!   task has one (MO-LQR, [`EvalSetup::optimal`]), otherwise the non-dominated returns of
+//!   the training data ([`EvalSetup::dataset_front`]); with neither it is `None`.
+//! * **Cardinality** is the number of distinct non-dominated returns (the same count as
+//!   [`SeedResult::n_nondominated`], under the field's name).
 
 use std::collections::BTreeMap;
 
 use diffmorl_core::{PreferenceKind, PreferenceRegion};
 use diffmorl_metrics::{
-    end_distances, hypervolume, non_dominated, return_mismatch_per_preference,
-    sparsity_with_reference, spearman_per_objective,
+    end_distances, hypervolume, multi_policy_metrics, non_dominated,
+    return_mismatch_per_preference, sparsity_with_reference, spearman_per_objective,
 };
 use serde::{Deserialize, Serialize};
 
@@ -74,6 +91,46 @@ pub struct EvalSetup {
     pub dataset_front: Vec<Vec<f64>>,
     /// Free-form settings recorded with the results (sampler, guidance, episodes, …).
     pub settings: serde_json::Value,
+    /// Training steps of the evaluated checkpoint (`global_step` in `metrics.jsonl`);
+    /// `None` where unknown (results written before it was recorded, agents without a
+    /// checkpoint).
+    #[serde(default)]
+    pub train_steps: Option<usize>,
+}
+
+/// The reference front an IGD was computed against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IgdReference {
+    /// The task's exact optimal returns at the evaluated preferences
+    /// ([`EvalSetup::optimal`], MO-LQR's Riccati solution).
+    OptimalFront,
+    /// The non-dominated returns of the training data's trajectories
+    /// ([`EvalSetup::dataset_front`]); a good agent may go beyond them, which IGD counts
+    /// as distance too.
+    DatasetFront,
+}
+
+impl IgdReference {
+    /// The reference front `setup` offers: the exact front where known, else the training
+    /// data's front, else none.
+    pub fn choose(setup: &EvalSetup) -> Option<(Self, &[Vec<f64>])> {
+        match &setup.optimal {
+            Some(opt) if !opt.is_empty() => Some((Self::OptimalFront, opt.as_slice())),
+            _ if !setup.dataset_front.is_empty() => {
+                Some((Self::DatasetFront, setup.dataset_front.as_slice()))
+            }
+            _ => None,
+        }
+    }
+
+    /// How the Markdown summary names it.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::OptimalFront => "the exact optimal front at the evaluated preferences",
+            Self::DatasetFront => "the training data's non-dominated returns",
+        }
+    }
 }
 
 impl EvalSetup {
@@ -102,6 +159,7 @@ impl EvalSetup {
             rm_reference_returns: Vec::new(),
             dataset_front,
             settings: serde_json::Value::Null,
+            train_steps: None,
         })
     }
 
@@ -185,6 +243,19 @@ pub struct SeedResult {
     /// span; see [`diffmorl_metrics::end_distances`].
     #[serde(default)]
     pub end_distance: Option<Vec<Option<f64>>>,
+    /// Expected utility of the non-dominated returns with the evaluated preferences as
+    /// weights (see the [module](self) docs); `None` only in results files written before
+    /// it existed, until [`EvalReport::score_indicators`] fills it in.
+    #[serde(default)]
+    pub eum: Option<f64>,
+    /// Number of distinct non-dominated returns (morl-baselines' cardinality); `None` as
+    /// for `eum`.
+    #[serde(default)]
+    pub cardinality: Option<usize>,
+    /// IGD of the non-dominated returns against [`EvalReport::igd_reference`]; `None`
+    /// without a reference front.
+    #[serde(default)]
+    pub igd: Option<f64>,
 }
 
 /// A complete evaluation: setup, per-seed results and the summary over seeds.
@@ -222,6 +293,21 @@ pub struct EvalReport {
     /// front only).
     #[serde(default)]
     pub end_distance: Option<Vec<Option<MeanSe>>>,
+    /// EUM over seeds (see the [module](self) docs for its weights).
+    #[serde(default)]
+    pub eum: Option<MeanSe>,
+    /// Number of weights EUM averages over: the evaluated preferences, `setup.prefs`.
+    #[serde(default)]
+    pub eum_weights: Option<usize>,
+    /// Cardinality over seeds.
+    #[serde(default)]
+    pub cardinality: Option<MeanSe>,
+    /// IGD over seeds; `None` without a reference front.
+    #[serde(default)]
+    pub igd: Option<MeanSe>,
+    /// The front IGD is measured against; `None` when there is none (IGD is then `None`).
+    #[serde(default)]
+    pub igd_reference: Option<IgdReference>,
 }
 
 fn mean_of_defined(v: &[Option<MeanSe>]) -> Option<f64> {
@@ -346,6 +432,9 @@ pub fn build_report(
             spearman: Vec::new(),
             spearman_supported: Vec::new(),
             end_distance: None,
+            eum: None,
+            cardinality: None,
+            igd: None,
         });
     }
     let collect = |f: &dyn Fn(&SeedResult) -> Option<f64>| -> Option<MeanSe> {
@@ -376,8 +465,14 @@ pub fn build_report(
         spearman: Vec::new(),
         spearman_supported: Vec::new(),
         end_distance: None,
+        eum: None,
+        eum_weights: None,
+        cardinality: None,
+        igd: None,
+        igd_reference: None,
     };
     report.score_preference_following()?;
+    report.score_indicators()?;
     Ok(report)
 }
 
@@ -396,6 +491,34 @@ fn per_objective_summary(values: &[&[Option<f64>]]) -> Vec<Option<MeanSe>> {
 }
 
 impl EvalReport {
+    /// (Re)computes EUM, cardinality and IGD of every seed and their summary from the
+    /// stored returns, preferences and fronts (see the [module](self) docs). Results files
+    /// written before these indicators existed get them when read back through this.
+    pub fn score_indicators(&mut self) -> Result<(), EvalError> {
+        let prefs = &self.setup.prefs;
+        let reference = IgdReference::choose(&self.setup);
+        for s in &mut self.seeds {
+            if s.returns.is_empty() || prefs.is_empty() {
+                (s.eum, s.cardinality, s.igd) = (None, None, None);
+                continue;
+            }
+            let m = multi_policy_metrics(&s.returns, prefs, reference.map(|(_, f)| f))?;
+            s.eum = Some(m.eum);
+            s.cardinality = Some(m.cardinality);
+            s.igd = m.igd;
+        }
+        let over_seeds = |f: &dyn Fn(&SeedResult) -> Option<f64>| -> Option<MeanSe> {
+            let v: Option<Vec<f64>> = self.seeds.iter().map(f).collect();
+            v.and_then(|v| MeanSe::of(&v))
+        };
+        self.eum = over_seeds(&|s| s.eum);
+        self.cardinality = over_seeds(&|s| s.cardinality.map(|c| c as f64));
+        self.igd = over_seeds(&|s| s.igd);
+        self.eum_weights = self.eum.map(|_| prefs.len());
+        self.igd_reference = reference.filter(|_| self.igd.is_some()).map(|(r, _)| r);
+        Ok(())
+    }
+
     /// (Re)computes the preference-following measures of every seed and their summary
     /// from the stored returns: Spearman(ω_i, G_i) per objective and, where the optimum
     /// is known, the end preferences' distance to it. Results files written before these
@@ -523,6 +646,30 @@ impl EvalReport {
         let mut t = diffmorl_core::markdown::Table::new(["metric", "mean ± s.e."]);
         t.row(["HV ↑".to_string(), self.hv.display()]);
         t.row(["SP ↓".to_string(), self.sp.display()]);
+        if let (Some(eum), Some(n)) = (&self.eum, self.eum_weights) {
+            t.row([
+                format!("EUM ↑ (weights: the {n} evaluated preferences)"),
+                eum.display(),
+            ]);
+        }
+        if let Some(c) = &self.cardinality {
+            t.row([
+                "cardinality (distinct non-dominated returns) ↑".to_string(),
+                format!("{:.2} ± {:.2}", c.mean, c.se),
+            ]);
+        }
+        match (&self.igd, self.igd_reference) {
+            (Some(igd), Some(r)) => {
+                t.row([
+                    format!("IGD ↓ (reference: {})", r.describe()),
+                    igd.display(),
+                ]);
+            }
+            _ if self.eum.is_some() => {
+                t.row(["IGD ↓", "n/a (no reference front)"]);
+            }
+            _ => {}
+        }
         match &self.rm_interpolation {
             Some(rm) => {
                 t.row(["RM (lacking region) ↓".to_string(), rm.display()]);
@@ -605,6 +752,7 @@ mod tests {
             optimal: Some(vec![vec![0.0, 4.0], vec![3.0, 3.0], vec![4.0, 0.0]]),
             dataset_front: vec![vec![1.0, 1.0]],
             settings: serde_json::json!({}),
+            train_steps: None,
         }
     }
 
@@ -718,6 +866,99 @@ mod tests {
         let two_outside = vec![vec![0.0, 1.0], vec![1.0, 0.0]];
         let rep = build_report(without_front(two_outside.clone()), vec![(0, two_outside)]).unwrap();
         assert_eq!(rep.mean_spearman_supported(), None);
+    }
+
+    #[test]
+    fn eum_cardinality_and_igd_by_hand() {
+        let prefs = vec![vec![0.0, 1.0], vec![0.5, 0.5], vec![1.0, 0.0]];
+        let r0 = vec![vec![0.0, 4.0], vec![2.0, 2.0], vec![4.0, 0.0]];
+        let r1 = vec![vec![0.0, 4.0], vec![3.0, 3.0], vec![4.0, 0.0]];
+        let rep = build_report(setup(prefs.clone()), vec![(0, r0.clone()), (1, r1)]).unwrap();
+        // Seed 0: best utility 4 at ω = (0, 1) and (1, 0), 2 at (0.5, 0.5): 10/3. Seed 1:
+        // 4, 3, 4: 11/3.
+        assert!((rep.seeds[0].eum.unwrap() - 10.0 / 3.0).abs() < 1e-12);
+        assert!((rep.seeds[1].eum.unwrap() - 11.0 / 3.0).abs() < 1e-12);
+        assert!((rep.eum.unwrap().mean - 3.5).abs() < 1e-12);
+        assert_eq!(rep.eum_weights, Some(3));
+        assert_eq!(rep.seeds[0].cardinality, Some(3));
+        assert_eq!(rep.cardinality.unwrap().mean, 3.0);
+        // Against the exact front (0,4), (3,3), (4,0): seed 0 misses (3,3) by √2.
+        assert_eq!(rep.igd_reference, Some(IgdReference::OptimalFront));
+        assert!((rep.seeds[0].igd.unwrap() - 2f64.sqrt() / 3.0).abs() < 1e-12);
+        assert_eq!(rep.seeds[1].igd, Some(0.0));
+        assert!((rep.igd.unwrap().mean - 2f64.sqrt() / 6.0).abs() < 1e-12);
+        let md = rep.to_markdown();
+        assert!(
+            md.contains("EUM ↑ (weights: the 3 evaluated preferences) | 3.5000e0")
+                && md.contains("IGD ↓ (reference: the exact optimal front")
+                && md.contains("cardinality (distinct non-dominated returns) ↑ | 3.00 ± 0.00")
+                && md.contains("HV reference [0, 0]"),
+            "{md}"
+        );
+        // Without a known front the training data's front is the reference: (1, 1) is √2
+        // from (2, 2). Dominated returns do not count: (0.9, 0.9) would be nearer.
+        let mut four = prefs.clone();
+        four.push(vec![0.25, 0.75]);
+        let no_front = EvalSetup {
+            optimal: None,
+            ..setup(four)
+        };
+        let mut with_dominated = r0.clone();
+        with_dominated.push(vec![0.9, 0.9]);
+        let rep = build_report(no_front.clone(), vec![(0, with_dominated)]).unwrap();
+        assert_eq!(rep.igd_reference, Some(IgdReference::DatasetFront));
+        assert!((rep.igd.unwrap().mean - 2f64.sqrt()).abs() < 1e-12);
+        assert_eq!(rep.seeds[0].cardinality, Some(3));
+        // Neither: no IGD, said so.
+        let neither = EvalSetup {
+            dataset_front: Vec::new(),
+            ..no_front
+        };
+        let rep = build_report(
+            EvalSetup {
+                prefs: prefs.clone(),
+                ..neither
+            },
+            vec![(0, r0)],
+        )
+        .unwrap();
+        assert_eq!(
+            (rep.igd, rep.igd_reference, rep.seeds[0].igd),
+            (None, None, None)
+        );
+        assert!(rep.eum.is_some());
+        assert!(rep
+            .to_markdown()
+            .contains("| IGD ↓ | n/a (no reference front) |"));
+        // A results file from before these indicators (and train_steps) loads, and gets them
+        // back from its returns.
+        let full = build_report(
+            setup(prefs),
+            vec![(0, vec![vec![0.0, 4.0], vec![2.0, 2.0], vec![4.0, 0.0]])],
+        )
+        .unwrap();
+        let mut json = serde_json::to_value(&full).unwrap();
+        for k in ["eum", "eum_weights", "cardinality", "igd", "igd_reference"] {
+            json.as_object_mut().unwrap().remove(k).unwrap();
+        }
+        for k in ["eum", "cardinality", "igd"] {
+            json["seeds"][0].as_object_mut().unwrap().remove(k).unwrap();
+        }
+        json["setup"]
+            .as_object_mut()
+            .unwrap()
+            .remove("train_steps")
+            .unwrap();
+        let mut old: EvalReport = serde_json::from_value(json).unwrap();
+        assert_eq!(
+            (old.eum, old.igd, old.seeds[0].cardinality),
+            (None, None, None)
+        );
+        old.score_indicators().unwrap();
+        assert_eq!(
+            serde_json::to_value(&old).unwrap(),
+            serde_json::to_value(&full).unwrap()
+        );
     }
 
     #[test]
