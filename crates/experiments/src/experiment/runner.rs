@@ -313,6 +313,7 @@ fn evaluate_cell(
         train_steps_per_sec: trained.train_steps_per_sec,
         eval_seconds: eval_secs,
         hv: report.hv.mean,
+        hv_reference: Some(report.setup.hv_reference.clone()),
         sp: report.sp.mean,
         dataset: Some(cfg.dataset(&cell.dataset).clone()),
     };
@@ -408,6 +409,10 @@ pub struct CellRecord {
     pub eval_seconds: f64,
     /// Hypervolume (mean over the cell's evaluation seeds).
     pub hv: f64,
+    /// The reference point of `hv` (absent in cells finished before it was recorded:
+    /// `eval/results.json` holds it as `setup.hv_reference`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hv_reference: Option<Vec<f64>>,
     /// Sparsity (mean over the cell's evaluation seeds).
     pub sp: f64,
     /// The specification of the dataset the cell was trained and evaluated on (absent in

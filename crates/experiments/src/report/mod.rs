@@ -57,9 +57,11 @@ pub fn collect_cells(roots: &[PathBuf]) -> Result<Vec<FinishedCell>, ExperimentE
         let results = dir.join("eval").join("results.json");
         let mut report: EvalReport = serde_json::from_slice(&read(results.clone())?)
             .map_err(|e| ExperimentError::file(&results, e))?;
-        // Results written before the preference-following measures existed get them here.
+        // Results written before the preference-following measures or morl-baselines'
+        // indicators (EUM, cardinality, IGD) existed get them here, from their returns.
         report
             .score_preference_following()
+            .and_then(|()| report.score_indicators())
             .map_err(|e| ExperimentError::file(&results, e))?;
         cells.push(FinishedCell {
             record,
@@ -145,11 +147,14 @@ pub fn write_report(
         "# Results: {}\n\n{} finished cells; entries are mean ± standard error over training seeds \
          (each seed's value is the mean over its evaluation seeds); **bold** is the best of a row. \
          An SP of 0 (a front of one point) is never marked best; the paper omits such entries. \
-         B is the behaviour data's HV.\n\n",
+         B is the behaviour data's HV, w.r.t. the same reference point. EUM, cardinality and IGD \
+         are morl-baselines' indicators, on the non-dominated returns: EUM with the evaluated \
+         preferences as weights, IGD against the exact front where known (MO-LQR), else the \
+         training data's front.\n\n",
         experiments.into_iter().collect::<Vec<_>>().join(", "),
         cells.len()
     );
-    let mut csv = String::from("env,dataset,algorithm,metric,mean,se,seeds,best\n");
+    let mut csv = String::from("env,dataset,algorithm,metric,mean,se,seeds,best,reference\n");
     for t in &tables {
         md += &t.to_markdown();
         md += "\n";

@@ -2,6 +2,7 @@
 //! (algorithm labels), mean ± standard error over the training seeds, the best entry of
 //! each row marked and counted per column ("Best Count").
 
+use diffmorl_eval::report::IgdReference;
 use diffmorl_eval::EvalReport;
 
 use diffmorl_core::PreferenceKind;
@@ -22,6 +23,14 @@ pub enum Metric {
     RmLacking,
     /// Return Mismatch over all preferences (lower is better).
     RmAll,
+    /// Expected utility over the evaluated preferences as weights (morl-baselines' EUM;
+    /// higher is better).
+    Eum,
+    /// Distinct non-dominated returns (morl-baselines' cardinality; higher is better).
+    Cardinality,
+    /// IGD against the exact front where known (MO-LQR), else against the training
+    /// data's front (lower is better).
+    Igd,
     /// Spearman(ω_i, G_i) over the preference grid, averaged over objectives (higher is
     /// better: the return follows the preference).
     Spearman,
@@ -40,11 +49,14 @@ pub enum Metric {
 
 impl Metric {
     /// All metrics in table order.
-    pub const ALL: [Metric; 9] = [
+    pub const ALL: [Metric; 12] = [
         Metric::Hv,
         Metric::Sp,
         Metric::RmLacking,
         Metric::RmAll,
+        Metric::Eum,
+        Metric::Cardinality,
+        Metric::Igd,
         Metric::Spearman,
         Metric::SpearmanSupported,
         Metric::EndDistance,
@@ -59,6 +71,9 @@ impl Metric {
             Metric::Sp => "SP",
             Metric::RmLacking => "RM (lacking region)",
             Metric::RmAll => "RM (all)",
+            Metric::Eum => "EUM",
+            Metric::Cardinality => "cardinality",
+            Metric::Igd => "IGD",
             Metric::Spearman => "Spearman(ω_i, G_i), mean over objectives",
             Metric::SpearmanSupported => {
                 "Spearman(ω_i, G_i) inside the data's preference range, mean over objectives"
@@ -72,8 +87,46 @@ impl Metric {
     fn higher_is_better(self) -> bool {
         matches!(
             self,
-            Metric::Hv | Metric::Spearman | Metric::SpearmanSupported
+            Metric::Hv
+                | Metric::Eum
+                | Metric::Cardinality
+                | Metric::Spearman
+                | Metric::SpearmanSupported
         )
+    }
+
+    /// What the metric was computed against in `r`, for the metrics that depend on a
+    /// choice: the HV reference point, the number of EUM weights, the IGD reference front.
+    pub fn reference(self, r: &EvalReport) -> Option<String> {
+        match self {
+            Metric::Hv => Some(format!(
+                "[{}]",
+                r.setup
+                    .hv_reference
+                    .iter()
+                    .map(|v| v.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+            Metric::Eum => r.eum_weights.map(|n| format!("{n} preferences")),
+            Metric::Igd => r.igd_reference.map(|f| {
+                match f {
+                    IgdReference::OptimalFront => "exact front",
+                    IgdReference::DatasetFront => "data's front",
+                }
+                .to_string()
+            }),
+            _ => None,
+        }
+    }
+
+    /// The header of the [`Self::reference`] column.
+    fn reference_header(self) -> &'static str {
+        match self {
+            Metric::Hv => "HV reference",
+            Metric::Eum => "weights",
+            _ => "reference front",
+        }
     }
 
     /// The cell's value: the mean over its evaluation seeds.
@@ -83,6 +136,9 @@ impl Metric {
             Metric::Sp => Some(r.sp.mean),
             Metric::RmLacking => r.rm_interpolation.map(|m| m.mean),
             Metric::RmAll => r.rm_all.map(|m| m.mean),
+            Metric::Eum => r.eum.map(|m| m.mean),
+            Metric::Cardinality => r.cardinality.map(|m| m.mean),
+            Metric::Igd => r.igd.map(|m| m.mean),
             Metric::Spearman => r.mean_spearman(),
             Metric::SpearmanSupported => r.mean_spearman_supported(),
             Metric::EndDistance => r.mean_end_distance(),
@@ -103,6 +159,10 @@ pub struct Row {
     pub dataset: String,
     /// The behaviour data's HV ("B" in the paper's tables).
     pub behaviour_hv: f64,
+    /// What the row's values were computed against ([`Metric::reference`]; distinct
+    /// ones joined by "; " should the row's cells differ), `None` for metrics without a
+    /// choice.
+    pub reference: Option<String>,
     /// Per column (same order as [`Table::columns`]): mean ± s.e. over seeds, and the seed count.
     pub entries: Vec<Option<(MeanSe, usize)>>,
     /// Indices of the best entries (several when tied).
@@ -199,10 +259,17 @@ pub fn build_tables(cells: &[FinishedCell]) -> Vec<Table> {
                 .collect();
             any |= entries.iter().any(Option::is_some);
             let best = best_entries(metric, &entries);
+            let mut references: Vec<String> = Vec::new();
+            for r in in_row.iter().filter_map(|c| metric.reference(&c.report)) {
+                if !references.contains(&r) {
+                    references.push(r);
+                }
+            }
             rows.push(Row {
                 env: env.clone(),
                 dataset: dataset.clone(),
                 behaviour_hv: in_row[0].report.hv_dataset,
+                reference: (!references.is_empty()).then(|| references.join("; ")),
                 entries,
                 best,
             });
@@ -243,7 +310,11 @@ impl Table {
     /// The table as Markdown: best entry per row in bold, a "Best Count" row last.
     pub fn to_markdown(&self) -> String {
         let hv = self.metric == Metric::Hv;
+        let with_reference = self.rows.iter().any(|r| r.reference.is_some());
         let mut header = vec!["Env".to_string(), "Dataset".to_string()];
+        if with_reference {
+            header.push(self.metric.reference_header().to_string());
+        }
         if hv {
             header.push("B".into());
         }
@@ -251,6 +322,9 @@ impl Table {
         let mut table = diffmorl_core::markdown::Table::new(header);
         for r in &self.rows {
             let mut row = vec![r.env.clone(), r.dataset.clone()];
+            if with_reference {
+                row.push(r.reference.clone().unwrap_or_else(|| "–".into()));
+            }
             if hv {
                 row.push(num(r.behaviour_hv));
             }
@@ -275,6 +349,9 @@ impl Table {
             table.row(row);
         }
         let mut best = vec!["Best Count".to_string(), String::new()];
+        if with_reference {
+            best.push(String::new());
+        }
         if hv {
             best.push(String::new());
         }
@@ -291,14 +368,19 @@ impl Table {
         )
     }
 
-    /// The table in long CSV form: `env,dataset,algorithm,metric,mean,se,seeds,best`.
+    /// The table in long CSV form: `env,dataset,algorithm,metric,mean,se,seeds,best,reference`
+    /// (`reference`: [`Row::reference`] in double quotes, empty for metrics without one).
     pub fn to_csv_rows(&self) -> String {
         let mut s = String::new();
         for r in &self.rows {
+            let reference = r
+                .reference
+                .as_ref()
+                .map_or(String::new(), |t| format!("\"{}\"", t.replace('"', "\"\"")));
             for (i, e) in r.entries.iter().enumerate() {
                 if let Some((m, n)) = e {
                     s += &format!(
-                        "{},{},{},{},{},{},{},{}\n",
+                        "{},{},{},{},{},{},{},{},{reference}\n",
                         r.env,
                         r.dataset,
                         self.columns[i],
@@ -340,6 +422,7 @@ mod tests {
                 env: "MO-LQR".into(),
                 dataset: "d".into(),
                 behaviour_hv: 1.0,
+                reference: None,
                 entries: vec![entry(&[2.0]), entry(&[1.0, 3.0])],
                 best: vec![0],
             }],

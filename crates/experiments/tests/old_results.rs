@@ -1,0 +1,81 @@
+//! The results files committed under docs/results/cells, written before EUM, cardinality
+//! and IGD existed, still load: the report computes the new indicators from the returns
+//! they hold, and their tables appear.
+
+use std::path::{Path, PathBuf};
+
+use diffmorl_eval::report::IgdReference;
+use diffmorl_eval::EvalReport;
+use diffmorl_experiments::report::{build_tables, collect_cells, Metric};
+
+fn committed_cells() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/results/cells");
+    dir.is_dir().then_some(dir)
+}
+
+fn results_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            results_files(&p, out);
+        } else if p.file_name().is_some_and(|n| n == "results.json") {
+            out.push(p);
+        }
+    }
+}
+
+#[test]
+fn committed_results_load_and_get_the_new_indicators() {
+    let Some(dir) = committed_cells() else {
+        eprintln!("SKIPPED: no docs/results/cells in this checkout");
+        return;
+    };
+    let mut files = Vec::new();
+    results_files(&dir, &mut files);
+    assert!(!files.is_empty());
+    let mut old = 0;
+    for f in &files {
+        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(f).unwrap()).unwrap();
+        old += usize::from(json.get("eum").is_none());
+        let mut r: EvalReport =
+            serde_json::from_value(json).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        r.score_indicators()
+            .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        let what = f.display();
+        assert_eq!(r.eum_weights, Some(r.setup.prefs.len()), "{what}");
+        assert!(r.eum.unwrap().mean.is_finite(), "{what}");
+        for s in &r.seeds {
+            // Cardinality is the count the file already held under its own name.
+            assert_eq!(s.cardinality, Some(s.n_nondominated), "{what}");
+        }
+        // Every committed task has its data's front, and MO-LQR its exact one.
+        let expected = if r.setup.optimal.is_some() {
+            IgdReference::OptimalFront
+        } else {
+            IgdReference::DatasetFront
+        };
+        assert_eq!(r.igd_reference, Some(expected), "{what}");
+        assert!(r.igd.unwrap().mean >= 0.0, "{what}");
+    }
+    assert!(old > 0, "some committed results predate the new fields");
+    // The report reads the experiment cells among them and tables the new indicators.
+    let cells = collect_cells(&[dir]).unwrap();
+    assert!(!cells.is_empty());
+    let tables = build_tables(&cells);
+    for m in [Metric::Eum, Metric::Cardinality, Metric::Igd] {
+        let t = tables.iter().find(|t| t.metric == m).unwrap();
+        // EUM names its weights and IGD its front in every row.
+        let named = m != Metric::Cardinality;
+        assert!(
+            t.rows.iter().all(|r| r.reference.is_some() == named),
+            "{m:?}"
+        );
+    }
+    let hv = tables.iter().find(|t| t.metric == Metric::Hv).unwrap();
+    let md = hv.to_markdown();
+    assert!(md.contains("| HV reference |"), "{md}");
+}
