@@ -30,7 +30,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Hypervolume, sparsity and front size of a set of return vectors.
+    /// Hypervolume, sparsity, expected utility, IGD and front size of a set of return vectors.
     Metrics(metrics_cmd::MetricsArgs),
     /// Dataset tools: stats, convert, make-incomplete, collect.
     #[command(subcommand)]
