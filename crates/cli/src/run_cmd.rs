@@ -31,7 +31,10 @@ pub struct TrainArgs {
     /// Override a config key, e.g. --set train_steps=5000 --set augmentation.kind=none.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Run directory (config, checkpoint, training log).
+    /// Run directory: config.json, checkpoint.safetensors and the training log,
+    /// train_log.csv (step,loss) and train_log.jsonl (always written: the same rows as
+    /// JSON lines {"global_step", "train/loss"} in morl-baselines' key style, for wandb or
+    /// TensorBoard; rewritten with every checkpoint, so --resume repeats no step).
     #[arg(long)]
     pub out: PathBuf,
     /// Continue the run in --out from its checkpoint.
@@ -128,10 +131,14 @@ pub struct EvalArgs {
     /// Complete dataset for Return Mismatch (G*(ω) from its closest-preference trajectory).
     #[arg(long)]
     pub reference: Option<PathBuf>,
-    /// Hypervolume reference point (default: the task's).
+    /// Hypervolume reference point (default: the task's; recorded in every output).
     #[arg(long = "ref", allow_hyphen_values = true)]
     pub hv_ref: Option<String>,
-    /// Results directory.
+    /// Results directory: results.json, returns.csv, summary.md, pareto.png/svg and
+    /// metrics.jsonl (always written: one JSON line with morl-baselines' keys global_step,
+    /// eval/hypervolume, eval/sparsity, eval/eum, eval/cardinality, eval/igd (with a
+    /// reference front), eval/rm_interpolation and eval/rm_all (with --reference), the
+    /// means over the seeds, and hv_reference, eum_weights, igd_reference).
     #[arg(long)]
     pub out: PathBuf,
     /// Replace earlier results in --out.

@@ -74,10 +74,56 @@ fn metrics_on_csv_and_json() {
     ]));
     // Above (1,1) only the box [1,2]×[1,2] has area.
     assert_eq!(v["hv"], 1.0);
+    assert_eq!(v["hv_reference"], serde_json::json!([1.0, 1.0]));
+    // EUM over the default grid (501 weights); no IGD without a reference front.
+    assert_eq!(v["eum_weights"], 501);
+    assert_eq!(v["cardinality"], 3);
+    assert!(v["igd"].is_null() && v["igd_reference"].is_null(), "{v}");
+    // 3 weights (0,1), (½,½), (1,0): best utilities 3, 2, 3. IGD against (0,4), (4,0):
+    // both are √2 from (1,3) and (3,1).
+    let front = dir.path().join("ref.json");
+    std::fs::write(&front, "[[0,4],[4,0]]").unwrap();
+    let v = json(&ok(&[
+        "metrics",
+        csv.to_str().unwrap(),
+        "--json",
+        "--weights",
+        "3",
+        "--igd-front",
+        front.to_str().unwrap(),
+    ]));
+    assert_eq!(v["hv_reference"], serde_json::json!([0.0, 0.0]));
+    assert_eq!(v["eum_weights"], 3);
+    assert!(
+        (v["eum"].as_f64().unwrap() - 8.0 / 3.0).abs() < 1e-12,
+        "{v}"
+    );
+    assert!(
+        (v["igd"].as_f64().unwrap() - 2f64.sqrt()).abs() < 1e-12,
+        "{v}"
+    );
+    assert_eq!(v["igd_reference"], front.to_str().unwrap());
+    fails(
+        &["metrics", csv.to_str().unwrap(), "--weights", "1"],
+        &["--weights"],
+    );
+    std::fs::write(&front, "[[0,4,1]]").unwrap();
+    fails(
+        &[
+            "metrics",
+            csv.to_str().unwrap(),
+            "--igd-front",
+            front.to_str().unwrap(),
+        ],
+        &["--igd-front", "3 values"],
+    );
     let text = ok(&["metrics", js.to_str().unwrap()]);
     assert!(
-        text.contains("hypervolume") && text.contains("non-dominated:  3"),
-        "{text}"
+        text.contains("hypervolume")
+            && text.contains("non-dominated:  3")
+            && text.contains("(reference point [0, 0])")
+            && text.contains("EUM:")
+            && text.contains("IGD:            n/a"),
     );
 }
 
@@ -736,6 +782,178 @@ fn train_and_eval_bc_through_the_same_commands() {
     );
 }
 
+/// Every line of a JSON-lines file, parsed.
+fn json_lines(path: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.ends_with('\n'), "{}: {text}", path.display());
+    text.lines().map(json).collect()
+}
+
+/// `train` writes train_log.jsonl beside train_log.csv (the same rows; a resumed run
+/// rewrites it, repeating no step) and `eval` writes metrics.jsonl with morl-baselines'
+/// keys, holding results.json's numbers, which `diffmorl metrics` on the same returns
+/// reproduces.
+#[test]
+fn train_and_eval_write_json_lines_equal_to_their_csv_and_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    collect_data("MO-LQR-2obj", 20, 1, &dir.path().join("lqr.safetensors"));
+    let (data, out) = (p("lqr.safetensors"), p("bc"));
+    let mut train = vec![
+        "train",
+        "--env",
+        "MO-LQR-2obj",
+        "--dataset",
+        &data,
+        "--algo",
+        "bc",
+        "--set",
+        "hidden=[16]",
+        "--set",
+        "log_every=10",
+        "--set",
+        "train_steps=30",
+        "--out",
+        &out,
+    ];
+    ok(&train);
+    let run = dir.path().join("bc");
+    let check_log = |n: usize| {
+        let csv = std::fs::read_to_string(run.join("train_log.csv")).unwrap();
+        let rows: Vec<(u64, f64)> = csv
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let (s, v) = l.split_once(',').unwrap();
+                (s.parse().unwrap(), v.parse().unwrap())
+            })
+            .collect();
+        let lines = json_lines(&run.join("train_log.jsonl"));
+        assert_eq!(lines.len(), n, "{lines:?}");
+        assert_eq!(rows.len(), n, "{csv}");
+        for (line, (step, loss)) in lines.iter().zip(&rows) {
+            let keys: Vec<&String> = line.as_object().unwrap().keys().collect();
+            assert_eq!(keys, ["global_step", "train/loss"], "{line}");
+            assert_eq!(line["global_step"].as_u64(), Some(*step));
+            assert_eq!(line["train/loss"].as_f64(), Some(*loss), "{line}");
+        }
+        rows.last().unwrap().0
+    };
+    assert_eq!(check_log(3), 30);
+    // Resumed to 50 steps: 5 lines, none twice.
+    train[12] = "train_steps=50";
+    train.push("--resume");
+    ok(&train);
+    assert_eq!(check_log(5), 50);
+
+    ok(&[
+        "eval",
+        "--run",
+        &p("bc"),
+        "--prefs",
+        "5",
+        "--seeds",
+        "2",
+        "--out",
+        &p("res"),
+    ]);
+    let res = dir.path().join("res");
+    let r = json(&std::fs::read_to_string(res.join("results.json")).unwrap());
+    let lines = json_lines(&res.join("metrics.jsonl"));
+    assert_eq!(lines.len(), 1, "{lines:?}");
+    let m = &lines[0];
+    assert_eq!(m["global_step"], 50);
+    assert_eq!(r["setup"]["train_steps"], 50);
+    for (key, field) in [
+        ("eval/hypervolume", "hv"),
+        ("eval/sparsity", "sp"),
+        ("eval/eum", "eum"),
+        ("eval/cardinality", "cardinality"),
+        ("eval/igd", "igd"),
+    ] {
+        assert!(m[key].is_number(), "{key}: {m}");
+        assert_eq!(m[key], r[field]["mean"], "{key}");
+    }
+    // No RM reference given: no RM keys.
+    assert!(m.get("eval/rm_all").is_none(), "{m}");
+    assert_eq!(m["hv_reference"], r["setup"]["hv_reference"]);
+    assert_eq!(m["eum_weights"], 5);
+    assert_eq!(r["eum_weights"], 5);
+    // MO-LQR: IGD against its exact front.
+    assert_eq!(m["igd_reference"], "optimal_front");
+    assert_eq!(r["igd_reference"], "optimal_front");
+    assert_eq!(m["env_id"], "MO-LQR-2obj");
+    assert_eq!(m["agent"], "bc");
+    assert_eq!(m["eval_seeds"], 2);
+    // The summary states the reference point, the weights and the reference front.
+    let md = std::fs::read_to_string(res.join("summary.md")).unwrap();
+    assert!(
+        md.contains("HV reference [")
+            && md.contains("EUM ↑ (weights: the 5 evaluated preferences)")
+            && md.contains("IGD ↓ (reference: the exact optimal front"),
+        "{md}"
+    );
+    // Each seed's numbers are those of `diffmorl metrics` on its returns in returns.csv,
+    // with the same reference point, weights (the 5-point lattice) and front.
+    let csv = std::fs::read_to_string(res.join("returns.csv")).unwrap();
+    let front = dir.path().join("front.json");
+    std::fs::write(&front, r["setup"]["optimal"].to_string()).unwrap();
+    let hv_ref: Vec<String> = r["setup"]["hv_reference"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.to_string())
+        .collect();
+    for (k, seed) in r["seeds"].as_array().unwrap().iter().enumerate() {
+        let returns: String = csv
+            .lines()
+            .skip(1)
+            .filter(|l| l.split(',').next() == Some(&seed["seed"].to_string()))
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                format!("{},{}\n", f[5], f[6])
+            })
+            .collect();
+        assert_eq!(returns.lines().count(), 5, "{csv}");
+        let pts = dir.path().join(format!("seed-{k}.csv"));
+        std::fs::write(&pts, returns).unwrap();
+        let v = json(&ok(&[
+            "metrics",
+            pts.to_str().unwrap(),
+            "--json",
+            &format!("--ref={}", hv_ref.join(",")),
+            "--weights",
+            "5",
+            "--igd-front",
+            front.to_str().unwrap(),
+        ]));
+        for (ours, theirs) in [("hv", "hv"), ("sp", "sp"), ("eum", "eum"), ("igd", "igd")] {
+            let (a, b) = (v[ours].as_f64().unwrap(), seed[theirs].as_f64().unwrap());
+            assert!(
+                (a - b).abs() <= 1e-9 * a.abs().max(1.0),
+                "{ours}: {a} vs {b}"
+            );
+        }
+        assert_eq!(v["cardinality"], seed["cardinality"]);
+    }
+    // Evaluating again into the same directory replaces the line, it does not add one.
+    ok(&[
+        "eval",
+        "--run",
+        &p("bc"),
+        "--prefs",
+        "5",
+        "--seeds",
+        "1",
+        "--out",
+        &p("res"),
+        "--force",
+    ]);
+    let lines = json_lines(&res.join("metrics.jsonl"));
+    assert_eq!(lines.len(), 1);
+    assert_eq!(lines[0]["eval_seeds"], 1);
+}
+
 const TINY_EXPERIMENT: &str = r#"
 name = "tiny"
 seeds = [1, 2]
@@ -899,8 +1117,27 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
     );
     assert!(md.contains("RM (lacking region)"), "{md}");
     let csv = std::fs::read_to_string(dir.path().join("report/tables.csv")).unwrap();
-    assert!(csv.starts_with("env,dataset,algorithm,metric,mean,se,seeds,best\n"));
+    assert!(csv.starts_with("env,dataset,algorithm,metric,mean,se,seeds,best,reference\n"));
     assert!(csv.contains("MO-LQR-2obj,lqr,BC(P),HV,"), "{csv}");
+    // The HV rows name their reference point; EUM, cardinality and IGD have tables too.
+    let hv_row = csv.lines().find(|l| l.contains(",HV,")).unwrap();
+    assert!(hv_row.ends_with("]\""), "{hv_row}");
+    for m in ["EUM", "cardinality", "IGD"] {
+        assert!(csv.contains(&format!(",BC(P),{m},")), "{m}: {csv}");
+        assert!(md.contains(&format!("### {m} (")), "{m}: {md}");
+    }
+    assert!(md.contains("| HV reference |"), "{md}");
+    let cell = json(&read("cells/lqr/morvs-p/seed-1/cell.json"));
+    let results = json(&read("cells/lqr/morvs-p/seed-1/eval/results.json"));
+    assert_eq!(cell["hv_reference"], results["setup"]["hv_reference"]);
+    assert_eq!(
+        json_lines(
+            &dir.path()
+                .join("out/cells/lqr/morvs-p/seed-1/eval/metrics.jsonl")
+        )[0]["eval/hypervolume"],
+        cell["hv"]
+    );
+    assert!(md.contains("| exact front |"), "{md}");
     assert!(dir.path().join("report/figures/lqr__bc-p.png").exists());
     assert!(dir.path().join("report/figures/lqr__morvs-p.svg").exists());
     // Every method's front on one figure per dataset, linked from the report.

@@ -230,6 +230,8 @@ pub fn evaluate(
             .map_err(|e| ExperimentError::Invalid(format!("--reference: {e}")))?;
         setup = setup.with_rm_reference(&p.display().to_string(), &reference)?;
     }
+    // The checkpoint's training step: `global_step` of the evaluation's metrics.jsonl.
+    setup.train_steps = diffmorl_train::checkpoint::read_step(run).ok();
     setup.settings = serde_json::json!({
         "run": run.display().to_string(),
         "sampling": loaded.sampling,

@@ -120,6 +120,28 @@ pub fn save<M: Serialize>(
 /// The `meta` JSON of a checkpoint without parsing it into a type (e.g. to read which
 /// algorithm wrote it).
 pub fn read_meta_json(run: &Path) -> Result<serde_json::Value, CheckpointError> {
+    let (path, md) = read_header_metadata(run)?;
+    let err = |m: String| CheckpointError(format!("{}: {m}", path.display()));
+    let m = md
+        .get("meta")
+        .and_then(|m| m.as_str())
+        .ok_or_else(|| err("no 'meta'".into()))?;
+    serde_json::from_str(m).map_err(|e| err(format!("bad 'meta': {e}")))
+}
+
+/// The training steps a checkpoint holds (its `step` metadata), read from the header
+/// only.
+pub fn read_step(run: &Path) -> Result<usize, CheckpointError> {
+    let (path, md) = read_header_metadata(run)?;
+    md.get("step")
+        .and_then(|s| s.as_str())
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| CheckpointError(format!("{}: no 'step'", path.display())))
+}
+
+/// The checkpoint's path and the `__metadata__` object of its header (`Null` if it has
+/// none); the tensors are not read.
+fn read_header_metadata(run: &Path) -> Result<(PathBuf, serde_json::Value), CheckpointError> {
     use std::io::Read;
     let path = checkpoint_path(run);
     let err = |m: String| CheckpointError(format!("{}: {m}", path.display()));
@@ -140,14 +162,13 @@ pub fn read_meta_json(run: &Path) -> Result<serde_json::Value, CheckpointError> 
     let mut header = vec![0u8; len as usize];
     file.read_exact(&mut header)
         .map_err(|e| not_a_checkpoint(e.to_string()))?;
-    let header: serde_json::Value =
+    let mut header: serde_json::Value =
         serde_json::from_slice(&header).map_err(|e| not_a_checkpoint(e.to_string()))?;
-    let m = header
-        .get("__metadata__")
-        .and_then(|md| md.get("meta"))
-        .and_then(|m| m.as_str())
-        .ok_or_else(|| err("no 'meta'".into()))?;
-    serde_json::from_str(m).map_err(|e| err(format!("bad 'meta': {e}")))
+    let md = header
+        .get_mut("__metadata__")
+        .map(serde_json::Value::take)
+        .unwrap_or_default();
+    Ok((path, md))
 }
 
 fn checkpoint_path(run: &Path) -> PathBuf {
@@ -305,17 +326,27 @@ pub fn write_config<C: Serialize>(run_dir: &Path, config: &C) -> Result<(), Chec
     .map_err(|e| CheckpointError(format!("{}: {e}", path.display())))
 }
 
-/// Writes `train_log.csv` (`step,loss`) atomically.
+/// Writes `train_log.csv` (`step,loss`) and `train_log.jsonl` (the same rows as
+/// `{"global_step": step, "train/loss": loss}`, one JSON object a line, in the key style
+/// of morl-baselines' logs; a non-finite loss is `null`) atomically, each replaced whole.
+/// A resumed run rewrites both from the history up to its checkpoint ([`read_log`]), so
+/// neither ever repeats or loses a step.
 pub fn write_log(run_dir: &Path, history: &[(usize, f64)]) -> Result<(), CheckpointError> {
     let mut csv = String::from("step,loss\n");
+    let mut jsonl = String::new();
     for (s, l) in history {
         csv += &format!("{s},{l}\n");
+        jsonl += &serde_json::json!({"global_step": s, "train/loss": l}).to_string();
+        jsonl.push('\n');
     }
-    let p = run_dir.join("train_log.csv");
-    diffmorl_core::write_atomic(&p, OverwritePolicy::Replace, |w| {
-        std::io::Write::write_all(w, csv.as_bytes())
-    })
-    .map_err(|e| CheckpointError(format!("{}: {e}", p.display())))
+    for (name, text) in [("train_log.csv", csv), ("train_log.jsonl", jsonl)] {
+        let p = run_dir.join(name);
+        diffmorl_core::write_atomic(&p, OverwritePolicy::Replace, |w| {
+            std::io::Write::write_all(w, text.as_bytes())
+        })
+        .map_err(|e| CheckpointError(format!("{}: {e}", p.display())))?;
+    }
+    Ok(())
 }
 
 /// The rows of `train_log.csv` up to step `upto` (what a resumed run continues).
@@ -437,8 +468,9 @@ impl LossLog {
         done.is_multiple_of(every.max(1)) || done == self.total
     }
 
-    /// Writes the checkpoint and, beside it, `train_log.csv` with the history so far, so
-    /// that a resumed run continues both from the same step.
+    /// Writes the checkpoint and, beside it, `train_log.csv` and `train_log.jsonl` with
+    /// the history so far ([`write_log`]), so that a resumed run continues all three from
+    /// the same step.
     pub fn save_checkpoint<M: Serialize>(
         &self,
         run_dir: &Path,
@@ -525,6 +557,24 @@ mod tests {
         .unwrap();
         assert_eq!(read_log(&dir, 4), vec![(2, 1.5), (4, 3.5)]);
         assert_eq!(read_meta_json(&dir).unwrap(), meta);
+        assert_eq!(read_step(&dir).unwrap(), 4);
+        // The same rows as JSON lines, in morl-baselines' key style.
+        let jsonl = std::fs::read_to_string(dir.join("train_log.jsonl")).unwrap();
+        let rows: Vec<serde_json::Value> = jsonl
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(
+            rows,
+            vec![
+                serde_json::json!({"global_step": 2, "train/loss": 1.5}),
+                serde_json::json!({"global_step": 4, "train/loss": 3.5}),
+            ]
+        );
+        // A non-finite loss (CSV "NaN") is null, so that every line stays valid JSON.
+        write_log(&dir, &[(1, f64::NAN)]).unwrap();
+        let jsonl = std::fs::read_to_string(dir.join("train_log.jsonl")).unwrap();
+        assert_eq!(jsonl, "{\"global_step\":1,\"train/loss\":null}\n");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

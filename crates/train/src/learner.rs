@@ -304,6 +304,19 @@ mod tests {
             checkpoint::read_log(&one, 10),
             checkpoint::read_log(&two, 10)
         );
+        // The JSON-lines log was rewritten from the same history: no step twice.
+        let jsonl =
+            |d: &std::path::Path| std::fs::read_to_string(d.join("train_log.jsonl")).unwrap();
+        assert_eq!(jsonl(&two), jsonl(&one));
+        let steps: Vec<u64> = jsonl(&two)
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["global_step"]
+                    .as_u64()
+                    .unwrap()
+            })
+            .collect();
+        assert_eq!(steps, vec![2, 4, 6, 8, 10]);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! that go into a checkpoint; this crate owns the rest.
 //!
 //! - [`checkpoint`]: the run directory (`config.json`, `checkpoint.safetensors`,
-//!   `train_log.csv`), atomic checkpoints, `--resume` checks, the loss log and progress;
+//!   `train_log.csv` and its JSON-lines twin `train_log.jsonl`), atomic checkpoints, `--resume` checks, the loss log and progress;
 //! - [`learner`]: the one training loop ([`learner::fit`]) over a [`learner::TrainStep`],
 //!   and [`learner::restore`], the resume head (live weights, Adam moments, loss history);
 //! - [`run`]: opening a run for training ([`run::start_run`]: the `--resume` checks and
