@@ -3,6 +3,7 @@
 #
 # Installs into a project-local virtual environment `.venv/` (nothing system-wide):
 #   - numpy                    : used only by the tests that write/read D4MORL pickles with real Python
+#   - maturin==1.16.0          : builds the Python wheels (scripts/python-install.sh)
 #   - pymoo==0.6.2             : used only by the test that checks HV and IGD against pymoo's
 #                                (crates/metrics/tests/pymoo.rs; morl-baselines computes them with it)
 #   - torch==2.11.0 (--no-deps): its libtorch (≈1.2 GB unpacked) is what the `tch` crate links against
@@ -19,13 +20,13 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 py=${PYTHON:-python3}
 venv="$root/.venv"
-stamp="$venv/.diffmorl-setup-v3"
+stamp="$venv/.diffmorl-setup-v4"
 
 if [ ! -f "$stamp" ]; then
-  echo "[setup] creating $venv (numpy, pymoo 0.6.2, torch 2.11.0 CPU libs, mujoco 3.17.0)" >&2
+  echo "[setup] creating $venv (numpy, pymoo 0.6.2, maturin, torch 2.11.0 CPU libs, mujoco 3.17.0)" >&2
   "$py" -m venv "$venv"
   "$venv/bin/pip" install -q --disable-pip-version-check --upgrade pip >/dev/null
-  "$venv/bin/pip" install -q --disable-pip-version-check numpy pymoo==0.6.2 mujoco==3.17.0
+  "$venv/bin/pip" install -q --disable-pip-version-check numpy pymoo==0.6.2 mujoco==3.17.0 maturin==1.16.0
   "$venv/bin/pip" install -q --disable-pip-version-check --no-deps torch==2.11.0 \
     'nvidia-cuda-runtime==13.0.96.*' 'nvidia-cuda-cupti==13.0.85.*'
   touch "$stamp"

@@ -119,8 +119,8 @@ fn main() {
     exit_quietly_on_closed_pipe();
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
-        // One line: the cause chain joined, as the issue asks for.
-        eprintln!("error: {e:#}");
+        // One line: the cause chain joined, each cause once.
+        eprintln!("error: {}", diffmorl_core::error_message(e.as_ref()));
         std::process::exit(1);
     }
 }

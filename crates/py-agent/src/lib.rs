@@ -13,20 +13,6 @@ pyo3::create_exception!(
     "An error of a diffmorl agent (bad run directory, shapes or call order), with the command line's message."
 );
 
-fn message(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        let part = s.to_string();
-        if !text.contains(&part) {
-            text.push_str(": ");
-            text.push_str(&part);
-        }
-        source = s.source();
-    }
-    text
-}
-
 fn invalid(text: impl Into<String>) -> PyErr {
     AgentError::new_err(text.into())
 }
@@ -155,7 +141,7 @@ impl PyAgent {
             let agent = agent;
             agent.0.reset(&prefs, seed)
         })
-        .map_err(|e| invalid(message(e.as_ref())))?;
+        .map_err(|e| invalid(diffmorl_core::error_message(e.as_ref())))?;
         self.batch = Some(n);
         Ok(())
     }
@@ -177,7 +163,7 @@ impl PyAgent {
                 let agent = agent;
                 agent.0.act(&active, obs)
             })
-            .map_err(|e| invalid(message(e.as_ref())))?;
+            .map_err(|e| invalid(diffmorl_core::error_message(e.as_ref())))?;
         PyArray1::from_vec(py, actions).reshape([obs.len() / self.obs_dim, self.act_dim])
     }
 
@@ -224,7 +210,8 @@ fn load(
         }
         tch::set_num_threads(t);
     }
-    let device = diffmorl_planner::parse_device(device).map_err(|e| invalid(message(&e)))?;
+    let device = diffmorl_planner::parse_device(device)
+        .map_err(|e| invalid(diffmorl_core::error_message(&e)))?;
     let sampling = SamplingOverrides {
         sampler,
         steps,
@@ -233,9 +220,10 @@ fn load(
     };
     let loaded = py
         .detach(|| runs::load_agent(&run_dir, device, &sampling).map(OnThisThread))
-        .map_err(|e| invalid(message(&e)))?
+        .map_err(|e| invalid(diffmorl_core::error_message(&e)))?
         .0;
-    let env = diffmorl_envs::make_env(&loaded.data.env_id).map_err(|e| invalid(message(&e)))?;
+    let env = diffmorl_envs::make_env(&loaded.data.env_id)
+        .map_err(|e| invalid(diffmorl_core::error_message(&e)))?;
     let spec = env.spec();
     Ok(PyAgent {
         obs_dim: spec.obs_dim,

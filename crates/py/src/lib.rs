@@ -22,25 +22,9 @@ pyo3::create_exception!(
     "An error of diffmorl (bad file, field or argument), with the command line's one-line message."
 );
 
-/// The message the command line prints for `e` (`error: {e:#}`): the error and its
-/// sources joined by ": ".
-pub(crate) fn message(e: &(dyn std::error::Error + 'static)) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        let part = s.to_string();
-        if !text.contains(&part) {
-            text.push_str(": ");
-            text.push_str(&part);
-        }
-        source = s.source();
-    }
-    text
-}
-
 /// `e` as a [`DiffmorlError`].
 pub(crate) fn py_err(e: impl std::error::Error + 'static) -> PyErr {
-    DiffmorlError::new_err(message(&e))
+    DiffmorlError::new_err(diffmorl_core::error_message(&e))
 }
 
 /// A [`DiffmorlError`] with `text`.

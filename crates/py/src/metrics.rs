@@ -51,7 +51,8 @@ fn non_dominated<'py>(
 }
 
 /// Return Mismatch per evaluated preference: the L1 distance between each evaluated
-/// return and the return of the reference trajectory whose preference is nearest.
+/// return and the return of the reference trajectory whose preference is L1-nearest (ties
+/// to the larger ωᵀR).
 #[pyfunction]
 fn return_mismatch<'py>(
     py: Python<'py>,
@@ -70,10 +71,44 @@ fn return_mismatch<'py>(
     Ok(PyArray1::from_vec(py, rm))
 }
 
+/// Expected utility: the mean over `weights` (m, d) of the best point's `w · p`
+/// (morl-baselines' `expected_utility` with `utility=np.dot`).
+#[pyfunction]
+fn expected_utility(
+    points: PyReadonlyArray2<'_, f64>,
+    weights: PyReadonlyArray2<'_, f64>,
+) -> PyResult<f64> {
+    diffmorl_metrics::expected_utility(&rows("points", &points)?, &rows("weights", &weights)?)
+        .map_err(py_err)
+}
+
+/// Inverted generational distance: the mean over the reference front's points of the
+/// Euclidean distance to the nearest of `points` (pymoo's IGD, as morl-baselines uses it).
+#[pyfunction]
+fn igd(
+    points: PyReadonlyArray2<'_, f64>,
+    reference_front: PyReadonlyArray2<'_, f64>,
+) -> PyResult<f64> {
+    diffmorl_metrics::igd(
+        &rows("reference_front", &reference_front)?,
+        &rows("points", &points)?,
+    )
+    .map_err(py_err)
+}
+
+/// Number of distinct strictly non-dominated points.
+#[pyfunction]
+fn cardinality(points: PyReadonlyArray2<'_, f64>) -> PyResult<usize> {
+    diffmorl_metrics::cardinality(&rows("points", &points)?).map_err(py_err)
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(hypervolume, m)?)?;
     m.add_function(wrap_pyfunction!(sparsity, m)?)?;
     m.add_function(wrap_pyfunction!(non_dominated, m)?)?;
     m.add_function(wrap_pyfunction!(return_mismatch, m)?)?;
+    m.add_function(wrap_pyfunction!(expected_utility, m)?)?;
+    m.add_function(wrap_pyfunction!(igd, m)?)?;
+    m.add_function(wrap_pyfunction!(cardinality, m)?)?;
     Ok(())
 }

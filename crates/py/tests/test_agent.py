@@ -95,3 +95,35 @@ def test_agent_errors(runs):
         agent.reset([[0.7, 0.7]])
     with pytest.raises(diffmorl.DiffmorlError, match="no-such-run"):
         diffmorl.load_agent("no-such-run")
+
+
+def test_the_readme_example_runs(runs, tmp_path, cli):
+    import pathlib
+    import subprocess
+    import sys
+
+    example = pathlib.Path(__file__).resolve().parents[1] / "examples" / "evaluate.py"
+    run = runs["diffmorl"][0]
+    data = tmp_path / "data.pkl"
+    cli("dataset", "collect", "--env", "MO-LQR-2obj", "--trajectories", 50, "--out", data)
+    out = subprocess.run([sys.executable, str(example), str(data), str(run)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    # The printed numbers are the metrics of the same evaluation done here.
+    agent = diffmorl.load_agent(run)
+    prefs = diffmorl.preference_grid(2, 101)
+    env = diffmorl.envs.make(agent.env_id, num_envs=101, autoreset_mode="disabled")
+    obs, _ = env.reset(seed=0)
+    agent.reset(prefs, seed=0)
+    done = np.zeros(101, dtype=bool)
+    while not done.all():
+        live = np.flatnonzero(~done)
+        a = np.zeros((101, agent.act_dim))
+        a[live] = agent.act(obs[live], active=live)
+        obs, r, te, tr, _ = env.step(a)
+        agent.observe(r[live], active=live)
+        done |= te | tr
+    hv = diffmorl.metrics.hypervolume(env.returns, env.hv_reference)
+    eum = diffmorl.metrics.expected_utility(env.returns, prefs)
+    assert f"agent HV {hv:.6g}" in out.stdout and f"EUM {eum:.6g}" in out.stdout, out.stdout
+    behaviour = diffmorl.metrics.hypervolume(diffmorl.load_dataset(data).returns(), env.hv_reference)
+    assert f"behaviour HV {behaviour:.6g}" in out.stdout

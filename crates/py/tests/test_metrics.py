@@ -42,6 +42,25 @@ def test_non_dominated_and_sparsity_by_brute_force():
     assert metrics.sparsity(pts) == pytest.approx(expected, rel=1e-12)
 
 
+def test_eum_igd_cardinality_equal_pymoo_and_morl_baselines():
+    from pymoo.indicators.igd import IGD
+
+    rng = np.random.default_rng(4)
+    points = rng.uniform(0, 10, size=(300, 2))
+    front = metrics.pareto_front(points)
+    weights = diffmorl.preference_grid(2, 101)
+    # morl-baselines: expected_utility(front, weights_set) = mean_w max_p np.dot(w, p).
+    expected = np.mean([np.max(front @ w) for w in weights])
+    assert metrics.expected_utility(front, weights) == pytest.approx(expected, rel=1e-12)
+    assert metrics.expected_utility(points, weights) == pytest.approx(expected, rel=1e-12)
+    default = np.mean([np.max(front @ w) for w in diffmorl.preference_grid(2)])
+    assert metrics.expected_utility(front) == pytest.approx(default, rel=1e-12)
+    known = rng.uniform(0, 10, size=(50, 2))
+    assert metrics.igd(front, known) == pytest.approx(IGD(known)(front), rel=1e-12)
+    assert metrics.cardinality(points) == len(front) == len(brute_non_dominated(points))
+    assert metrics.cardinality(np.vstack([front, front])) == len(front)
+
+
 def test_return_mismatch_by_hand():
     prefs = np.array([[0.0, 1.0], [0.5, 0.5]])
     returns = np.array([[1.0, 9.0], [5.0, 5.0]])

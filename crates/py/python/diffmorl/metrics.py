@@ -15,6 +15,9 @@ __all__ = [
     "non_dominated",
     "pareto_front",
     "return_mismatch",
+    "expected_utility",
+    "igd",
+    "cardinality",
 ]
 
 
@@ -66,3 +69,27 @@ def return_mismatch(preferences, returns, reference_preferences, reference_retur
         _points(reference_preferences, "reference_preferences"),
         _points(reference_returns, "reference_returns"),
     )
+
+
+def expected_utility(points, weights=None):
+    """Expected utility (EUM): the mean over the weights w of max_p w · p, as
+    morl-baselines' `expected_utility` (utility = np.dot). `weights` (m, d) default to the
+    evaluation's preference grid (`diffmorl.preference_grid(d)`: 501 points for two
+    objectives, 325 for three), the weights `diffmorl eval` reports EUM over. morl-baselines
+    passes the non-dominated points (use `pareto_front`); dominated ones change nothing."""
+    p = _points(points)
+    w = _core.preference_grid(p.shape[1], None) if weights is None else _points(weights, "weights")
+    return _core.expected_utility(p, w)
+
+
+def igd(points, reference_front):
+    """Inverted generational distance of `points` against `reference_front`: the mean over
+    the reference points of the Euclidean distance to the nearest of `points` (pymoo's IGD,
+    morl-baselines' `igd(known_front, current_estimate)`; note the argument order here)."""
+    return _core.igd(_points(points), _points(reference_front, "reference_front"))
+
+
+def cardinality(points):
+    """The number of distinct strictly non-dominated points (morl-baselines' `cardinality`
+    of the filtered front)."""
+    return _core.cardinality(_points(points))

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# The Python package's tests (crates/py/tests) in a fresh virtual environment: the wheels are
+# built and installed there by scripts/python-install.sh, as a user installs them, and tested
+# against real Python (pickle, pymoo, the command line's results).
+#
+# DIFFMORL_PY_TORCH=1 also installs the complete torch==2.11.0 wheel with its CUDA
+# dependencies (about 3.3 GB, 3 min) so that `import torch` works and the one-libtorch test
+# runs; CI sets it. Without it that test is skipped with its reason.
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+cd "$root"
+./scripts/setup.sh
+cargo build --release -q -p diffmorl          # the command line the tests compare with
+venv="$root/target/py-test-venv"
+rm -rf "$venv"
+"${PYTHON:-python3}" -m venv "$venv"
+"$venv/bin/pip" install -q --disable-pip-version-check --upgrade pip >/dev/null
+./scripts/python-install.sh "$venv/bin/python"
+"$venv/bin/pip" install -q --disable-pip-version-check pytest pymoo==0.6.2
+if [ -n "${DIFFMORL_PY_TORCH:-}" ]; then
+  echo "[python-test] installing torch==2.11.0 with its dependencies into $venv" >&2
+  "$venv/bin/pip" install -q --disable-pip-version-check torch==2.11.0
+fi
+# D4MORL's behaviour policies, where the workplace has them (the generation test needs them).
+if [ -z "${DIFFMORL_PGMORL:-}" ] && [ -d "$root/../shared/pgmorl" ]; then
+  export DIFFMORL_PGMORL="$root/../shared/pgmorl"
+fi
+cd crates/py/tests
+"$venv/bin/python" -m pytest -q -p no:cacheprovider -rs "$@"
