@@ -2,8 +2,8 @@
 
 1. Batched environment steps per second from Python: diffmorl's VectorEnv (MuJoCo stepped
    in Rust threads) against MO-Gymnasium's mo-halfcheetah-v5 in Gymnasium's vector envs
-   (MO-Gymnasium's MOSyncVectorEnv, one process, and AsyncVectorEnv, one worker process
-   per core), on the same MuJoCo 3.17 build, random actions, no resets in the timed window.
+   (MO-Gymnasium's MOSyncVectorEnv, one process, and Gymnasium's AsyncVectorEnv, one
+   worker process per environment), on the same MuJoCo 3.17 build, random actions, no resets in the timed window.
 2. Exact hypervolume of 501 two-objective points (and 325 three-objective ones) against
    pymoo's HV, the implementation morl-baselines calls.
 
@@ -95,7 +95,7 @@ def main():
     steps, repeats = 200, 3
     result = {"machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
               "python": platform.python_version(), "steps": steps, "env": [], "hv": []}
-    print("| envs | diffmorl VectorEnv (MO-HalfCheetah-v2) | MOSyncVectorEnv (mo-halfcheetah-v5) | AsyncVectorEnv, 2 workers | ratio vs sync |")
+    print(f"| envs ({steps} steps, best of {repeats}) | diffmorl VectorEnv (MO-HalfCheetah-v2) | MOSyncVectorEnv (mo-halfcheetah-v5) | AsyncVectorEnv (a process per env) | diffmorl / sync |")
     print("|---|---|---|---|---|")
     for n in [1, 16, 101, 501]:
         ours = bench_diffmorl_env(n, steps, repeats)
@@ -108,12 +108,12 @@ def main():
         print(f"| {n} | {rate(ours):,.0f} | {rate(sync):,.0f} | "
               f"{'–' if asy is None else f'{rate(asy):,.0f}'} | {rate(ours) / rate(sync):.1f}× |")
     print()
-    print("| HV | diffmorl | pymoo | ratio | relative difference |")
+    print("| HV (best of 20) | diffmorl | pymoo | pymoo / diffmorl | relative difference |")
     print("|---|---|---|---|---|")
     for r in bench_hv(20):
         result["hv"].append(r)
         print(f"| {r['points']} points, {r['objectives']} objectives | {r['diffmorl_s'][0] * 1e3:.3f} ms | "
-              f"{r['pymoo_s'][0] * 1e3:.3f} ms | {r['pymoo_s'][0] / r['diffmorl_s'][0]:.0f}× | {r['relative_difference']:.1e} |")
+              f"{r['pymoo_s'][0] * 1e3:.3f} ms | {r['pymoo_s'][0] / r['diffmorl_s'][0]:.1f}× | {r['relative_difference']:.1e} |")
     if out:
         with open(out, "w") as f:
             json.dump(result, f, indent=1)

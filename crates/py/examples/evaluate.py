@@ -16,4 +16,4 @@ while not done.all():                                            # one episode p
     obs, reward, term, trunc, _ = env.step(actions); agent.observe(reward[live], active=live); done |= term | trunc
 ref = env.hv_reference
 print(f"behaviour HV {metrics.hypervolume(data.returns(), ref):.6g}  agent HV {metrics.hypervolume(env.returns, ref):.6g}  "
-      f"EUM {metrics.expected_utility(env.returns, prefs):.6g}  (HV reference {list(ref)})")
+      f"EUM {metrics.expected_utility(env.returns, prefs):.6g}  (HV reference {ref.tolist()})")
