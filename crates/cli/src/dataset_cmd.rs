@@ -8,7 +8,7 @@ use diffmorl_core::preference::parse_vector;
 use diffmorl_core::{
     LackingRegion, OverwritePolicy, PreferenceBounds, PreferenceSampler, SamplerKind,
 };
-use diffmorl_data::{collect, CollectConfig, Dataset};
+use diffmorl_data::{collect_to_file, CollectConfig, Dataset};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Dataset subcommands.
@@ -128,7 +128,7 @@ fn make_task_env(env: &str, reset_noise: Option<f64>) -> anyhow::Result<Factory>
 }
 
 fn generate_cmd(a: GenerateArgs) -> anyhow::Result<()> {
-    use diffmorl_data::pgmorl::{generate, GenerateConfig, PgmorlPolicies, Quality};
+    use diffmorl_data::pgmorl::{generate_to_file, GenerateConfig, PgmorlPolicies, Quality};
     refuse_existing(&a.out, a.force)?;
     diffmorl_data::Format::from_path(&a.out)?;
     let quality: Quality = a.quality.parse().map_err(anyhow::Error::msg)?;
@@ -161,16 +161,21 @@ fn generate_cmd(a: GenerateArgs) -> anyhow::Result<()> {
         .expect("template"),
     );
     let start = std::time::Instant::now();
-    let d = generate(&cfg, &policies, &|k| bar.set_position(k as u64))?;
+    let w = generate_to_file(
+        &cfg,
+        &policies,
+        &|k| bar.set_position(k as u64),
+        &a.out,
+        policy(a.force),
+    )?;
     bar.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
-    diffmorl_data::save(&d, &a.out, policy(a.force))?;
     eprintln!(
         "wrote {} ({} trajectories, {} steps) in {secs:.1} s ({:.1} trajectories/s)",
         a.out.display(),
-        d.len(),
-        d.n_steps(),
-        d.len() as f64 / secs
+        w.trajectories,
+        w.steps,
+        w.trajectories as f64 / secs
     );
     Ok(())
 }
@@ -500,21 +505,22 @@ fn collect_cmd(a: CollectArgs) -> anyhow::Result<()> {
         .expect("template"),
     );
     let progress = |k: usize| bar.set_position(k as u64);
-    let d = collect(
+    let w = collect_to_file(
         &cfg,
         behaviour.as_ref(),
         accept
             .as_ref()
             .map(|f| f as &(dyn Fn(&[f64]) -> bool + Sync)),
         &progress,
+        &a.out,
+        policy(a.force),
     )?;
     bar.finish_and_clear();
-    diffmorl_data::save(&d, &a.out, policy(a.force))?;
     eprintln!(
         "wrote {} ({} trajectories, {} steps)",
         a.out.display(),
-        d.len(),
-        d.n_steps()
+        w.trajectories,
+        w.steps
     );
     Ok(())
 }

@@ -13,6 +13,40 @@ use std::path::Path;
 
 use crate::io::{write_atomic, OverwritePolicy};
 
+/// The element types this writer knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ElementType {
+    /// float32.
+    F32,
+    /// float64.
+    F64,
+    /// int64.
+    I64,
+    /// uint8.
+    U8,
+}
+
+impl ElementType {
+    /// The safetensors dtype name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::F32 => "F32",
+            Self::F64 => "F64",
+            Self::I64 => "I64",
+            Self::U8 => "U8",
+        }
+    }
+
+    /// Bytes per element.
+    pub fn size(self) -> usize {
+        match self {
+            Self::F32 => 4,
+            Self::F64 | Self::I64 => 8,
+            Self::U8 => 1,
+        }
+    }
+}
+
 /// Borrowed tensor data.
 #[derive(Debug, Clone, Copy)]
 pub enum TensorData<'a> {
@@ -24,16 +58,31 @@ pub enum TensorData<'a> {
     I64(&'a [i64]),
     /// uint8.
     U8(&'a [u8]),
+    /// `values` elements already in little-endian bytes in the file at `path` (a tensor
+    /// spilled to disk while it was produced); copied into the output as they are.
+    File {
+        /// Element type.
+        element: ElementType,
+        /// Number of elements.
+        values: usize,
+        /// The file holding exactly `values` elements.
+        path: &'a Path,
+    },
 }
 
 impl TensorData<'_> {
-    fn dtype(&self) -> &'static str {
+    fn element(&self) -> ElementType {
         match self {
-            Self::F32(_) => "F32",
-            Self::F64(_) => "F64",
-            Self::I64(_) => "I64",
-            Self::U8(_) => "U8",
+            Self::F32(_) => ElementType::F32,
+            Self::F64(_) => ElementType::F64,
+            Self::I64(_) => ElementType::I64,
+            Self::U8(_) => ElementType::U8,
+            Self::File { element, .. } => *element,
         }
+    }
+
+    fn dtype(&self) -> &'static str {
+        self.element().name()
     }
 
     fn len(&self) -> usize {
@@ -42,16 +91,12 @@ impl TensorData<'_> {
             Self::F64(v) => v.len(),
             Self::I64(v) => v.len(),
             Self::U8(v) => v.len(),
+            Self::File { values, .. } => *values,
         }
     }
 
     fn n_bytes(&self) -> usize {
-        self.len()
-            * match self {
-                Self::F32(_) => 4,
-                Self::F64(_) | Self::I64(_) => 8,
-                Self::U8(_) => 1,
-            }
+        self.len() * self.element().size()
     }
 
     fn write_to(&self, w: &mut dyn Write) -> io::Result<()> {
@@ -75,6 +120,21 @@ impl TensorData<'_> {
             Self::F64(v) => chunked(w, v, f64::to_le_bytes),
             Self::I64(v) => chunked(w, v, i64::to_le_bytes),
             Self::U8(v) => w.write_all(v),
+            Self::File { path, .. } => {
+                let mut f = std::fs::File::open(path)?;
+                let copied = io::copy(&mut f, w)?;
+                if copied != self.n_bytes() as u64 {
+                    return Err(io::Error::new(
+                        io::ErrorKind::InvalidData,
+                        format!(
+                            "{} holds {copied} bytes, expected {}",
+                            path.display(),
+                            self.n_bytes()
+                        ),
+                    ));
+                }
+                Ok(())
+            }
         }
     }
 }

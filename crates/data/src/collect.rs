@@ -9,7 +9,12 @@ use diffmorl_core::{PreferenceSampler, SeedStream};
 use diffmorl_envs::{make_env, Policy};
 use rayon::prelude::*;
 
+use std::path::Path;
+
+use diffmorl_core::OverwritePolicy;
+
 use crate::dataset::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
+use crate::stream::{write_streamed, TrajectorySink, Written};
 use crate::DataError;
 
 /// Which trajectories to collect.
@@ -121,6 +126,31 @@ pub fn collect(
     accept: Option<ReturnFilter<'_>>,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Dataset, DataError> {
+    let mut builder = DatasetBuilder::new(collection_meta(cfg)?);
+    collect_into(cfg, policy, accept, progress, &mut builder)?;
+    builder.finish()
+}
+
+/// [`collect`] straight into the file `path` (format by extension), written as the
+/// trajectories come: memory stays bounded by one batch of rollouts whatever
+/// `cfg.n_trajectories` is, and the file equals the one [`crate::save`] writes for
+/// [`collect`]'s dataset.
+pub fn collect_to_file(
+    cfg: &CollectConfig,
+    policy: &dyn Policy,
+    accept: Option<ReturnFilter<'_>>,
+    progress: &(dyn Fn(usize) + Sync),
+    path: &Path,
+    overwrite: OverwritePolicy,
+) -> Result<Written, DataError> {
+    let meta = collection_meta(cfg)?;
+    write_streamed(path, &meta, overwrite, |sink| {
+        collect_into(cfg, policy, accept, progress, sink)
+    })
+}
+
+/// The description of the dataset `cfg` collects (task, dimensions, objective names).
+pub fn collection_meta(cfg: &CollectConfig) -> Result<DatasetMeta, DataError> {
     if cfg.n_trajectories == 0 {
         return Err(DataError::Argument("asked for 0 trajectories".into()));
     }
@@ -137,7 +167,19 @@ pub fn collect(
     let mut meta = DatasetMeta::new(spec.obs_dim, spec.act_dim, spec.n_objectives);
     meta.env_id = Some(spec.id.clone());
     meta.objective_names = spec.objective_names.clone();
-    let mut builder = DatasetBuilder::new(meta);
+    Ok(meta)
+}
+
+/// [`collect`] into any sink (in order of attempts), for the in-memory and the streamed
+/// datasets alike.
+pub fn collect_into(
+    cfg: &CollectConfig,
+    policy: &dyn Policy,
+    accept: Option<ReturnFilter<'_>>,
+    progress: &(dyn Fn(usize) + Sync),
+    builder: &mut dyn TrajectorySink,
+) -> Result<(), DataError> {
+    collection_meta(cfg)?;
     let max_attempts = cfg
         .n_trajectories
         .saturating_mul(cfg.max_attempts_per_trajectory.max(1));
@@ -182,5 +224,5 @@ pub fn collect(
         }
         progress(builder.len());
     }
-    builder.finish()
+    Ok(())
 }

@@ -329,6 +329,47 @@ fn check_finite<T: Copy + Into<f64>>(
     Ok(())
 }
 
+/// The checks of [`DatasetBuilder::push`] for trajectory `i` of a dataset described by `m`
+/// (shapes, finiteness, a preference on the simplex), shared with the streaming writers.
+pub(crate) fn check_trajectory(
+    m: &DatasetMeta,
+    i: usize,
+    t: &TrajectoryRef<'_>,
+) -> Result<(), DataError> {
+    let steps = t.terminals.len();
+    if steps == 0 {
+        return Err(invalid(
+            i,
+            "terminals",
+            "trajectory has 0 steps (expected at least 1)".into(),
+        ));
+    }
+    for (field, len, width) in [
+        ("observations", t.observations.len(), m.obs_dim),
+        ("next_observations", t.next_observations.len(), m.obs_dim),
+        ("actions", t.actions.len(), m.act_dim),
+        ("raw_rewards", t.raw_rewards.len(), m.n_objectives),
+    ] {
+        if len != steps * width {
+            return Err(invalid(
+                i,
+                field,
+                format!(
+                    "has {len} values, expected {steps} steps × {width} = {}",
+                    steps * width
+                ),
+            ));
+        }
+    }
+    validate_preference(t.preference, m.n_objectives)
+        .map_err(|e| invalid(i, "preference", e.to_string()))?;
+    check_finite(t.observations, m.obs_dim, i, "observations")?;
+    check_finite(t.next_observations, m.obs_dim, i, "next_observations")?;
+    check_finite(t.actions, m.act_dim, i, "actions")?;
+    check_finite(t.raw_rewards, m.n_objectives, i, "raw_rewards")?;
+    Ok(())
+}
+
 impl DatasetBuilder {
     /// An empty dataset with these dimensions.
     pub fn new(meta: DatasetMeta) -> Self {
@@ -377,39 +418,7 @@ impl DatasetBuilder {
     /// Appends one trajectory after checking shapes (T ≥ 1 steps, every array T rows of
     /// the right width), finiteness and that the preference is on the simplex.
     pub fn push(&mut self, t: TrajectoryRef<'_>) -> Result<(), DataError> {
-        let i = self.data.len();
-        let m = &self.data.meta;
-        let steps = t.terminals.len();
-        if steps == 0 {
-            return Err(invalid(
-                i,
-                "terminals",
-                "trajectory has 0 steps (expected at least 1)".into(),
-            ));
-        }
-        for (field, len, width) in [
-            ("observations", t.observations.len(), m.obs_dim),
-            ("next_observations", t.next_observations.len(), m.obs_dim),
-            ("actions", t.actions.len(), m.act_dim),
-            ("raw_rewards", t.raw_rewards.len(), m.n_objectives),
-        ] {
-            if len != steps * width {
-                return Err(invalid(
-                    i,
-                    field,
-                    format!(
-                        "has {len} values, expected {steps} steps × {width} = {}",
-                        steps * width
-                    ),
-                ));
-            }
-        }
-        validate_preference(t.preference, m.n_objectives)
-            .map_err(|e| invalid(i, "preference", e.to_string()))?;
-        check_finite(t.observations, m.obs_dim, i, "observations")?;
-        check_finite(t.next_observations, m.obs_dim, i, "next_observations")?;
-        check_finite(t.actions, m.act_dim, i, "actions")?;
-        check_finite(t.raw_rewards, m.n_objectives, i, "raw_rewards")?;
+        check_trajectory(&self.data.meta, self.data.len(), &t)?;
         self.push_unchecked(t);
         Ok(())
     }

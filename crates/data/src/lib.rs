@@ -8,7 +8,8 @@
 //!   [`pickle`] reader that never runs code),
 //! - collected from any behaviour policy on any environment ([`collect()`]),
 //! - made incomplete by removing preference regions ([`incomplete`]),
-//! - summarised ([`stats`]: sizes, R_max, preference coverage, behaviour HV/SP).
+//! - summarised ([`stats`]: sizes, R_max, preference coverage, behaviour HV/SP),
+//! - written while it is produced, in bounded memory ([`stream`], [`collect_to_file`]).
 //!
 //! [`load`] and [`save`] pick the format from the file extension.
 #![warn(missing_docs)]
@@ -26,13 +27,15 @@ pub mod pickle;
 pub mod points;
 pub mod provenance;
 pub mod stats;
+pub mod stream;
 
-pub use collect::{collect, CollectConfig};
+pub use collect::{collect, collect_to_file, CollectConfig};
 pub use dataset::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
 pub use error::DataError;
 pub use incomplete::make_incomplete;
 pub use provenance::TrainingData;
 pub use stats::DatasetStats;
+pub use stream::{write_streamed, TrajectorySink, Written};
 
 use diffmorl_core::OverwritePolicy;
 use std::path::Path;

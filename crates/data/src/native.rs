@@ -69,18 +69,22 @@ pub fn write(dataset: &Dataset, path: &Path, policy: OverwritePolicy) -> Result<
         ),
         TensorEntry::new("terminals", vec![n_steps], TensorData::U8(&terminals)),
     ];
-    let metadata = BTreeMap::from([
+    write_safetensors(path, policy, &tensors, &metadata(m)).map_err(|e| DataError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })
+}
+
+/// The `__metadata__` of a native file describing `m`.
+pub(crate) fn metadata(m: &DatasetMeta) -> BTreeMap<String, String> {
+    BTreeMap::from([
         ("format".to_string(), FORMAT_NAME.to_string()),
         ("version".to_string(), FORMAT_VERSION.to_string()),
         (
             "meta".to_string(),
             serde_json::to_string(m).expect("metadata serialises"),
         ),
-    ]);
-    write_safetensors(path, policy, &tensors, &metadata).map_err(|e| DataError::Io {
-        path: path.to_path_buf(),
-        source: e,
-    })
+    ])
 }
 
 fn format_err(path: &Path, message: impl Into<String>) -> DataError {

@@ -533,6 +533,15 @@ pub fn generate(
     policies: &PgmorlPolicies,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<crate::Dataset, DataError> {
+    let (behaviour, cc) = recipe(cfg, policies)?;
+    crate::collect(&cc, &behaviour, None, progress)
+}
+
+/// D4MORL's behaviour and the collection it drives, for `cfg`.
+fn recipe<'a>(
+    cfg: &GenerateConfig,
+    policies: &'a PgmorlPolicies,
+) -> Result<(D4morlBehaviour<'a>, crate::CollectConfig), DataError> {
     let env =
         diffmorl_envs::make_env(&cfg.env_id).map_err(|e| DataError::Argument(e.to_string()))?;
     let behaviour = D4morlBehaviour::new(policies, env.spec(), cfg.quality)?;
@@ -540,7 +549,21 @@ pub fn generate(
         diffmorl_core::PreferenceSampler::new(cfg.preferences, policies.preference_bounds()?)
             .map_err(|e| DataError::Argument(format!("preference sampler: {e}")))?;
     let cc = crate::CollectConfig::new(&cfg.env_id, cfg.n_trajectories, cfg.seed, sampler);
-    crate::collect(&cc, &behaviour, None, progress)
+    Ok((behaviour, cc))
+}
+
+/// [`generate`] straight into the file `path` (format by extension), in memory bounded
+/// independently of the number of trajectories (see [`crate::stream`]); the file equals the
+/// one [`crate::save`] writes for [`generate`]'s dataset.
+pub fn generate_to_file(
+    cfg: &GenerateConfig,
+    policies: &PgmorlPolicies,
+    progress: &(dyn Fn(usize) + Sync),
+    path: &Path,
+    overwrite: diffmorl_core::OverwritePolicy,
+) -> Result<crate::Written, DataError> {
+    let (behaviour, cc) = recipe(cfg, policies)?;
+    crate::collect_to_file(&cc, &behaviour, None, progress, path, overwrite)
 }
 
 /// One row of the replay check: a policy's recorded objectives against a fresh rollout.

@@ -112,14 +112,20 @@ impl Default for Limits {
 }
 
 impl Limits {
-    /// Limits for an input of `len` bytes: lengths must fit in the input, and the
-    /// total bytes and objects may exceed what the input holds only by a fixed slack
-    /// (64 MiB, 2^20 objects) for legitimately shared small objects such as dict keys.
+    /// Limits for an input of `len` bytes: lengths must fit in the input; the bytes and
+    /// fixed per-object costs charged may total twice the input plus 64 MiB, and the
+    /// objects twice the input's bytes plus 2^20 (the slack covers legitimately shared
+    /// small objects such as dict keys). Twice, not once: a data pickle's arrays take about
+    /// the file's size, and its many small objects (a D4MORL file of 50 000 trajectories
+    /// holds about a million: dicts, keys, shapes, dtypes) are charged 160 bytes each on
+    /// top, more than any fixed slack (such a file was refused with the input's size
+    /// plus 64 MiB), while a file of tiny objects still cannot make the result use more
+    /// than about twice its size.
     pub fn for_input_len(len: u64) -> Self {
         let d = Limits::default();
         Limits {
             max_memo: d.max_memo.min(usize::try_from(len).unwrap_or(usize::MAX)),
-            max_total_bytes: len.saturating_add(64 << 20),
+            max_total_bytes: len.saturating_mul(2).saturating_add(64 << 20),
             // Each object needs at least one opcode byte, and one container slot at most
             // one more; the slack covers shared references.
             max_total_elements: len.saturating_mul(2).saturating_add(1 << 20),

@@ -349,7 +349,7 @@ impl Machine<'_> {
         let total = self.bytes_used.saturating_add(n);
         if total > self.limits.max_total_bytes {
             return Err(self.limit(
-                "memory for objects, strings, bytes and array data (input size + 64 MiB)",
+                "memory for objects, strings, bytes and array data (for a file: twice its size + 64 MiB)",
                 total,
                 self.limits.max_total_bytes,
             ));
