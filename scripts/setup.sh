@@ -31,6 +31,13 @@ if [ ! -f "$stamp" ]; then
     'nvidia-cuda-runtime==13.0.96.*' 'nvidia-cuda-cupti==13.0.85.*'
   touch "$stamp"
 fi
+# DIFFMORL_TORCH_CUDA=1: the complete torch wheel with its CUDA libraries (about 3.3 GB more),
+# for a `--features cuda` build on a GPU machine (scripts/gpu-check.sh).
+if [ -n "${DIFFMORL_TORCH_CUDA:-}" ] && [ ! -f "$venv/.diffmorl-setup-cuda" ]; then
+  echo "[setup] installing torch==2.11.0 with its CUDA dependencies into $venv" >&2
+  "$venv/bin/pip" install -q --disable-pip-version-check torch==2.11.0
+  touch "$venv/.diffmorl-setup-cuda"
+fi
 
 site=$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
 deps="$root/.deps"
