@@ -8,7 +8,7 @@ use diffmorl_core::preference::parse_vector;
 use diffmorl_core::{
     LackingRegion, OverwritePolicy, PreferenceBounds, PreferenceSampler, SamplerKind,
 };
-use diffmorl_data::{collect_to_file, CollectConfig, Dataset};
+use diffmorl_data::{collect_to_file, CollectConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Dataset subcommands.
@@ -395,22 +395,13 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
     }
 }
 
-fn default_reference(d: &Dataset) -> Vec<f64> {
-    d.meta()
-        .env_id
-        .as_deref()
-        .and_then(|id| diffmorl_envs::make_env(id).ok())
-        .map(|e| e.spec().hv_reference.clone())
-        .unwrap_or_else(|| vec![0.0; d.meta().n_objectives])
-}
-
 fn stats(a: StatsArgs) -> anyhow::Result<()> {
     let d = diffmorl_data::load(&a.file)?;
     let reference = match &a.reference {
         Some(r) => parse_vector(r)
             .map_err(anyhow::Error::msg)
             .context("--ref")?,
-        None => default_reference(&d),
+        None => diffmorl_data::stats::default_reference(&d),
     };
     if reference.len() != d.meta().n_objectives {
         bail!(

@@ -82,6 +82,21 @@ fn remove_stale_temporaries(dest: &Path) {
     }
 }
 
+/// The error [`write_atomic`] gives when `dest` exists and `policy` refuses to replace it,
+/// for writers that want to fail before long work rather than at its end.
+pub fn refuse_existing(dest: &Path, policy: OverwritePolicy) -> io::Result<()> {
+    if policy == OverwritePolicy::Refuse && dest.exists() {
+        return Err(io::Error::new(
+            io::ErrorKind::AlreadyExists,
+            format!(
+                "{} already exists; refusing to overwrite it (choose another path or pass --force)",
+                dest.display()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Writes a file atomically. `write` receives a buffered writer on a temporary file next
 /// to `dest`; on success the temporary file is synced and renamed to `dest`; on any error
 /// (from `write` or from the file system) it is removed and `dest` is left untouched.
@@ -90,16 +105,7 @@ where
     E: From<io::Error>,
     F: FnOnce(&mut io::BufWriter<fs::File>) -> Result<(), E>,
 {
-    if policy == OverwritePolicy::Refuse && dest.exists() {
-        return Err(io::Error::new(
-            io::ErrorKind::AlreadyExists,
-            format!(
-                "{} already exists; refusing to overwrite it (choose another path or pass --force)",
-                dest.display()
-            ),
-        )
-        .into());
-    }
+    refuse_existing(dest, policy)?;
     if let Some(dir) = dest.parent() {
         if !dir.as_os_str().is_empty() && !dir.exists() {
             fs::create_dir_all(dir)?;

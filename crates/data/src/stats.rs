@@ -41,6 +41,18 @@ pub struct DatasetStats {
     pub n_lacking_balls: usize,
 }
 
+/// The HV reference point a dataset is summarised against by default: its task's
+/// documented one, or the origin for a dataset that names no registered task.
+pub fn default_reference(dataset: &Dataset) -> Vec<f64> {
+    dataset
+        .meta()
+        .env_id
+        .as_deref()
+        .and_then(|id| diffmorl_envs::make_env(id).ok())
+        .map(|e| e.spec().hv_reference.clone())
+        .unwrap_or_else(|| vec![0.0; dataset.meta().n_objectives])
+}
+
 /// Summarises `dataset`, computing the behaviour front's HV against `reference`.
 pub fn dataset_stats(dataset: &Dataset, reference: &[f64]) -> Result<DatasetStats, DataError> {
     let m = dataset.meta();

@@ -16,6 +16,7 @@ use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use diffmorl_core::io::refuse_existing;
 use diffmorl_core::tensorfile::{write_safetensors, ElementType, TensorData, TensorEntry};
 use diffmorl_core::{write_atomic, OverwritePolicy};
 
@@ -218,16 +219,8 @@ fn write_native(
     policy: OverwritePolicy,
     produce: impl FnOnce(&mut dyn TrajectorySink) -> Result<(), DataError>,
 ) -> Result<Written, DataError> {
-    // Checked before the (long) generation, as write_atomic checks it before writing.
-    if policy == OverwritePolicy::Refuse && path.exists() {
-        return Err(io_err(path)(io::Error::new(
-            io::ErrorKind::AlreadyExists,
-            format!(
-                "{} already exists; refusing to overwrite it (choose another path or pass --force)",
-                path.display()
-            ),
-        )));
-    }
+    // Checked before the (long) generation; write_atomic checks it again at the end.
+    refuse_existing(path, policy).map_err(io_err(path))?;
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

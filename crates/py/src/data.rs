@@ -321,16 +321,7 @@ fn generate(
 fn stats_json(dataset: &Bound<'_, PyDataset>, reference: Option<Vec<f64>>) -> PyResult<String> {
     let d = &dataset.get().inner;
     let n_obj = d.meta().n_objectives;
-    let reference = match reference {
-        Some(r) => r,
-        None => d
-            .meta()
-            .env_id
-            .as_deref()
-            .and_then(|id| diffmorl_envs::make_env(id).ok())
-            .map(|e| e.spec().hv_reference.clone())
-            .unwrap_or_else(|| vec![0.0; n_obj]),
-    };
+    let reference = reference.unwrap_or_else(|| diffmorl_data::stats::default_reference(d));
     if reference.len() != n_obj {
         return Err(invalid(format!(
             "reference has {} values but the dataset has {n_obj} objectives",

@@ -41,21 +41,16 @@ pub(crate) fn to_value(obj: &Bound<'_, PyAny>, at: &str) -> PyResult<Value> {
         }
         return Ok(Value::Dict(pairs));
     }
-    if let Ok(l) = obj.cast::<PyList>() {
-        let items = l
-            .iter()
-            .enumerate()
+    let items = |it: &mut dyn Iterator<Item = Bound<'_, PyAny>>| {
+        it.enumerate()
             .map(|(i, x)| to_value(&x, &format!("{at}[{i}]")))
-            .collect::<PyResult<Vec<_>>>()?;
-        return Ok(Value::List(items));
+            .collect::<PyResult<Vec<_>>>()
+    };
+    if let Ok(l) = obj.cast::<PyList>() {
+        return Ok(Value::List(items(&mut l.iter())?));
     }
     if let Ok(t) = obj.cast::<PyTuple>() {
-        let items = t
-            .iter()
-            .enumerate()
-            .map(|(i, x)| to_value(&x, &format!("{at}[{i}]")))
-            .collect::<PyResult<Vec<_>>>()?;
-        return Ok(Value::Tuple(items));
+        return Ok(Value::Tuple(items(&mut t.iter())?));
     }
     if let Ok(a) = obj.cast::<PyUntypedArray>() {
         return array(a, at).map(Value::Array);
