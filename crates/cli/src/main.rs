@@ -51,6 +51,8 @@ enum Command {
     Train(run_cmd::TrainArgs),
     /// Evaluate a trained planner over a preference grid (HV, SP, RM, plots).
     Eval(run_cmd::EvalArgs),
+    /// Distil a trained DiffMORL planner into one that plans in 1–2 network evaluations.
+    Distill(run_cmd::DistillArgs),
     /// Experiments: datasets × algorithms × seeds from one TOML file (run, prepare, list, slurm).
     #[command(subcommand)]
     Experiment(experiment_cmd::ExperimentCommand),
@@ -77,6 +79,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo_cmd::demo_cmd(a),
         Command::Train(a) => run_cmd::train_cmd(a),
         Command::Eval(a) => run_cmd::eval_cmd(a).map(|_| ()),
+        Command::Distill(a) => run_cmd::distill_cmd(a),
         Command::Experiment(c) => experiment_cmd::run(c),
         Command::Report(a) => experiment_cmd::report_cmd(a),
         Command::Diagnose(c) => diagnose_cmd::run(c),

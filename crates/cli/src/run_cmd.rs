@@ -1,4 +1,4 @@
-//! `diffmorl train` and `diffmorl eval`.
+//! `diffmorl train`, `diffmorl distill` and `diffmorl eval`.
 
 use std::path::PathBuf;
 
@@ -7,6 +7,7 @@ use clap::Args;
 use diffmorl_eval::{write_results, EvalReport};
 use diffmorl_experiments::runs::{self, ConfigChoice, EvalSpec, SamplingOverrides};
 use diffmorl_experiments::Algorithm;
+use diffmorl_planner::distill::{self, DistillSettings};
 use diffmorl_planner::parse_device;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -56,28 +57,8 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     let dataset = runs::load_dataset(&a.env, &a.dataset)?;
     let device = parse_device(&a.device)?;
     let name = a.dataset.display().to_string();
-    let bar = ProgressBar::new(0);
-    bar.set_style(
-        ProgressStyle::with_template("train {bar:30} {pos}/{len} steps  {msg}  ETA {eta}")
-            .expect("template"),
-    );
-    let mut report = |p: &diffmorl_planner::TrainProgress| {
-        crate::busy::warn_once();
-        bar.set_length(p.total as u64);
-        bar.set_position(p.step as u64);
-        bar.set_message(format!(
-            "loss {:.4}  {:.1} steps/s",
-            p.loss, p.steps_per_sec
-        ));
-        if !bar.is_hidden() {
-            return;
-        }
-        // Not a terminal (CI, logs): one line per report.
-        eprintln!(
-            "train step {}/{} loss {:.5} {:.1} steps/s",
-            p.step, p.total, p.loss, p.steps_per_sec
-        );
-    };
+    let bar = train_bar();
+    let mut report = |p: &diffmorl_planner::TrainProgress| report_progress(&bar, p);
     let request = runs::TrainRequest {
         config: &choice,
         dataset: &dataset,
@@ -96,6 +77,123 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         outcome.final_loss,
         outcome.steps_per_sec,
         if threads == 1 { "" } else { "s" },
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// The progress bar of a training run.
+fn train_bar() -> ProgressBar {
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("train {bar:30} {pos}/{len} steps  {msg}  ETA {eta}")
+            .expect("template"),
+    );
+    bar
+}
+
+/// Shows a training run's progress on `bar`, or as one line per report where the bar is
+/// hidden (not a terminal: CI, logs).
+fn report_progress(bar: &ProgressBar, p: &diffmorl_planner::TrainProgress) {
+    crate::busy::warn_once();
+    bar.set_length(p.total as u64);
+    bar.set_position(p.step as u64);
+    bar.set_message(format!(
+        "loss {:.4}  {:.1} steps/s",
+        p.loss, p.steps_per_sec
+    ));
+    if bar.is_hidden() {
+        eprintln!(
+            "train step {}/{} loss {:.5} {:.1} steps/s",
+            p.step, p.total, p.loss, p.steps_per_sec
+        );
+    }
+}
+
+/// Arguments of `diffmorl distill`.
+#[derive(Args)]
+pub struct DistillArgs {
+    /// The teacher: a trained DiffMORL run directory.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// The teacher's training data (default: the path its run recorded).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// The student's run directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Network evaluations per decision of the student (its DDIM steps; the teacher's
+    /// steps must include them: 1, 2, 4 or 8 of the default 8).
+    #[arg(long, default_value_t = 1)]
+    pub evals: usize,
+    /// Distillation steps.
+    #[arg(long, default_value_t = DistillSettings::default().train_steps)]
+    pub steps: usize,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = DistillSettings::default().learning_rate)]
+    pub lr: f64,
+    /// Fragments per batch.
+    #[arg(long, default_value_t = DistillSettings::default().batch_size)]
+    pub batch: usize,
+    /// Share of each batch whose preference is drawn uniformly from the simplex (the rest
+    /// keep their fragment's).
+    #[arg(long, default_value_t = DistillSettings::default().uniform_preferences)]
+    pub uniform_preferences: f64,
+    /// Seed of the distillation's batches and noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Continue the distillation in --out from its checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+}
+
+/// `diffmorl distill`.
+pub fn distill_cmd(a: DistillArgs) -> anyhow::Result<()> {
+    let device = parse_device(&a.device)?;
+    let teacher = diffmorl_planner::checkpoint::load(&a.run)?;
+    let data_path = match &a.dataset {
+        Some(p) => p.clone(),
+        None => {
+            let recorded = PathBuf::from(&teacher.meta.data.dataset_name);
+            if !recorded.is_file() {
+                bail!(
+                    "{}: the teacher's recorded dataset '{}' is not a file here; pass --dataset",
+                    a.run.display(),
+                    recorded.display()
+                );
+            }
+            recorded
+        }
+    };
+    let dataset = runs::load_dataset(&teacher.meta.data.env_id, &data_path)?;
+    let settings = DistillSettings {
+        evals: a.evals,
+        train_steps: a.steps,
+        learning_rate: a.lr,
+        batch_size: a.batch,
+        uniform_preferences: a.uniform_preferences,
+        seed: a.seed,
+    };
+    let config = distill::student_config(&teacher.meta.config, &a.run, teacher.step, &settings);
+    let name = data_path.display().to_string();
+    let request = distill::TrainRequest::new(&config, &dataset, &a.out)
+        .named(&name)
+        .resume(a.resume)
+        .device(device);
+    let bar = train_bar();
+    let outcome = distill::distill(&a.run, &request, &mut |p| report_progress(&bar, p))?;
+    bar.finish_and_clear();
+    eprintln!(
+        "distilled {} into {} network evaluation{} per decision: {} steps (final loss {:.5}, {:.1} steps/s); run directory {}",
+        a.run.display(),
+        a.evals,
+        if a.evals == 1 { "" } else { "s" },
+        outcome.step,
+        outcome.final_loss,
+        outcome.steps_per_sec,
         a.out.display()
     );
     Ok(())

@@ -126,7 +126,8 @@ pub struct SampleOptions {
     pub sampler: Sampler,
     /// Classifier-free guidance scale w of eq. 8 (default 1.2): ε̂ = ε_∅ + w(ε_c − ε_∅),
     /// with the return mask forced to 1 for ε_c and 0 for ε_∅. `None` runs the network
-    /// once on the condition exactly as given (no guidance, B rows per step).
+    /// once on the condition exactly as given (no guidance, B rows per step); w = 1 runs
+    /// it once on the conditional rows alone (also B rows).
     #[serde(default = "default_guidance")]
     pub guidance: Option<f64>,
     /// Clip x̂_0 to [−1, 1] at every step (data are normalised to that range).
@@ -409,8 +410,18 @@ impl GaussianDiffusion {
         let prediction = self.config().prediction;
         let state = state.to_kind(x_init.kind());
 
+        // w = 1 is the conditional network alone (eq. 8 gives ε_c exactly): B rows with
+        // the return mask forced to 1, not 2B stacked rows of which the null half would
+        // be weighted 0.
+        let conditional = (opts.guidance == Some(1.0)).then(|| Condition {
+            preference: cond.preference.shallow_clone(),
+            value: cond.value.shallow_clone(),
+            value_mask: Tensor::ones([b], (Kind::Float, device)),
+            extra: cond.extra.iter().map(Tensor::shallow_clone).collect(),
+        });
+        let guidance = opts.guidance.filter(|&w| w != 1.0);
         // The network sees [conditional; null] stacked: built once, reused every step.
-        let guided_cond = opts.guidance.map(|_| {
+        let guided_cond = guidance.map(|_| {
             cond.stacked(
                 Tensor::cat(
                     &[
@@ -422,7 +433,8 @@ impl GaussianDiffusion {
                 None,
             )
         });
-        let net_batch = if opts.guidance.is_some() { 2 * b } else { b };
+        let net_batch = if guidance.is_some() { 2 * b } else { b };
+        let cond = conditional.as_ref().unwrap_or(cond);
 
         let mut x = x_init;
         inpaint.apply(&mut x, &state);
@@ -435,7 +447,7 @@ impl GaussianDiffusion {
             let t = Tensor::full([net_batch], t_step as i64, (Kind::Int64, device));
             // ε̂ or x̂_0 (guided): both are affine in the output for a fixed x_t, so
             // guidance combines either the same way.
-            let out = match (opts.guidance, &guided_cond) {
+            let out = match (guidance, &guided_cond) {
                 (Some(w), Some(gc)) => {
                     let e = model.denoise(&Tensor::cat(&[&x, &x], 0), &t, gc, false);
                     // torch's lerp is exact at both ends (w = 0 gives ε_∅ and w = 1
@@ -941,6 +953,7 @@ mod tests {
             (Sampler::ddim(8), Some(1.2)),
             (Sampler::Ddpm, Some(1.2)),
             (Sampler::ddim(3), None),
+            (Sampler::ddim(2), Some(1.0)),
         ] {
             let model = Toy::new();
             let opts = SampleOptions {
@@ -948,13 +961,18 @@ mod tests {
                 guidance,
                 ..Default::default()
             };
-            let _ = run(&d, &model, &cond, &state, &x_k, &opts, 4);
+            let _ = run(&d, &model, &with_mask(&cond, 0.0), &state, &x_k, &opts, 4);
             let calls = model.calls.borrow();
             let taus = sampler.timesteps(20).unwrap();
             assert_eq!(calls.len(), taus.len(), "one network call per step");
             for (call, t) in calls.iter().zip(taus.iter().rev()) {
                 let (n, ts, mask) = call;
-                if guidance.is_some() {
+                if guidance == Some(1.0) {
+                    // w = 1: the conditional rows alone, their return mask forced to 1
+                    // (the condition passed in has a zero mask).
+                    assert_eq!(*n, b);
+                    assert_eq!(mask[..], vec![1.0f32; b as usize][..]);
+                } else if guidance.is_some() {
                     assert_eq!(*n, 2 * b);
                     let ones = vec![1.0f32; b as usize];
                     let zeros = vec![0.0f32; b as usize];

@@ -156,6 +156,30 @@ pub struct PlannerConfig {
     pub log_every: usize,
     /// Master seed of the run.
     pub seed: u64,
+    /// Set on a planner made by `diffmorl distill` (see [`crate::distill`]): which teacher
+    /// it reproduces and how. Not written into `config.json` when unset, so runs recorded
+    /// before this key existed compare equal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub distilled: Option<Distillation>,
+}
+
+/// How a distilled planner was made: the teacher whose guided many-step plans it learned
+/// to produce in its own `sampler`'s fewer steps without guidance ([`crate::distill`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Distillation {
+    /// The teacher's run directory, as given.
+    pub teacher: String,
+    /// The teacher's checkpoint step.
+    pub teacher_step: usize,
+    /// The teacher's sampler (its steps are the student's targets).
+    pub teacher_sampler: Sampler,
+    /// The teacher's guidance scale w.
+    pub teacher_guidance: f64,
+    /// Share of each batch whose preference is drawn uniformly from the simplex instead
+    /// of being its fragment's own: the evaluation asks for every preference, also those
+    /// the data lack.
+    pub uniform_preferences: f64,
 }
 
 impl Default for PlannerConfig {
@@ -190,6 +214,7 @@ impl Default for PlannerConfig {
             checkpoint_every: 1000,
             log_every: 100,
             seed: 0,
+            distilled: None,
         }
     }
 }

@@ -6,6 +6,8 @@
 //!   ε-loss (eq. 7) → Adam → EMA — with progress, atomic resumable checkpoints;
 //! - [`checkpoint`]: the on-disk checkpoint (safetensors: model, EMA, Adam moments; JSON
 //!   metadata: config, normaliser, task, preference support);
+//! - [`distill`]: few-step planning — a student that makes the guided many-step plan in
+//!   1–2 unguided network evaluations;
 //! - [`plan`]: Alg. 2 — the inpainting planner with guidance (eq. 8) that plans every
 //!   preference of a batch at once and executes the first action ([`DiffmorlPlanner`]).
 #![warn(missing_docs)]
@@ -13,13 +15,14 @@
 pub mod checkpoint;
 pub mod config;
 pub mod diagnose;
+pub mod distill;
 /// The optimiser (moved to `diffmorl-nets`, shared with the baselines).
 pub use diffmorl_nets::optim;
 pub mod plan;
 pub mod train;
 
 pub use checkpoint::{Checkpoint, PlannerMeta};
-pub use config::{ActionSource, Network, PlannerConfig};
+pub use config::{ActionSource, Distillation, Network, PlannerConfig};
 pub use plan::DiffmorlPlanner;
 pub use train::{train, TrainOutcome, TrainProgress};
 

@@ -133,6 +133,11 @@ impl DiffmorlPlanner {
         Ok(Some(self.meta.data.normaliser.denormalise_action(&a)))
     }
 
+    /// The target normalised return: planning conditions on ω ⊙ (target · 1).
+    pub fn target_return(&self) -> f64 {
+        self.target_return
+    }
+
     /// The current sampling options.
     pub fn sampling(&self) -> &SampleOptions {
         &self.opts
