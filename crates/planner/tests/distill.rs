@@ -169,8 +169,7 @@ fn distillation_resumes_bit_for_bit_and_refuses_what_it_cannot_do() {
         &TrainRequest::new(&three, &data, &dir.path().join("three")).named("d"),
         &mut |_| {},
     )
-    .err()
-    .expect("3 evaluations refused")
+    .expect_err("3 evaluations refused")
     .to_string();
     assert!(err.contains("not among the teacher's"), "{err}");
 
@@ -182,8 +181,7 @@ fn distillation_resumes_bit_for_bit_and_refuses_what_it_cannot_do() {
         &TrainRequest::new(&one, &other, &dir.path().join("other")).named("d"),
         &mut |_| {},
     )
-    .err()
-    .expect("another dataset refused")
+    .expect_err("another dataset refused")
     .to_string();
     assert!(err.contains("not the one"), "{err}");
 
@@ -193,8 +191,7 @@ fn distillation_resumes_bit_for_bit_and_refuses_what_it_cannot_do() {
         &TrainRequest::new(&tcfg, &data, &dir.path().join("plain")).named("d"),
         &mut |_| {},
     )
-    .err()
-    .expect("a plain configuration refused")
+    .expect_err("a plain configuration refused")
     .to_string();
     assert!(err.contains("distilled"), "{err}");
 }
