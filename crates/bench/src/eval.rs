@@ -7,7 +7,9 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use diffmorl_diffusion::{SampleOptions, Sampler};
 use diffmorl_eval::Agent;
+use diffmorl_planner::PlanProfile;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -26,6 +28,10 @@ pub struct EvalOptions {
     pub device: String,
     /// libtorch intra-op threads (`None`: libtorch's choice).
     pub threads: Option<i32>,
+    /// Another sampler than the run's (`None`: the run's).
+    pub sampler: Option<Sampler>,
+    /// Another guidance scale than the run's (`None`: the run's).
+    pub guidance: Option<f64>,
 }
 
 /// Where the time went.
@@ -45,6 +51,10 @@ pub struct EvalReport {
     pub environments_s: f64,
     /// Episodes that ended before the last decision and were restarted.
     pub restarted: u64,
+    /// The sampler and guidance the plans used.
+    pub sampling: SampleOptions,
+    /// Where the planner's time went.
+    pub profile: PlanProfile,
     /// The device name as given.
     pub device: String,
 }
@@ -78,6 +88,9 @@ pub fn full_eval(
                 source: Box::new(source),
             }
         })?;
+    planner
+        .set_sampling(opts.sampler, opts.guidance, None)
+        .map_err(|e| BenchError::Invalid(format!("sampler settings: {e}")))?;
     let env = planner.meta().data.env_id.clone();
     let n_obj = planner.meta().data.n_objectives;
     let prefs = diffmorl_core::PreferenceGrid::with_count(n_obj, opts.prefs)
@@ -143,6 +156,8 @@ pub fn full_eval(
         environments_s,
         restarted,
         device: opts.device.clone(),
+        sampling: planner.sampling().clone(),
+        profile: planner.profile(),
     })
 }
 
@@ -161,6 +176,31 @@ impl fmt::Display for EvalReport {
             (self.prefs * self.steps) as f64 / self.seconds,
             self.restarted,
             self.device
+        )?;
+        let p = &self.profile;
+        let share = |x: f64| 100.0 * x / self.seconds;
+        write!(
+            f,
+            "\nsampler {} | {} network calls per plan | share of the wall time: network {:.1} %, \
+             rest of sampling {:.1} %, normalising {:.1} %, condition tensors {:.1} %, \
+             actions {:.1} %, environments {:.1} %, other {:.1} %",
+            serde_json::to_string(&self.sampling).unwrap_or_default(),
+            p.network_calls / p.plans.max(1),
+            share(p.network_s),
+            share(p.sampler_s),
+            share(p.normalise_s),
+            share(p.condition_s),
+            share(p.actions_s),
+            share(self.environments_s),
+            share(self.seconds - self.planning_s - self.environments_s)
+                + share(
+                    self.planning_s
+                        - p.network_s
+                        - p.sampler_s
+                        - p.normalise_s
+                        - p.condition_s
+                        - p.actions_s
+                )
         )
     }
 }

@@ -65,6 +65,15 @@ pub struct EvalBench {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// ddim, ddpm or dpm2m (default: the run's).
+    #[arg(long)]
+    sampler: Option<String>,
+    /// Steps of ddim or dpm2m (default: the run's; 8 for dpm2m).
+    #[arg(long)]
+    sampler_steps: Option<usize>,
+    /// Guidance scale w (default: the run's; 1 plans on the conditional rows alone).
+    #[arg(long)]
+    guidance: Option<f64>,
 }
 
 /// Options of `bench env`.
@@ -200,6 +209,14 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 device: a.device,
                 // The global --threads was applied before the command ran.
                 threads: None,
+                sampler: diffmorl_experiments::runs::SamplingOverrides {
+                    sampler: a.sampler,
+                    steps: a.sampler_steps,
+                    guidance: None,
+                    temperature: None,
+                }
+                .sampler()?,
+                guidance: a.guidance,
             };
             let progress = |p: eval::EvalProgress| {
                 eprintln!(

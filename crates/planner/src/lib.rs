@@ -23,7 +23,7 @@ pub mod train;
 
 pub use checkpoint::{Checkpoint, PlannerMeta};
 pub use config::{ActionSource, Distillation, Network, PlannerConfig};
-pub use plan::DiffmorlPlanner;
+pub use plan::{DiffmorlPlanner, PlanProfile};
 pub use train::{train, TrainOutcome, TrainProgress};
 
 /// Errors of training and planning.

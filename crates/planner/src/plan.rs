@@ -2,12 +2,15 @@
 //! from noise with the current state inpainted at each step and guidance towards
 //! ω ⊙ (target · 1), execute its first action, observe, replan.
 
+use std::cell::Cell;
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 use diffmorl_diffusion::{GaussianDiffusion, NoiseRng, SampleOptions, Sampler};
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::inverse_dynamics::InvDynamics;
-use diffmorl_nets::Condition;
+use diffmorl_nets::{Condition, Denoiser};
+use serde::Serialize;
 use tch::{nn::VarStore, Device, Tensor};
 
 use crate::checkpoint::{self, PlannerMeta};
@@ -29,6 +32,48 @@ pub struct DiffmorlPlanner {
     /// Optional normalised return target per environment of the batch.
     targets: Option<Vec<Vec<f64>>>,
     rng: NoiseRng,
+    profile: PlanProfile,
+}
+
+/// Where a planner's time went, summed over its plans since it was loaded or
+/// [`DiffmorlPlanner::reset_profile`] (`diffmorl bench eval` prints the shares). On the CPU
+/// every libtorch operation has finished when it returns, so wall-clock spans are the
+/// phases' costs; on CUDA, work queued in one phase may be waited for in a later one.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct PlanProfile {
+    /// Plans made (one per decision of the batch).
+    pub plans: usize,
+    /// Network evaluations.
+    pub network_calls: usize,
+    /// Normalising the observations and building the preference and return rows (host).
+    pub normalise_s: f64,
+    /// Building the condition and state tensors (and moving them to the device).
+    pub condition_s: f64,
+    /// The denoising network's forward passes.
+    pub network_s: f64,
+    /// The rest of sampling: initial noise, guidance's stacking and combination, x̂_0,
+    /// clipping, the solver's update and inpainting.
+    pub sampler_s: f64,
+    /// Taking the first action (or the inverse-dynamics model's), moving it to the host
+    /// and de-normalising it.
+    pub actions_s: f64,
+}
+
+/// A network whose forward passes are timed.
+struct Timed<'a> {
+    inner: &'a dyn Denoiser,
+    spent: Cell<Duration>,
+    calls: Cell<usize>,
+}
+
+impl Denoiser for Timed<'_> {
+    fn denoise(&self, x_t: &Tensor, t: &Tensor, cond: &Condition, train: bool) -> Tensor {
+        let start = Instant::now();
+        let out = self.inner.denoise(x_t, t, cond, train);
+        self.spent.set(self.spent.get() + start.elapsed());
+        self.calls.set(self.calls.get() + 1);
+        out
+    }
 }
 
 impl DiffmorlPlanner {
@@ -66,6 +111,7 @@ impl DiffmorlPlanner {
             prefs: Vec::new(),
             targets: None,
             rng: NoiseRng::new(0, device),
+            profile: PlanProfile::default(),
         })
     }
 
@@ -138,6 +184,16 @@ impl DiffmorlPlanner {
         self.target_return
     }
 
+    /// Where the time of the plans so far went.
+    pub fn profile(&self) -> PlanProfile {
+        self.profile
+    }
+
+    /// Starts the profile afresh.
+    pub fn reset_profile(&mut self) {
+        self.profile = PlanProfile::default();
+    }
+
     /// The current sampling options.
     pub fn sampling(&self) -> &SampleOptions {
         &self.opts
@@ -169,6 +225,7 @@ impl DiffmorlPlanner {
             self.meta.data.n_objectives,
         );
         let b = prefs.len();
+        let started = Instant::now();
         let mut state = vec![0f32; b * o];
         for i in 0..b {
             self.meta
@@ -189,6 +246,7 @@ impl DiffmorlPlanner {
                 .flat_map(|(p, r)| p.iter().zip(r.iter()).map(|(w, g)| (w * g) as f32))
                 .collect(),
         };
+        let normalised = Instant::now();
         let (bi, ki) = (b as i64, k as i64);
         let cond = Condition::new(
             Tensor::from_slice(&pref)
@@ -201,14 +259,21 @@ impl DiffmorlPlanner {
         let state_t = Tensor::from_slice(&state)
             .view([bi, o as i64])
             .to_device(self.device);
+        let conditioned = Instant::now();
+        let network = Timed {
+            inner: self.unet.as_ref(),
+            spent: Cell::new(Duration::ZERO),
+            calls: Cell::new(0),
+        };
         let x0 = self.diffusion.sample(
-            self.unet.as_ref(),
+            &network,
             &cond,
             &state_t,
             self.meta.config.horizon as i64,
             &self.opts,
             &mut self.rng,
         )?;
+        let sampled = Instant::now();
         let first = match &self.invdyn {
             // The action between the current state and the plan's next one.
             Some(invdyn) => invdyn.forward(&state_t, &x0.select(1, 1).narrow(1, 0, o as i64)),
@@ -220,6 +285,15 @@ impl DiffmorlPlanner {
         for row in a.chunks_exact(u) {
             out.extend(self.meta.data.normaliser.denormalise_action(row));
         }
+        let p = &mut self.profile;
+        let network_s = network.spent.get().as_secs_f64();
+        p.plans += 1;
+        p.network_calls += network.calls.get();
+        p.normalise_s += (normalised - started).as_secs_f64();
+        p.condition_s += (conditioned - normalised).as_secs_f64();
+        p.network_s += network_s;
+        p.sampler_s += (sampled - conditioned).as_secs_f64() - network_s;
+        p.actions_s += sampled.elapsed().as_secs_f64();
         Ok(out)
     }
 }
