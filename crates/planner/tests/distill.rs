@@ -104,6 +104,10 @@ fn a_one_evaluation_student_plans_what_its_guided_teacher_plans() {
         .collect();
     let mut teacher = DiffmorlPlanner::load(&teacher_dir, Device::Cpu).unwrap();
     let target = first_actions(&mut teacher, &states, &prefs);
+    // The profile counts the teacher's plan: 8 network calls (each on the 2B stacked rows).
+    let p = teacher.profile();
+    assert_eq!((p.plans, p.network_calls), (1, 8));
+    assert!(p.network_s > 0.0 && p.sampler_s >= 0.0 && p.actions_s >= 0.0);
     // Before distillation: the teacher's weights in one unguided DDIM step (where the
     // student starts).
     teacher
@@ -123,6 +127,11 @@ fn a_one_evaluation_student_plans_what_its_guided_teacher_plans() {
     assert_eq!(d.teacher_guidance, 1.2);
     assert_eq!(d.teacher_step, 100);
     let after = mean_square_difference(&first_actions(&mut student, &states, &prefs), &target);
+    assert_eq!(
+        student.profile().network_calls,
+        1,
+        "one evaluation per decision"
+    );
     eprintln!("mean squared first-action difference to the teacher: {before:.4e} before, {after:.4e} after");
     assert!(
         after < 0.2 * before,
