@@ -44,7 +44,9 @@ use tch::{nn::VarStore, Device, Kind, Tensor};
 use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::config::Distillation;
 use crate::optim::Adam;
-use crate::train::{batch_tensors, build_inverse_dynamics, build_model, PlannerNetwork};
+use crate::train::{
+    batch_tensors, build_inverse_dynamics, build_model, restore_with_average, PlannerNetwork,
+};
 use crate::{DiffmorlPlanner, PlannerConfig, PlannerError};
 use diffmorl_train::{start_run, AdamRef, TrainStep, Weights};
 
@@ -149,19 +151,17 @@ pub fn distill(
         })
     })?;
     let mut learner = DistillStep::new(cfg, teacher, dataset, device)?;
-    match &previous {
-        Some(p) => p.load_into("ema", &mut learner.vs)?,
-        None => {
-            let ckpt = crate::checkpoint::load(teacher_run)?;
-            ckpt.load_into("ema", &mut learner.vs)?;
-        }
-    }
-    learner.ema = Ema::new(&learner.vs, cfg.ema.clone())?;
-    let schedule = diffmorl_train::restore(
+    // A new student starts from the teacher's average.
+    let average = match previous {
+        Some(_) => None,
+        None => Some(crate::checkpoint::load(teacher_run)?),
+    };
+    let l = &mut learner;
+    let schedule = restore_with_average(
         previous.as_ref(),
+        previous.as_ref().or(average.as_ref()),
         request,
-        &mut learner.vs,
-        &mut [&mut learner.adam],
+        (&mut l.vs, &mut l.ema, &mut l.adam),
     )?;
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }

@@ -159,18 +159,30 @@ pub fn train(
     })?;
 
     let mut learner = build_learner(cfg, dataset, &meta.data, device)?;
-    // Build the EMA from the saved average, then restore the live weights.
-    if let Some(p) = &previous {
-        p.load_into("ema", &mut learner.vs)?;
-        learner.ema = Ema::new(&learner.vs, cfg.ema.clone())?;
-    }
-    let schedule = diffmorl_train::restore(
+    let l = &mut learner;
+    let schedule = restore_with_average(
+        previous.as_ref(),
         previous.as_ref(),
         request,
-        &mut learner.vs,
-        &mut [&mut learner.adam],
+        (&mut l.vs, &mut l.ema, &mut l.adam),
     )?;
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
+}
+
+/// The resume head of a planner's run: the EMA restarts from `average`'s saved average
+/// (when given; it is built from the store's weights), then a resumed run's live weights
+/// and Adam moments are restored from `previous`. Returns the run's schedule.
+pub(crate) fn restore_with_average(
+    previous: Option<&crate::Checkpoint>,
+    average: Option<&crate::Checkpoint>,
+    request: &TrainRequest<'_, PlannerConfig>,
+    (vs, ema, adam): (&mut VarStore, &mut Ema, &mut Adam),
+) -> Result<diffmorl_train::Schedule, PlannerError> {
+    if let Some(a) = average {
+        a.load_into("ema", vs)?;
+        *ema = Ema::new(vs, request.config.ema.clone())?;
+    }
+    Ok(diffmorl_train::restore(previous, request, vs, &mut [adam])?)
 }
 
 /// A new DiffMORL learner for `cfg` on `dataset` (described by `data`): freshly
