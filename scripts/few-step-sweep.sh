@@ -7,7 +7,8 @@
 #
 #   scripts/few-step-sweep.sh TEACHER_RUN OUT
 #
-# PREFS (default 51), SEEDS (default 1), EVALS (default "1 2 4"), DISTILL_STEPS (default 2000).
+# PREFS (default 51), SEEDS (default 1), EVALS (default "1 2 4"), DISTILL_STEPS (default 2000),
+# DATASET (the teacher's training data, where its recorded path does not lead to it).
 # Quality only: the evaluations' wall times depend on what else the machine runs; time the
 # settings with `diffmorl bench eval` on an idle machine.
 set -euo pipefail
@@ -16,6 +17,8 @@ prefs=${PREFS:-51}
 seeds=${SEEDS:-1}
 evals=${EVALS:-1 2 4}
 steps=${DISTILL_STEPS:-2000}
+data=()
+[ -n "${DATASET:-}" ] && data=(--dataset "$DATASET")
 teacher=$1
 out=$2
 mkdir -p "$out"
@@ -36,7 +39,7 @@ for e in $evals; do
   student="$out/student-$e"
   resume=()
   [ -f "$student/checkpoint.safetensors" ] && resume=(--resume)
-  "$bin" distill --run "$teacher" --out "$student" --evals "$e" --steps "$steps" "${resume[@]}" \
+  "$bin" distill --run "$teacher" --out "$student" --evals "$e" --steps "$steps" "${data[@]}" "${resume[@]}" \
     >"$out/distill-$e.log" 2>&1 || { echo "few-step-sweep: distill $e failed:" >&2; tail -3 "$out/distill-$e.log" >&2; exit 1; }
   evaluate "distilled-$e" "$student"
 done
@@ -51,8 +54,10 @@ names = ["teacher", "ddim-4", "ddim-2", "ddim-1", "dpm2m-4", "dpm2m-2"] + sorted
 def load(n):
     return json.load(open(os.path.join(out, "eval", n, "results.json")))
 base = load("teacher")["hv"]["mean"]
-print("| planner | network rows per decision | HV | HV / the run's | Spearman(ω_i, G_i) |")
-print("|---|---|---|---|---|")
+optimal = load("teacher").get("hv_optimal")
+extra = " HV / optimum |" if optimal else ""
+print(f"| planner | network rows per decision | HV | HV / the run's |{extra} Spearman(ω_i, G_i) |")
+print("|---|---|---|---|" + ("---|" if optimal else "") + "---|")
 rows = {"teacher": "8 × 2", "ddim-4": "4 × 2", "ddim-2": "2 × 2", "ddim-1": "1 × 2",
         "dpm2m-4": "4 × 2", "dpm2m-2": "2 × 2"}
 label = {"teacher": "the run's (DDIM 8, w = 1.2)", "ddim-4": "DDIM 4", "ddim-2": "DDIM 2",
@@ -63,5 +68,6 @@ for n in names:
     rho = " / ".join(f"{s['mean']:.3f}" if s else "–" for s in r["spearman"])
     e = n.split("-")[1] if n.startswith("distilled-") else None
     lab = label.get(n, f"distilled, {e} evaluation{'s' if e != '1' else ''}")
-    print(f"| {lab} | {rows.get(n, f'{e} × 1')} | {hv:.4e} | {hv / base:.4f} | {rho} |")
+    opt = f" {hv / optimal:.4f} |" if optimal else ""
+    print(f"| {lab} | {rows.get(n, f'{e} × 1')} | {hv:.4e} | {hv / base:.4f} |{opt} {rho} |")
 PY
