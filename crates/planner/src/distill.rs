@@ -45,7 +45,8 @@ use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::config::Distillation;
 use crate::optim::Adam;
 use crate::train::{
-    batch_tensors, build_inverse_dynamics, build_model, restore_with_average, PlannerNetwork,
+    batch_tensors, build_inverse_dynamics, build_model, descend, restore_with_average,
+    PlannerNetwork,
 };
 use crate::{DiffmorlPlanner, PlannerConfig, PlannerError};
 use diffmorl_train::{start_run, AdamRef, TrainStep, Weights};
@@ -334,11 +335,7 @@ impl TrainStep for DistillStep<'_> {
             loss += ((x0 - target).square() * &self.weights).mean(Kind::Float);
         }
         let loss = loss / n as f64;
-        self.adam.zero_grad();
-        loss.backward();
-        self.adam.step();
-        self.ema.step(step, &self.vs)?;
-        Ok(loss.double_value(&[]))
+        descend(&loss, &mut self.adam, &mut self.ema, &self.vs, step)
     }
 
     fn weights(&self) -> Weights<'_> {

@@ -169,6 +169,22 @@ pub fn train(
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }
 
+/// One optimisation step of a planner's run on `loss`: Adam, then the EMA after step
+/// `step`. Returns the loss to log.
+pub(crate) fn descend(
+    loss: &Tensor,
+    adam: &mut Adam,
+    ema: &mut Ema,
+    vs: &VarStore,
+    step: usize,
+) -> Result<f64, PlannerError> {
+    adam.zero_grad();
+    loss.backward();
+    adam.step();
+    ema.step(step, vs)?;
+    Ok(loss.double_value(&[]))
+}
+
 /// The resume head of a planner's run: the EMA restarts from `average`'s saved average
 /// (when given; it is built from the store's weights), then a resumed run's live weights
 /// and Adam moments are restored from `previous`. Returns the run's schedule.
@@ -271,11 +287,7 @@ impl TrainStep for DiffmorlStep<'_> {
             let drawn = cfg.batch_size.min(batch.size) as i64;
             loss += inverse_dynamics_loss(invdyn, &x, &mask, drawn, self.obs_dim);
         }
-        self.adam.zero_grad();
-        loss.backward();
-        self.adam.step();
-        self.ema.step(step, &self.vs)?;
-        Ok(loss.double_value(&[]))
+        descend(&loss, &mut self.adam, &mut self.ema, &self.vs, step)
     }
 
     fn weights(&self) -> Weights<'_> {
