@@ -192,15 +192,15 @@ impl fmt::Display for EvalReport {
             share(p.condition_s),
             share(p.actions_s),
             share(self.environments_s),
-            share(self.seconds - self.planning_s - self.environments_s)
-                + share(
-                    self.planning_s
-                        - p.network_s
-                        - p.sampler_s
-                        - p.normalise_s
-                        - p.condition_s
-                        - p.actions_s
-                )
+            share(
+                self.seconds
+                    - self.environments_s
+                    - p.network_s
+                    - p.sampler_s
+                    - p.normalise_s
+                    - p.condition_s
+                    - p.actions_s
+            )
         )
     }
 }

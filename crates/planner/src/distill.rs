@@ -133,7 +133,8 @@ pub fn distill(
             distilled.uniform_preferences
         )));
     }
-    let teacher = DiffmorlPlanner::load(teacher_run, device)?;
+    let teacher_checkpoint = crate::checkpoint::load(teacher_run)?;
+    let teacher = DiffmorlPlanner::from_checkpoint(&teacher_checkpoint, device)?;
     let tdata = &teacher.meta().data;
     if tdata.dataset_fingerprint != dataset.fingerprint() {
         return Err(PlannerError::Config(format!(
@@ -152,15 +153,11 @@ pub fn distill(
         })
     })?;
     let mut learner = DistillStep::new(cfg, teacher, dataset, device)?;
-    // A new student starts from the teacher's average.
-    let average = match previous {
-        Some(_) => None,
-        None => Some(crate::checkpoint::load(teacher_run)?),
-    };
     let l = &mut learner;
+    // A new student starts from the teacher's average, a resumed one from its own.
     let schedule = restore_with_average(
         previous.as_ref(),
-        previous.as_ref().or(average.as_ref()),
+        Some(previous.as_ref().unwrap_or(&teacher_checkpoint)),
         request,
         (&mut l.vs, &mut l.ema, &mut l.adam),
     )?;
@@ -308,7 +305,8 @@ impl TrainStep for DistillStep<'_> {
         let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
         let opts = self.teacher.sampling().clone();
         let x_init = noise.normal(&x.size()) * opts.temperature;
-        let mut trajectory: Vec<Tensor> = Vec::with_capacity(self.starts.len() + 1);
+        // x after the initial inpainting and after each of the teacher's steps.
+        let mut trajectory: Vec<Tensor> = Vec::new();
         let plan = self.teacher.diffusion.sample_from(
             self.teacher.unet.as_ref(),
             &cond,

@@ -79,7 +79,14 @@ impl Denoiser for Timed<'_> {
 impl DiffmorlPlanner {
     /// Loads the planner of a run directory (or checkpoint file) onto `device`.
     pub fn load(run: &Path, device: Device) -> Result<Self, PlannerError> {
-        let ckpt = checkpoint::load(run)?;
+        Self::from_checkpoint(&checkpoint::load(run)?, device)
+    }
+
+    /// The planner of a checkpoint already read (its EMA weights) on `device`.
+    pub fn from_checkpoint(
+        ckpt: &checkpoint::Checkpoint,
+        device: Device,
+    ) -> Result<Self, PlannerError> {
         let meta = ckpt.meta.clone();
         let mut vs = VarStore::new(device);
         let (unet, diffusion) = build_model(

@@ -4,27 +4,25 @@
 
 use std::path::Path;
 
-use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
-use diffmorl_data::{collect, CollectConfig, Dataset};
+use diffmorl_core::{PreferenceBounds, SamplerKind};
+use diffmorl_data::Dataset;
 use diffmorl_diffusion::Sampler;
 use diffmorl_planner::distill::{distill, student_config, DistillSettings};
 use diffmorl_planner::{train, DiffmorlPlanner, PlannerConfig};
 use diffmorl_train::TrainRequest;
 use tch::Device;
 
-const ENV: &str = "MO-LQR-2obj";
+mod common;
 
+/// `n` trajectories of MO-LQR, preferences uniform on the simplex.
 fn lqr_data(n: usize, seed: u64) -> Dataset {
-    let sampler =
-        PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
-    let policy = diffmorl_envs::behaviour_policy(ENV, 0.1).unwrap();
-    collect(
-        &CollectConfig::new(ENV, n, seed, sampler),
-        policy.as_ref(),
-        None,
-        &|_| {},
+    common::lqr_data(
+        n,
+        0.1,
+        seed,
+        SamplerKind::Uniform,
+        PreferenceBounds::simplex(2),
     )
-    .unwrap()
 }
 
 /// A small teacher, trained briefly: its plans are some fixed function of (s, ω), which
@@ -171,36 +169,27 @@ fn distillation_resumes_bit_for_bit_and_refuses_what_it_cannot_do() {
         "a resumed distillation differs from the straight one"
     );
 
+    // The error of a distillation that must be refused.
+    let refused = |cfg: &PlannerConfig, data: &Dataset, name: &str| {
+        distill(
+            &teacher_dir,
+            &TrainRequest::new(cfg, data, &dir.path().join(name)).named("d"),
+            &mut |_| {},
+        )
+        .expect_err(name)
+        .to_string()
+    };
     // 3 evaluations: DDIM's steps for 3 are not among the teacher's 8.
     let three = student_config(&tcfg, &teacher_dir, 100, &settings(3, 5));
-    let err = distill(
-        &teacher_dir,
-        &TrainRequest::new(&three, &data, &dir.path().join("three")).named("d"),
-        &mut |_| {},
-    )
-    .expect_err("3 evaluations refused")
-    .to_string();
+    let err = refused(&three, &data, "three");
     assert!(err.contains("not among the teacher's"), "{err}");
 
     // Another dataset than the teacher's.
-    let other = lqr_data(20, 3);
     let one = student_config(&tcfg, &teacher_dir, 100, &settings(1, 5));
-    let err = distill(
-        &teacher_dir,
-        &TrainRequest::new(&one, &other, &dir.path().join("other")).named("d"),
-        &mut |_| {},
-    )
-    .expect_err("another dataset refused")
-    .to_string();
+    let err = refused(&one, &lqr_data(20, 3), "other");
     assert!(err.contains("not the one"), "{err}");
 
     // A configuration that names no teacher.
-    let err = distill(
-        &teacher_dir,
-        &TrainRequest::new(&tcfg, &data, &dir.path().join("plain")).named("d"),
-        &mut |_| {},
-    )
-    .expect_err("a plain configuration refused")
-    .to_string();
+    let err = refused(&tcfg, &data, "plain");
     assert!(err.contains("distilled"), "{err}");
 }

@@ -3,33 +3,15 @@
 
 use std::path::Path;
 
-use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
+use diffmorl_core::{PreferenceBounds, PreferenceGrid, SamplerKind};
 use diffmorl_data::mixup::Augmentation;
-use diffmorl_data::{collect, CollectConfig, Dataset};
 use diffmorl_eval::{known_front, run_episodes};
 use diffmorl_planner::{train, ActionSource, DiffmorlPlanner, PlannerConfig};
 use diffmorl_train::TrainRequest;
 use tch::Device;
 
-const ENV: &str = "MO-LQR-2obj";
-
-fn lqr_data(
-    n: usize,
-    noise: f64,
-    seed: u64,
-    kind: SamplerKind,
-    bounds: PreferenceBounds,
-) -> Dataset {
-    let sampler = PreferenceSampler::new(kind, bounds).unwrap();
-    let policy = diffmorl_envs::behaviour_policy(ENV, noise).unwrap();
-    collect(
-        &CollectConfig::new(ENV, n, seed, sampler),
-        policy.as_ref(),
-        None,
-        &|_| {},
-    )
-    .unwrap()
-}
+mod common;
+use common::{lqr_data, ENV};
 
 fn small_config(steps: usize) -> PlannerConfig {
     PlannerConfig {
