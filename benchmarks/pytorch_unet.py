@@ -229,6 +229,44 @@ def time_ms(f, warmup, reps, device):
     return ts[len(ts) // 2], ts[0]
 
 
+def train_phases(cfg, device, train_batch=256, warmup=1, reps=2):
+    """The full training step of ``bench`` below (384 rows, Adam, EMA) with the time of each
+    phase, as ``diffmorl bench train`` prints them: forward (the loss), backward (zeroing the
+    gradients and back-propagation), Adam, EMA; means in ms over ``reps`` steps after
+    ``warmup``. No data pipeline: the batch is drawn once."""
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+    net = TemporalUnet(cfg).to(device)
+    opt = torch.optim.Adam(net.parameters(), lr=2e-4)
+    ema = [p.detach().clone() for p in net.parameters()]
+    big = random_inputs(cfg, train_batch + train_batch // 2, device)
+    target = torch.randn_like(big[0])
+    phases = dict(forward=0.0, backward=0.0, adam=0.0, ema=0.0)
+    steps = []
+    for i in range(warmup + max(reps, 1)):
+        laps = []
+        sync(); t0 = time.perf_counter()
+        loss = F.mse_loss(net(*big), target)
+        sync(); laps.append(time.perf_counter())
+        opt.zero_grad()
+        loss.backward()
+        sync(); laps.append(time.perf_counter())
+        opt.step()
+        sync(); laps.append(time.perf_counter())
+        with torch.no_grad():
+            torch._foreach_lerp_(ema, [p.detach() for p in net.parameters()], 1.0 - 0.995)
+        sync(); laps.append(time.perf_counter())
+        if i >= warmup:
+            steps.append((laps[-1] - t0) * 1e3)
+            for name, a, b in zip(phases, [t0] + laps, laps):
+                phases[name] += (b - a) * 1e3 / max(reps, 1)
+    steps.sort()
+    return dict(impl="pytorch", dim=cfg["dim"], mults=cfg["dim_mults"], horizon=cfg["horizon"],
+                params=sum(p.numel() for p in net.parameters()), rows=train_batch + train_batch // 2,
+                full_train_step_ms=round(steps[len(steps) // 2], 1), steps=len(steps),
+                phases_ms={k: round(v, 1) for k, v in phases.items()},
+                threads=torch.get_num_threads(), torch=torch.__version__)
+
+
 def bench(cfg, device, forward_batch=1002, train_batch=256, warmup=2, reps=5):
     net = TemporalUnet(cfg).to(device)
     params = sum(p.numel() for p in net.parameters())
@@ -376,6 +414,8 @@ def main():
                     help="aten: F.mish (as Decision Diffuser); formula: x*(n/(n+2)), n=e^x(e^x+2), "
                          "the formula diffmorl's fused inference Mish uses, as eager PyTorch ops")
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--phases", action="store_true",
+                    help="time only the full training step, phase by phase (--reps steps after one warm-up)")
     ap.add_argument("--check", metavar="FILE.safetensors", help="compare with a Rust export instead of timing")
     ap.add_argument("--trim-padding", action="store_true",
                     help="drop the kernel taps that only meet padding, as diffmorl's same_conv1d does")
@@ -396,7 +436,10 @@ def main():
     if args.only != "small":
         configs.append(config(128, (1, 4, 8), horizon=args.horizon))
     for cfg in configs:
-        print(json.dumps(bench(cfg, device, reps=args.reps)), flush=True)
+        if args.phases:
+            print(json.dumps(train_phases(cfg, device, reps=args.reps)), flush=True)
+        else:
+            print(json.dumps(bench(cfg, device, reps=args.reps)), flush=True)
 
 
 if __name__ == "__main__":

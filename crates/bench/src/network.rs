@@ -9,7 +9,7 @@ use diffmorl_data::TrainingData;
 use diffmorl_diffusion::{NoiseRng, SampleOptions};
 use diffmorl_nets::Condition;
 use diffmorl_planner::train::build_model;
-use diffmorl_planner::{parse_device, PlannerConfig};
+use diffmorl_planner::{parse_device, PlannerConfig, TrainProfile};
 use diffmorl_train::TrainStep;
 use serde::Serialize;
 use tch::{nn::VarStore, Kind, Tensor};
@@ -69,6 +69,8 @@ pub struct NetworkReport {
     pub seconds: f64,
     /// The device name as given.
     pub device: String,
+    /// Where the timed training steps spent their time (train step only).
+    pub profile: Option<TrainProfile>,
 }
 
 fn setup(opts: &NetworkOptions) -> Result<(tch::Device, PlannerConfig, usize), BenchError> {
@@ -101,6 +103,8 @@ pub fn train_step(opts: &NetworkOptions) -> Result<NetworkReport, BenchError> {
         learner.step(10_000 + step)?;
         if step > 0 {
             times.push(t0.elapsed().as_secs_f64());
+        } else {
+            learner.reset_profile();
         }
     }
     Ok(NetworkReport {
@@ -112,6 +116,7 @@ pub fn train_step(opts: &NetworkOptions) -> Result<NetworkReport, BenchError> {
         sampler: None,
         seconds: median(times),
         device: opts.device.clone(),
+        profile: Some(learner.profile()),
     })
 }
 
@@ -166,6 +171,7 @@ pub fn planner(opts: &NetworkOptions) -> Result<NetworkReport, BenchError> {
         sampler: Some(format!("{:?}", cfg.sampler)),
         seconds: median(times),
         device: opts.device.clone(),
+        profile: None,
     })
 }
 
@@ -185,7 +191,27 @@ impl fmt::Display for NetworkReport {
                 t * 1e3,
                 1.0 / t,
                 self.device
-            ),
+            )
+            .and_then(|()| match &self.profile {
+                Some(p) if p.steps > 0 => {
+                    let total = p.batch_s + p.forward_s + p.backward_s + p.adam_s + p.ema_s;
+                    let phase = |x: f64| (1e3 * x / p.steps as f64, 100.0 * x / total);
+                    let (b, fw, bw, ad, em) = (
+                        phase(p.batch_s),
+                        phase(p.forward_s),
+                        phase(p.backward_s),
+                        phase(p.adam_s),
+                        phase(p.ema_s),
+                    );
+                    write!(
+                        f,
+                        "\nphases (mean of {} steps): batch {:.1} ms ({:.1} %), forward {:.1} ms ({:.1} %), \
+                         backward {:.1} ms ({:.1} %), Adam {:.1} ms ({:.1} %), EMA {:.1} ms ({:.1} %)",
+                        p.steps, b.0, b.1, fw.0, fw.1, bw.0, bw.1, ad.0, ad.1, em.0, em.1
+                    )
+                }
+                _ => Ok(()),
+            }),
             Some(sampler) => write!(
                 f,
                 "planner | size {} ({} params) | {} preferences (batch {} with guidance) × horizon {} × {sampler} | {:.1} ms/plan | {:.0} decisions/s | device {}",

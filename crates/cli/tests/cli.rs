@@ -631,6 +631,12 @@ fn bench_planner_and_train_take_the_horizon() {
             "4",
         ]);
         assert!(line.contains("horizon 4"), "{what}: {line}");
+        // The training step is timed phase by phase (BENCHMARKS.md compares them with PyTorch's).
+        assert_eq!(
+            line.contains("phases (mean of 1 steps): batch"),
+            what == "train",
+            "{what}: {line}"
+        );
     }
     // A horizon the U-Net cannot halve twice is refused with the reason, not a libtorch panic.
     fails(

@@ -39,6 +39,7 @@ use diffmorl_diffusion::{
     Ema, GaussianDiffusion, NoiseRng, SampleOptions, Sampler, StepCoefficients,
 };
 use diffmorl_nets::Condition;
+use std::time::Instant;
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
@@ -46,7 +47,7 @@ use crate::config::Distillation;
 use crate::optim::Adam;
 use crate::train::{
     batch_tensors, build_inverse_dynamics, build_model, descend, restore_with_average,
-    PlannerNetwork,
+    PlannerNetwork, TrainProfile,
 };
 use crate::{DiffmorlPlanner, PlannerConfig, PlannerError};
 use diffmorl_train::{start_run, AdamRef, TrainStep, Weights};
@@ -187,6 +188,8 @@ struct DistillStep<'a> {
     ema: Ema,
     stream: SeedStream,
     device: Device,
+    /// Where the steps spent their time (the batch phase is the teacher's sampling).
+    profile: TrainProfile,
 }
 
 impl<'a> DistillStep<'a> {
@@ -271,6 +274,7 @@ impl<'a> DistillStep<'a> {
             ema,
             stream: SeedStream::new(cfg.seed, "distill"),
             device,
+            profile: TrainProfile::default(),
         })
     }
 }
@@ -280,6 +284,7 @@ impl TrainStep for DistillStep<'_> {
 
     fn step(&mut self, step: usize) -> Result<f64, PlannerError> {
         let (cfg, k) = (self.cfg, self.n_objectives);
+        let mut clock = Instant::now();
         let mut rng = self.stream.rng(step as u64);
         let batch = self.sampler.sample(cfg.batch_size, &mut rng);
         let b = batch.size;
@@ -316,6 +321,7 @@ impl TrainStep for DistillStep<'_> {
             &mut noise,
             Some(&mut |x: &Tensor| trajectory.push(x.copy())),
         )?;
+        self.profile.batch_s += TrainProfile::lap(&mut clock);
 
         let mut loss = Tensor::zeros([], (Kind::Float, self.device));
         let n = self.coefficients.len();
@@ -333,7 +339,13 @@ impl TrainStep for DistillStep<'_> {
             loss += ((x0 - target).square() * &self.weights).mean(Kind::Float);
         }
         let loss = loss / n as f64;
-        descend(&loss, &mut self.adam, &mut self.ema, &self.vs, step)
+        self.profile.forward_s += TrainProfile::lap(&mut clock);
+        descend(
+            &loss,
+            (&mut self.adam, &mut self.ema, &self.vs),
+            step,
+            (&mut self.profile, &mut clock),
+        )
     }
 
     fn weights(&self) -> Weights<'_> {

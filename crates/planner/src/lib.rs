@@ -24,7 +24,7 @@ pub mod train;
 pub use checkpoint::{Checkpoint, PlannerMeta};
 pub use config::{ActionSource, Distillation, Network, PlannerConfig};
 pub use plan::{DiffmorlPlanner, PlanProfile};
-pub use train::{train, TrainOutcome, TrainProgress};
+pub use train::{train, TrainOutcome, TrainProfile, TrainProgress};
 
 /// Errors of training and planning.
 #[derive(Debug, thiserror::Error)]

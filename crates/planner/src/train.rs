@@ -22,6 +22,8 @@ use crate::config::{ActionSource, Network};
 use crate::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
 use diffmorl_train::{start_run, AdamRef, TrainRequest, TrainStep, Weights};
+use serde::Serialize;
+use std::time::Instant;
 
 pub use diffmorl_train::checkpoint::{LossLog, TrainOutcome, TrainProgress};
 
@@ -169,19 +171,53 @@ pub fn train(
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }
 
+/// Where a learner's steps spent their wall time, summed over the steps since it was built.
+/// The phases are timed on the host: on the CPU they are the work itself, on CUDA the
+/// kernels run asynchronously and only the sum is meaningful.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct TrainProfile {
+    /// Steps timed.
+    pub steps: usize,
+    /// The batch: drawing the fragments (or the distillation's teacher trajectories), mixup
+    /// and the batch tensors.
+    pub batch_s: f64,
+    /// The loss: condition dropout, noising and the network's forward pass.
+    pub forward_s: f64,
+    /// Zeroing the gradients and back-propagation.
+    pub backward_s: f64,
+    /// Adam's update.
+    pub adam_s: f64,
+    /// The EMA's update.
+    pub ema_s: f64,
+}
+
+impl TrainProfile {
+    /// Seconds since `start`, and restarts it.
+    pub(crate) fn lap(start: &mut Instant) -> f64 {
+        let now = Instant::now();
+        let s = now.duration_since(*start).as_secs_f64();
+        *start = now;
+        s
+    }
+}
+
 /// One optimisation step of a planner's run on `loss`: Adam, then the EMA after step
-/// `step`. Returns the loss to log.
+/// `step`. Returns the loss to log. `clock` started when the loss was complete; the phases'
+/// times go into `profile`, which counts the step.
 pub(crate) fn descend(
     loss: &Tensor,
-    adam: &mut Adam,
-    ema: &mut Ema,
-    vs: &VarStore,
+    (adam, ema, vs): (&mut Adam, &mut Ema, &VarStore),
     step: usize,
+    (profile, clock): (&mut TrainProfile, &mut Instant),
 ) -> Result<f64, PlannerError> {
     adam.zero_grad();
     loss.backward();
+    profile.backward_s += TrainProfile::lap(clock);
     adam.step();
+    profile.adam_s += TrainProfile::lap(clock);
     ema.step(step, vs)?;
+    profile.ema_s += TrainProfile::lap(clock);
+    profile.steps += 1;
     Ok(loss.double_value(&[]))
 }
 
@@ -210,7 +246,7 @@ pub fn learner<'a>(
     dataset: &Dataset,
     data: &TrainingData,
     device: Device,
-) -> Result<impl TrainStep<Error = PlannerError> + 'a, PlannerError> {
+) -> Result<DiffmorlStep<'a>, PlannerError> {
     build_learner(cfg, dataset, data, device)
 }
 
@@ -246,12 +282,14 @@ fn build_learner<'a>(
         ema,
         batch_stream: SeedStream::new(cfg.seed, "batch"),
         device,
+        profile: TrainProfile::default(),
     })
 }
 
 /// DiffMORL's optimisation step (Alg. 1): a batch and its mixup, classifier-free return
-/// dropout, the denoising loss, Adam, then the EMA.
-struct DiffmorlStep<'a> {
+/// dropout, the denoising loss, Adam, then the EMA. Built by [`learner`]; run by
+/// [`TrainStep::step`].
+pub struct DiffmorlStep<'a> {
     cfg: &'a PlannerConfig,
     sampler: FragmentSampler,
     unet: PlannerNetwork,
@@ -263,6 +301,20 @@ struct DiffmorlStep<'a> {
     ema: Ema,
     batch_stream: SeedStream,
     device: Device,
+    profile: TrainProfile,
+}
+
+impl DiffmorlStep<'_> {
+    /// Where the steps since the learner was built (or since [`Self::reset_profile`])
+    /// spent their time.
+    pub fn profile(&self) -> TrainProfile {
+        self.profile
+    }
+
+    /// Starts the profile again, e.g. after warm-up steps.
+    pub fn reset_profile(&mut self) {
+        self.profile = TrainProfile::default();
+    }
 }
 
 impl TrainStep for DiffmorlStep<'_> {
@@ -270,6 +322,7 @@ impl TrainStep for DiffmorlStep<'_> {
 
     fn step(&mut self, step: usize) -> Result<f64, PlannerError> {
         let cfg = self.cfg;
+        let mut clock = Instant::now();
         let mut rng = self.batch_stream.rng(step as u64);
         let batch = cfg.augmentation.apply(
             self.sampler.sample(cfg.batch_size, &mut rng),
@@ -277,6 +330,7 @@ impl TrainStep for DiffmorlStep<'_> {
             &mut rng,
         );
         let (x, mask, cond) = batch_tensors(&batch, self.device);
+        self.profile.batch_s += TrainProfile::lap(&mut clock);
         let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
         let cond = self.diffusion.drop_return_condition(&cond, &mut noise);
         let mut loss = self
@@ -287,7 +341,13 @@ impl TrainStep for DiffmorlStep<'_> {
             let drawn = cfg.batch_size.min(batch.size) as i64;
             loss += inverse_dynamics_loss(invdyn, &x, &mask, drawn, self.obs_dim);
         }
-        descend(&loss, &mut self.adam, &mut self.ema, &self.vs, step)
+        self.profile.forward_s += TrainProfile::lap(&mut clock);
+        descend(
+            &loss,
+            (&mut self.adam, &mut self.ema, &self.vs),
+            step,
+            (&mut self.profile, &mut clock),
+        )
     }
 
     fn weights(&self) -> Weights<'_> {

@@ -336,3 +336,43 @@ fn dit_planner_resumes_bit_for_bit_and_replays_one_trajectory() {
         returns[0]
     );
 }
+
+#[test]
+fn the_learner_profile_times_every_phase_of_its_steps() {
+    use diffmorl_train::TrainStep;
+    one_thread();
+    let data = lqr_data(
+        10,
+        0.1,
+        3,
+        SamplerKind::Uniform,
+        PreferenceBounds::simplex(2),
+    );
+    let mut cfg = small_config(5);
+    cfg.dim = 8;
+    cfg.ema.start_step = 0;
+    cfg.ema.update_every = 1;
+    let described = diffmorl_data::TrainingData::describe(&data, "lqr", cfg.state_scaling).unwrap();
+    let mut learner =
+        diffmorl_planner::train::learner(&cfg, &data, &described, Device::Cpu).unwrap();
+    learner.step(0).unwrap();
+    assert_eq!(learner.profile().steps, 1);
+    learner.reset_profile();
+    assert_eq!(learner.profile(), diffmorl_planner::TrainProfile::default());
+    let start = std::time::Instant::now();
+    for step in 1..=3 {
+        learner.step(step).unwrap();
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let p = learner.profile();
+    assert_eq!(p.steps, 3);
+    let phases = [p.batch_s, p.forward_s, p.backward_s, p.adam_s, p.ema_s];
+    assert!(phases.iter().all(|&s| s > 0.0), "{p:?}");
+    // The phases are consecutive laps of one clock inside each step: their sum is the steps'
+    // time up to the loss's read-back, never more than the wall time around them.
+    let sum: f64 = phases.iter().sum();
+    assert!(
+        sum <= wall && sum > 0.5 * wall,
+        "phases {sum} s, wall {wall} s: {p:?}"
+    );
+}
