@@ -39,7 +39,6 @@ use diffmorl_diffusion::{
     Ema, GaussianDiffusion, NoiseRng, SampleOptions, Sampler, StepCoefficients,
 };
 use diffmorl_nets::Condition;
-use std::time::Instant;
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
@@ -47,7 +46,7 @@ use crate::config::Distillation;
 use crate::optim::Adam;
 use crate::train::{
     batch_tensors, build_inverse_dynamics, build_model, descend, restore_with_average,
-    PlannerNetwork, TrainProfile,
+    PlannerNetwork,
 };
 use crate::{DiffmorlPlanner, PlannerConfig, PlannerError};
 use diffmorl_train::{start_run, AdamRef, TrainStep, Weights};
@@ -188,8 +187,6 @@ struct DistillStep<'a> {
     ema: Ema,
     stream: SeedStream,
     device: Device,
-    /// Where the steps spent their time (the batch phase is the teacher's sampling).
-    profile: TrainProfile,
 }
 
 impl<'a> DistillStep<'a> {
@@ -274,7 +271,6 @@ impl<'a> DistillStep<'a> {
             ema,
             stream: SeedStream::new(cfg.seed, "distill"),
             device,
-            profile: TrainProfile::default(),
         })
     }
 }
@@ -284,7 +280,6 @@ impl TrainStep for DistillStep<'_> {
 
     fn step(&mut self, step: usize) -> Result<f64, PlannerError> {
         let (cfg, k) = (self.cfg, self.n_objectives);
-        let mut clock = Instant::now();
         let mut rng = self.stream.rng(step as u64);
         let batch = self.sampler.sample(cfg.batch_size, &mut rng);
         let b = batch.size;
@@ -321,7 +316,6 @@ impl TrainStep for DistillStep<'_> {
             &mut noise,
             Some(&mut |x: &Tensor| trajectory.push(x.copy())),
         )?;
-        self.profile.batch_s += TrainProfile::lap(&mut clock);
 
         let mut loss = Tensor::zeros([], (Kind::Float, self.device));
         let n = self.coefficients.len();
@@ -339,13 +333,7 @@ impl TrainStep for DistillStep<'_> {
             loss += ((x0 - target).square() * &self.weights).mean(Kind::Float);
         }
         let loss = loss / n as f64;
-        self.profile.forward_s += TrainProfile::lap(&mut clock);
-        descend(
-            &loss,
-            (&mut self.adam, &mut self.ema, &self.vs),
-            step,
-            (&mut self.profile, &mut clock),
-        )
+        descend(&loss, (&mut self.adam, &mut self.ema, &self.vs), step, None)
     }
 
     fn weights(&self) -> Weights<'_> {

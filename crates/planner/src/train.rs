@@ -178,8 +178,7 @@ pub fn train(
 pub struct TrainProfile {
     /// Steps timed.
     pub steps: usize,
-    /// The batch: drawing the fragments (or the distillation's teacher trajectories), mixup
-    /// and the batch tensors.
+    /// The batch: drawing the fragments, mixup and the batch tensors.
     pub batch_s: f64,
     /// The loss: condition dropout, noising and the network's forward pass.
     pub forward_s: f64,
@@ -193,7 +192,7 @@ pub struct TrainProfile {
 
 impl TrainProfile {
     /// Seconds since `start`, and restarts it.
-    pub(crate) fn lap(start: &mut Instant) -> f64 {
+    fn lap(start: &mut Instant) -> f64 {
         let now = Instant::now();
         let s = now.duration_since(*start).as_secs_f64();
         *start = now;
@@ -202,22 +201,29 @@ impl TrainProfile {
 }
 
 /// One optimisation step of a planner's run on `loss`: Adam, then the EMA after step
-/// `step`. Returns the loss to log. `clock` started when the loss was complete; the phases'
-/// times go into `profile`, which counts the step.
+/// `step`. Returns the loss to log. Given a profile and a clock started when the loss was
+/// complete, the phases' times go into the profile, which counts the step.
 pub(crate) fn descend(
     loss: &Tensor,
     (adam, ema, vs): (&mut Adam, &mut Ema, &VarStore),
     step: usize,
-    (profile, clock): (&mut TrainProfile, &mut Instant),
+    mut profile: Option<(&mut TrainProfile, &mut Instant)>,
 ) -> Result<f64, PlannerError> {
+    let mut lap = |phase: fn(&mut TrainProfile) -> &mut f64| {
+        if let Some((p, clock)) = profile.as_mut() {
+            *phase(p) += TrainProfile::lap(clock);
+        }
+    };
     adam.zero_grad();
     loss.backward();
-    profile.backward_s += TrainProfile::lap(clock);
+    lap(|p| &mut p.backward_s);
     adam.step();
-    profile.adam_s += TrainProfile::lap(clock);
+    lap(|p| &mut p.adam_s);
     ema.step(step, vs)?;
-    profile.ema_s += TrainProfile::lap(clock);
-    profile.steps += 1;
+    lap(|p| &mut p.ema_s);
+    if let Some((p, _)) = profile {
+        p.steps += 1;
+    }
     Ok(loss.double_value(&[]))
 }
 
@@ -346,7 +352,7 @@ impl TrainStep for DiffmorlStep<'_> {
             &loss,
             (&mut self.adam, &mut self.ema, &self.vs),
             step,
-            (&mut self.profile, &mut clock),
+            Some((&mut self.profile, &mut clock)),
         )
     }
 
