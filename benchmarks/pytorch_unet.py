@@ -229,35 +229,51 @@ def time_ms(f, warmup, reps, device):
     return ts[len(ts) // 2], ts[0]
 
 
+def full_training_step(net, opt, cfg, device, train_batch=256):
+    """The full training step of `diffmorl bench train`: batch 256 + 128 mixup rows, a quarter
+    of the return conditions dropped, Adam and an EMA of the weights (no data pipeline: the
+    batch is drawn once). The step calls ``lap(phase)`` after each phase."""
+    big = random_inputs(cfg, train_batch + train_batch // 2, device)
+    target = torch.randn_like(big[0])
+    ema = [p.detach().clone() for p in net.parameters()]
+
+    def step(lap=lambda phase: None):
+        loss = F.mse_loss(net(*big), target)
+        lap("forward")
+        opt.zero_grad()
+        loss.backward()
+        lap("backward")
+        opt.step()
+        lap("adam")
+        with torch.no_grad():
+            torch._foreach_lerp_(ema, [p.detach() for p in net.parameters()], 1.0 - 0.995)
+        lap("ema")
+
+    return step
+
+
 def train_phases(cfg, device, train_batch=256, warmup=1, reps=2):
-    """The full training step of ``bench`` below (384 rows, Adam, EMA) with the time of each
-    phase, as ``diffmorl bench train`` prints them: forward (the loss), backward (zeroing the
-    gradients and back-propagation), Adam, EMA; means in ms over ``reps`` steps after
-    ``warmup``. No data pipeline: the batch is drawn once."""
+    """``full_training_step`` with the time of each phase, as ``diffmorl bench train`` prints
+    them: forward (the loss), backward (zeroing the gradients and back-propagation), Adam, EMA;
+    means in ms over ``reps`` steps after ``warmup``."""
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     net = TemporalUnet(cfg).to(device)
     opt = torch.optim.Adam(net.parameters(), lr=2e-4)
-    ema = [p.detach().clone() for p in net.parameters()]
-    big = random_inputs(cfg, train_batch + train_batch // 2, device)
-    target = torch.randn_like(big[0])
+    step = full_training_step(net, opt, cfg, device, train_batch)
     phases = dict(forward=0.0, backward=0.0, adam=0.0, ema=0.0)
     steps = []
     for i in range(warmup + max(reps, 1)):
-        laps = []
+        laps = {}
+
+        def lap(phase):
+            sync()
+            laps[phase] = time.perf_counter()
+
         sync(); t0 = time.perf_counter()
-        loss = F.mse_loss(net(*big), target)
-        sync(); laps.append(time.perf_counter())
-        opt.zero_grad()
-        loss.backward()
-        sync(); laps.append(time.perf_counter())
-        opt.step()
-        sync(); laps.append(time.perf_counter())
-        with torch.no_grad():
-            torch._foreach_lerp_(ema, [p.detach() for p in net.parameters()], 1.0 - 0.995)
-        sync(); laps.append(time.perf_counter())
+        step(lap)
         if i >= warmup:
-            steps.append((laps[-1] - t0) * 1e3)
-            for name, a, b in zip(phases, [t0] + laps, laps):
+            steps.append((laps["ema"] - t0) * 1e3)
+            for name, a, b in zip(phases, [t0] + list(laps.values()), laps.values()):
                 phases[name] += (b - a) * 1e3 / max(reps, 1)
     steps.sort()
     return dict(impl="pytorch", dim=cfg["dim"], mults=cfg["dim_mults"], horizon=cfg["horizon"],
@@ -285,20 +301,7 @@ def bench(cfg, device, forward_batch=1002, train_batch=256, warmup=2, reps=5):
 
     train_ms, train_min = time_ms(step, warmup, reps, device)
 
-    # The full training step of `diffmorl bench train`: batch 256 + 128 mixup rows, a quarter
-    # of the return conditions dropped, Adam and an EMA of the weights (no data pipeline).
-    big = random_inputs(cfg, train_batch + train_batch // 2, device)
-    big_target = torch.randn_like(big[0])
-    ema = [p.detach().clone() for p in net.parameters()]
-
-    def full_step():
-        loss = F.mse_loss(net(*big), big_target)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        with torch.no_grad():
-            torch._foreach_lerp_(ema, [p.detach() for p in net.parameters()], 1.0 - 0.995)
-
+    full_step = full_training_step(net, opt, cfg, device, train_batch)
     full_ms, full_min = time_ms(full_step, warmup, reps, device)
 
     # One plan for 501 preferences (`diffmorl bench planner`).

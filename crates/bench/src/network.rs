@@ -194,21 +194,19 @@ impl fmt::Display for NetworkReport {
             )
             .and_then(|()| match &self.profile {
                 Some(p) if p.steps > 0 => {
-                    let total = p.batch_s + p.forward_s + p.backward_s + p.adam_s + p.ema_s;
-                    let phase = |x: f64| (1e3 * x / p.steps as f64, 100.0 * x / total);
-                    let (b, fw, bw, ad, em) = (
-                        phase(p.batch_s),
-                        phase(p.forward_s),
-                        phase(p.backward_s),
-                        phase(p.adam_s),
-                        phase(p.ema_s),
-                    );
-                    write!(
-                        f,
-                        "\nphases (mean of {} steps): batch {:.1} ms ({:.1} %), forward {:.1} ms ({:.1} %), \
-                         backward {:.1} ms ({:.1} %), Adam {:.1} ms ({:.1} %), EMA {:.1} ms ({:.1} %)",
-                        p.steps, b.0, b.1, fw.0, fw.1, bw.0, bw.1, ad.0, ad.1, em.0, em.1
-                    )
+                    let phases = p.phases();
+                    let total: f64 = phases.iter().map(|(_, s)| s).sum();
+                    write!(f, "\nphases (mean of {} steps):", p.steps)?;
+                    for (i, (name, s)) in phases.iter().enumerate() {
+                        write!(
+                            f,
+                            "{} {name} {:.1} ms ({:.1} %)",
+                            if i == 0 { "" } else { "," },
+                            1e3 * s / p.steps as f64,
+                            100.0 * s / total
+                        )?;
+                    }
+                    Ok(())
                 }
                 _ => Ok(()),
             }),

@@ -191,13 +191,24 @@ pub struct TrainProfile {
 }
 
 impl TrainProfile {
-    /// Seconds since `start`, and restarts it.
-    fn lap(start: &mut Instant) -> f64 {
-        let now = Instant::now();
-        let s = now.duration_since(*start).as_secs_f64();
-        *start = now;
-        s
+    /// The phases by name, in the order a step runs them, with their seconds.
+    pub fn phases(&self) -> [(&'static str, f64); 5] {
+        [
+            ("batch", self.batch_s),
+            ("forward", self.forward_s),
+            ("backward", self.backward_s),
+            ("Adam", self.adam_s),
+            ("EMA", self.ema_s),
+        ]
     }
+}
+
+/// Seconds since `clock`, which restarts.
+fn lap(clock: &mut Instant) -> f64 {
+    let now = Instant::now();
+    let s = now.duration_since(*clock).as_secs_f64();
+    *clock = now;
+    s
 }
 
 /// One optimisation step of a planner's run on `loss`: Adam, then the EMA after step
@@ -209,18 +220,18 @@ pub(crate) fn descend(
     step: usize,
     mut profile: Option<(&mut TrainProfile, &mut Instant)>,
 ) -> Result<f64, PlannerError> {
-    let mut lap = |phase: fn(&mut TrainProfile) -> &mut f64| {
+    let mut record = |phase: fn(&mut TrainProfile) -> &mut f64| {
         if let Some((p, clock)) = profile.as_mut() {
-            *phase(p) += TrainProfile::lap(clock);
+            *phase(p) += lap(clock);
         }
     };
     adam.zero_grad();
     loss.backward();
-    lap(|p| &mut p.backward_s);
+    record(|p| &mut p.backward_s);
     adam.step();
-    lap(|p| &mut p.adam_s);
+    record(|p| &mut p.adam_s);
     ema.step(step, vs)?;
-    lap(|p| &mut p.ema_s);
+    record(|p| &mut p.ema_s);
     if let Some((p, _)) = profile {
         p.steps += 1;
     }
@@ -336,7 +347,7 @@ impl TrainStep for DiffmorlStep<'_> {
             &mut rng,
         );
         let (x, mask, cond) = batch_tensors(&batch, self.device);
-        self.profile.batch_s += TrainProfile::lap(&mut clock);
+        self.profile.batch_s += lap(&mut clock);
         let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
         let cond = self.diffusion.drop_return_condition(&cond, &mut noise);
         let mut loss = self
@@ -347,7 +358,7 @@ impl TrainStep for DiffmorlStep<'_> {
             let drawn = cfg.batch_size.min(batch.size) as i64;
             loss += inverse_dynamics_loss(invdyn, &x, &mask, drawn, self.obs_dim);
         }
-        self.profile.forward_s += TrainProfile::lap(&mut clock);
+        self.profile.forward_s += lap(&mut clock);
         descend(
             &loss,
             (&mut self.adam, &mut self.ema, &self.vs),
