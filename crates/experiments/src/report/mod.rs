@@ -5,12 +5,17 @@
 //! dataset) and columns (algorithm labels) and summarises each metric over the training
 //! seeds as mean ± standard error, marking the best entry of each row and counting the
 //! marks per column ("Best Count", as the paper's tables do). [`write_report`] writes the
-//! tables as Markdown and CSV and one Pareto-front figure per (dataset, algorithm).
+//! tables as Markdown and CSV, one Pareto-front figure per (dataset, algorithm), and,
+//! where datasets differ only in the radius of their lacking region, the metrics against
+//! that radius (the paper's Fig. 4).
 //!
-//! The tables themselves are in [`table`] (re-exported here).
+//! The tables themselves are in [`table`], the radius sweeps in [`sweep`] (both
+//! re-exported here).
 
+mod sweep;
 mod table;
 
+pub use sweep::{radius_sweeps, RadiusSweep, SWEEP_METRICS};
 pub use table::{build_tables, Metric, Row, Table};
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -18,7 +23,7 @@ use std::path::{Path, PathBuf};
 
 use diffmorl_core::OverwritePolicy;
 use diffmorl_eval::EvalReport;
-use diffmorl_plot::{EvaluatedPoint, ParetoPlot, PlotOptions};
+use diffmorl_plot::{EvaluatedPoint, LinePlot, ParetoPlot, PlotOptions};
 
 use crate::experiment::{slug, CellRecord};
 use crate::ExperimentError;
@@ -114,14 +119,16 @@ pub struct WrittenReport {
     pub markdown: PathBuf,
     /// `tables.csv`.
     pub csv: PathBuf,
-    /// The figures' PNG files: the every-method figures first, then one per dataset and method.
+    /// The figures' PNG files: the every-method figures first, then the radius sweeps,
+    /// then one per dataset and method.
     pub figures: Vec<PathBuf>,
 }
 
 /// Writes `tables.md`, `tables.csv`, `figures/<dataset>__<label>.{png,svg}` (the cell of
 /// median HV among the seeds) and `figures/<dataset>__all-methods.{png,svg}` (those cells
-/// of every method on one figure) into `out`. Refuses to replace files unless
-/// `force`.
+/// of every method on one figure) and, for every [`RadiusSweep`],
+/// `figures/<env>__lacking-<centre>__<metric>-by-radius.{png,svg}` into `out`. Refuses to
+/// replace files unless `force`.
 pub fn write_report(
     cells: &[FinishedCell],
     out: &Path,
@@ -247,6 +254,46 @@ pub fn write_report(
             .collect();
         overviews.push(write_plot(&plot, format!("{dataset}__all-methods"))?);
     }
+    // Then, where the datasets differ only in the lacking region's radius, each metric
+    // against the radius (the paper's Fig. 4).
+    let plot_options = PlotOptions {
+        overwrite: policy,
+        ..Default::default()
+    };
+    let mut sweeps = Vec::new();
+    for s in radius_sweeps(cells) {
+        let center = s
+            .center
+            .iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(", ");
+        let mut plot = LinePlot::new(
+            format!(
+                "{} · lacking region around ω = ({center}) · {} (mean over training seeds)",
+                s.env,
+                s.metric.name()
+            ),
+            "radius r of the lacking region (‖ω − c‖₁ ≤ r · objectives)",
+            s.metric.name(),
+        );
+        if !s.data.is_empty() {
+            plot = plot.with_series("behaviour data", s.data.clone());
+        }
+        for (label, points) in s.methods {
+            plot = plot.with_series(label, points);
+        }
+        let stem = format!(
+            "{}__lacking-{}__{}-by-radius",
+            slug(&s.env),
+            slug(&center),
+            slug(s.metric.name())
+        );
+        sweeps.push(
+            plot.write(&out.join("figures").join(stem), &plot_options)?
+                .png,
+        );
+    }
     let mut figures = Vec::new();
     for &((_, dataset, label), c) in &medians {
         let r = &c.report;
@@ -276,12 +323,20 @@ pub fn write_report(
             .collect()
     };
     md += &links(&overviews);
+    if !sweeps.is_empty() {
+        md += "\n### Against the lacking region's radius\n\n";
+        md += "Datasets of one task that differ only in the radius of their lacking region: \
+               each method's mean over its training seeds at every radius (the rows of the \
+               tables above), and on the HV figure the behaviour data's HV.\n\n";
+        md += &links(&sweeps);
+    }
     md += "\n### Figures, per dataset and method\n\n";
     md += &links(&figures);
     let markdown = out.join("tables.md");
     let csv_path = out.join("tables.csv");
     write_text(&markdown, &md, policy)?;
     write_text(&csv_path, &csv, policy)?;
+    overviews.extend(sweeps);
     overviews.extend(figures);
     Ok(WrittenReport {
         markdown,
