@@ -127,8 +127,8 @@ pub struct WrittenReport {
 /// Writes `tables.md`, `tables.csv`, `figures/<dataset>__<label>.{png,svg}` (the cell of
 /// median HV among the seeds) and `figures/<dataset>__all-methods.{png,svg}` (those cells
 /// of every method on one figure) and, for every [`RadiusSweep`],
-/// `figures/<env>__lacking-<centre>__<metric>-by-radius.{png,svg}` into `out`. Refuses to
-/// replace files unless `force`.
+/// `figures/<experiment>__<env>__lacking-<centre>__<metric>-by-radius.{png,svg}` into
+/// `out`. Refuses to replace files unless `force`.
 pub fn write_report(
     cells: &[FinishedCell],
     out: &Path,
@@ -270,7 +270,8 @@ pub fn write_report(
             .join(", ");
         let mut plot = LinePlot::new(
             format!(
-                "{} · lacking region around ω = ({center}) · {} (mean over training seeds)",
+                "{} · {} · lacking region around ω = ({center}) · {} (mean over training seeds)",
+                s.experiment,
                 s.env,
                 s.metric.name()
             ),
@@ -284,7 +285,8 @@ pub fn write_report(
             plot = plot.with_series(label, points);
         }
         let stem = format!(
-            "{}__lacking-{}__{}-by-radius",
+            "{}__{}__lacking-{}__{}-by-radius",
+            slug(&s.experiment),
             slug(&s.env),
             slug(&center),
             slug(s.metric.name())

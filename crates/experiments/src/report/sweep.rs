@@ -5,8 +5,8 @@
 //! large the lacking region is, and plots HV, SP and the Return Mismatch against the
 //! radius. [`radius_sweeps`] finds such groups among the finished cells by what their
 //! evaluation recorded (the data's lacking region, [`EvalSetup::region`]), not by dataset
-//! names: cells of one environment whose data lacks one L1 ball with the same centre, in
-//! at least two radii.
+//! names: cells of one experiment and environment, whose data comes from one source and
+//! lacks one L1 ball with the same centre, in at least two radii.
 //!
 //! [`EvalSetup::region`]: diffmorl_eval::EvalSetup::region
 
@@ -20,6 +20,8 @@ pub const SWEEP_METRICS: [Metric; 3] = [Metric::Hv, Metric::Sp, Metric::RmLackin
 /// One metric of one group of datasets against the lacking region's radius.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RadiusSweep {
+    /// Experiment name.
+    pub experiment: String,
     /// Environment id.
     pub env: String,
     /// The lacking ball's centre (a preference).
@@ -37,21 +39,36 @@ pub struct RadiusSweep {
     pub data: Vec<(f64, f64)>,
 }
 
-/// Every [`RadiusSweep`] the cells hold: for each environment and lacking-ball centre
-/// with at least two radii, one sweep per metric of [`SWEEP_METRICS`] that some method
-/// has a value of. Cells whose data is complete or lacks several balls are not part of
-/// any sweep.
+/// Every [`RadiusSweep`] the cells hold: for each experiment, environment, data source
+/// and lacking-ball centre with at least two radii, one sweep per metric of
+/// [`SWEEP_METRICS`] that some method has a value of. Cells whose data is complete or
+/// lacks several balls are not part of any sweep; cells finished before their dataset's
+/// specification was recorded count as one source.
 pub fn radius_sweeps(cells: &[FinishedCell]) -> Vec<RadiusSweep> {
-    // (env, centre) → radius → label → cells. Radii and centres are keyed by their bits:
-    // they come from one experiment file, so equal settings are equal numbers.
+    // (experiment, env, source, centre) → radius → label → cells. Radii and centres are
+    // keyed by their bits: they come from one experiment file, so equal settings are
+    // equal numbers. The source is keyed by its JSON.
     type ByRadius<'a> = BTreeMap<u64, BTreeMap<&'a str, Vec<&'a FinishedCell>>>;
-    let mut groups: BTreeMap<(&str, Vec<u64>), ByRadius> = BTreeMap::new();
+    type Group<'a> = (&'a str, &'a str, String, Vec<u64>);
+    let mut groups: BTreeMap<Group, ByRadius> = BTreeMap::new();
     for c in cells {
         let balls = &c.report.setup.region.lacking.balls;
         let [ball] = balls.as_slice() else { continue };
         let center = ball.center.iter().map(|v| v.to_bits()).collect();
+        let source = c
+            .record
+            .dataset
+            .as_ref()
+            .and_then(|d| serde_json::to_string(&d.source).ok())
+            .unwrap_or_default();
+        let group = (
+            c.record.cell.experiment.as_str(),
+            c.report.setup.env_id.as_str(),
+            source,
+            center,
+        );
         groups
-            .entry((c.report.setup.env_id.as_str(), center))
+            .entry(group)
             .or_default()
             .entry(ball.radius.to_bits())
             .or_default()
@@ -60,7 +77,7 @@ pub fn radius_sweeps(cells: &[FinishedCell]) -> Vec<RadiusSweep> {
             .push(c);
     }
     let mut sweeps = Vec::new();
-    for ((env, center), by_radius) in groups {
+    for ((experiment, env, _, center), by_radius) in groups {
         if by_radius.len() < 2 {
             continue;
         }
@@ -103,6 +120,7 @@ pub fn radius_sweeps(cells: &[FinishedCell]) -> Vec<RadiusSweep> {
                 Vec::new()
             };
             sweeps.push(RadiusSweep {
+                experiment: experiment.to_string(),
                 env: env.to_string(),
                 center: center.iter().map(|&b| f64::from_bits(b)).collect(),
                 metric,
@@ -194,13 +212,19 @@ mod tests {
             cell("A", 2, c, Some(0.2), 2.5),
             cell("A", 1, c, Some(0.1), 1.0),
             cell("B", 1, c, Some(0.1), 3.0),
-            // Not part of the sweep: complete data, another centre.
+            // Not part of the sweep: complete data, another centre, another experiment.
             cell("A", 1, c, None, 1.0),
             cell("A", 1, [0.3, 0.7], Some(0.1), 1.0),
+            {
+                let mut other = cell("A", 1, c, Some(0.2), 9.0);
+                other.record.cell.experiment = "another".into();
+                other
+            },
         ];
         let sweeps = radius_sweeps(&cells);
         assert_eq!(sweeps.len(), SWEEP_METRICS.len(), "{sweeps:?}");
         let hv = sweeps.iter().find(|s| s.metric == Metric::Hv).unwrap();
+        assert_eq!(hv.experiment, "sweep");
         assert_eq!(hv.center, vec![0.5, 0.5]);
         assert_eq!(hv.radii, vec![0.1, 0.2]);
         let of = |i: usize| cells[i].report.hv.mean;
@@ -211,7 +235,11 @@ mod tests {
         );
         // B has no cell at radius 0.2: its curve has one point.
         assert_eq!(hv.methods[1], ("B".to_string(), vec![(0.1, of(3))]));
-        assert_ne!(of(0), of(1), "the seeds must differ for the mean to be tested");
+        assert_ne!(
+            of(0),
+            of(1),
+            "the seeds must differ for the mean to be tested"
+        );
         assert_eq!(
             hv.data,
             vec![
@@ -247,7 +275,7 @@ mod tests {
             "{md}"
         );
         for metric in ["hv", "sp", "rm-lacking-region"] {
-            let name = format!("mo-lqr-2obj__lacking-0.5-0.5__{metric}-by-radius.png");
+            let name = format!("sweep__mo-lqr-2obj__lacking-0.5-0.5__{metric}-by-radius.png");
             assert!(out.path().join("figures").join(&name).is_file(), "{name}");
             assert!(
                 md.contains(&format!("(figures/{name})")),
