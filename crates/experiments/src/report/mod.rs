@@ -217,15 +217,14 @@ pub fn write_report(
             .map(|(v, &k)| EvaluatedPoint::new(v, k).in_series(series))
             .collect()
     };
+    let plot_options = PlotOptions {
+        overwrite: policy,
+        ..Default::default()
+    };
     let write_plot = |plot: &ParetoPlot, stem: String| -> Result<PathBuf, ExperimentError> {
-        let written = plot.write(
-            &out.join("figures").join(stem),
-            &PlotOptions {
-                overwrite: policy,
-                ..Default::default()
-            },
-        )?;
-        Ok(written.png)
+        Ok(plot
+            .write(&out.join("figures").join(stem), &plot_options)?
+            .png)
     };
     let medians: Vec<(&(String, String, String), &FinishedCell)> =
         groups.iter().map(|(k, g)| (k, median(g))).collect();
@@ -256,10 +255,6 @@ pub fn write_report(
     }
     // Then, where the datasets differ only in the lacking region's radius, each metric
     // against the radius (the paper's Fig. 4).
-    let plot_options = PlotOptions {
-        overwrite: policy,
-        ..Default::default()
-    };
     let mut sweeps = Vec::new();
     for s in radius_sweeps(cells) {
         let center = s
