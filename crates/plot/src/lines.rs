@@ -1,4 +1,5 @@
-//! Line plots of named (x, y) series: training-loss curves, sensitivity sweeps.
+//! Line plots of named (x, y) series: training-loss curves, sensitivity sweeps (with
+//! optional error bars, e.g. a standard error over seeds).
 
 use std::path::Path;
 
@@ -26,15 +27,25 @@ pub struct LineSeries {
     pub name: String,
     /// Points in drawing order (not re-sorted: the caller decides what connects to what).
     pub points: Vec<(f64, f64)>,
+    /// Half-lengths of vertical error bars, one per point (a bar spans y ± e; 0 draws
+    /// none), or empty for a series without bars.
+    pub errors: Vec<f64>,
 }
 
 impl LineSeries {
-    /// A named series.
+    /// A named series without error bars.
     pub fn new(name: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
         Self {
             name: name.into(),
             points,
+            errors: Vec::new(),
         }
+    }
+
+    /// The same series with error bars (see [`Self::errors`]).
+    pub fn with_errors(mut self, errors: Vec<f64>) -> Self {
+        self.errors = errors;
+        self
     }
 }
 
@@ -77,6 +88,12 @@ impl LinePlot {
         self
     }
 
+    /// Adds a series built by the caller, e.g. one with error bars (builder style).
+    pub fn with_line(mut self, series: LineSeries) -> Self {
+        self.series.push(series);
+        self
+    }
+
     /// Writes `stem.png` and `stem.svg` (see [`PlotOptions`]).
     pub fn write(&self, stem: &Path, opts: &PlotOptions) -> Result<WrittenFiles, PlotError> {
         write_figure(self, stem, opts)
@@ -96,16 +113,58 @@ impl LinePlot {
     fn axis_points(&self, s: &LineSeries) -> Vec<(f64, f64)> {
         s.points
             .iter()
-            .filter(|(x, y)| x.is_finite() && y.is_finite() && (!self.log_y || *y > 0.0))
-            .map(|&(x, y)| (x, if self.log_y { y.log10() } else { y }))
+            .filter(|(x, y)| self.drawable(*x, *y))
+            .map(|&(x, y)| (x, self.axis_y(y)))
             .collect()
+    }
+
+    /// The error bars of a series in axis space, as (x, low end, high end). On a log axis
+    /// a bar reaching 0 or below is cut at its point.
+    fn axis_bars(&self, s: &LineSeries) -> Vec<(f64, f64, f64)> {
+        s.points
+            .iter()
+            .zip(&s.errors)
+            .filter(|&(&(x, y), &e)| self.drawable(x, y) && e > 0.0)
+            .map(|(&(x, y), &e)| {
+                let low = if self.log_y && y - e <= 0.0 { y } else { y - e };
+                (x, self.axis_y(low), self.axis_y(y + e))
+            })
+            .collect()
+    }
+
+    fn drawable(&self, x: f64, y: f64) -> bool {
+        x.is_finite() && y.is_finite() && (!self.log_y || y > 0.0)
+    }
+
+    fn axis_y(&self, y: f64) -> f64 {
+        if self.log_y {
+            y.log10()
+        } else {
+            y
+        }
     }
 }
 
 impl Figure for LinePlot {
     fn validate(&self) -> Result<(), RenderError> {
-        // Every input draws something (an empty plot shows empty axes), so there is
-        // nothing to reject.
+        // Every set of points draws something (an empty plot shows empty axes); only
+        // error bars that do not pair with the points are rejected.
+        for s in &self.series {
+            if !s.errors.is_empty() && s.errors.len() != s.points.len() {
+                return Err(RenderError::Input(format!(
+                    "series {:?} has {} points but {} error bars; give one per point or none",
+                    s.name,
+                    s.points.len(),
+                    s.errors.len()
+                )));
+            }
+            if let Some(e) = s.errors.iter().find(|e| !(e.is_finite() && **e >= 0.0)) {
+                return Err(RenderError::Input(format!(
+                    "series {:?} has an error bar of {e}; expected a finite number >= 0",
+                    s.name
+                )));
+            }
+        }
         Ok(())
     }
 
@@ -134,8 +193,11 @@ impl Figure for LinePlot {
         draw_legend(&legend, &entries, s)?;
 
         let pts: Vec<Vec<(f64, f64)>> = self.series.iter().map(|x| self.axis_points(x)).collect();
+        let bars: Vec<Vec<(f64, f64, f64)>> =
+            self.series.iter().map(|x| self.axis_bars(x)).collect();
         let xr = padded_range(pts.iter().flatten().map(|p| p.0));
-        let yr = padded_range(pts.iter().flatten().map(|p| p.1));
+        let bar_ends = bars.iter().flatten().flat_map(|b| [b.1, b.2]);
+        let yr = padded_range(pts.iter().flatten().map(|p| p.1).chain(bar_ends));
         let (xspan, yspan) = (xr.end - xr.start, yr.end - yr.start);
         let log_y = self.log_y;
         let y_fmt = move |v: &f64| {
@@ -156,10 +218,10 @@ impl Figure for LinePlot {
             .y_label_area_size((84.0 * s) as i32);
         if log_y {
             let chart = builder.build_cartesian_2d(xr, TickAxis::log10(yr))?;
-            self.draw_chart(chart, &pts, xspan, &y_fmt, s)
+            self.draw_chart(chart, &pts, &bars, xspan, &y_fmt, s)
         } else {
             let chart = builder.build_cartesian_2d(xr, yr)?;
-            self.draw_chart(chart, &pts, xspan, &y_fmt, s)
+            self.draw_chart(chart, &pts, &bars, xspan, &y_fmt, s)
         }
     }
 }
@@ -169,6 +231,7 @@ impl LinePlot {
         &self,
         mut chart: ChartContext<'_, DB, Cartesian2d<RangedCoordf64, Y>>,
         pts: &[Vec<(f64, f64)>],
+        bars: &[Vec<(f64, f64, f64)>],
         xspan: f64,
         y_fmt: &dyn Fn(&f64) -> String,
         s: f64,
@@ -202,6 +265,17 @@ impl LinePlot {
                 let r = (4.0 * s).round().max(2.0) as i32;
                 draw_chart_markers(&mut chart, Marker::Circle, p, r, color)?;
             }
+            // Each bar: a vertical line with a short cap at both ends.
+            let cap = 0.01 * xspan;
+            let bar_style = color.stroke_width((1.5 * s).round().max(1.0) as u32);
+            chart.draw_series(bars[i].iter().flat_map(|&(x, low, high)| {
+                [
+                    vec![(x, low), (x, high)],
+                    vec![(x - cap, low), (x + cap, low)],
+                    vec![(x - cap, high), (x + cap, high)],
+                ]
+                .map(|path| PathElement::new(path, bar_style))
+            }))?;
         }
         Ok(())
     }

@@ -7,8 +7,8 @@ use std::path::Path;
 
 use diffmorl_core::PreferenceKind;
 use diffmorl_plot::{
-    heatmap, line_plot, pareto_plot, EvaluatedPoint, Heatmap, LinePlot, ParetoPlot, PlotError,
-    PlotOptions,
+    heatmap, line_plot, pareto_plot, EvaluatedPoint, Heatmap, LinePlot, LineSeries, ParetoPlot,
+    PlotError, PlotOptions,
 };
 
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A];
@@ -432,6 +432,32 @@ fn line_plot_with_legend() {
         .unwrap();
     png_dims(&files.png);
     assert!(svg_text(&files.svg).contains("loss (log scale)"));
+}
+
+#[test]
+fn line_plot_error_bars_are_drawn_and_checked() {
+    let points = vec![(0.05, 4.0), (0.1, 3.0), (0.15, 3.5)];
+    // A second series spans the bars' range, so that both plots have the same axes (and
+    // grid lines) and differ only by the bars.
+    let span =
+        LinePlot::new("sweep", "radius", "HV").with_series("span", vec![(0.05, 3.0), (0.15, 4.5)]);
+    let plain = span.clone().with_series("m", points.clone());
+    let with_bars =
+        span.with_line(LineSeries::new("m", points.clone()).with_errors(vec![0.5, 0.0, 0.25]));
+    let polylines = |p: &LinePlot| p.to_svg(None).unwrap().matches("<polyline").count();
+    // Two bars (a zero error draws none), each a line and two caps.
+    assert_eq!(polylines(&with_bars), polylines(&plain) + 6);
+    let log = |p: &LinePlot| LinePlot {
+        log_y: true,
+        ..p.clone()
+    };
+    assert_eq!(polylines(&log(&with_bars)), polylines(&log(&plain)) + 6);
+    for errors in [vec![1.0], vec![1.0, -1.0, 0.0], vec![f64::NAN, 0.0, 0.0]] {
+        let bad = LinePlot::new("bad", "x", "y")
+            .with_line(LineSeries::new("m", points.clone()).with_errors(errors.clone()));
+        let err = bad.to_png(None).unwrap_err().to_string();
+        assert!(err.contains("series \"m\""), "{errors:?}: {err}");
+    }
 }
 
 #[test]

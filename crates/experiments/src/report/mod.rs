@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 
 use diffmorl_core::OverwritePolicy;
 use diffmorl_eval::EvalReport;
-use diffmorl_plot::{EvaluatedPoint, LinePlot, ParetoPlot, PlotOptions};
+use diffmorl_plot::{EvaluatedPoint, LinePlot, LineSeries, ParetoPlot, PlotOptions};
 
 use crate::experiment::{slug, CellRecord};
 use crate::ExperimentError;
@@ -265,7 +265,7 @@ pub fn write_report(
             .join(", ");
         let mut plot = LinePlot::new(
             format!(
-                "{} · {} · lacking region around ω = ({center}) · {} (mean over training seeds)",
+                "{} · {} · lacking region around ω = ({center}) · {} (mean ± s.e. over training seeds)",
                 s.experiment,
                 s.env,
                 s.metric.name()
@@ -277,7 +277,8 @@ pub fn write_report(
             plot = plot.with_series("behaviour data", s.data.clone());
         }
         for (label, points) in s.methods {
-            plot = plot.with_series(label, points);
+            let (means, errors) = points.iter().map(|&(r, m)| ((r, m.mean), m.se)).unzip();
+            plot = plot.with_line(LineSeries::new(label, means).with_errors(errors));
         }
         let stem = format!(
             "{}__{}__lacking-{}__{}-by-radius",
@@ -324,7 +325,8 @@ pub fn write_report(
         md += "\n### Against the lacking region's radius\n\n";
         md += "Datasets of one task that differ only in the radius of their lacking region: \
                each method's mean over its training seeds at every radius (the rows of the \
-               tables above), and on the HV figure the behaviour data's HV.\n\n";
+               tables above) with its standard error as a bar, and on the HV figure the \
+               behaviour data's HV.\n\n";
         md += &links(&sweeps);
     }
     md += "\n### Figures, per dataset and method\n\n";

@@ -12,6 +12,8 @@
 
 use std::collections::BTreeMap;
 
+use diffmorl_eval::MeanSe;
+
 use super::{FinishedCell, Metric};
 
 /// The metrics a sweep plots, as the paper's Fig. 4 does.
@@ -30,10 +32,10 @@ pub struct RadiusSweep {
     pub metric: Metric,
     /// The radii of the group, ascending.
     pub radii: Vec<f64>,
-    /// One curve per method label (in label order): (radius, mean over the training
-    /// seeds of the cells' values). A radius where the method has no value (no cell, or a
-    /// metric it lacks) is left out.
-    pub methods: Vec<(String, Vec<(f64, f64)>)>,
+    /// One curve per method label (in label order): (radius, mean ± standard error over
+    /// the training seeds of the cells' values). A radius where the method has no value
+    /// (no cell, or a metric it lacks) is left out.
+    pub methods: Vec<(String, Vec<(f64, MeanSe)>)>,
     /// For HV, the behaviour data's HV at every radius ("B" of the tables); empty for the
     /// other metrics.
     pub data: Vec<(f64, f64)>,
@@ -86,7 +88,7 @@ pub fn radius_sweeps(cells: &[FinishedCell]) -> Vec<RadiusSweep> {
         let labels: std::collections::BTreeSet<&str> =
             by_radius.values().flat_map(|m| m.keys().copied()).collect();
         for metric in SWEEP_METRICS {
-            let curve = |label: &str| -> Vec<(f64, f64)> {
+            let curve = |label: &str| -> Vec<(f64, MeanSe)> {
                 radii
                     .iter()
                     .filter_map(|&r| {
@@ -95,12 +97,11 @@ pub fn radius_sweeps(cells: &[FinishedCell]) -> Vec<RadiusSweep> {
                             .iter()
                             .filter_map(|c| metric.of(&c.report))
                             .collect();
-                        (!values.is_empty())
-                            .then(|| (r, values.iter().sum::<f64>() / values.len() as f64))
+                        MeanSe::of(&values).map(|m| (r, m))
                     })
                     .collect()
             };
-            let methods: Vec<(String, Vec<(f64, f64)>)> = labels
+            let methods: Vec<(String, Vec<(f64, MeanSe)>)> = labels
                 .iter()
                 .map(|&l| (l.to_string(), curve(l)))
                 .filter(|(_, points)| !points.is_empty())
@@ -229,12 +230,15 @@ mod tests {
         assert_eq!(hv.radii, vec![0.1, 0.2]);
         let of = |i: usize| cells[i].report.hv.mean;
         assert_eq!(hv.methods[0].0, "A");
+        let m = |values: &[f64]| MeanSe::of(values).unwrap();
         assert_eq!(
             hv.methods[0].1,
-            vec![(0.1, of(2)), (0.2, (of(0) + of(1)) / 2.0)]
+            vec![(0.1, m(&[of(2)])), (0.2, m(&[of(0), of(1)]))]
         );
+        // The two seeds' standard error is half their difference.
+        assert!((hv.methods[0].1[1].1.se - (of(0) - of(1)).abs() / 2.0).abs() < 1e-9);
         // B has no cell at radius 0.2: its curve has one point.
-        assert_eq!(hv.methods[1], ("B".to_string(), vec![(0.1, of(3))]));
+        assert_eq!(hv.methods[1], ("B".to_string(), vec![(0.1, m(&[of(3)]))]));
         assert_ne!(
             of(0),
             of(1),
