@@ -83,9 +83,8 @@ impl LinePlot {
     }
 
     /// Adds a series (builder style).
-    pub fn with_series(mut self, name: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
-        self.series.push(LineSeries::new(name, points));
-        self
+    pub fn with_series(self, name: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
+        self.with_line(LineSeries::new(name, points))
     }
 
     /// Adds a series built by the caller, e.g. one with error bars (builder style).
