@@ -212,8 +212,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
                 sampler: diffmorl_experiments::runs::SamplingOverrides {
                     sampler: a.sampler,
                     steps: a.sampler_steps,
-                    guidance: None,
-                    temperature: None,
+                    ..Default::default()
                 }
                 .sampler()?,
                 guidance: a.guidance,

@@ -40,6 +40,13 @@ pub struct AgentArgs {
     /// Sampler noise scale (default: the run's).
     #[arg(long)]
     temperature: Option<f64>,
+    /// DiffMORL's return target, unit or front (default: the run's; as `diffmorl eval`).
+    #[arg(long)]
+    return_target: Option<String>,
+    /// DiffMORL's preferences outside the data's range: extrapolate, nearest or
+    /// nearest:MARGIN (default: the run's; as `diffmorl eval`).
+    #[arg(long)]
+    support: Option<String>,
     /// Print JSON instead of Markdown.
     #[arg(long)]
     json: bool,
@@ -53,7 +60,9 @@ impl AgentArgs {
             steps: self.steps,
             guidance: self.guidance,
             temperature: self.temperature,
-        };
+            ..Default::default()
+        }
+        .with_conditioning(self.return_target.as_deref(), self.support.as_deref())?;
         Ok(runs::load_agent(&self.run, tch::Device::Cpu, &sampling)?)
     }
 

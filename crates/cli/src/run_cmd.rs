@@ -226,6 +226,16 @@ pub struct EvalArgs {
     /// Sampler noise scale (default: the run's).
     #[arg(long)]
     pub temperature: Option<f64>,
+    /// DiffMORL's return target: unit (ω ⊙ 1, the paper's) or front (the training data's
+    /// best return for ω) (default: the run's).
+    #[arg(long)]
+    pub return_target: Option<String>,
+    /// DiffMORL's preferences outside the data's range: extrapolate (condition on them as
+    /// asked, the paper's), nearest (plan for the nearest one inside the range) or
+    /// nearest:MARGIN (inside the range shrunk by MARGIN of its width on each side)
+    /// (default: the run's).
+    #[arg(long)]
+    pub support: Option<String>,
     /// Complete dataset for Return Mismatch (G*(ω) from its closest-preference trajectory).
     #[arg(long)]
     pub reference: Option<PathBuf>,
@@ -271,7 +281,9 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
         steps: a.steps,
         guidance: a.guidance,
         temperature: a.temperature,
-    };
+        ..Default::default()
+    }
+    .with_conditioning(a.return_target.as_deref(), a.support.as_deref())?;
     let mut loaded = runs::load_agent(&a.run, device, &sampling)?;
     let hv_reference = match &a.hv_ref {
         Some(r) => Some(

@@ -163,11 +163,171 @@ impl PreferenceRegion {
             PreferenceKind::InDistribution
         }
     }
+
+    /// The preference of the data's range nearest to `pref` (Euclidean): `pref` itself
+    /// when it lies inside the per-objective range [`Self::pref_min`], [`Self::pref_max`],
+    /// else its projection onto that box intersected with the simplex. Lacking regions
+    /// are ignored: they lie inside the range, and planning into them is what the
+    /// paper's interpolation asks for.
+    ///
+    /// The projection is `ω'_i = clamp(ω_i − τ, lo_i, hi_i)` with the one τ that makes
+    /// `Σ ω'_i = 1` (the KKT conditions of the projection onto a box under one equality),
+    /// found by bisection. A range that holds no preference (Σ lo > 1 or Σ hi < 1,
+    /// which no dataset's range can be) or a `pref` of another dimension is returned
+    /// unchanged.
+    ///
+    /// ```
+    /// use diffmorl_core::{LackingRegion, PreferenceRegion};
+    /// let r = PreferenceRegion {
+    ///     pref_min: vec![0.3, 0.4],
+    ///     pref_max: vec![0.6, 0.7],
+    ///     lacking: LackingRegion::default(),
+    /// };
+    /// assert_eq!(r.nearest_in_range(&[0.5, 0.5]), vec![0.5, 0.5]);
+    /// let p = r.nearest_in_range(&[1.0, 0.0]);
+    /// assert!((p[0] - 0.6).abs() < 1e-12 && (p[1] - 0.4).abs() < 1e-12);
+    /// ```
+    pub fn nearest_in_range(&self, pref: &[f64]) -> Vec<f64> {
+        self.nearest_in_shrunk_range(pref, 0.0)
+    }
+
+    /// [`Self::nearest_in_range`] for the range shrunk by `margin` (in preference units)
+    /// on every side, `[lo + m, hi − m]` per objective with `m` at most half the
+    /// objective's range: the edges of a data range hold the fewest trajectories, so a
+    /// planner can be asked for a preference a little inside them. Where the shrunk range
+    /// holds no preference the whole range is used.
+    pub fn nearest_in_shrunk_range(&self, pref: &[f64], margin: f64) -> Vec<f64> {
+        let m = if margin.is_finite() {
+            margin.max(0.0)
+        } else {
+            0.0
+        };
+        let (lo, hi): (Vec<f64>, Vec<f64>) = self
+            .pref_min
+            .iter()
+            .zip(&self.pref_max)
+            .map(|(&l, &h)| {
+                let m = m.min(0.5 * (h - l).max(0.0));
+                (l + m, h - m)
+            })
+            .unzip();
+        let holds_a_preference = lo.iter().sum::<f64>() <= 1.0 + BOUNDARY_EPS
+            && hi.iter().sum::<f64>() >= 1.0 - BOUNDARY_EPS;
+        if m > 0.0 && holds_a_preference {
+            project_onto_box_simplex(pref, &lo, &hi)
+        } else {
+            project_onto_box_simplex(pref, &self.pref_min, &self.pref_max)
+        }
+    }
+}
+
+/// The Euclidean projection of `pref` onto `{ω : lo ≤ ω ≤ hi, Σ ω = 1}` (see
+/// [`PreferenceRegion::nearest_in_range`]); `pref` itself when it is inside, or when the
+/// set is empty or of another dimension.
+fn project_onto_box_simplex(pref: &[f64], lo: &[f64], hi: &[f64]) -> Vec<f64> {
+    let d = pref.len();
+    let inside = pref
+        .iter()
+        .zip(lo.iter().zip(hi))
+        .all(|(&w, (&l, &h))| l <= w && w <= h);
+    let holds_a_preference = lo.iter().sum::<f64>() <= 1.0 + BOUNDARY_EPS
+        && hi.iter().sum::<f64>() >= 1.0 - BOUNDARY_EPS;
+    if lo.len() != d || hi.len() != d || inside || !holds_a_preference {
+        return pref.to_vec();
+    }
+    let at = |tau: f64| -> Vec<f64> {
+        pref.iter()
+            .zip(lo.iter().zip(hi))
+            .map(|(&w, (&l, &h))| (w - tau).clamp(l, h))
+            .collect()
+    };
+    // Σ clamp(ω_i − τ, lo_i, hi_i) falls from Σ hi to Σ lo as τ runs over [−span, span].
+    let span = pref
+        .iter()
+        .zip(lo.iter().zip(hi))
+        .map(|(&w, (&l, &h))| (w - l).abs().max((w - h).abs()))
+        .fold(0.0, f64::max)
+        + 1.0;
+    let (mut a, mut b) = (-span, span);
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if at(m).iter().sum::<f64>() > 1.0 {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    at(0.5 * (a + b))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nearest_in_range_is_the_projection_onto_the_range_and_the_simplex() {
+        let r = PreferenceRegion {
+            pref_min: vec![0.2, 0.1, 0.1],
+            pref_max: vec![0.5, 0.6, 0.4],
+            lacking: LackingRegion::new(vec![vec![0.4, 0.3, 0.3]], vec![0.02], 3).unwrap(),
+        };
+        // Inside the range (also inside the lacking ball): unchanged.
+        assert_eq!(r.nearest_in_range(&[0.4, 0.3, 0.3]), vec![0.4, 0.3, 0.3]);
+        // Brute force over a fine lattice of the box ∩ simplex: no feasible point is
+        // nearer than the projection, and the projection is feasible.
+        let feasible = |p: &[f64]| {
+            (p.iter().sum::<f64>() - 1.0).abs() < 1e-9
+                && p.iter()
+                    .zip(r.pref_min.iter().zip(&r.pref_max))
+                    .all(|(&w, (&l, &h))| l - 1e-9 <= w && w <= h + 1e-9)
+        };
+        let dist = |a: &[f64], b: &[f64]| -> f64 {
+            a.iter()
+                .zip(b)
+                .map(|(x, y)| (x - y).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let n = 200;
+        for w in [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.1, 0.1, 0.8],
+        ] {
+            let p = r.nearest_in_range(&w);
+            assert!(feasible(&p), "{w:?} → {p:?}");
+            let mut best = f64::INFINITY;
+            for i in 0..=n {
+                for j in 0..=(n - i) {
+                    let q = [
+                        i as f64 / n as f64,
+                        j as f64 / n as f64,
+                        (n - i - j) as f64 / n as f64,
+                    ];
+                    if feasible(&q) {
+                        best = best.min(dist(&w, &q));
+                    }
+                }
+            }
+            assert!(
+                dist(&w, &p) <= best + 1e-9,
+                "{w:?} → {p:?}: {} > {best}",
+                dist(&w, &p)
+            );
+        }
+        // Two objectives: the nearer end of the range.
+        let r2 = PreferenceRegion {
+            pref_min: vec![0.3, 0.4],
+            pref_max: vec![0.6, 0.7],
+            lacking: LackingRegion::default(),
+        };
+        let p = r2.nearest_in_range(&[0.1, 0.9]);
+        assert!(
+            (p[0] - 0.3).abs() < 1e-12 && (p[1] - 0.7).abs() < 1e-12,
+            "{p:?}"
+        );
+    }
 
     #[test]
     fn paper_example_radius_convention() {

@@ -174,6 +174,14 @@ impl Normaliser {
             .collect()
     }
 
+    /// De-normalises one state (the inverse of [`Self::normalise_obs_into`]).
+    pub fn denormalise_obs(&self, obs: &[f32]) -> Vec<f64> {
+        obs.iter()
+            .enumerate()
+            .map(|(k, &x)| x as f64 * self.obs_scale[k] + self.obs_shift[k])
+            .collect()
+    }
+
     /// Normalised return of a raw vector return.
     pub fn normalise_return(&self, ret: &[f64]) -> Vec<f64> {
         ret.iter()

@@ -21,6 +21,14 @@ pub trait Agent {
     fn observe(&mut self, active: &[usize], rewards: &[f64]) {
         let _ = (active, rewards);
     }
+
+    /// For planners: the next observations (`active.len() × obs_dim`, in the
+    /// environment's units) that the plans of the last [`Self::act`] expected its actions
+    /// to reach, so that diagnostics can tell a wrong plan from a plan its actions do not
+    /// carry out. Default: `None` (the agent makes no plan).
+    fn planned_next_observations(&self) -> Option<Vec<f64>> {
+        None
+    }
 }
 
 /// Any single-environment [`diffmorl_envs::Policy`] as a batched agent (used for the

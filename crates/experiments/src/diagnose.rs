@@ -190,10 +190,16 @@ pub struct ActionErrorSummary {
 /// The recorded actions' variance per dimension, over every step of `data` (at least the
 /// smallest positive number, so that a constant dimension divides).
 fn action_variance(data: &Dataset) -> Vec<f64> {
-    let (all, u, n) = (data.actions(), data.meta().act_dim, data.n_steps() as f64);
-    (0..u)
+    column_variance(data.actions(), data.meta().act_dim)
+}
+
+/// Per column of the row-major `values` (`width` columns): the variance (at least the
+/// smallest positive double, so that it can divide).
+fn column_variance(values: &[f32], width: usize) -> Vec<f64> {
+    let n = (values.len() / width.max(1)).max(1) as f64;
+    (0..width)
         .map(|j| {
-            let col = all.iter().skip(j).step_by(u).map(|&v| f64::from(v));
+            let col = values.iter().skip(j).step_by(width).map(|&v| f64::from(v));
             let m = col.clone().sum::<f64>() / n;
             (col.map(|v| (v - m).powi(2)).sum::<f64>() / n).max(f64::MIN_POSITIVE)
         })
@@ -353,11 +359,14 @@ struct Recording<'a> {
     obs_dim: usize,
     /// Per environment: (state, action) at every step it acted.
     steps: Vec<Vec<(Vec<f64>, Vec<f64>)>>,
+    /// Per environment: the next state each step's plan expected (planners only).
+    planned: Vec<Vec<Option<Vec<f64>>>>,
 }
 
 impl Agent for Recording<'_> {
     fn reset(&mut self, prefs: &[Vec<f64>], seed: u64) -> Result<(), diffmorl_eval::AgentError> {
         self.steps = vec![Vec::new(); prefs.len()];
+        self.planned = vec![Vec::new(); prefs.len()];
         self.inner.reset(prefs, seed)
     }
     fn act(
@@ -367,11 +376,14 @@ impl Agent for Recording<'_> {
     ) -> Result<Vec<f64>, diffmorl_eval::AgentError> {
         let a = self.inner.act(active, obs)?;
         let u = a.len() / active.len().max(1);
+        let o = self.obs_dim;
+        let planned = self.inner.planned_next_observations();
         for (k, &i) in active.iter().enumerate() {
             self.steps[i].push((
-                obs[k * self.obs_dim..(k + 1) * self.obs_dim].to_vec(),
+                obs[k * o..(k + 1) * o].to_vec(),
                 a[k * u..(k + 1) * u].to_vec(),
             ));
+            self.planned[i].push(planned.as_ref().map(|p| p[k * o..(k + 1) * o].to_vec()));
         }
         Ok(a)
     }
@@ -399,6 +411,13 @@ pub struct RolloutError {
     /// The first step whose state lies outside the data's per-dimension [min, max] (none if
     /// every state stayed inside).
     pub first_step_outside: Option<usize>,
+    /// Planners only: the normalised squared error of the next state each step's plan
+    /// expected against the state its action reached (per dimension over the data's
+    /// state variance, averaged), over the episode; small where the actions carry the
+    /// plans out, so that a poor return then comes from the plans themselves.
+    pub planned_next_nmse: Option<f64>,
+    /// The same over the episode's last [`ROLLOUT_WINDOW`] steps that have a next state.
+    pub planned_next_nmse_last: Option<f64>,
 }
 
 /// Steps at the start and at the end of an episode whose errors [`RolloutError`] reports
@@ -440,7 +459,9 @@ pub fn rollout_errors(
         inner: agent,
         obs_dim: o,
         steps: Vec::new(),
+        planned: Vec::new(),
     };
+    let state_variance = column_variance(data.observations(), o);
     let returns = diffmorl_eval::run_episodes(&mut rec, env_id, prefs, seed, 1, &mut |_| {})
         .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
     let clip = |a: &[f64]| -> Vec<f64> {
@@ -452,9 +473,9 @@ pub fn rollout_errors(
     let mut rng = SeedStream::new(seed, "rollout-expert").rng(0);
     let rows = prefs
         .iter()
-        .zip(&rec.steps)
+        .zip(rec.steps.iter().zip(&rec.planned))
         .zip(returns)
-        .map(|((p, steps), returns)| {
+        .map(|((p, (steps, planned)), returns)| {
             let errors: Vec<f64> = steps
                 .iter()
                 .enumerate()
@@ -471,7 +492,25 @@ pub fn rollout_errors(
                 }
             };
             let w = ROLLOUT_WINDOW.min(errors.len());
+            // Step t's plan against the state step t + 1 started from.
+            let next_errors: Vec<f64> = planned
+                .iter()
+                .zip(steps.iter().skip(1))
+                .filter_map(|(plan, (reached, _))| {
+                    let plan = plan.as_ref()?;
+                    Some(
+                        scaled_squared_errors(plan, reached.iter().copied(), &state_variance)
+                            .sum::<f64>()
+                            / o as f64,
+                    )
+                })
+                .collect();
+            let wn = ROLLOUT_WINDOW.min(next_errors.len());
+            let has_plans = !next_errors.is_empty();
             RolloutError {
+                planned_next_nmse: has_plans.then(|| mean(&next_errors)),
+                planned_next_nmse_last: has_plans
+                    .then(|| mean(&next_errors[next_errors.len() - wn..])),
                 preference: p.clone(),
                 returns,
                 steps: steps.len(),
@@ -507,6 +546,7 @@ impl RolloutErrorSummary {
             format!("NMSE, first {w}"),
             format!("NMSE, last {w}"),
             "first step outside the data's range".to_string(),
+            "planned next state NMSE".to_string(),
         ]);
         for r in &self.rows {
             table.row([
@@ -518,10 +558,12 @@ impl RolloutErrorSummary {
                 format!("{:.4}", r.nmse_last),
                 r.first_step_outside
                     .map_or("–".to_string(), |s| s.to_string()),
+                r.planned_next_nmse
+                    .map_or("–".to_string(), |e| format!("{e:.4}")),
             ]);
         }
         let mut s = table.render();
-        s += "\nNMSE: the agent's action against the expert's at the agent's own states, in units of the recorded actions' variance (0 = the expert's action).\n";
+        s += "\nNMSE: the agent's action against the expert's at the agent's own states, in units of the recorded actions' variance (0 = the expert's action). Planned next state NMSE (planners): the state each plan expected next against the state its action reached, in units of the data's state variance.\n";
         s
     }
 }

@@ -95,9 +95,59 @@ pub struct SamplingOverrides {
     pub guidance: Option<f64>,
     /// Sampler noise scale.
     pub temperature: Option<f64>,
+    /// DiffMORL's `return_target` (left out when unset, so that older records compare
+    /// equal).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub return_target: Option<diffmorl_planner::ReturnTarget>,
+    /// DiffMORL's `support` (left out when unset, as `return_target`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub support: Option<diffmorl_planner::PreferenceSupport>,
 }
 
 impl SamplingOverrides {
+    /// Parses the command line's `--return-target` (`unit` | `front`) and `--support`
+    /// (`extrapolate` | `nearest`) into these settings' fields.
+    pub fn with_conditioning(
+        mut self,
+        return_target: Option<&str>,
+        support: Option<&str>,
+    ) -> Result<Self, ExperimentError> {
+        use diffmorl_planner::{PreferenceSupport, ReturnTarget};
+        self.return_target = match return_target {
+            None => None,
+            Some("unit") => Some(ReturnTarget::Unit),
+            Some("front") => Some(ReturnTarget::Front),
+            Some(other) => {
+                return Err(ExperimentError::Invalid(format!(
+                    "--return-target {other}: expected unit or front"
+                )))
+            }
+        };
+        self.support = match support {
+            None => None,
+            Some("extrapolate") => Some(PreferenceSupport::Extrapolate),
+            Some(s) => match s.split_once(':') {
+                None if s == "nearest" => Some(PreferenceSupport::Nearest { margin: 0.0 }),
+                Some(("nearest", m)) => match m.parse::<f64>() {
+                    Ok(margin) if (0.0..=1.0).contains(&margin) => {
+                        Some(PreferenceSupport::Nearest { margin })
+                    }
+                    _ => {
+                        return Err(ExperimentError::Invalid(format!(
+                            "--support {s}: the margin must be a number in [0, 1]"
+                        )))
+                    }
+                },
+                _ => {
+                    return Err(ExperimentError::Invalid(format!(
+                        "--support {s}: expected extrapolate, nearest or nearest:MARGIN"
+                    )))
+                }
+            },
+        };
+        Ok(self)
+    }
+
     /// The sampler these settings select (`None`: the run's own).
     pub fn sampler(&self) -> Result<Option<Sampler>, ExperimentError> {
         let bad = |m: &str| Err(ExperimentError::Invalid(m.to_string()));

@@ -79,6 +79,56 @@ impl ActionSource {
     }
 }
 
+/// Which preference planning conditions on when the one asked for lies outside the
+/// training data's preference range (see [`PlannerConfig::support`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PreferenceSupport {
+    /// The preference as asked for, wherever it lies (the paper's eq. 8; how runs
+    /// recorded before this key existed were evaluated).
+    #[default]
+    Extrapolate,
+    /// The nearest preference inside the data's per-objective range shrunk by `margin`
+    /// (preference units, at most half the range) on each side
+    /// ([`diffmorl_core::PreferenceRegion::nearest_in_shrunk_range`]); preferences inside
+    /// it, lacking regions included, are planned as asked.
+    Nearest {
+        /// How far inside the range's edges to plan (0 = at its edges).
+        #[serde(default)]
+        margin: f64,
+    },
+}
+
+/// The return planning asks for (see [`PlannerConfig::return_target`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ReturnTarget {
+    /// ω ⊙ (target_return · 1): the best return of the data on every objective at once
+    /// (the paper's eq. 8; how runs recorded before this key existed were evaluated).
+    #[default]
+    Unit,
+    /// ω ⊙ (target_return · R̂(ω)), R̂(ω) the normalised return of the point of the
+    /// training data's front that is best for ω (`argmax_p ω·p`): a return some
+    /// trajectory of the data reached, instead of one none did.
+    Front,
+}
+
+impl ReturnTarget {
+    /// Whether this is the paper's `unit` (left out of `config.json`, so that runs
+    /// recorded before the key existed compare equal).
+    pub fn is_unit(&self) -> bool {
+        *self == Self::Unit
+    }
+}
+
+impl PreferenceSupport {
+    /// Whether this is the paper's `extrapolate` (left out of `config.json`, as
+    /// [`ReturnTarget::is_unit`]).
+    pub fn is_extrapolate(&self) -> bool {
+        *self == Self::Extrapolate
+    }
+}
+
 /// Hyper-parameters of training and planning. Defaults are CPU-sized; [`Self::paper`]
 /// gives the paper's network. Unknown keys are rejected (typos fail loudly).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -144,8 +194,23 @@ pub struct PlannerConfig {
     pub sampler: Sampler,
     /// Guidance scale w (eq. 8); 0 plans without the return condition, 1 without guidance.
     pub guidance: f64,
-    /// Target normalised return: planning conditions on ω ⊙ (target · 1).
+    /// Target normalised return: planning conditions on ω ⊙ (target · 1), or with
+    /// `return_target = "front"` on ω ⊙ (target · R̂(ω)).
     pub target_return: f64,
+    /// The return target's shape: `unit` (the paper's ω ⊙ 1) or `front` (the data's best
+    /// return for ω); see [`ReturnTarget`]. A planning-time key: a run evaluates under
+    /// either. Written `return_target = { kind = "front" }`, `--set
+    /// return_target.kind=front`; missing from a file: `unit`, as runs recorded before it
+    /// were evaluated, and not written when it is `unit`.
+    #[serde(default, skip_serializing_if = "ReturnTarget::is_unit")]
+    pub return_target: ReturnTarget,
+    /// Preferences outside the training data's range: `extrapolate` (condition on them
+    /// as asked, the paper's) or `nearest` (plan for the nearest preference inside the
+    /// range); see [`PreferenceSupport`]. A planning-time key, written `support = { kind
+    /// = "nearest" }`, `--set support.kind=nearest`; missing from a file: `extrapolate`,
+    /// as runs recorded before it were evaluated, and not written when it is that.
+    #[serde(default, skip_serializing_if = "PreferenceSupport::is_extrapolate")]
+    pub support: PreferenceSupport,
     /// Scale of the sampler's initial and injected noise (1 = the learned distribution;
     /// Decision Diffuser plans at 0.5, closer to the mode; 0, the cpu default, makes DDIM
     /// deterministic from x_K = 0).
@@ -210,6 +275,8 @@ impl Default for PlannerConfig {
             sampler: Sampler::ddim(8),
             guidance: 1.2,
             target_return: 1.0,
+            return_target: ReturnTarget::Unit,
+            support: PreferenceSupport::Extrapolate,
             temperature: 0.0,
             checkpoint_every: 1000,
             log_every: 100,

@@ -22,7 +22,9 @@ pub mod plan;
 pub mod train;
 
 pub use checkpoint::{Checkpoint, PlannerMeta};
-pub use config::{ActionSource, Distillation, Network, PlannerConfig};
+pub use config::{
+    ActionSource, Distillation, Network, PlannerConfig, PreferenceSupport, ReturnTarget,
+};
 pub use plan::{DiffmorlPlanner, PlanProfile};
 pub use train::{train, TrainOutcome, TrainProfile, TrainProgress};
 

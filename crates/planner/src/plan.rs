@@ -14,6 +14,7 @@ use serde::Serialize;
 use tch::{nn::VarStore, Device, Tensor};
 
 use crate::checkpoint::{self, PlannerMeta};
+use crate::config::{PreferenceSupport, ReturnTarget};
 use crate::train::{build_inverse_dynamics, build_model, PlannerNetwork};
 use crate::PlannerError;
 
@@ -27,12 +28,17 @@ pub struct DiffmorlPlanner {
     invdyn: Option<InvDynamics>,
     opts: SampleOptions,
     target_return: f64,
+    return_target: ReturnTarget,
+    support: PreferenceSupport,
     pub(crate) device: Device,
     prefs: Vec<Vec<f64>>,
     /// Optional normalised return target per environment of the batch.
     targets: Option<Vec<Vec<f64>>>,
     rng: NoiseRng,
     profile: PlanProfile,
+    /// The second state of each plan of the last batch (raw units, `B × obs_dim`), when
+    /// the horizon has one.
+    planned_next: Option<Vec<f64>>,
 }
 
 /// Where a planner's time went, summed over its plans since it was loaded or
@@ -108,6 +114,8 @@ impl DiffmorlPlanner {
         };
         Ok(Self {
             target_return: meta.config.target_return,
+            return_target: meta.config.return_target,
+            support: meta.config.support,
             meta,
             _vs: vs,
             unet,
@@ -119,6 +127,7 @@ impl DiffmorlPlanner {
             targets: None,
             rng: NoiseRng::new(0, device),
             profile: PlanProfile::default(),
+            planned_next: None,
         })
     }
 
@@ -191,6 +200,64 @@ impl DiffmorlPlanner {
         self.target_return
     }
 
+    /// The return target's shape and the treatment of preferences outside the data's
+    /// range in use (the run's own unless [`Self::set_conditioning`] replaced them).
+    pub fn conditioning(&self) -> (ReturnTarget, PreferenceSupport) {
+        (self.return_target, self.support)
+    }
+
+    /// Replaces the run's `return_target` and `support` (planning-time keys of
+    /// [`crate::PlannerConfig`]); `None` keeps the current one.
+    pub fn set_conditioning(
+        &mut self,
+        return_target: Option<ReturnTarget>,
+        support: Option<PreferenceSupport>,
+    ) {
+        if let Some(t) = return_target {
+            self.return_target = t;
+        }
+        if let Some(s) = support {
+            self.support = s;
+        }
+    }
+
+    /// The condition planning uses for the preference `pref` asked for: the preference
+    /// the network sees (the nearest one inside the data's range under `support =
+    /// nearest`) and the normalised weighted return ω ⊙ (target · R̂), R̂ = 1 or, under
+    /// `return_target = front`, the normalised return of the data front's best point for
+    /// that preference. An explicit normalised return `target` replaces R̂ · target.
+    pub fn condition_for(&self, pref: &[f64], target: Option<&[f64]>) -> (Vec<f64>, Vec<f64>) {
+        let data = &self.meta.data;
+        let w = match self.support {
+            PreferenceSupport::Extrapolate => pref.to_vec(),
+            PreferenceSupport::Nearest { margin } => {
+                data.region.nearest_in_shrunk_range(pref, margin)
+            }
+        };
+        let goal: Vec<f64> = match (target, self.return_target) {
+            (Some(t), _) => t.to_vec(),
+            (None, ReturnTarget::Unit) => vec![self.target_return; w.len()],
+            (None, ReturnTarget::Front) => {
+                let best = data.dataset_front.iter().max_by(|a, b| {
+                    let (ua, ub) = (dot(&w, a), dot(&w, b));
+                    ua.total_cmp(&ub)
+                });
+                match best {
+                    Some(p) => data
+                        .normaliser
+                        .normalise_return(p)
+                        .into_iter()
+                        .map(|r| r * self.target_return)
+                        .collect(),
+                    // No recorded front (not written by `train`): the paper's target.
+                    None => vec![self.target_return; w.len()],
+                }
+            }
+        };
+        let wret = w.iter().zip(&goal).map(|(a, g)| a * g).collect();
+        (w, wret)
+    }
+
     /// Where the time of the plans so far went.
     pub fn profile(&self) -> PlanProfile {
         self.profile
@@ -240,19 +307,13 @@ impl DiffmorlPlanner {
                 .normaliser
                 .normalise_obs_into(&obs[i * o..(i + 1) * o], &mut state[i * o..(i + 1) * o]);
         }
-        let pref: Vec<f32> = prefs
-            .iter()
-            .flat_map(|p| p.iter().map(|&v| v as f32))
-            .collect();
-        let target = self.target_return as f32;
-        let wret: Vec<f32> = match targets {
-            None => pref.iter().map(|w| w * target).collect(),
-            Some(t) => prefs
-                .iter()
-                .zip(t)
-                .flat_map(|(p, r)| p.iter().zip(r.iter()).map(|(w, g)| (w * g) as f32))
-                .collect(),
-        };
+        let mut pref: Vec<f32> = Vec::with_capacity(b * k);
+        let mut wret: Vec<f32> = Vec::with_capacity(b * k);
+        for (i, p) in prefs.iter().enumerate() {
+            let (w, r) = self.condition_for(p, targets.map(|t| t[i]));
+            pref.extend(w.iter().map(|&v| v as f32));
+            wret.extend(r.iter().map(|&v| v as f32));
+        }
         let normalised = Instant::now();
         let (bi, ki) = (b as i64, k as i64);
         let cond = Condition::new(
@@ -285,6 +346,18 @@ impl DiffmorlPlanner {
             // The action between the current state and the plan's next one.
             Some(invdyn) => invdyn.forward(&state_t, &x0.select(1, 1).narrow(1, 0, o as i64)),
             None => x0.select(1, 0).narrow(1, o as i64, u as i64),
+        };
+        self.planned_next = if self.meta.config.horizon >= 2 {
+            let next = x0.select(1, 1).narrow(1, 0, o as i64);
+            let next = next.to_device(Device::Cpu).contiguous().view(-1);
+            let next: Vec<f32> = Vec::<f32>::try_from(&next)?;
+            Some(
+                next.chunks_exact(o)
+                    .flat_map(|row| self.meta.data.normaliser.denormalise_obs(row))
+                    .collect(),
+            )
+        } else {
+            None
         };
         let first = first.to_device(Device::Cpu).contiguous().view(-1);
         let a: Vec<f32> = Vec::<f32>::try_from(&first)?;
@@ -324,4 +397,12 @@ impl Agent for DiffmorlPlanner {
         self.targets = targets;
         Ok(out?)
     }
+
+    fn planned_next_observations(&self) -> Option<Vec<f64>> {
+        self.planned_next.clone()
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }

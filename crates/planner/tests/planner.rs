@@ -376,3 +376,82 @@ fn the_learner_profile_times_every_phase_of_its_steps() {
         "phases {sum} s, wall {wall} s: {p:?}"
     );
 }
+
+/// Planning conditions: `support = nearest` plans a preference outside the data's range
+/// for the nearest one inside it (shrunk by its margin) and leaves those inside alone;
+/// `return_target = front` asks for the normalised return of the data front's best point
+/// for that preference instead of ω ⊙ 1; the paper's setting conditions on ω ⊙ 1 as asked.
+/// Every plan records the next state it expects, in the environment's units.
+#[test]
+fn planning_conditions_follow_the_support_and_the_return_target() {
+    use diffmorl_eval::Agent;
+    use diffmorl_planner::{PreferenceSupport, ReturnTarget};
+    one_thread();
+    let bounds = PreferenceBounds::new(vec![0.4, 0.4], vec![0.6, 0.6]).unwrap();
+    let data = lqr_data(40, 0.1, 4, SamplerKind::Uniform, bounds);
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = small_config(10);
+    cfg.dim = 8;
+    train(
+        &TrainRequest::new(&cfg, &data, dir.path()).named("narrow"),
+        &mut quiet,
+    )
+    .unwrap();
+    let mut planner = DiffmorlPlanner::load(dir.path(), Device::Cpu).unwrap();
+    let region = planner.meta().data.region.clone();
+    let (lo, hi) = (region.pref_min[0], region.pref_max[0]);
+    assert!(lo >= 0.4 && hi <= 0.6 && lo < hi, "{region:?}");
+    let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
+    // The paper's setting (the default of a file without the keys): as asked, ω ⊙ 1.
+    assert_eq!(
+        planner.conditioning(),
+        (ReturnTarget::Unit, PreferenceSupport::Extrapolate)
+    );
+    let (w, r) = planner.condition_for(&[0.9, 0.1], None);
+    assert!(
+        close(&w, &[0.9, 0.1]) && close(&r, &[0.9, 0.1]),
+        "{w:?} {r:?}"
+    );
+    // Nearest: outside → the range's edge (margin 0) or the margin inside it.
+    planner.set_conditioning(None, Some(PreferenceSupport::Nearest { margin: 0.0 }));
+    let (w, r) = planner.condition_for(&[0.9, 0.1], None);
+    assert!(close(&w, &[hi, 1.0 - hi]) && close(&r, &w), "{w:?} {r:?}");
+    planner.set_conditioning(None, Some(PreferenceSupport::Nearest { margin: 0.02 }));
+    let (w, _) = planner.condition_for(&[0.0, 1.0], None);
+    let edge = lo + 0.02;
+    assert!(close(&w, &[edge, 1.0 - edge]), "{w:?} against {edge}");
+    let inside = [0.5 * (lo + hi), 1.0 - 0.5 * (lo + hi)];
+    assert!(close(&planner.condition_for(&inside, None).0, &inside));
+    // Front: the normalised return of argmax_p ω·p over the recorded front, times ω.
+    planner.set_conditioning(Some(ReturnTarget::Front), None);
+    let front = planner.meta().data.dataset_front.clone();
+    let best = front
+        .iter()
+        .max_by(|a, b| {
+            let u = |p: &Vec<f64>| inside[0] * p[0] + inside[1] * p[1];
+            u(a).total_cmp(&u(b))
+        })
+        .unwrap();
+    let goal = planner.meta().data.normaliser.normalise_return(best);
+    let (w, r) = planner.condition_for(&inside, None);
+    assert!(
+        close(&r, &[w[0] * goal[0], w[1] * goal[1]]),
+        "{r:?} {goal:?}"
+    );
+    assert!(goal.iter().all(|g| *g <= 1.0 + 1e-9) && goal.iter().any(|g| *g < 1.0 - 1e-3));
+    // An explicit target replaces R̂.
+    let (_, r) = planner.condition_for(&inside, Some(&[0.5, 0.25]));
+    assert!(close(&r, &[inside[0] * 0.5, inside[1] * 0.25]), "{r:?}");
+    // The plan's next state, de-normalised: as many values as states, finite, and near the
+    // current state (MO-LQR moves by the action, a few units at most).
+    planner.reset(&[inside.to_vec()], 0).unwrap();
+    let obs = [10.0, 10.0];
+    planner.act(&[0], &obs).unwrap();
+    let next = planner.planned_next_observations().unwrap();
+    assert_eq!(next.len(), 2);
+    assert!(
+        next.iter()
+            .all(|v| v.is_finite() && (v - 10.0).abs() < 20.0),
+        "{next:?}"
+    );
+}

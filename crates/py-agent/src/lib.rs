@@ -217,6 +217,7 @@ fn load(
         steps,
         guidance,
         temperature,
+        ..Default::default()
     };
     let loaded = py
         .detach(|| runs::load_agent(&run_dir, device, &sampling).map(OnThisThread))
