@@ -191,32 +191,44 @@ impl PreferenceRegion {
         self.nearest_in_shrunk_range(pref, 0.0)
     }
 
-    /// [`Self::nearest_in_range`] for the range shrunk by `margin` (in preference units)
-    /// on every side, `[lo + m, hi − m]` per objective with `m` at most half the
-    /// objective's range: the edges of a data range hold the fewest trajectories, so a
-    /// planner can be asked for a preference a little inside them. Where the shrunk range
-    /// holds no preference the whole range is used.
+    /// [`Self::nearest_in_range`], moved up to `margin` (preference units) further
+    /// inside the range: the edges of a data range hold the fewest trajectories, so a
+    /// planner asked for a preference outside the range is given one a little inside
+    /// them. The move is `min(margin, d)`, `d` the largest coordinate distance of `pref`
+    /// from the range (`max_i |ω_i − ω'_i|` to its projection ω'): a preference just
+    /// outside lands just inside, the result is continuous in `pref`, and preferences
+    /// inside the range are unchanged. Per objective the shrunk range keeps at least its
+    /// midpoint.
     pub fn nearest_in_shrunk_range(&self, pref: &[f64], margin: f64) -> Vec<f64> {
+        let (lo, hi) = (&self.pref_min, &self.pref_max);
+        let edge = project_onto_box_simplex(pref, lo, hi);
+        let outside = pref
+            .iter()
+            .zip(&edge)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         let m = if margin.is_finite() {
-            margin.max(0.0)
+            margin.max(0.0).min(outside)
         } else {
             0.0
         };
-        let (lo, hi): (Vec<f64>, Vec<f64>) = self
-            .pref_min
+        if m == 0.0 {
+            return edge;
+        }
+        let (lo_m, hi_m): (Vec<f64>, Vec<f64>) = lo
             .iter()
-            .zip(&self.pref_max)
+            .zip(hi)
             .map(|(&l, &h)| {
                 let m = m.min(0.5 * (h - l).max(0.0));
                 (l + m, h - m)
             })
             .unzip();
-        let holds_a_preference = lo.iter().sum::<f64>() <= 1.0 + BOUNDARY_EPS
-            && hi.iter().sum::<f64>() >= 1.0 - BOUNDARY_EPS;
-        if m > 0.0 && holds_a_preference {
-            project_onto_box_simplex(pref, &lo, &hi)
+        let holds_a_preference = lo_m.iter().sum::<f64>() <= 1.0 + BOUNDARY_EPS
+            && hi_m.iter().sum::<f64>() >= 1.0 - BOUNDARY_EPS;
+        if holds_a_preference {
+            project_onto_box_simplex(pref, &lo_m, &hi_m)
         } else {
-            project_onto_box_simplex(pref, &self.pref_min, &self.pref_max)
+            edge
         }
     }
 }
@@ -316,6 +328,19 @@ mod tests {
                 dist(&w, &p)
             );
         }
+        // The margin: far outside → `margin` inside the edge; just outside → as far inside
+        // as it was outside; inside → unchanged.
+        let r2m = PreferenceRegion {
+            pref_min: vec![0.3, 0.4],
+            pref_max: vec![0.6, 0.7],
+            lacking: LackingRegion::default(),
+        };
+        let near = |w: f64| r2m.nearest_in_shrunk_range(&[w, 1.0 - w], 0.02)[0];
+        assert!((near(1.0) - 0.58).abs() < 1e-9, "{}", near(1.0));
+        assert!((near(0.0) - 0.32).abs() < 1e-9, "{}", near(0.0));
+        assert!((near(0.605) - 0.595).abs() < 1e-9, "{}", near(0.605));
+        assert!((near(0.45) - 0.45).abs() < 1e-12);
+        assert!((near(0.6) - 0.6).abs() < 1e-12);
         // Two objectives: the nearer end of the range.
         let r2 = PreferenceRegion {
             pref_min: vec![0.3, 0.4],

@@ -88,10 +88,10 @@ pub enum PreferenceSupport {
     /// recorded before this key existed were evaluated).
     #[default]
     Extrapolate,
-    /// The nearest preference inside the data's per-objective range shrunk by `margin`
-    /// (preference units, at most half the range) on each side
+    /// The nearest preference inside the data's per-objective range, moved up to
+    /// `margin` (preference units) further inside
     /// ([`diffmorl_core::PreferenceRegion::nearest_in_shrunk_range`]); preferences inside
-    /// it, lacking regions included, are planned as asked.
+    /// the range, lacking regions included, are planned as asked.
     Nearest {
         /// How far inside the range's edges to plan (0 = at its edges).
         #[serde(default)]
