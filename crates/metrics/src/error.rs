@@ -82,7 +82,8 @@ pub enum MetricsError {
         n_eval: usize,
     },
     /// A metric that is undefined on an empty set got one (the expected utility of no
-    /// points or over no weights, the IGD against an empty reference front).
+    /// points or over no weights, the IGD against an empty reference front, the utility
+    /// against an empty front, the maximum utility loss of an empty set).
     #[error("{what} is empty: the {metric} needs at least one")]
     Empty {
         /// Which argument, e.g. `"weights"` or `"reference_front"`.
@@ -90,10 +91,12 @@ pub enum MetricsError {
         /// Which metric, e.g. `"expected utility"`.
         metric: &'static str,
     },
-    /// A utility weight has a negative coordinate (weights are non-negative, as on the
-    /// preference simplex).
-    #[error("weights[{index}][{coordinate}] is negative ({value}); utility weights must be >= 0")]
+    /// A utility weight (or a preference used as one) has a negative coordinate (weights
+    /// are non-negative, as on the preference simplex).
+    #[error("{what}[{index}][{coordinate}] is negative ({value}); utility weights must be >= 0")]
     NegativeWeight {
+        /// Which argument, e.g. `"weights"` or `"preferences"`.
+        what: &'static str,
         /// Row index of the offending weight vector.
         index: usize,
         /// Coordinate (objective) index inside it.

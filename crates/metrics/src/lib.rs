@@ -13,9 +13,12 @@
 //! * [`spearman_per_objective`] and [`end_distances`]: whether the achieved return
 //!   follows the preference, and how far the end preferences land from a known optimum;
 //! * [`expected_utility`] (EUM) over a stated weight set, [`igd`] against a reference
-//!   front and [`cardinality`], as morl-baselines defines them, and
-//!   [`multi_policy_metrics`] to compute them on the non-dominated points as
+//!   front, [`cardinality`] and [`maximum_utility_loss`] (MUL), as morl-baselines defines
+//!   them, and [`multi_policy_metrics`] to compute them on the non-dominated points as
 //!   morl-baselines does (see the [`utility`](mod@utility) module);
+//! * [`utility_per_preference`]: each evaluated preference's utility U(ω) relative to the
+//!   best point of a reference front for ω, and [`utility_summary`] of one seed's values
+//!   (mean, 10th percentile, minimum, shares below 0.9 and 0.5);
 //! * [`summarize`]: HV, SP and counts in one serialisable [`FrontSummary`].
 //!
 //! Point sets are slices of anything `AsRef<[f64]>` (`Vec<Vec<f64>>`,
@@ -45,4 +48,7 @@ pub use mismatch::{
 pub use pareto::{non_dominated, try_non_dominated};
 pub use sparsity::{sparsity, sparsity_front, sparsity_of_set, sparsity_with_reference};
 pub use summary::{summarize, summarize_with_progress, FrontSummary};
-pub use utility::{cardinality, expected_utility, igd, multi_policy_metrics, MultiPolicyMetrics};
+pub use utility::{
+    cardinality, expected_utility, igd, maximum_utility_loss, multi_policy_metrics,
+    utility_per_preference, utility_summary, MultiPolicyMetrics, UtilitySummary,
+};

@@ -541,3 +541,119 @@ fn eum_igd_and_cardinality_match_their_definitions() {
         }
     }
 }
+
+#[test]
+fn utility_and_maximum_utility_loss_match_their_definitions() {
+    use diffmorl_metrics::{maximum_utility_loss, utility_per_preference, utility_summary};
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let mut undefined_seen = 0;
+    for d in 1..=4 {
+        for trial in 0..100 {
+            let n = rng.random_range(1..30);
+            let data = random_points(&mut rng, n, d, trial % 2 == 0);
+            let front: Vec<Vec<f64>> = naive_non_dominated(&data)
+                .into_iter()
+                .map(|i| data[i].clone())
+                .collect();
+            let n_prefs = rng.random_range(1..20);
+            let prefs: Vec<Vec<f64>> = (0..n_prefs)
+                .map(|k| {
+                    // Some simplex vertices (weights with zeros), the rest random.
+                    if k < d && trial % 3 == 0 {
+                        (0..d).map(|j| f64::from(u8::from(j == k))).collect()
+                    } else {
+                        let raw: Vec<f64> = (0..d).map(|_| rng.random_range(0.0..1.0)).collect();
+                        let s: f64 = raw.iter().sum();
+                        raw.into_iter().map(|v| v / s).collect()
+                    }
+                })
+                .collect();
+            let returns = random_points(&mut rng, n_prefs, d, false);
+            let z: Vec<f64> = if trial % 4 == 1 {
+                (0..d).map(|_| rng.random_range(-1.0..0.5)).collect()
+            } else {
+                vec![0.0; d]
+            };
+            let what = format!("d={d} trial={trial}");
+            // U: the formula, point by point, over every data point (not only the front).
+            let naive: Vec<Option<f64>> = prefs
+                .iter()
+                .zip(&returns)
+                .map(|(w, g)| {
+                    let shift =
+                        |p: &[f64]| -> Vec<f64> { p.iter().zip(&z).map(|(a, b)| a - b).collect() };
+                    let den = data
+                        .iter()
+                        .map(|p| dot(w, &shift(p)))
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    (den > 0.0).then(|| dot(w, &shift(g)) / den)
+                })
+                .collect();
+            for set in [&data, &front] {
+                let u = utility_per_preference(&prefs, &returns, set, &z).unwrap();
+                assert_eq!(u.len(), naive.len(), "{what}");
+                for (a, b) in u.iter().zip(&naive) {
+                    match (a, b) {
+                        (Some(a), Some(b)) => assert_close(*a, *b, &what),
+                        (None, None) => undefined_seen += 1,
+                        _ => panic!("{what}: {a:?} vs {b:?}"),
+                    }
+                }
+            }
+            // The summary: sorted values, 10th percentile by the textbook linear rule.
+            let u = utility_per_preference(&prefs, &returns, &data, &z).unwrap();
+            let mut defined: Vec<f64> = u.iter().flatten().copied().collect();
+            match utility_summary(&u) {
+                None => assert!(defined.is_empty(), "{what}"),
+                Some(s) => {
+                    defined.sort_by(f64::total_cmp);
+                    let m = defined.len();
+                    let h = (m - 1) as f64 * 0.1;
+                    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+                    let p10 = defined[lo] + (h - lo as f64) * (defined[hi] - defined[lo]);
+                    assert_close(s.p10, p10, &what);
+                    assert_close(s.mean, defined.iter().sum::<f64>() / m as f64, &what);
+                    assert_eq!(s.min, defined[0], "{what}");
+                    let share =
+                        |t: f64| defined.iter().filter(|&&v| v < t).count() as f64 / m as f64;
+                    assert_eq!(s.share_below_0_9, share(0.9), "{what}");
+                    assert_eq!(s.share_below_0_5, share(0.5), "{what}");
+                    assert_eq!((s.defined, s.undefined), (m, u.len() - m), "{what}");
+                    assert!(s.min <= s.p10, "{what}");
+                }
+            }
+            // MUL: the largest loss over the weights, with dominated points in either set
+            // or not.
+            let n_ref = rng.random_range(1..15);
+            let reference = random_points(&mut rng, n_ref, d, false);
+            let best = |w: &[f64], set: &[Vec<f64>]| {
+                set.iter()
+                    .map(|p| dot(w, p))
+                    .fold(f64::NEG_INFINITY, f64::max)
+            };
+            let mul = prefs
+                .iter()
+                .map(|w| best(w, &reference) - best(w, &data))
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert_close(
+                maximum_utility_loss(&data, &reference, &prefs).unwrap(),
+                mul,
+                &what,
+            );
+            assert_close(
+                maximum_utility_loss(&front, &reference, &prefs).unwrap(),
+                mul,
+                &what,
+            );
+            assert_eq!(
+                maximum_utility_loss(&data, &data, &prefs).unwrap(),
+                0.0,
+                "{what}"
+            );
+        }
+    }
+    // The random sets include points below z in every direction, so the undefined case
+    // is exercised, not only the defined one.
+    assert!(undefined_seen > 0);
+}

@@ -1,5 +1,6 @@
-//! HV and IGD against pymoo (what morl-baselines calls), and EUM and cardinality against
-//! morl-baselines' own numpy definitions, on the same seeded point sets.
+//! HV and IGD against pymoo (what morl-baselines calls), EUM, cardinality and MUL against
+//! morl-baselines' own numpy definitions, and the per-preference utility and its 10th
+//! percentile against numpy (`np.percentile`), on the same seeded point sets.
 //!
 //! The interpreter is `$DIFFMORL_PYTHON` (set by `scripts/setup.sh` through
 //! `.cargo/config.toml`), else `.venv/bin/python` at the workspace root; it needs numpy
@@ -9,7 +10,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use diffmorl_metrics::{cardinality, expected_utility, hypervolume, igd, multi_policy_metrics};
+use diffmorl_metrics::{
+    cardinality, expected_utility, hypervolume, igd, maximum_utility_loss, multi_policy_metrics,
+    utility_per_preference, utility_summary,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
@@ -24,8 +28,12 @@ fn python() -> Option<PathBuf> {
 
 /// What the Python side computes for each case: pymoo's HV (as morl-baselines'
 /// `hypervolume` calls it, negated for maximisation) and IGD, morl-baselines'
-/// `expected_utility` (mean over weights of the max of np.dot) and its `cardinality` of
-/// `filter_pareto_dominated` (transcribed: strictly non-dominated, duplicates removed).
+/// `expected_utility` (mean over weights of the max of np.dot), its `cardinality` of
+/// `filter_pareto_dominated` (transcribed: strictly non-dominated, duplicates removed) and
+/// its `maximum_utility_loss` (transcribed), and U(ω) = ω·(G − z) / max_p ω·(p − z) of the
+/// `returns` at the weights against the reference front with z the HV reference, with
+/// numpy's mean, `np.percentile(U, 10)` and minimum of the defined values.
+/// (crates/py/tests/test_morl_baselines.py checks against morl-baselines' module itself.)
 const SCRIPT: &str = r#"
 import json, sys
 import numpy as np
@@ -53,12 +61,23 @@ for case in json.load(sys.stdin):
     hv_ref = np.array(case["hv_reference"], dtype=float)
     filtered = filter_pareto_dominated(pts)
     eum = float(np.mean([np.max([np.dot(x, p) for p in filtered]) for x in w]))
+    mul = float(np.max([np.max([np.dot(x, r) for r in ref]) - np.max([np.dot(x, p) for p in filtered]) for x in w]))
+    g = np.array(case["returns"], dtype=float)
+    den = np.array([np.max([np.dot(x, p - hv_ref) for p in ref]) for x in w])
+    num = np.array([np.dot(x, r - hv_ref) for x, r in zip(w, g)])
+    ok = den > 0
+    u = num[ok] / den[ok]
     out.append({
         "hv": float(HV(ref_point=hv_ref * -1)(pts * -1)),
         "igd_all": float(IGD(ref)(pts)),
         "igd_front": float(IGD(ref)(filtered)),
         "eum": eum,
         "cardinality": int(len(filtered)),
+        "mul": mul,
+        "utility": [float(a / b) if b > 0 else None for a, b in zip(num, den)],
+        "utility_mean": float(np.mean(u)) if len(u) else None,
+        "utility_p10": float(np.percentile(u, 10)) if len(u) else None,
+        "utility_min": float(np.min(u)) if len(u) else None,
     })
 print(json.dumps(out))
 "#;
@@ -69,7 +88,7 @@ fn close(a: f64, b: f64, what: &str) {
 }
 
 #[test]
-fn hv_and_igd_match_pymoo_eum_and_cardinality_match_morl_baselines() {
+fn hv_and_igd_match_pymoo_eum_cardinality_and_mul_match_morl_baselines_utility_numpy() {
     let Some(python) = python() else {
         eprintln!("SKIPPED: no Python (run scripts/setup.sh or set DIFFMORL_PYTHON)");
         return;
@@ -122,11 +141,16 @@ fn hv_and_igd_match_pymoo_eum_and_cardinality_match_morl_baselines() {
                 })
                 .collect();
             let hv_reference: Vec<f64> = (0..d).map(|_| rng.random_range(-1.5..0.5)).collect();
+            // One return per weight for the utility, some below the reference front.
+            let returns: Vec<Vec<f64>> = (0..weights.len())
+                .map(|_| (0..d).map(|_| rng.random_range(-1.0..6.0)).collect())
+                .collect();
             cases.push(json!({
                 "points": pts,
                 "reference_front": reference_front,
                 "weights": weights,
                 "hv_reference": hv_reference,
+                "returns": returns,
             }));
         }
     }
@@ -185,5 +209,30 @@ fn hv_and_igd_match_pymoo_eum_and_cardinality_match_morl_baselines() {
         close(m.igd.unwrap(), f("igd_front"), &what("IGD of the front"));
         close(m.eum, f("eum"), &what("EUM of the front"));
         assert_eq!(m.cardinality as u64, want["cardinality"].as_u64().unwrap());
+        close(
+            maximum_utility_loss(&pts, &reference_front, &weights).unwrap(),
+            f("mul"),
+            &what("MUL"),
+        );
+        let returns = rows(&case["returns"]);
+        let u =
+            utility_per_preference(&weights, &returns, &reference_front, &hv_reference).unwrap();
+        let want_u = want["utility"].as_array().unwrap();
+        assert_eq!(u.len(), want_u.len());
+        for (a, b) in u.iter().zip(want_u) {
+            match (a, b.as_f64()) {
+                (Some(a), Some(b)) => close(*a, b, &what("U")),
+                (None, None) => {}
+                (a, b) => panic!("{}: ours {a:?}, Python {b:?}", what("U")),
+            }
+        }
+        match utility_summary(&u) {
+            Some(s) => {
+                close(s.mean, f("utility_mean"), &what("mean U"));
+                close(s.p10, f("utility_p10"), &what("p10 of U"));
+                close(s.min, f("utility_min"), &what("min U"));
+            }
+            None => assert!(want["utility_p10"].is_null(), "{}", what("p10 of U")),
+        }
     }
 }
