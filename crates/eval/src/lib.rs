@@ -5,7 +5,9 @@
 //! batch of environments stepped in parallel ([`rollout`]). The return vectors are then
 //! scored ([`report`]): hypervolume and sparsity per seed, Return Mismatch inside the
 //! lacking region and over all, the in-distribution / interpolation / extrapolation label
-//! of every preference, and for tasks with a known front the distance to it. [`write`]
+//! of every preference, morl-baselines' indicators, the utility of every preference
+//! against the data's best trajectories, and for tasks with a known front the distance
+//! to it. [`write`](mod@write)
 //! saves JSON, CSV, a Markdown summary and the Pareto-front plot.
 #![warn(missing_docs)]
 
@@ -15,7 +17,7 @@ pub mod rollout;
 pub mod write;
 
 pub use agent::{Agent, AgentError};
-pub use report::{EvalReport, EvalSetup, MeanSe, SeedResult};
+pub use report::{EvalReport, EvalSetup, MeanSe, SeedResult, UtilityOverSeeds, UtilityReference};
 pub use rollout::{episode_seeds, run_episodes};
 pub use write::write_results;
 

@@ -16,13 +16,39 @@
 //!   the training data ([`EvalSetup::dataset_front`]); with neither it is `None`.
 //! * **Cardinality** is the number of distinct non-dominated returns (the same count as
 //!   [`SeedResult::n_nondominated`], under the field's name).
+//!
+//! # Utility per preference and MUL
+//!
+//! For every evaluated preference ω with return G(ω), the **utility**
+//!
+//! ```text
+//! U(ω) = ω · (G(ω) − z) / max_{p ∈ F} ω · (p − z)
+//! ```
+//!
+//! ([`diffmorl_metrics::utility_per_preference`]) with z the HV reference point
+//! ([`EvalSetup::hv_reference`]; the origin for the D4MORL tasks) and F a reference front
+//! ([`UtilityReference`]): the training data's non-dominated returns
+//! ([`EvalSetup::dataset_front`]; [`SeedResult::utility`]) and, where an RM reference (the
+//! complete dataset) is given, also its non-dominated returns
+//! ([`EvalSetup::rm_reference_front`]; [`SeedResult::utility_complete`]). U = 1: the agent
+//! does as well for ω as the best trajectory of that data; U is undefined (`None`) where
+//! the denominator is ≤ 0 or not finite. Each seed's values are summarised
+//! ([`diffmorl_metrics::UtilitySummary`]: mean, 10th percentile, minimum, shares below
+//! 0.9 and 0.5, over the preferences where U is defined), and each summary statistic
+//! over the seeds ([`UtilityOverSeeds`]).
+//!
+//! The **maximum utility loss** (MUL, morl-baselines'; [`diffmorl_metrics::maximum_utility_loss`])
+//! is measured against the same fronts with the evaluated preferences as weights: the
+//! largest, over ω, of what the data's best trajectory for ω scores above the best
+//! evaluated return for ω. It is negative where the agent beats the data for every ω.
 
 use std::collections::BTreeMap;
 
 use diffmorl_core::{PreferenceKind, PreferenceRegion};
 use diffmorl_metrics::{
-    end_distances, hypervolume, multi_policy_metrics, non_dominated,
+    end_distances, hypervolume, maximum_utility_loss, multi_policy_metrics, non_dominated,
     return_mismatch_per_preference, sparsity_with_reference, spearman_per_objective,
+    try_non_dominated, utility_per_preference, utility_summary, UtilitySummary,
 };
 use serde::{Deserialize, Serialize};
 
@@ -87,8 +113,16 @@ pub struct EvalSetup {
     pub rm_reference_returns: Vec<Vec<f64>>,
     /// The optimal return per evaluated preference, for tasks with a known front.
     pub optimal: Option<Vec<Vec<f64>>>,
-    /// The training data's non-dominated returns (for plots).
+    /// The training data's non-dominated returns (for plots, the IGD where no exact front
+    /// is known, and the utility [`SeedResult::utility`]).
     pub dataset_front: Vec<Vec<f64>>,
+    /// The non-dominated returns of the RM reference (the complete dataset): the front of
+    /// [`SeedResult::utility_complete`]. [`build_report`] fills it in from
+    /// [`Self::rm_reference_returns`]; `None` without an RM reference, and in results
+    /// files written before it was recorded (which therefore get no
+    /// `utility_complete` when read back: the complete data is not in them).
+    #[serde(default)]
+    pub rm_reference_front: Option<Vec<Vec<f64>>>,
     /// Free-form settings recorded with the results (sampler, guidance, episodes, …).
     pub settings: serde_json::Value,
     /// Training steps of the evaluated checkpoint (`global_step` in `metrics.jsonl`);
@@ -133,6 +167,73 @@ impl IgdReference {
     }
 }
 
+/// The reference front F a utility U(ω) and a MUL were computed against (see the
+/// [module](self) docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UtilityReference {
+    /// The non-dominated returns of the training data's trajectories
+    /// ([`EvalSetup::dataset_front`]): U = 1 is as good as the best trajectory the agent
+    /// learnt from.
+    DatasetFront,
+    /// The non-dominated returns of the complete dataset given for Return Mismatch
+    /// ([`EvalSetup::rm_reference_front`]): for incomplete training data, U below 1 in
+    /// the lacking region shows what the removed trajectories did better.
+    CompleteDatasetFront,
+}
+
+impl UtilityReference {
+    /// How the Markdown summary names it.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::DatasetFront => "the training data's non-dominated returns",
+            Self::CompleteDatasetFront => {
+                "the complete dataset's non-dominated returns (the RM reference)"
+            }
+        }
+    }
+
+    /// A short name for table rows.
+    pub fn short(self) -> &'static str {
+        match self {
+            Self::DatasetFront => "training data's front",
+            Self::CompleteDatasetFront => "complete data's front",
+        }
+    }
+}
+
+/// The statistics of [`UtilitySummary`], each as mean ± s.e. over the evaluation seeds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UtilityOverSeeds {
+    /// Mean U per seed.
+    pub mean: MeanSe,
+    /// 10th percentile of U per seed (the worst 10 % of preferences).
+    pub p10: MeanSe,
+    /// Smallest U per seed.
+    pub min: MeanSe,
+    /// Share of the preferences with U < 0.9 per seed.
+    pub share_below_0_9: MeanSe,
+    /// Share of the preferences with U < 0.5 per seed.
+    pub share_below_0_5: MeanSe,
+}
+
+impl UtilityOverSeeds {
+    /// Each statistic of `summaries` (one per seed) over the seeds; `None` if there are
+    /// none.
+    pub fn of(summaries: &[UtilitySummary]) -> Option<Self> {
+        let over = |f: fn(&UtilitySummary) -> f64| {
+            MeanSe::of(&summaries.iter().map(f).collect::<Vec<_>>())
+        };
+        Some(Self {
+            mean: over(|s| s.mean)?,
+            p10: over(|s| s.p10)?,
+            min: over(|s| s.min)?,
+            share_below_0_9: over(|s| s.share_below_0_9)?,
+            share_below_0_5: over(|s| s.share_below_0_5)?,
+        })
+    }
+}
+
 impl EvalSetup {
     /// The setup for evaluating `agent` on the registered task `env_id` over `prefs`: the
     /// task's objective names and HV reference point, and its exact front when one is known
@@ -158,6 +259,7 @@ impl EvalSetup {
             rm_reference_prefs: Vec::new(),
             rm_reference_returns: Vec::new(),
             dataset_front,
+            rm_reference_front: None,
             settings: serde_json::Value::Null,
             train_steps: None,
         })
@@ -256,6 +358,30 @@ pub struct SeedResult {
     /// without a reference front.
     #[serde(default)]
     pub igd: Option<f64>,
+    /// U(ω) per preference (same order as [`EvalSetup::prefs`]) against the training
+    /// data's front ([`UtilityReference::DatasetFront`]), `None` (JSON `null`) where
+    /// undefined; the whole field `None` where the data's front is not recorded, and in
+    /// results files written before it existed until [`EvalReport::score_indicators`]
+    /// fills it in.
+    #[serde(default)]
+    pub utility: Option<Vec<Option<f64>>>,
+    /// The summary of [`Self::utility`]; `None` where no U is defined.
+    #[serde(default)]
+    pub utility_summary: Option<UtilitySummary>,
+    /// Maximum utility loss against the training data's front, with the evaluated
+    /// preferences as weights.
+    #[serde(default)]
+    pub mul: Option<f64>,
+    /// U(ω) per preference against the complete dataset's front
+    /// ([`UtilityReference::CompleteDatasetFront`]); `None` without it.
+    #[serde(default)]
+    pub utility_complete: Option<Vec<Option<f64>>>,
+    /// The summary of [`Self::utility_complete`].
+    #[serde(default)]
+    pub utility_complete_summary: Option<UtilitySummary>,
+    /// Maximum utility loss against the complete dataset's front.
+    #[serde(default)]
+    pub mul_complete: Option<f64>,
 }
 
 /// A complete evaluation: setup, per-seed results and the summary over seeds.
@@ -308,6 +434,27 @@ pub struct EvalReport {
     /// The front IGD is measured against; `None` when there is none (IGD is then `None`).
     #[serde(default)]
     pub igd_reference: Option<IgdReference>,
+    /// The seeds' [`SeedResult::utility_summary`] over seeds; `None` unless every seed has
+    /// one.
+    #[serde(default)]
+    pub utility: Option<UtilityOverSeeds>,
+    /// MUL against the same front over seeds.
+    #[serde(default)]
+    pub mul: Option<MeanSe>,
+    /// The front of `utility` and `mul` ([`UtilityReference::DatasetFront`]); `None`
+    /// when they are.
+    #[serde(default)]
+    pub utility_reference: Option<UtilityReference>,
+    /// The seeds' [`SeedResult::utility_complete_summary`] over seeds.
+    #[serde(default)]
+    pub utility_complete: Option<UtilityOverSeeds>,
+    /// MUL against the complete dataset's front over seeds.
+    #[serde(default)]
+    pub mul_complete: Option<MeanSe>,
+    /// The front of `utility_complete` and `mul_complete`
+    /// ([`UtilityReference::CompleteDatasetFront`]); `None` when they are.
+    #[serde(default)]
+    pub utility_complete_reference: Option<UtilityReference>,
 }
 
 fn mean_of_defined(v: &[Option<MeanSe>]) -> Option<f64> {
@@ -343,11 +490,22 @@ const KINDS: [PreferenceKind; 3] = [
 
 /// Scores the returns of every seed (`(seed, returns per preference)`).
 pub fn build_report(
-    setup: EvalSetup,
+    mut setup: EvalSetup,
     runs: Vec<(u64, Vec<Vec<f64>>)>,
 ) -> Result<EvalReport, EvalError> {
     if runs.is_empty() {
         return Err(EvalError::Invalid("no evaluation runs".into()));
+    }
+    // The complete data's trajectories are not written to results files; its front is,
+    // so that the utility against it can be recomputed from the file.
+    if !setup.rm_reference_returns.is_empty() {
+        let r = &setup.rm_reference_returns;
+        setup.rm_reference_front = Some(
+            try_non_dominated(r)?
+                .into_iter()
+                .map(|i| r[i].clone())
+                .collect(),
+        );
     }
     let n = setup.prefs.len();
     let kinds: Vec<PreferenceKind> = setup
@@ -435,6 +593,12 @@ pub fn build_report(
             eum: None,
             cardinality: None,
             igd: None,
+            utility: None,
+            utility_summary: None,
+            mul: None,
+            utility_complete: None,
+            utility_complete_summary: None,
+            mul_complete: None,
         });
     }
     let collect = |f: &dyn Fn(&SeedResult) -> Option<f64>| -> Option<MeanSe> {
@@ -470,6 +634,12 @@ pub fn build_report(
         cardinality: None,
         igd: None,
         igd_reference: None,
+        utility: None,
+        mul: None,
+        utility_reference: None,
+        utility_complete: None,
+        mul_complete: None,
+        utility_complete_reference: None,
     };
     report.score_preference_following()?;
     report.score_indicators()?;
@@ -490,10 +660,38 @@ fn per_objective_summary(values: &[&[Option<f64>]]) -> Vec<Option<MeanSe>> {
         .collect()
 }
 
+/// A seed's U(ω) per preference, their summary and its MUL against one front.
+type UtilityScores = (
+    Option<Vec<Option<f64>>>,
+    Option<UtilitySummary>,
+    Option<f64>,
+);
+
+/// [`UtilityScores`] of the seed `s` against `front` (all `None` without a front,
+/// preferences or returns).
+fn score_utility_against(
+    setup: &EvalSetup,
+    s: &SeedResult,
+    front: Option<&[Vec<f64>]>,
+) -> Result<UtilityScores, EvalError> {
+    let Some(front) = front else {
+        return Ok((None, None, None));
+    };
+    if s.returns.is_empty() || setup.prefs.is_empty() {
+        return Ok((None, None, None));
+    }
+    let u = utility_per_preference(&setup.prefs, &s.returns, front, &setup.hv_reference)?;
+    let mul = maximum_utility_loss(&s.returns, front, &setup.prefs)?;
+    let summary = utility_summary(&u);
+    Ok((Some(u), summary, Some(mul)))
+}
+
 impl EvalReport {
-    /// (Re)computes EUM, cardinality and IGD of every seed and their summary from the
-    /// stored returns, preferences and fronts (see the [module](self) docs). Results files
-    /// written before these indicators existed get them when read back through this.
+    /// (Re)computes EUM, cardinality, IGD, the utility per preference and MUL of every
+    /// seed and their summary from the stored returns, preferences and fronts (see the
+    /// [module](self) docs). Results files written before these indicators existed get
+    /// them when read back through this (the utility against the complete data only where
+    /// the file holds its front, [`EvalSetup::rm_reference_front`]).
     pub fn score_indicators(&mut self) -> Result<(), EvalError> {
         let prefs = &self.setup.prefs;
         let reference = IgdReference::choose(&self.setup);
@@ -516,6 +714,43 @@ impl EvalReport {
         self.igd = over_seeds(&|s| s.igd);
         self.eum_weights = self.eum.map(|_| prefs.len());
         self.igd_reference = reference.filter(|_| self.igd.is_some()).map(|(r, _)| r);
+        self.score_utility()
+    }
+
+    /// The utility per preference, its summary and MUL of every seed against both
+    /// reference fronts, and their summary over seeds.
+    fn score_utility(&mut self) -> Result<(), EvalError> {
+        let setup = &self.setup;
+        let dataset = (!setup.dataset_front.is_empty()).then_some(setup.dataset_front.as_slice());
+        let complete = setup
+            .rm_reference_front
+            .as_deref()
+            .filter(|f| !f.is_empty());
+        for s in &mut self.seeds {
+            (s.utility, s.utility_summary, s.mul) = score_utility_against(setup, s, dataset)?;
+            (
+                s.utility_complete,
+                s.utility_complete_summary,
+                s.mul_complete,
+            ) = score_utility_against(setup, s, complete)?;
+        }
+        let over_seeds = |f: &dyn Fn(&SeedResult) -> Option<UtilitySummary>| {
+            let v: Option<Vec<UtilitySummary>> = self.seeds.iter().map(f).collect();
+            v.and_then(|v| UtilityOverSeeds::of(&v))
+        };
+        let mul_over_seeds = |f: &dyn Fn(&SeedResult) -> Option<f64>| {
+            let v: Option<Vec<f64>> = self.seeds.iter().map(f).collect();
+            v.and_then(|v| MeanSe::of(&v))
+        };
+        self.utility = over_seeds(&|s| s.utility_summary);
+        self.mul = mul_over_seeds(&|s| s.mul);
+        self.utility_reference = (self.utility.is_some() || self.mul.is_some())
+            .then_some(UtilityReference::DatasetFront);
+        self.utility_complete = over_seeds(&|s| s.utility_complete_summary);
+        self.mul_complete = mul_over_seeds(&|s| s.mul_complete);
+        self.utility_complete_reference = (self.utility_complete.is_some()
+            || self.mul_complete.is_some())
+        .then_some(UtilityReference::CompleteDatasetFront);
         Ok(())
     }
 
@@ -670,6 +905,43 @@ impl EvalReport {
             }
             _ => {}
         }
+        let three = |m: &MeanSe| format!("{:.3} ± {:.3}", m.mean, m.se);
+        for (utility, mul, reference) in [
+            (&self.utility, &self.mul, self.utility_reference),
+            (
+                &self.utility_complete,
+                &self.mul_complete,
+                self.utility_complete_reference,
+            ),
+        ] {
+            let Some(r) = reference else { continue };
+            let vs = r.short();
+            if let Some(u) = utility {
+                t.row([format!("mean U ↑ (vs {vs})"), three(&u.mean)]);
+                t.row([
+                    format!("U at the worst 10 % of preferences (p10) ↑ (vs {vs})"),
+                    three(&u.p10),
+                ]);
+                t.row([format!("min U ↑ (vs {vs})"), three(&u.min)]);
+                t.row([
+                    format!("share of preferences with U < 0.9 ↓ (vs {vs})"),
+                    three(&u.share_below_0_9),
+                ]);
+                t.row([
+                    format!("share of preferences with U < 0.5 ↓ (vs {vs})"),
+                    three(&u.share_below_0_5),
+                ]);
+            }
+            if let Some(m) = mul {
+                t.row([
+                    format!(
+                        "MUL ↓ (vs {vs}; weights: the {} evaluated preferences)",
+                        s.prefs.len()
+                    ),
+                    m.display(),
+                ]);
+            }
+        }
         match &self.rm_interpolation {
             Some(rm) => {
                 t.row(["RM (lacking region) ↓".to_string(), rm.display()]);
@@ -725,7 +997,42 @@ impl EvalReport {
         if let Some(name) = &s.rm_reference_name {
             md += &format!("\nRM reference: `{name}`.\n");
         }
+        md += &self.utility_note();
         md
+    }
+
+    /// The paragraph under the summary table saying what U and MUL were computed against,
+    /// and how many preferences had U undefined; empty without them.
+    fn utility_note(&self) -> String {
+        let references: Vec<String> = [self.utility_reference, self.utility_complete_reference]
+            .into_iter()
+            .flatten()
+            .map(|r| format!("{} in the rows \"vs {}\"", r.describe(), r.short()))
+            .collect();
+        if references.is_empty() {
+            return String::new();
+        }
+        let mut note = format!(
+            "\nU(ω) = ω·(G(ω) − z) / max_{{p ∈ F}} ω·(p − z), with z the HV reference and F \
+             {}; its statistics are per seed over the preferences, then mean ± s.e. over \
+             seeds. MUL (morl-baselines' maximum utility loss) is against the same F.",
+            references.join(", ")
+        );
+        let undefined = self
+            .seeds
+            .iter()
+            .flat_map(|s| [&s.utility, &s.utility_complete])
+            .flatten()
+            .flatten()
+            .filter(|u| u.is_none())
+            .count();
+        if undefined > 0 {
+            note += &format!(
+                " U is undefined (no point of F above z in the direction ω) and left out for \
+                 {undefined} (seed, preference, front) combinations."
+            );
+        }
+        note + "\n"
     }
 }
 
@@ -751,6 +1058,7 @@ mod tests {
             rm_reference_returns: vec![vec![0.0, 4.0], vec![3.0, 3.0], vec![4.0, 0.0]],
             optimal: Some(vec![vec![0.0, 4.0], vec![3.0, 3.0], vec![4.0, 0.0]]),
             dataset_front: vec![vec![1.0, 1.0]],
+            rm_reference_front: None,
             settings: serde_json::json!({}),
             train_steps: None,
         }
@@ -938,27 +1246,197 @@ mod tests {
         )
         .unwrap();
         let mut json = serde_json::to_value(&full).unwrap();
-        for k in ["eum", "eum_weights", "cardinality", "igd", "igd_reference"] {
+        for k in [
+            "eum",
+            "eum_weights",
+            "cardinality",
+            "igd",
+            "igd_reference",
+            "utility",
+            "mul",
+            "utility_reference",
+            "utility_complete",
+            "mul_complete",
+            "utility_complete_reference",
+        ] {
             json.as_object_mut().unwrap().remove(k).unwrap();
         }
-        for k in ["eum", "cardinality", "igd"] {
+        for k in [
+            "eum",
+            "cardinality",
+            "igd",
+            "utility",
+            "utility_summary",
+            "mul",
+            "utility_complete",
+            "utility_complete_summary",
+            "mul_complete",
+        ] {
             json["seeds"][0].as_object_mut().unwrap().remove(k).unwrap();
         }
-        json["setup"]
-            .as_object_mut()
-            .unwrap()
-            .remove("train_steps")
-            .unwrap();
+        for k in ["train_steps", "rm_reference_front"] {
+            json["setup"].as_object_mut().unwrap().remove(k).unwrap();
+        }
         let mut old: EvalReport = serde_json::from_value(json).unwrap();
         assert_eq!(
             (old.eum, old.igd, old.seeds[0].cardinality),
             (None, None, None)
         );
+        assert_eq!(
+            (old.utility, old.mul, &old.seeds[0].utility),
+            (None, None, &None)
+        );
         old.score_indicators().unwrap();
+        // Everything comes back from the returns but the utility against the complete
+        // data, whose front the old file does not hold.
+        let mut expected = full.clone();
+        expected.setup.rm_reference_front = None;
+        expected.utility_complete = None;
+        expected.mul_complete = None;
+        expected.utility_complete_reference = None;
+        for s in &mut expected.seeds {
+            (
+                s.utility_complete,
+                s.utility_complete_summary,
+                s.mul_complete,
+            ) = (None, None, None);
+        }
+        assert!(full.utility_complete.is_some() && old.utility.is_some());
         assert_eq!(
             serde_json::to_value(&old).unwrap(),
+            serde_json::to_value(&expected).unwrap()
+        );
+        // A file that holds the complete data's front gets that too.
+        let mut json = serde_json::to_value(&full).unwrap();
+        for k in [
+            "utility_complete",
+            "mul_complete",
+            "utility_complete_reference",
+        ] {
+            json.as_object_mut().unwrap().remove(k).unwrap();
+        }
+        let mut with_front: EvalReport = serde_json::from_value(json).unwrap();
+        assert!(with_front.setup.rm_reference_prefs.is_empty());
+        with_front.score_indicators().unwrap();
+        assert_eq!(
+            serde_json::to_value(&with_front).unwrap(),
             serde_json::to_value(&full).unwrap()
         );
+    }
+
+    #[test]
+    fn utility_and_mul_by_hand() {
+        let prefs = vec![vec![0.0, 1.0], vec![0.5, 0.5], vec![1.0, 0.0]];
+        let r0 = vec![vec![0.0, 4.0], vec![2.0, 2.0], vec![4.0, 0.0]];
+        let r1 = vec![vec![0.0, 4.0], vec![3.0, 3.0], vec![4.0, 0.0]];
+        let rep = build_report(setup(prefs.clone()), vec![(0, r0.clone()), (1, r1)]).unwrap();
+        // The complete data's front is recorded: its three returns are all non-dominated.
+        assert_eq!(
+            rep.setup.rm_reference_front.as_deref(),
+            Some(&rep.setup.rm_reference_returns[..])
+        );
+        // Against the training data's front, the single point (1, 1): the best for every ω
+        // is 1, so U is the scalarised return itself: 4, 2, 4 (seed 0) and 4, 3, 4.
+        assert_eq!(rep.utility_reference, Some(UtilityReference::DatasetFront));
+        assert_eq!(
+            rep.seeds[0].utility,
+            Some(vec![Some(4.0), Some(2.0), Some(4.0)])
+        );
+        let u0 = rep.seeds[0].utility_summary.unwrap();
+        assert!((u0.mean - 10.0 / 3.0).abs() < 1e-12);
+        // np.percentile([2, 4, 4], 10): index 0.2 → 2 + 0.2 · 2.
+        assert!((u0.p10 - 2.4).abs() < 1e-12);
+        assert_eq!(
+            (u0.min, u0.share_below_0_9, u0.share_below_0_5),
+            (2.0, 0.0, 0.0)
+        );
+        // MUL: the data's best (1 for every ω) minus the returns' best (4, 2, 4): −1 at most.
+        assert_eq!(rep.seeds[0].mul, Some(-1.0));
+        // Against the complete data's front (0, 4), (3, 3), (4, 0): seed 0 reaches 1, 2/3, 1.
+        assert_eq!(
+            rep.utility_complete_reference,
+            Some(UtilityReference::CompleteDatasetFront)
+        );
+        let c0 = rep.seeds[0].utility_complete.clone().unwrap();
+        assert_eq!((c0[0], c0[2]), (Some(1.0), Some(1.0)));
+        assert!((c0[1].unwrap() - 2.0 / 3.0).abs() < 1e-15);
+        let s0 = rep.seeds[0].utility_complete_summary.unwrap();
+        assert!((s0.p10 - (2.0 / 3.0 + 0.2 / 3.0)).abs() < 1e-12);
+        assert_eq!((s0.share_below_0_9, s0.share_below_0_5), (1.0 / 3.0, 0.0));
+        assert_eq!(rep.seeds[0].mul_complete, Some(1.0));
+        // Seed 1 is the complete front itself: U = 1 everywhere, nothing lost.
+        let s1 = rep.seeds[1].utility_complete_summary.unwrap();
+        assert_eq!((s1.mean, s1.p10, s1.min), (1.0, 1.0, 1.0));
+        assert_eq!(rep.seeds[1].mul_complete, Some(0.0));
+        // Over the two seeds.
+        let c = rep.utility_complete.unwrap();
+        assert!((c.mean.mean - (8.0 / 9.0 + 1.0) / 2.0).abs() < 1e-12);
+        assert_eq!(c.min.n, 2);
+        assert!((c.min.mean - 5.0 / 6.0).abs() < 1e-12);
+        assert!((c.share_below_0_9.mean - 1.0 / 6.0).abs() < 1e-12);
+        assert_eq!(rep.mul_complete.unwrap().mean, 0.5);
+        // Seed 1 against the data's (1, 1): 1 minus 4, 3, 4 → −2; with seed 0's −1, −1.5.
+        assert_eq!(rep.seeds[1].mul, Some(-2.0));
+        assert_eq!(rep.mul.unwrap().mean, -1.5);
+        let md = rep.to_markdown();
+        for row in [
+            "| mean U ↑ (vs training data's front) | 3.500 ± 0.167 |",
+            "| U at the worst 10 % of preferences (p10) ↑ (vs complete data's front) |",
+            "| share of preferences with U < 0.9 ↓ (vs complete data's front) | 0.167 ± 0.167 |",
+            "| MUL ↓ (vs complete data's front; weights: the 3 evaluated preferences) | 5.0000e-1 ± 5.00e-1 |",
+            "F the training data's non-dominated returns in the rows \"vs training data's \
+             front\", the complete dataset's non-dominated returns (the RM reference) in the \
+             rows \"vs complete data's front\";",
+        ] {
+            assert!(md.contains(row), "{row} not in\n{md}");
+        }
+        assert!(!md.contains("undefined"), "{md}");
+        // The HV reference point is the z of U: with z = (−1, −1) the seed-0 return (2, 2)
+        // at ω = (0.5, 0.5) scores (3) / (2) against the data's (1, 1).
+        let shifted = EvalSetup {
+            hv_reference: vec![-1.0, -1.0],
+            ..setup(prefs.clone())
+        };
+        let rep = build_report(shifted, vec![(0, r0.clone())]).unwrap();
+        assert_eq!(rep.seeds[0].utility.as_ref().unwrap()[1], Some(1.5));
+        // MUL does not depend on z.
+        assert_eq!(rep.seeds[0].mul, Some(-1.0));
+        // Where the data's front is not above z for some ω, U is undefined there, left out
+        // of the summary, and the summary says so.
+        let below = EvalSetup {
+            dataset_front: vec![vec![1.0, -1.0]],
+            rm_reference_returns: Vec::new(),
+            rm_reference_prefs: Vec::new(),
+            rm_reference_name: None,
+            ..setup(prefs.clone())
+        };
+        let rep = build_report(below, vec![(0, r0)]).unwrap();
+        // ω = (0, 1): the best of (1, −1) is −1; ω = (0.5, 0.5): 0; ω = (1, 0): 1.
+        assert_eq!(rep.seeds[0].utility, Some(vec![None, None, Some(4.0)]));
+        let u = rep.seeds[0].utility_summary.unwrap();
+        assert_eq!((u.defined, u.undefined, u.mean), (1, 2, 4.0));
+        assert_eq!(rep.utility_complete_reference, None);
+        assert!(rep
+            .to_markdown()
+            .contains("left out for 2 (seed, preference, front) combinations"));
+        // MUL is defined anyway: losses −1 − 4, 0 − 2, 1 − 4.
+        assert_eq!(rep.seeds[0].mul, Some(-2.0));
+        // No data front recorded: no utility, no MUL, no reference named.
+        let none = EvalSetup {
+            dataset_front: Vec::new(),
+            ..setup(prefs)
+        };
+        let rep = build_report(none, vec![(0, vec![vec![1.0, 1.0]; 3])]).unwrap();
+        assert_eq!(
+            (
+                rep.utility,
+                rep.mul,
+                rep.utility_reference,
+                &rep.seeds[0].utility
+            ),
+            (None, None, None, &None)
+        );
+        assert!(rep.utility_complete.is_some());
     }
 
     #[test]
