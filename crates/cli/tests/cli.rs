@@ -876,10 +876,24 @@ fn train_and_eval_write_json_lines_equal_to_their_csv_and_results() {
         ("eval/eum", "eum"),
         ("eval/cardinality", "cardinality"),
         ("eval/igd", "igd"),
+        ("eval/mul", "mul"),
     ] {
         assert!(m[key].is_number(), "{key}: {m}");
         assert_eq!(m[key], r[field]["mean"], "{key}");
     }
+    // The utility against the training data's front, per seed summarised, over seeds.
+    for (key, stat) in [
+        ("eval/utility_mean", "mean"),
+        ("eval/utility_p10", "p10"),
+        ("eval/utility_min", "min"),
+        ("eval/utility_below_0.9", "share_below_0_9"),
+        ("eval/utility_below_0.5", "share_below_0_5"),
+    ] {
+        assert!(m[key].is_number(), "{key}: {m}");
+        assert_eq!(m[key], r["utility"][stat]["mean"], "{key}");
+    }
+    assert_eq!(m["utility_reference"], "dataset_front");
+    assert!(m.get("eval/utility_complete_mean").is_none(), "{m}");
     // No RM reference given: no RM keys.
     assert!(m.get("eval/rm_all").is_none(), "{m}");
     assert_eq!(m["hv_reference"], r["setup"]["hv_reference"]);
@@ -1128,10 +1142,22 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
     // The HV rows name their reference point; EUM, cardinality and IGD have tables too.
     let hv_row = csv.lines().find(|l| l.contains(",HV,")).unwrap();
     assert!(hv_row.ends_with("]\""), "{hv_row}");
-    for m in ["EUM", "cardinality", "IGD"] {
+    for m in [
+        "EUM",
+        "cardinality",
+        "IGD",
+        "utility at the worst 10 % of preferences (p10 of U)",
+        "mean utility U",
+    ] {
         assert!(csv.contains(&format!(",BC(P),{m},")), "{m}: {csv}");
         assert!(md.contains(&format!("### {m} (")), "{m}: {md}");
     }
+    // U against ω0, every method on one figure per dataset.
+    assert!(dir
+        .path()
+        .join("report/figures/lqr__utility-by-w0.png")
+        .exists());
+    assert!(md.contains("(figures/lqr__utility-by-w0.png)"), "{md}");
     assert!(md.contains("| HV reference |"), "{md}");
     let cell = json(&read("cells/lqr/morvs-p/seed-1/cell.json"));
     let results = json(&read("cells/lqr/morvs-p/seed-1/eval/results.json"));

@@ -1,10 +1,10 @@
-//! The results files committed under docs/results/cells, written before EUM, cardinality
-//! and IGD existed, still load: the report computes the new indicators from the returns
-//! they hold, and their tables appear.
+//! The results files committed under docs/results/cells, written before EUM, cardinality,
+//! IGD, MUL and the utility per preference existed, still load: the report computes the
+//! new indicators from the returns they hold, and their tables appear.
 
 use std::path::{Path, PathBuf};
 
-use diffmorl_eval::report::IgdReference;
+use diffmorl_eval::report::{IgdReference, UtilityReference};
 use diffmorl_eval::EvalReport;
 use diffmorl_experiments::report::{build_tables, collect_cells, Metric};
 
@@ -60,15 +60,40 @@ fn committed_results_load_and_get_the_new_indicators() {
         };
         assert_eq!(r.igd_reference, Some(expected), "{what}");
         assert!(r.igd.unwrap().mean >= 0.0, "{what}");
+        // The utility against the data's front, per preference, from the returns.
+        assert_eq!(
+            r.utility_reference,
+            Some(UtilityReference::DatasetFront),
+            "{what}"
+        );
+        let u = r.utility.unwrap();
+        assert!(u.min.mean <= u.p10.mean, "{what}");
+        assert!((0.0..=1.0).contains(&u.share_below_0_5.mean), "{what}");
+        assert!(r.mul.unwrap().mean.is_finite(), "{what}");
+        for s in &r.seeds {
+            assert_eq!(
+                s.utility.as_ref().unwrap().len(),
+                r.setup.prefs.len(),
+                "{what}"
+            );
+        }
+        // None of them holds the complete data's front, so none gets U against it.
+        assert_eq!(r.utility_complete, None, "{what}");
     }
     assert!(old > 0, "some committed results predate the new fields");
     // The report reads the experiment cells among them and tables the new indicators.
     let cells = collect_cells(&[dir]).unwrap();
     assert!(!cells.is_empty());
     let tables = build_tables(&cells);
-    for m in [Metric::Eum, Metric::Cardinality, Metric::Igd] {
+    for m in [
+        Metric::Eum,
+        Metric::Cardinality,
+        Metric::Igd,
+        Metric::UtilityP10,
+        Metric::UtilityMean,
+    ] {
         let t = tables.iter().find(|t| t.metric == m).unwrap();
-        // EUM names its weights and IGD its front in every row.
+        // EUM names its weights and IGD and U their front in every row.
         let named = m != Metric::Cardinality;
         assert!(
             t.rows.iter().all(|r| r.reference.is_some() == named),

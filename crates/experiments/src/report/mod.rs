@@ -5,18 +5,21 @@
 //! dataset) and columns (algorithm labels) and summarises each metric over the training
 //! seeds as mean ± standard error, marking the best entry of each row and counting the
 //! marks per column ("Best Count", as the paper's tables do). [`write_report`] writes the
-//! tables as Markdown and CSV, one Pareto-front figure per (dataset, algorithm), and,
-//! where datasets differ only in the radius of their lacking region, the metrics against
-//! that radius (the paper's Fig. 4).
+//! tables as Markdown and CSV, one Pareto-front figure per (dataset, algorithm), one
+//! figure per dataset of the utility U(ω) against ω0, and, where datasets differ only in
+//! the radius of their lacking region, the metrics against that radius (the paper's
+//! Fig. 4).
 //!
-//! The tables themselves are in [`table`], the radius sweeps in [`sweep`] (both
-//! re-exported here).
+//! The tables themselves are in the private module `table`, the radius sweeps in `sweep`,
+//! the utility curves in `utility` (their items re-exported here).
 
 mod sweep;
 mod table;
+mod utility;
 
 pub use sweep::{radius_sweeps, RadiusSweep, SWEEP_METRICS};
 pub use table::{build_tables, Metric, Row, Table};
+pub use utility::{utility_by_preference, UtilityByPreference};
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -62,8 +65,9 @@ pub fn collect_cells(roots: &[PathBuf]) -> Result<Vec<FinishedCell>, ExperimentE
         let results = dir.join("eval").join("results.json");
         let mut report: EvalReport = serde_json::from_slice(&read(results.clone())?)
             .map_err(|e| ExperimentError::file(&results, e))?;
-        // Results written before the preference-following measures or morl-baselines'
-        // indicators (EUM, cardinality, IGD) existed get them here, from their returns.
+        // Results written before the preference-following measures, morl-baselines'
+        // indicators (EUM, cardinality, IGD, MUL) or the utility per preference existed
+        // get them here, from their returns.
         report
             .score_preference_following()
             .and_then(|()| report.score_indicators())
@@ -119,14 +123,15 @@ pub struct WrittenReport {
     pub markdown: PathBuf,
     /// `tables.csv`.
     pub csv: PathBuf,
-    /// The figures' PNG files: the every-method figures first, then the radius sweeps,
-    /// then one per dataset and method.
+    /// The figures' PNG files: the every-method figures first, then the utility against
+    /// ω0 per dataset, then the radius sweeps, then one per dataset and method.
     pub figures: Vec<PathBuf>,
 }
 
 /// Writes `tables.md`, `tables.csv`, `figures/<dataset>__<label>.{png,svg}` (the cell of
-/// median HV among the seeds) and `figures/<dataset>__all-methods.{png,svg}` (those cells
-/// of every method on one figure) and, for every [`RadiusSweep`],
+/// median HV among the seeds), `figures/<dataset>__all-methods.{png,svg}` (those cells
+/// of every method on one figure), `figures/<dataset>__utility-by-w0.{png,svg}` (every
+/// method's [`UtilityByPreference`] curve) and, for every [`RadiusSweep`],
 /// `figures/<experiment>__<env>__lacking-<centre>__<metric>-by-radius.{png,svg}` into
 /// `out`. Refuses to replace files unless `force`.
 pub fn write_report(
@@ -157,7 +162,11 @@ pub fn write_report(
          B is the behaviour data's HV, w.r.t. the same reference point. EUM, cardinality and IGD \
          are morl-baselines' indicators, on the non-dominated returns: EUM with the evaluated \
          preferences as weights, IGD against the exact front where known (MO-LQR), else the \
-         training data's front.\n\n",
+         training data's front. The utility of a preference ω is \
+         U(ω) = ω·(G(ω) − z) / max_{{p ∈ F}} ω·(p − z) with z the HV reference point and F the \
+         training data's non-dominated returns: 1 is as good for ω as the data's best \
+         trajectory; its p10 is the 10th percentile over the evaluated preferences (the worst \
+         10 %), per evaluation seed.\n\n",
         experiments.into_iter().collect::<Vec<_>>().join(", "),
         cells.len()
     );
@@ -253,6 +262,37 @@ pub fn write_report(
             .collect();
         overviews.push(write_plot(&plot, format!("{dataset}__all-methods"))?);
     }
+    // Then, per dataset, U against ω0: where along the preferences each method falls short.
+    let mut utility_figures = Vec::new();
+    for u in utility_by_preference(cells) {
+        let w0 = u
+            .objective_names
+            .first()
+            .map_or("ω0".to_string(), |n| format!("ω0 (weight of {n})"));
+        let mut plot = LinePlot::new(
+            format!(
+                "{} · {} · utility per preference (mean over training seeds)",
+                u.env, u.dataset
+            ),
+            if u.averaged_over_other_weights {
+                format!("{w0}; U averaged over the preferences with this ω0")
+            } else {
+                w0
+            },
+            "U(ω) vs the training data's front (1 = its best for ω)",
+        );
+        for (label, points) in u.methods {
+            plot = plot.with_series(label, points);
+        }
+        utility_figures.push(
+            plot.write(
+                &out.join("figures")
+                    .join(format!("{}__utility-by-w0", u.dataset)),
+                &plot_options,
+            )?
+            .png,
+        );
+    }
     // Then, where the datasets differ only in the lacking region's radius, each metric
     // against the radius (the paper's Fig. 4).
     let mut sweeps = Vec::new();
@@ -321,6 +361,14 @@ pub fn write_report(
             .collect()
     };
     md += &links(&overviews);
+    if !utility_figures.is_empty() {
+        md += "\n### Utility per preference, per dataset\n\n";
+        md += "U(ω) against ω0 (the tables' U), one line per method: its mean over the \
+               training seeds, each seed's the mean over its evaluation seeds. Below 1 the \
+               method does worse for ω than the best trajectory of its training data; with \
+               three objectives, U is averaged over the preferences that share ω0.\n\n";
+        md += &links(&utility_figures);
+    }
     if !sweeps.is_empty() {
         md += "\n### Against the lacking region's radius\n\n";
         md += "Datasets of one task that differ only in the radius of their lacking region: \
@@ -335,6 +383,7 @@ pub fn write_report(
     let csv_path = out.join("tables.csv");
     write_text(&markdown, &md, policy)?;
     write_text(&csv_path, &csv, policy)?;
+    overviews.extend(utility_figures);
     overviews.extend(sweeps);
     overviews.extend(figures);
     Ok(WrittenReport {
@@ -342,4 +391,48 @@ pub fn write_report(
         csv: csv_path,
         figures: overviews,
     })
+}
+
+/// Finished cells for the report's tests.
+#[cfg(test)]
+pub(crate) mod test_cells {
+    use super::FinishedCell;
+    use crate::experiment::{Cell, CellRecord};
+    use crate::runs::Algorithm;
+    use diffmorl_eval::EvalReport;
+
+    /// `report` as the finished cell of the method `label` (trained as BC(P)) on
+    /// `dataset` in `experiment`, training seed `seed`.
+    pub(crate) fn finished(
+        experiment: &str,
+        dataset: &str,
+        label: &str,
+        seed: u64,
+        report: EvalReport,
+    ) -> FinishedCell {
+        FinishedCell {
+            record: CellRecord {
+                cell: Cell {
+                    index: 0,
+                    experiment: experiment.into(),
+                    dataset: dataset.into(),
+                    env: report.setup.env_id.clone(),
+                    incomplete: !report.setup.region.lacking.balls.is_empty(),
+                    algo: Algorithm::parse("bc").unwrap(),
+                    label: label.into(),
+                    seed,
+                },
+                train_steps: 1,
+                final_loss: 0.0,
+                train_steps_per_sec: 1.0,
+                eval_seconds: 1.0,
+                hv: report.hv.mean,
+                hv_reference: None,
+                sp: report.sp.mean,
+                dataset: None,
+            },
+            report,
+            dir: std::path::PathBuf::from("unused"),
+        }
+    }
 }

@@ -137,8 +137,7 @@ pub fn radius_sweeps(cells: &[FinishedCell]) -> Vec<RadiusSweep> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experiment::{Cell, CellRecord};
-    use crate::runs::Algorithm;
+    use crate::report::test_cells::finished;
     use diffmorl_core::{LackingRegion, PreferenceRegion};
     use diffmorl_eval::report::{build_report, EvalSetup};
 
@@ -179,30 +178,7 @@ mod tests {
             .map(|g| g.iter().map(|v| v * scale).collect())
             .collect();
         let report = build_report(setup, vec![(seed, returns)]).unwrap();
-        FinishedCell {
-            record: CellRecord {
-                cell: Cell {
-                    index: 0,
-                    experiment: "sweep".into(),
-                    dataset: format!("d-{radius:?}"),
-                    env: "MO-LQR-2obj".into(),
-                    incomplete: radius.is_some(),
-                    algo: Algorithm::parse("bc").unwrap(),
-                    label: label.into(),
-                    seed,
-                },
-                train_steps: 1,
-                final_loss: 0.0,
-                train_steps_per_sec: 1.0,
-                eval_seconds: 1.0,
-                hv: report.hv.mean,
-                hv_reference: None,
-                sp: report.sp.mean,
-                dataset: None,
-            },
-            report,
-            dir: std::path::PathBuf::from("unused"),
-        }
+        finished("sweep", &format!("d-{radius:?}"), label, seed, report)
     }
 
     #[test]

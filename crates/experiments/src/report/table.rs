@@ -2,7 +2,7 @@
 //! (algorithm labels), mean ± standard error over the training seeds, the best entry of
 //! each row marked and counted per column ("Best Count").
 
-use diffmorl_eval::report::IgdReference;
+use diffmorl_eval::report::{IgdReference, UtilityReference};
 use diffmorl_eval::EvalReport;
 
 use diffmorl_core::PreferenceKind;
@@ -31,6 +31,13 @@ pub enum Metric {
     /// IGD against the exact front where known (MO-LQR), else against the training
     /// data's front (lower is better).
     Igd,
+    /// The 10th percentile over the evaluated preferences of the utility U(ω) against the
+    /// training data's front (see [`diffmorl_eval::report`]): how close to the data's best
+    /// trajectory the method comes at its worst 10 % of preferences (higher is better).
+    UtilityP10,
+    /// The mean over the evaluated preferences of U(ω) against the training data's front
+    /// (higher is better).
+    UtilityMean,
     /// Spearman(ω_i, G_i) over the preference grid, averaged over objectives (higher is
     /// better: the return follows the preference).
     Spearman,
@@ -49,7 +56,7 @@ pub enum Metric {
 
 impl Metric {
     /// All metrics in table order.
-    pub const ALL: [Metric; 12] = [
+    pub const ALL: [Metric; 14] = [
         Metric::Hv,
         Metric::Sp,
         Metric::RmLacking,
@@ -57,6 +64,8 @@ impl Metric {
         Metric::Eum,
         Metric::Cardinality,
         Metric::Igd,
+        Metric::UtilityP10,
+        Metric::UtilityMean,
         Metric::Spearman,
         Metric::SpearmanSupported,
         Metric::EndDistance,
@@ -74,6 +83,8 @@ impl Metric {
             Metric::Eum => "EUM",
             Metric::Cardinality => "cardinality",
             Metric::Igd => "IGD",
+            Metric::UtilityP10 => "utility at the worst 10 % of preferences (p10 of U)",
+            Metric::UtilityMean => "mean utility U",
             Metric::Spearman => "Spearman(ω_i, G_i), mean over objectives",
             Metric::SpearmanSupported => {
                 "Spearman(ω_i, G_i) inside the data's preference range, mean over objectives"
@@ -90,13 +101,16 @@ impl Metric {
             Metric::Hv
                 | Metric::Eum
                 | Metric::Cardinality
+                | Metric::UtilityP10
+                | Metric::UtilityMean
                 | Metric::Spearman
                 | Metric::SpearmanSupported
         )
     }
 
     /// What the metric was computed against in `r`, for the metrics that depend on a
-    /// choice: the HV reference point, the number of EUM weights, the IGD reference front.
+    /// choice: the HV reference point, the number of EUM weights, the IGD and utility
+    /// reference fronts.
     pub fn reference(self, r: &EvalReport) -> Option<String> {
         match self {
             Metric::Hv => Some(format!(
@@ -113,6 +127,13 @@ impl Metric {
                 match f {
                     IgdReference::OptimalFront => "exact front",
                     IgdReference::DatasetFront => "data's front",
+                }
+                .to_string()
+            }),
+            Metric::UtilityP10 | Metric::UtilityMean => r.utility_reference.map(|f| {
+                match f {
+                    UtilityReference::DatasetFront => "data's front",
+                    UtilityReference::CompleteDatasetFront => "complete data's front",
                 }
                 .to_string()
             }),
@@ -139,6 +160,8 @@ impl Metric {
             Metric::Eum => r.eum.map(|m| m.mean),
             Metric::Cardinality => r.cardinality.map(|m| m.mean),
             Metric::Igd => r.igd.map(|m| m.mean),
+            Metric::UtilityP10 => r.utility.map(|u| u.p10.mean),
+            Metric::UtilityMean => r.utility.map(|u| u.mean.mean),
             Metric::Spearman => r.mean_spearman(),
             Metric::SpearmanSupported => r.mean_spearman_supported(),
             Metric::EndDistance => r.mean_end_distance(),
@@ -184,7 +207,7 @@ pub struct Table {
 
 /// Column order: the paper's (baselines, then DiffMORL), labels of the same algorithm
 /// together in order of appearance.
-fn column_order(cells: &[FinishedCell]) -> Vec<String> {
+pub(super) fn column_order(cells: &[FinishedCell]) -> Vec<String> {
     let mut cols: Vec<(usize, usize, String)> = Vec::new();
     for (i, c) in cells.iter().enumerate() {
         if cols.iter().any(|(_, _, l)| *l == c.record.cell.label) {
