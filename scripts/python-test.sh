@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The Python package's tests (crates/py/tests) in a fresh virtual environment: the wheels are
 # built and installed there by scripts/python-install.sh, as a user installs them, and tested
-# against real Python (pickle, pymoo, the command line's results).
+# against real Python (pickle, pymoo, morl-baselines, the command line's results).
 #
 # DIFFMORL_PY_TORCH=1 also installs the complete torch==2.11.0 wheel with its CUDA
 # dependencies (about 3.3 GB, 3 min) so that `import torch` works and the one-libtorch test
@@ -17,6 +17,10 @@ rm -rf "$venv"
 "$venv/bin/pip" install -q --disable-pip-version-check --upgrade pip >/dev/null
 ./scripts/python-install.sh "$venv/bin/python"
 "$venv/bin/pip" install -q --disable-pip-version-check pytest pymoo==0.6.2
+# morl-baselines' own indicators for test_morl_baselines.py. --no-deps: the package requires
+# torch, wandb, gymnasium, …, but the modules the test imports (common.performance_indicators,
+# common.pareto, common.weights) import only numpy, scipy and pymoo, all installed with pymoo.
+"$venv/bin/pip" install -q --disable-pip-version-check --no-deps morl-baselines==1.3.0
 if [ -n "${DIFFMORL_PY_TORCH:-}" ]; then
   echo "[python-test] installing torch==2.11.0 with its dependencies into $venv" >&2
   "$venv/bin/pip" install -q --disable-pip-version-check torch==2.11.0

@@ -2,6 +2,7 @@
 
 use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::arrays::{rows, vector};
 use crate::py_err;
@@ -102,6 +103,82 @@ fn cardinality(points: PyReadonlyArray2<'_, f64>) -> PyResult<usize> {
     diffmorl_metrics::cardinality(&rows("points", &points)?).map_err(py_err)
 }
 
+/// Maximum utility loss: the largest, over `weights` (m, d), of the best `w · r` of
+/// `reference_set` minus the best `w · p` of `front` (morl-baselines'
+/// `maximum_utility_loss` with `utility=np.dot`).
+#[pyfunction]
+fn maximum_utility_loss(
+    front: PyReadonlyArray2<'_, f64>,
+    reference_set: PyReadonlyArray2<'_, f64>,
+    weights: PyReadonlyArray2<'_, f64>,
+) -> PyResult<f64> {
+    diffmorl_metrics::maximum_utility_loss(
+        &rows("front", &front)?,
+        &rows("reference_set", &reference_set)?,
+        &rows("weights", &weights)?,
+    )
+    .map_err(py_err)
+}
+
+/// U(ω) = ω·(G − z) / max_p ω·(p − z) per preference (rows of `points` and `preferences`
+/// in parallel; `front` the p, `reference_point` z), `None` where undefined.
+fn utility_values(
+    points: &PyReadonlyArray2<'_, f64>,
+    preferences: &PyReadonlyArray2<'_, f64>,
+    front: &PyReadonlyArray2<'_, f64>,
+    reference_point: &PyReadonlyArray1<'_, f64>,
+) -> PyResult<Vec<Option<f64>>> {
+    diffmorl_metrics::utility_per_preference(
+        &rows("preferences", preferences)?,
+        &rows("points", points)?,
+        &rows("front", front)?,
+        vector("reference_point", reference_point)?,
+    )
+    .map_err(py_err)
+}
+
+/// The utility of every preference against the front, NaN where undefined.
+#[pyfunction]
+fn utility<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'_, f64>,
+    preferences: PyReadonlyArray2<'_, f64>,
+    front: PyReadonlyArray2<'_, f64>,
+    reference_point: PyReadonlyArray1<'_, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let u = utility_values(&points, &preferences, &front, &reference_point)?;
+    Ok(PyArray1::from_vec(
+        py,
+        u.into_iter().map(|u| u.unwrap_or(f64::NAN)).collect(),
+    ))
+}
+
+/// The summary of the utilities as a dict: `mean`, `p10`, `min`, `share_below_0_9`,
+/// `share_below_0_5` over the preferences where U is defined (NaN if it is nowhere), and
+/// the counts `defined` and `undefined`.
+#[pyfunction]
+fn utility_summary<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'_, f64>,
+    preferences: PyReadonlyArray2<'_, f64>,
+    front: PyReadonlyArray2<'_, f64>,
+    reference_point: PyReadonlyArray1<'_, f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let u = utility_values(&points, &preferences, &front, &reference_point)?;
+    let out = PyDict::new(py);
+    let s = diffmorl_metrics::utility_summary(&u);
+    let stat = |f: fn(&diffmorl_metrics::UtilitySummary) -> f64| s.as_ref().map_or(f64::NAN, f);
+    out.set_item("mean", stat(|s| s.mean))?;
+    out.set_item("p10", stat(|s| s.p10))?;
+    out.set_item("min", stat(|s| s.min))?;
+    out.set_item("share_below_0_9", stat(|s| s.share_below_0_9))?;
+    out.set_item("share_below_0_5", stat(|s| s.share_below_0_5))?;
+    let defined = s.map_or(0, |s| s.defined);
+    out.set_item("defined", defined)?;
+    out.set_item("undefined", u.len() - defined)?;
+    Ok(out)
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(hypervolume, m)?)?;
     m.add_function(wrap_pyfunction!(sparsity, m)?)?;
@@ -110,5 +187,8 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(expected_utility, m)?)?;
     m.add_function(wrap_pyfunction!(igd, m)?)?;
     m.add_function(wrap_pyfunction!(cardinality, m)?)?;
+    m.add_function(wrap_pyfunction!(maximum_utility_loss, m)?)?;
+    m.add_function(wrap_pyfunction!(utility, m)?)?;
+    m.add_function(wrap_pyfunction!(utility_summary, m)?)?;
     Ok(())
 }

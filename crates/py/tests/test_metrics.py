@@ -69,6 +69,48 @@ def test_return_mismatch_by_hand():
     np.testing.assert_allclose(metrics.return_mismatch(prefs, returns, ref_prefs, ref_returns), [2.0, 3.0])
 
 
+def test_utility_by_hand_and_against_numpy():
+    front = np.array([[4.0, 0.0], [3.0, 3.0], [0.0, 4.0], [1.0, 1.0]])
+    prefs = np.array([[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])
+    returns = np.array([[2.0, 0.0], [3.0, 3.0], [1.0, 5.0]])
+    np.testing.assert_array_equal(metrics.utility(returns, prefs, front, [0.0, 0.0]), [0.5, 1.0, 1.25])
+    # z shifts both: (2 − 1) / (4 − 1) at ω = (1, 0); undefined (NaN) where no front point
+    # lies above z in the direction ω.
+    u = metrics.utility(returns, prefs, front, [1.0, 5.0])
+    assert u[0] == pytest.approx(1 / 3) and np.isnan(u[1]) and np.isnan(u[2])
+    s = metrics.utility_summary(returns, prefs, front, [1.0, 5.0])
+    assert (s["defined"], s["undefined"]) == (1, 2) and s["mean"] == pytest.approx(1 / 3)
+    none = metrics.utility_summary(returns, prefs, front, [9.0, 9.0])
+    assert none["defined"] == 0 and np.isnan(none["p10"])
+    # Random MO-LQR-like returns (negative, reference point below them), against numpy.
+    rng = np.random.default_rng(5)
+    prefs = diffmorl.preference_grid(2, 51)
+    front = rng.uniform(-300, -50, size=(40, 2))
+    returns = rng.uniform(-340, -20, size=(51, 2))
+    z = np.array([-350.0, -400.0])
+    expected = np.sum(prefs * (returns - z), axis=1) / np.max((front - z) @ prefs.T, axis=0)
+    u = metrics.utility(returns, prefs, front, z)
+    np.testing.assert_allclose(u, expected, rtol=1e-12)
+    s = metrics.utility_summary(returns, prefs, front, z)
+    assert s["mean"] == pytest.approx(np.mean(u), rel=1e-12)
+    # Bit for bit numpy's default (linear) percentile of the same values.
+    assert s["p10"] == np.percentile(u, 10)
+    assert s["min"] == np.min(u)
+    assert s["share_below_0_9"] == np.mean(u < 0.9) and s["share_below_0_5"] == np.mean(u < 0.5)
+    assert 0 < s["share_below_0_5"] < s["share_below_0_9"] < 1
+    assert (s["defined"], s["undefined"]) == (51, 0)
+
+
+def test_maximum_utility_loss_by_hand():
+    reference = np.array([[4.0, 0.0], [3.0, 3.0], [0.0, 4.0]])
+    w = np.array([[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])
+    # The reference's best: 4, 3, 4; (2, 2) reaches 2 everywhere.
+    assert metrics.maximum_utility_loss([[2.0, 2.0]], reference, w) == 2.0
+    assert metrics.maximum_utility_loss(reference, reference) == 0.0
+    # Default weights: the 501-point grid, whose worst weight for (2, 2) is an end.
+    assert metrics.maximum_utility_loss([[2.0, 2.0]], reference) == pytest.approx(2.0)
+
+
 def test_bad_points_are_errors():
     with pytest.raises(diffmorl.DiffmorlError, match="reference"):
         metrics.hypervolume([[1.0, 2.0]], [0.0, 0.0, 0.0])
@@ -76,3 +118,15 @@ def test_bad_points_are_errors():
         metrics.hypervolume([[1.0, float("nan")]], [0.0, 0.0])
     with pytest.raises(diffmorl.DiffmorlError, match="expected \\(n_points, n_objectives\\)"):
         metrics.hypervolume(np.zeros((2, 2, 2)), [0.0, 0.0])
+    with pytest.raises(diffmorl.DiffmorlError, match="preferences vs returns: lengths differ"):
+        metrics.utility([[1.0, 2.0]], [[0.5, 0.5], [1.0, 0.0]], [[1.0, 1.0]], [0.0, 0.0])
+    with pytest.raises(diffmorl.DiffmorlError, match="preferences\\[0\\]\\[1\\] is negative"):
+        metrics.utility([[1.0, 2.0]], [[1.5, -0.5]], [[1.0, 1.0]], [0.0, 0.0])
+    with pytest.raises(diffmorl.DiffmorlError, match="front is empty"):
+        metrics.utility_summary([[1.0, 2.0]], [[0.5, 0.5]], np.zeros((0, 2)), [0.0, 0.0])
+    with pytest.raises(diffmorl.DiffmorlError, match="reference point has 3 coordinates"):
+        metrics.utility([[1.0, 2.0]], [[0.5, 0.5]], [[1.0, 1.0]], [0.0, 0.0, 0.0])
+    with pytest.raises(diffmorl.DiffmorlError, match="reference_set\\[0\\] has 3 coordinates"):
+        metrics.maximum_utility_loss([[1.0, 2.0]], [[1.0, 2.0, 3.0]], [[1.0, 0.0]])
+    with pytest.raises(diffmorl.DiffmorlError, match="weights is empty"):
+        metrics.maximum_utility_loss([[1.0, 2.0]], [[1.0, 2.0]], np.zeros((0, 2)))

@@ -1,8 +1,10 @@
 """Multi-objective metrics (maximisation; one row per point), computed in Rust.
 
 Definitions follow PEDA/PGMORL for HV and SP and morl-baselines
-(`common/performance_indicators.py`) for EUM, IGD and cardinality. The hypervolume's
-reference point is always an explicit argument.
+(`common/performance_indicators.py`) for EUM, IGD, cardinality and MUL. The hypervolume's
+reference point is always an explicit argument. `utility` is the per-preference utility
+of `diffmorl eval` (`returns.csv`'s `utility` column):
+U(ω) = ω·(G(ω) − z) / max_{p ∈ front} ω·(p − z).
 """
 
 import numpy as _np
@@ -18,6 +20,9 @@ __all__ = [
     "expected_utility",
     "igd",
     "cardinality",
+    "maximum_utility_loss",
+    "utility",
+    "utility_summary",
 ]
 
 
@@ -93,3 +98,41 @@ def cardinality(points):
     """The number of distinct strictly non-dominated points (morl-baselines' `cardinality`
     of the filtered front)."""
     return _core.cardinality(_points(points))
+
+
+def maximum_utility_loss(front, reference_set, weights=None):
+    """Maximum utility loss (MUL): the largest, over the weights w, of
+    max_{r in reference_set} w · r − max_{p in front} w · p, as morl-baselines'
+    `maximum_utility_loss(front, reference_set, weights_set)` (utility = np.dot). `weights`
+    (m, d) default to the evaluation's preference grid, as for `expected_utility`.
+    Dominated points in either set change nothing (weights are non-negative); negative
+    where `front` beats `reference_set` for every weight."""
+    f = _points(front, "front")
+    w = _core.preference_grid(f.shape[1], None) if weights is None else _points(weights, "weights")
+    return _core.maximum_utility_loss(f, _points(reference_set, "reference_set"), w)
+
+
+def _utility_args(points, preferences, front, reference_point):
+    return (
+        _points(points),
+        _points(preferences, "preferences"),
+        _points(front, "front"),
+        _vector(reference_point, "reference_point"),
+    )
+
+
+def utility(points, preferences, front, reference_point):
+    """Utility of each preference: U(ω) = ω·(G(ω) − z) / max_{p in front} ω·(p − z) for
+    the rows G of `points` (n, d) achieved at the rows ω of `preferences` (n, d), with
+    z = `reference_point` (d,), the task's HV reference (the origin for the D4MORL tasks).
+    1: as good for ω as the best point of `front`. NaN where undefined: the denominator is
+    <= 0 (no point of `front` above z in the direction ω)."""
+    return _core.utility(*_utility_args(points, preferences, front, reference_point))
+
+
+def utility_summary(points, preferences, front, reference_point):
+    """The summary `diffmorl eval` writes per seed of `utility(...)`: a dict with `mean`,
+    `p10` (`np.percentile(U, 10)`), `min`, `share_below_0_9`, `share_below_0_5` over the
+    preferences where U is defined (NaN if it is nowhere), and the counts `defined` and
+    `undefined`."""
+    return _core.utility_summary(*_utility_args(points, preferences, front, reference_point))
