@@ -276,7 +276,7 @@ impl Default for PlannerConfig {
             guidance: 1.2,
             target_return: 1.0,
             return_target: ReturnTarget::Unit,
-            support: PreferenceSupport::Extrapolate,
+            support: PreferenceSupport::Nearest { margin: 0.02 },
             temperature: 0.0,
             checkpoint_every: 1000,
             log_every: 100,
@@ -289,7 +289,8 @@ impl Default for PlannerConfig {
 impl PlannerConfig {
     /// The paper's setting: its network (dim 128, mults 1,4,8), 4·10⁵ steps, ε-prediction
     /// (eq. 7), Decision Diffuser's learning rate 2e-4, EMA schedule and sampler
-    /// temperature 0.5; meant for a GPU.
+    /// temperature 0.5, and conditioning on every preference as asked (`support =
+    /// extrapolate`); meant for a GPU.
     pub fn paper() -> Self {
         Self {
             dim: 128,
@@ -300,6 +301,7 @@ impl PlannerConfig {
             ema: EmaConfig::default(),
             learning_rate: 2e-4,
             temperature: 0.5,
+            support: PreferenceSupport::Extrapolate,
             ..Self::default()
         }
     }
@@ -369,6 +371,11 @@ impl RunConfig for PlannerConfig {
                     "condition_mode = pc is a U-Net ablation; the DiT takes the condition through its encoders (ipe)"
                         .into(),
                 );
+            }
+        }
+        if let PreferenceSupport::Nearest { margin } = self.support {
+            if !(margin.is_finite() && (0.0..=1.0).contains(&margin)) {
+                return bad(format!("support.margin = {margin} must be in [0, 1]"));
             }
         }
         if let Some(steps) = self.sampler.steps() {
@@ -494,6 +501,43 @@ mod network_key_tests {
         let v = serde_json::to_value(&dit).unwrap();
         assert_eq!(v["network"]["kind"], "dit");
         assert_eq!(serde_json::from_value::<PlannerConfig>(v).unwrap(), dit);
+    }
+
+    /// The planning-time keys: a record without them (a run trained before they existed)
+    /// reads as the paper's conditioning, under which it was evaluated; the cpu default
+    /// writes its `support`, the paper preset writes neither; both are set by `--set`.
+    #[test]
+    fn conditioning_keys_read_old_records_as_the_papers_and_are_set_by_kind() {
+        let cpu = serde_json::to_value(PlannerConfig::default()).unwrap();
+        assert_eq!(cpu["support"]["kind"], "nearest");
+        assert_eq!(cpu["support"]["margin"], 0.02);
+        assert!(cpu.get("return_target").is_none(), "{cpu}");
+        let paper = serde_json::to_value(PlannerConfig::paper()).unwrap();
+        assert!(paper.get("support").is_none() && paper.get("return_target").is_none());
+        let mut old = cpu.clone();
+        old.as_object_mut().unwrap().remove("support");
+        let old: PlannerConfig = serde_json::from_value(old).unwrap();
+        assert_eq!(old.support, PreferenceSupport::Extrapolate);
+        assert_eq!(old.return_target, ReturnTarget::Unit);
+        let set = |base: &PlannerConfig, o: &[&str]| {
+            let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
+            diffmorl_core::config::apply_overrides(base, &o)
+        };
+        let paper_cfg = PlannerConfig::paper();
+        let c = set(
+            &paper_cfg,
+            &[
+                "support.kind=nearest",
+                "support.margin=0.05",
+                "return_target.kind=front",
+            ],
+        )
+        .unwrap();
+        assert_eq!(c.support, PreferenceSupport::Nearest { margin: 0.05 });
+        assert_eq!(c.return_target, ReturnTarget::Front);
+        let back = set(&c, &["support.kind=extrapolate"]).unwrap();
+        assert_eq!(back.support, PreferenceSupport::Extrapolate);
+        assert!(set(&c, &["support.kind=nearst"]).is_err());
     }
 
     /// Keys left out of the serialised defaults (`network`, `action`) can still be chosen

@@ -402,11 +402,18 @@ fn planning_conditions_follow_the_support_and_the_return_target() {
     let (lo, hi) = (region.pref_min[0], region.pref_max[0]);
     assert!(lo >= 0.4 && hi <= 0.6 && lo < hi, "{region:?}");
     let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
-    // The paper's setting (the default of a file without the keys): as asked, ω ⊙ 1.
+    // The cpu default: the nearest preference 0.02 inside the range, ω ⊙ 1.
     assert_eq!(
         planner.conditioning(),
-        (ReturnTarget::Unit, PreferenceSupport::Extrapolate)
+        (
+            ReturnTarget::Unit,
+            PreferenceSupport::Nearest { margin: 0.02 }
+        )
     );
+    let (w, _) = planner.condition_for(&[0.9, 0.1], None);
+    assert!(close(&w, &[hi - 0.02, 1.0 - hi + 0.02]), "{w:?}");
+    // The paper's setting: as asked, ω ⊙ 1.
+    planner.set_conditioning(None, Some(PreferenceSupport::Extrapolate));
     let (w, r) = planner.condition_for(&[0.9, 0.1], None);
     assert!(
         close(&w, &[0.9, 0.1]) && close(&r, &[0.9, 0.1]),
@@ -453,5 +460,69 @@ fn planning_conditions_follow_the_support_and_the_return_target() {
         next.iter()
             .all(|v| v.is_finite() && (v - 10.0).abs() < 20.0),
         "{next:?}"
+    );
+}
+
+/// The release test of planning at every preference: on MO-LQR-2obj data whose preferences
+/// cover only ω0 ∈ [0.4, 0.6], DiffMORL at a CI-sized budget (the demo's network, 3 000
+/// steps) with its defaults must do, at every preference of a 21-point grid, at least 0.9 of
+/// what the best trajectory of its data does there: U(ω) = ω·(G − z) / max_p ω·(p − z) ≥ 0.9
+/// over the data's non-dominated returns p, z the task's HV reference point. Outside the
+/// range the default plans for the nearest preference inside it (`support = nearest`);
+/// conditioning on those preferences as asked (the paper's) is measured alongside and
+/// printed (docs/results/diffmorl-per-preference.md).
+#[test]
+fn planner_does_at_every_preference_what_its_data_does_for_it() {
+    use diffmorl_planner::PreferenceSupport;
+    one_thread();
+    let bounds = PreferenceBounds::new(vec![0.4, 0.4], vec![0.6, 0.6]).unwrap();
+    let data = lqr_data(1000, 0.1, 3, SamplerKind::Uniform, bounds);
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = small_config(3000);
+    train(
+        &TrainRequest::new(&cfg, &data, dir.path()).named("narrow"),
+        &mut quiet,
+    )
+    .unwrap();
+    let mut planner = DiffmorlPlanner::load(dir.path(), Device::Cpu).unwrap();
+    let grid = PreferenceGrid::with_count(2, 21).unwrap();
+    let front = planner.meta().data.dataset_front.clone();
+    let reference = diffmorl_envs::make_env(ENV)
+        .unwrap()
+        .spec()
+        .hv_reference
+        .clone();
+    let mut utility = |planner: &mut DiffmorlPlanner| -> Vec<f64> {
+        let returns = run_episodes(planner, ENV, grid.points(), 0, 1, &mut |_| {}).unwrap();
+        diffmorl_metrics::utility_per_preference(grid.points(), &returns, &front, &reference)
+            .unwrap()
+            .into_iter()
+            .map(|u| u.expect("MO-LQR's returns lie above its HV reference point"))
+            .collect()
+    };
+    let ours = utility(&mut planner);
+    planner.set_conditioning(None, Some(PreferenceSupport::Extrapolate));
+    let papers = utility(&mut planner);
+    let show = |u: &[f64]| {
+        grid.points()
+            .iter()
+            .zip(u)
+            .map(|(w, u)| format!("{:.2}:{u:.3}", w[0]))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    eprintln!(
+        "U by ω0, nearest: {}\nU by ω0, as asked: {}",
+        show(&ours),
+        show(&papers)
+    );
+    let (worst, at) = ours
+        .iter()
+        .zip(grid.points())
+        .min_by(|a, b| a.0.total_cmp(b.0))
+        .unwrap();
+    assert!(
+        *worst >= 0.9,
+        "U({at:?}) = {worst:.3} < 0.9: the planner does not do at every preference what its data does"
     );
 }
