@@ -492,7 +492,7 @@ fn planner_does_at_every_preference_what_its_data_does_for_it() {
         .spec()
         .hv_reference
         .clone();
-    let mut utility = |planner: &mut DiffmorlPlanner| -> Vec<f64> {
+    let utility = |planner: &mut DiffmorlPlanner| -> Vec<f64> {
         let returns = run_episodes(planner, ENV, grid.points(), 0, 1, &mut |_| {}).unwrap();
         diffmorl_metrics::utility_per_preference(grid.points(), &returns, &front, &reference)
             .unwrap()
