@@ -192,7 +192,7 @@ impl PyAgent {
 
 /// Opens the run directory (or checkpoint) `run_dir` of any trained method.
 #[pyfunction]
-#[pyo3(signature = (run_dir, device="cpu", sampler=None, steps=None, guidance=None, temperature=None, threads=None))]
+#[pyo3(signature = (run_dir, device="cpu", sampler=None, steps=None, guidance=None, temperature=None, threads=None, support=None, return_target=None))]
 #[allow(clippy::too_many_arguments)]
 fn load(
     py: Python<'_>,
@@ -203,6 +203,8 @@ fn load(
     guidance: Option<f64>,
     temperature: Option<f64>,
     threads: Option<i32>,
+    support: Option<String>,
+    return_target: Option<String>,
 ) -> PyResult<PyAgent> {
     if let Some(t) = threads {
         if t < 1 {
@@ -218,7 +220,9 @@ fn load(
         guidance,
         temperature,
         ..Default::default()
-    };
+    }
+    .with_conditioning(return_target.as_deref(), support.as_deref())
+    .map_err(|e| invalid(diffmorl_core::error_message(&e)))?;
     let loaded = py
         .detach(|| runs::load_agent(&run_dir, device, &sampling).map(OnThisThread))
         .map_err(|e| invalid(diffmorl_core::error_message(&e)))?

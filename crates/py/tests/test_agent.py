@@ -69,6 +69,28 @@ def test_load_agent_reproduces_the_command_line_evaluation(runs, algo):
     np.testing.assert_array_equal(again.act(obs, prefs), first)
 
 
+def test_load_agent_takes_the_command_lines_conditioning(runs, cli, tmp_path):
+    # DiffMORL's planning-time conditioning (support, return target) set from Python gives
+    # the returns of `diffmorl eval` with the same options.
+    run = runs["diffmorl"][0]
+    ev = tmp_path / "eval"
+    cli("eval", "--run", run, "--prefs", 11, "--seeds", 1, "--seed", 3,
+        "--support", "extrapolate", "--return-target", "front", "--out", ev)
+    with open(ev / "returns.csv") as f:
+        rows = list(csv.DictReader(f))
+    expected = np.array([[float(r["return_regulate_x0"]), float(r["return_regulate_x1"])] for r in rows])
+    agent = diffmorl.load_agent(run, threads=1, support="extrapolate", return_target="front")
+    returns, _ = evaluate(agent, diffmorl.preference_grid(2, 11), seed=3)
+    np.testing.assert_array_equal(returns, expected)
+    # The run's own conditioning plans otherwise (the front target is not ω ⊙ 1).
+    default, _ = evaluate(diffmorl.load_agent(run, threads=1), diffmorl.preference_grid(2, 11), seed=3)
+    assert not np.array_equal(default, expected)
+    with pytest.raises(diffmorl.DiffmorlError, match="sideways"):
+        diffmorl.load_agent(run, support="sideways")
+    with pytest.raises(diffmorl.DiffmorlError, match="margin"):
+        diffmorl.load_agent(run, support="nearest:-1")
+
+
 def test_one_libtorch_in_the_process(runs):
     # torch first, as a user's script would; the project's own venv holds libtorch only
     # (torch --no-deps), so this runs where a complete torch is installed (see

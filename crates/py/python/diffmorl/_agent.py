@@ -91,11 +91,13 @@ class Agent:
         return repr(self._inner)
 
 
-def load_agent(run_dir, device="cpu", sampler=None, steps=None, guidance=None, temperature=None, threads=None):
+def load_agent(run_dir, device="cpu", sampler=None, steps=None, guidance=None, temperature=None, threads=None,
+               support=None, return_target=None):
     """Opens a trained run (`diffmorl train`'s output directory, any method) for acting.
 
-    `sampler`, `steps`, `guidance` and `temperature` override DiffMORL's sampling as
-    `diffmorl eval` does. `threads` sets libtorch's thread count (the command line uses 1;
+    `sampler`, `steps`, `guidance` and `temperature` override DiffMORL's sampling, and
+    `support` ("extrapolate", "nearest" or "nearest:MARGIN") and `return_target` ("unit" or
+    "front") its conditioning, as `diffmorl eval`'s options of those names do. `threads` sets libtorch's thread count (the command line uses 1;
     pass threads=1 to reproduce its numbers to the last digit). Needs the diffmorl-agent
     wheel and libtorch 2.11 (torch==2.11.0)."""
     module = _import_agent_module()
@@ -106,6 +108,8 @@ def load_agent(run_dir, device="cpu", sampler=None, steps=None, guidance=None, t
             None if guidance is None else float(guidance),
             None if temperature is None else float(temperature),
             None if threads is None else int(threads),
+            None if support is None else str(support),
+            None if return_target is None else str(return_target),
         )
     except module.AgentError as e:
         raise DiffmorlError(str(e)) from None
