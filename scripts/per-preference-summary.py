@@ -83,7 +83,7 @@ if args[0] == "--rollouts":
         rollouts(f, lo, hi)
 else:
     mean = args[0] == "--mean"
-    rows = np.array([utility(a) for a in args[1:] if True] if mean else [utility(a) for a in args])
+    rows = np.array([utility(a) for a in (args[1:] if mean else args)])
     if mean:
         n = len(rows)
         m = rows.mean(0)

@@ -21,6 +21,7 @@
 //! label = "DiffMORL"             # optional; the column name in reports
 //! preset = "cpu"                 # optional (cpu | paper), or file = "diffmorl.toml"
 //! overrides = ["train_steps=5000"]
+//! task_overrides = { "MO-Walker2d-v2" = ["train_steps=16000"] }   # optional, per task
 //! ```
 //!
 //! Sources: `generate` (PGMORL behaviour policies, [`diffmorl_data::pgmorl::generate`];
@@ -44,6 +45,7 @@
 //! temperature) is evaluated again from its checkpoint (`re-evaluate`); the earlier
 //! evaluation is kept as `eval.previous-<k>` and `cell.previous-<k>.json`.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -162,6 +164,11 @@ pub struct AlgorithmSpec {
     /// DiffMORL sampler settings at evaluation.
     #[serde(default)]
     pub sampling: SamplingOverrides,
+    /// More `key=value` overrides for the datasets of one task, by environment id, applied
+    /// after `overrides` (e.g. a longer budget on one task:
+    /// `task_overrides = { "MO-Walker2d-v2" = ["train_steps=16000"] }`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub task_overrides: BTreeMap<String, Vec<String>>,
 }
 
 impl AlgorithmSpec {
@@ -303,6 +310,22 @@ impl ExperimentConfig {
             }
             runs::resolve_config(a.algo, &a.config)
                 .map_err(|e| ExperimentError::Invalid(format!("algorithm {}: {e}", a.label())))?;
+            for (env, overrides) in &a.task_overrides {
+                if !self.datasets.iter().any(|d| d.env == *env) {
+                    return bad(format!(
+                        "algorithm {}: task_overrides names {env}, which no [[dataset]] of this file is on",
+                        a.label()
+                    ));
+                }
+                let mut choice = a.config.clone();
+                choice.overrides.extend(overrides.iter().cloned());
+                runs::resolve_config(a.algo, &choice).map_err(|e| {
+                    ExperimentError::Invalid(format!(
+                        "algorithm {} on {env} (task_overrides): {e}",
+                        a.label()
+                    ))
+                })?;
+            }
         }
         Ok(())
     }
@@ -466,7 +489,11 @@ impl ExperimentConfig {
 
     /// The configuration choice a cell trains with: its algorithm's, seeded.
     fn cell_config(&self, cell: &Cell) -> runs::ConfigChoice {
-        let mut choice = self.algorithm(&cell.label).config.clone();
+        let spec = self.algorithm(&cell.label);
+        let mut choice = spec.config.clone();
+        if let Some(more) = spec.task_overrides.get(&cell.env) {
+            choice.overrides.extend(more.iter().cloned());
+        }
         choice.overrides.push(format!("seed={}", cell.seed));
         choice
     }
@@ -486,3 +513,60 @@ mod slurm;
 pub use data::{prepare_dataset, PreparedData};
 pub use runner::{record_config, run, CellOutcome, CellRecord, CellState, RunOptions};
 pub use slurm::slurm_script;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(task_overrides: &str) -> Result<ExperimentConfig, ExperimentError> {
+        let text = format!(
+            r#"
+name = "t"
+seeds = [1]
+[[dataset]]
+name = "lqr"
+env = "MO-LQR-2obj"
+source = {{ kind = "collect", trajectories = 10 }}
+[[dataset]]
+name = "pm"
+env = "MO-PointMass"
+source = {{ kind = "collect", trajectories = 10 }}
+[[algorithm]]
+algo = "diffmorl"
+overrides = ["train_steps=5"]
+{task_overrides}
+"#
+        );
+        let cfg: ExperimentConfig =
+            toml::from_str(&text).map_err(|e| ExperimentError::Invalid(format!("{e}")))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// `task_overrides` reach the cells of their task only, after the algorithm's own
+    /// overrides, and a task no dataset is on or a bad key is refused before any work.
+    #[test]
+    fn task_overrides_apply_to_their_task_only() {
+        let cfg = parse(r#"task_overrides = { "MO-PointMass" = ["train_steps=7"] }"#).unwrap();
+        let steps = |dataset: &str| {
+            let cell = cfg
+                .cells()
+                .into_iter()
+                .find(|c| c.dataset == dataset)
+                .unwrap();
+            runs::resolve_config(cell.algo, &cfg.cell_config(&cell)).unwrap()["train_steps"]
+                .as_u64()
+                .unwrap()
+        };
+        assert_eq!((steps("lqr"), steps("pm")), (5, 7));
+        // Without the key, files read as before and serialise without it.
+        let plain = parse("").unwrap();
+        assert!(plain.algorithms[0].task_overrides.is_empty());
+        let json = serde_json::to_value(&plain.algorithms[0]).unwrap();
+        assert!(json.get("task_overrides").is_none(), "{json}");
+        let e = parse(r#"task_overrides = { "MO-Hopper-v2" = ["train_steps=7"] }"#).unwrap_err();
+        assert!(e.to_string().contains("MO-Hopper-v2"), "{e}");
+        let e = parse(r#"task_overrides = { "MO-PointMass" = ["trian_steps=7"] }"#).unwrap_err();
+        assert!(e.to_string().contains("trian_steps"), "{e}");
+    }
+}
