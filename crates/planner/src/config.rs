@@ -275,7 +275,7 @@ impl Default for PlannerConfig {
             sampler: Sampler::ddim(8),
             guidance: 1.2,
             target_return: 1.0,
-            return_target: ReturnTarget::Unit,
+            return_target: ReturnTarget::Front,
             support: PreferenceSupport::Nearest { margin: 0.02 },
             temperature: 0.0,
             checkpoint_every: 1000,
@@ -289,8 +289,8 @@ impl Default for PlannerConfig {
 impl PlannerConfig {
     /// The paper's setting: its network (dim 128, mults 1,4,8), 4·10⁵ steps, ε-prediction
     /// (eq. 7), Decision Diffuser's learning rate 2e-4, EMA schedule and sampler
-    /// temperature 0.5, and conditioning on every preference as asked (`support =
-    /// extrapolate`); meant for a GPU.
+    /// temperature 0.5, and conditioning on every preference as asked on ω ⊙ 1 (`support
+    /// = extrapolate`, `return_target = unit`); meant for a GPU.
     pub fn paper() -> Self {
         Self {
             dim: 128,
@@ -302,6 +302,7 @@ impl PlannerConfig {
             learning_rate: 2e-4,
             temperature: 0.5,
             support: PreferenceSupport::Extrapolate,
+            return_target: ReturnTarget::Unit,
             ..Self::default()
         }
     }
@@ -505,17 +506,18 @@ mod network_key_tests {
 
     /// The planning-time keys: a record without them (a run trained before they existed)
     /// reads as the paper's conditioning, under which it was evaluated; the cpu default
-    /// writes its `support`, the paper preset writes neither; both are set by `--set`.
+    /// writes both, the paper preset neither; both are set by `--set`.
     #[test]
     fn conditioning_keys_read_old_records_as_the_papers_and_are_set_by_kind() {
         let cpu = serde_json::to_value(PlannerConfig::default()).unwrap();
         assert_eq!(cpu["support"]["kind"], "nearest");
         assert_eq!(cpu["support"]["margin"], 0.02);
-        assert!(cpu.get("return_target").is_none(), "{cpu}");
+        assert_eq!(cpu["return_target"]["kind"], "front");
         let paper = serde_json::to_value(PlannerConfig::paper()).unwrap();
         assert!(paper.get("support").is_none() && paper.get("return_target").is_none());
         let mut old = cpu.clone();
         old.as_object_mut().unwrap().remove("support");
+        old.as_object_mut().unwrap().remove("return_target");
         let old: PlannerConfig = serde_json::from_value(old).unwrap();
         assert_eq!(old.support, PreferenceSupport::Extrapolate);
         assert_eq!(old.return_target, ReturnTarget::Unit);

@@ -402,18 +402,21 @@ fn planning_conditions_follow_the_support_and_the_return_target() {
     let (lo, hi) = (region.pref_min[0], region.pref_max[0]);
     assert!(lo >= 0.4 && hi <= 0.6 && lo < hi, "{region:?}");
     let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
-    // The cpu default: the nearest preference 0.02 inside the range, ω ⊙ 1.
+    // The cpu default: the nearest preference 0.02 inside the range, the front's return.
     assert_eq!(
         planner.conditioning(),
         (
-            ReturnTarget::Unit,
+            ReturnTarget::Front,
             PreferenceSupport::Nearest { margin: 0.02 }
         )
     );
     let (w, _) = planner.condition_for(&[0.9, 0.1], None);
     assert!(close(&w, &[hi - 0.02, 1.0 - hi + 0.02]), "{w:?}");
     // The paper's setting: as asked, ω ⊙ 1.
-    planner.set_conditioning(None, Some(PreferenceSupport::Extrapolate));
+    planner.set_conditioning(
+        Some(ReturnTarget::Unit),
+        Some(PreferenceSupport::Extrapolate),
+    );
     let (w, r) = planner.condition_for(&[0.9, 0.1], None);
     assert!(
         close(&w, &[0.9, 0.1]) && close(&r, &[0.9, 0.1]),
