@@ -158,6 +158,9 @@ impl RunConfig for MlpPolicyConfig {
     /// Checks ranges that serde cannot.
     fn validate(&self) -> Result<(), BaselineError> {
         let bad = |m: String| Err(BaselineError::Config(m));
+        self.augmentation
+            .validate()
+            .map_err(BaselineError::Config)?;
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad(format!(
                 "hidden = {:?}: needs at least one non-zero width",

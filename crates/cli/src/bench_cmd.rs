@@ -72,7 +72,7 @@ pub struct EvalBench {
     #[arg(long)]
     sampler_steps: Option<usize>,
     /// Guidance scale w (default: the run's; 1 plans on the conditional rows alone).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::run_cmd::parse_guidance)]
     guidance: Option<f64>,
 }
 

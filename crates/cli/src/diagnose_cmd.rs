@@ -35,10 +35,10 @@ pub struct AgentArgs {
     #[arg(long)]
     steps: Option<usize>,
     /// Guidance scale w (default: the run's).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::run_cmd::parse_guidance)]
     guidance: Option<f64>,
     /// Sampler noise scale (default: the run's).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::run_cmd::parse_temperature)]
     temperature: Option<f64>,
     /// DiffMORL's return target, unit or front (default: the run's; as `diffmorl eval`).
     #[arg(long)]

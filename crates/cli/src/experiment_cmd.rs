@@ -37,8 +37,8 @@ pub struct CommonArgs {
 pub struct RunArgs {
     #[command(flatten)]
     common: CommonArgs,
-    /// Cells in parallel.
-    #[arg(long, default_value_t = 1)]
+    /// Cells in parallel (at least 1).
+    #[arg(long, default_value_t = 1, value_parser = parse_jobs)]
     jobs: usize,
     /// Run only this cell (repeatable; indices from `experiment list`).
     #[arg(long = "cell")]
@@ -223,4 +223,12 @@ pub fn report_cmd(a: ReportArgs) -> anyhow::Result<()> {
         written.figures.len()
     );
     Ok(())
+}
+
+/// `--jobs`: a whole number of at least 1 (0 used to run as 1 without a word).
+fn parse_jobs(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("expected a whole number of at least 1, got '{s}'")),
+    }
 }

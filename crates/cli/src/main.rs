@@ -68,7 +68,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     // cores other work takes, and the numbers do not depend on the machine's core count.
     match (cli.threads, std::env::var_os("OMP_NUM_THREADS")) {
         (Some(t), _) => tch::set_num_threads(t),
-        (None, Some(_)) => {} // libtorch reads it
+        // libtorch reads it; OpenMP would warn about a bad value and run on every core.
+        (None, Some(v)) => check_omp_num_threads(&v.to_string_lossy())?,
         (None, None) => tch::set_num_threads(1),
     }
     match cli.command {
@@ -120,10 +121,44 @@ fn exit_quietly_on_closed_pipe() {
 
 fn main() {
     exit_quietly_on_closed_pipe();
-    let cli = Cli::parse();
+    let cli = Cli::try_parse().unwrap_or_else(|e| exit_on_parse_error(e));
     if let Err(e) = run(cli) {
         // One line: the cause chain joined, each cause once.
         eprintln!("error: {}", diffmorl_core::error_message(e.as_ref()));
         std::process::exit(1);
     }
+}
+
+/// Exits on a command line clap refused. A bad value (a number out of range, one that
+/// does not parse) is one line, as every other error of this tool; help, version and
+/// usage errors (a missing or unknown argument, whose usage block is the useful part)
+/// print as clap writes them.
+fn exit_on_parse_error(e: clap::Error) -> ! {
+    use clap::error::ErrorKind;
+    if matches!(
+        e.kind(),
+        ErrorKind::InvalidValue | ErrorKind::ValueValidation
+    ) {
+        let text = e.render().to_string();
+        if let Some(line) = text.lines().find(|l| l.starts_with("error: ")) {
+            eprintln!("{line}");
+            std::process::exit(2);
+        }
+    }
+    e.exit()
+}
+
+/// `OMP_NUM_THREADS` as OpenMP takes it: positive whole numbers, comma-separated (one per
+/// nesting level). Anything else is refused instead of run on OpenMP's default.
+fn check_omp_num_threads(value: &str) -> anyhow::Result<()> {
+    let ok = !value.trim().is_empty()
+        && value
+            .split(',')
+            .all(|n| n.trim().parse::<u32>().is_ok_and(|n| n >= 1));
+    if ok {
+        return Ok(());
+    }
+    anyhow::bail!(
+        "OMP_NUM_THREADS = '{value}': expected a positive whole number (or unset it and pass --threads N)"
+    )
 }

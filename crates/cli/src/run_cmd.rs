@@ -221,10 +221,10 @@ pub struct EvalArgs {
     #[arg(long)]
     pub steps: Option<usize>,
     /// Guidance scale w (default: the run's).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::run_cmd::parse_guidance)]
     pub guidance: Option<f64>,
     /// Sampler noise scale (default: the run's).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::run_cmd::parse_temperature)]
     pub temperature: Option<f64>,
     /// DiffMORL's return target: unit (ω ⊙ 1, the paper's) or front (the training data's
     /// best return for ω) (default: the run's).
@@ -349,4 +349,18 @@ pub fn evaluate_with_progress(
     )?;
     bar.finish_and_clear();
     Ok(report)
+}
+
+/// `--guidance`, checked at parse time against the sampler's bounds.
+pub(crate) fn parse_guidance(s: &str) -> Result<f64, String> {
+    let w: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    diffmorl_diffusion::check_guidance(w).map_err(|e| e.to_string())?;
+    Ok(w)
+}
+
+/// `--temperature`, checked at parse time against the sampler's bounds.
+pub(crate) fn parse_temperature(s: &str) -> Result<f64, String> {
+    let t: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    diffmorl_diffusion::check_temperature(t).map_err(|e| e.to_string())?;
+    Ok(t)
 }

@@ -2025,6 +2025,62 @@ fn bad_arguments_are_refused_before_work_starts() {
         ],
         &["--goals", "goals 1 to 5", "no goal 9"],
     );
+    // Finite doubles that overflow the sampler's float32 (once a panic in the sampler),
+    // refused at parse time in one line; so are --jobs 0 and a bad OMP_NUM_THREADS.
+    fails(
+        &[
+            "eval",
+            "--run",
+            &p("no-run"),
+            "--out",
+            &p("e"),
+            "--guidance",
+            "1e300",
+        ],
+        &["--guidance", "1e300", "[-100, 100]"],
+    );
+    fails(
+        &[
+            "eval",
+            "--run",
+            &p("no-run"),
+            "--out",
+            &p("e"),
+            "--temperature",
+            "1e30",
+        ],
+        &["--temperature", "[0, 10]"],
+    );
+    fails(
+        &[
+            "experiment",
+            "run",
+            &p("x.toml"),
+            "--out",
+            &p("x"),
+            "--jobs",
+            "0",
+        ],
+        &["--jobs", "at least 1"],
+    );
+    for (set, key) in [
+        ("guidance=1e300", "guidance"),
+        ("augmentation.lambda0=-3", "augmentation.lambda0"),
+        ("augmentation.lambda0=1e9", "augmentation.lambda0"),
+    ] {
+        let a = train(&["--set", set]);
+        fails(&a.iter().map(String::as_str).collect::<Vec<_>>(), &[key]);
+        assert!(!dir.path().join("run/checkpoint.safetensors").exists());
+    }
+    let o = bin()
+        .args(["methods"])
+        .env("OMP_NUM_THREADS", "abc")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "OMP_NUM_THREADS=abc ran: {err}");
+    let last = err.lines().rfind(|l| !l.trim().is_empty()).unwrap_or("");
+    assert!(last.starts_with("error: OMP_NUM_THREADS = 'abc'"), "{err}");
 }
 
 /// Two experiment runners on one folder: the second is refused on the cell the first is

@@ -82,7 +82,29 @@ fn truncated_noise(rng: &mut Rng) -> f32 {
     }
 }
 
+/// The largest mixup λ0 accepted. λ0 = 4 (mixed samples up to 4 times their parents'
+/// difference beyond either) still reached preferences outside a narrow data range
+/// (docs/results/diffmorl-per-preference.md, "Mixup's λ range"); far beyond that the mixed
+/// returns and states leave every scale the normaliser knows, and λ0 = 1e9 trained to a
+/// loss of 8e14.
+pub const MAX_LAMBDA0: f64 = 10.0;
+
 impl Augmentation {
+    /// Checks the ranges serde cannot: λ0 in [0, [`MAX_LAMBDA0`]] (a negative λ0 leaves
+    /// U(−λ0, 1 + λ0) empty). The message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        if let Augmentation::Mixup(m) = self {
+            if !(m.lambda0.is_finite() && (0.0..=MAX_LAMBDA0).contains(&m.lambda0)) {
+                return Err(format!(
+                    "augmentation.lambda0 = {:?}: expected a number in [0, {MAX_LAMBDA0}] \
+                     (λ ~ U(−λ0, 1 + λ0))",
+                    m.lambda0
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The augmented batch for training step `step` (the input batch followed by the
     /// synthetic samples), or the batch unchanged when augmentation is off or stopped.
     pub fn apply(&self, batch: Batch, step: usize, rng: &mut Rng) -> Batch {

@@ -30,5 +30,8 @@ pub use ema::{Ema, EmaAction, EmaConfig};
 pub use error::{DiffusionError, Result};
 pub use inpaint::InpaintMask;
 pub use rng::NoiseRng;
-pub use sampler::{SampleOptions, Sampler, Solver, StepCoefficients};
+pub use sampler::{
+    check_guidance, check_temperature, SampleOptions, Sampler, Solver, StepCoefficients,
+    MAX_GUIDANCE, MAX_TEMPERATURE,
+};
 pub use schedule::NoiseSchedule;

@@ -322,20 +322,40 @@ impl GaussianDiffusion {
     }
 }
 
-/// The checks of the options every solver shares.
-fn check_options(opts: &SampleOptions) -> Result<()> {
-    if !(opts.temperature.is_finite() && opts.temperature >= 0.0) {
+/// The largest guidance scale |w| accepted. The network's outputs are float32, so a
+/// finite double such as 1e300 would overflow in eq. 8; the scales used in the literature
+/// are below 10 (Decision Diffuser 1.2, MODULI 1.5).
+pub const MAX_GUIDANCE: f64 = 100.0;
+
+/// The largest sampler temperature accepted: 1 is the full DDPM noise, and a temperature
+/// far above it only draws x_K and the injected noise outside the range training saw.
+pub const MAX_TEMPERATURE: f64 = 10.0;
+
+/// Checks a guidance scale w: finite and |w| <= [`MAX_GUIDANCE`].
+pub fn check_guidance(w: f64) -> Result<()> {
+    if !(w.is_finite() && w.abs() <= MAX_GUIDANCE) {
         return Err(DiffusionError::InvalidConfig(format!(
-            "temperature must be >= 0, got {}",
-            opts.temperature
+            "guidance = {w:?}: expected a number in [-{MAX_GUIDANCE}, {MAX_GUIDANCE}]"
         )));
     }
+    Ok(())
+}
+
+/// Checks a sampler temperature: in [0, [`MAX_TEMPERATURE`]].
+pub fn check_temperature(t: f64) -> Result<()> {
+    if !(t.is_finite() && (0.0..=MAX_TEMPERATURE).contains(&t)) {
+        return Err(DiffusionError::InvalidConfig(format!(
+            "temperature = {t:?}: expected a number in [0, {MAX_TEMPERATURE}]"
+        )));
+    }
+    Ok(())
+}
+
+/// The checks of the options every solver shares.
+fn check_options(opts: &SampleOptions) -> Result<()> {
+    check_temperature(opts.temperature)?;
     if let Some(w) = opts.guidance {
-        if !w.is_finite() {
-            return Err(DiffusionError::InvalidConfig(format!(
-                "guidance scale must be finite, got {w}"
-            )));
-        }
+        check_guidance(w)?;
     }
     Ok(())
 }

@@ -148,6 +148,22 @@ impl SamplingOverrides {
         Ok(self)
     }
 
+    /// Checks the guidance scale and the temperature against the sampler's bounds
+    /// ([`diffmorl_diffusion::check_guidance`], [`diffmorl_diffusion::check_temperature`]),
+    /// so that a bad value fails before the run is opened, not in the rollouts.
+    pub fn validate(&self) -> Result<(), ExperimentError> {
+        let check = |r: diffmorl_diffusion::Result<()>| {
+            r.map_err(|e| ExperimentError::Invalid(e.to_string()))
+        };
+        if let Some(w) = self.guidance {
+            check(diffmorl_diffusion::check_guidance(w))?;
+        }
+        if let Some(t) = self.temperature {
+            check(diffmorl_diffusion::check_temperature(t))?;
+        }
+        Ok(())
+    }
+
     /// The sampler these settings select (`None`: the run's own).
     pub fn sampler(&self) -> Result<Option<Sampler>, ExperimentError> {
         let bad = |m: &str| Err(ExperimentError::Invalid(m.to_string()));
@@ -186,6 +202,7 @@ pub fn load_agent(
     device: Device,
     sampling: &SamplingOverrides,
 ) -> Result<LoadedAgent, ExperimentError> {
+    sampling.validate()?;
     let name = diffmorl_train::checkpoint::read_meta_json(run)?["algo"]
         .as_str()
         .unwrap_or("diffmorl")

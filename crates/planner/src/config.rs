@@ -379,6 +379,11 @@ impl RunConfig for PlannerConfig {
                 return bad(format!("support.margin = {margin} must be in [0, 1]"));
             }
         }
+        self.augmentation.validate().map_err(PlannerError::Config)?;
+        let sampling =
+            |r: diffmorl_diffusion::Result<()>| r.map_err(|e| PlannerError::Config(e.to_string()));
+        sampling(diffmorl_diffusion::check_guidance(self.guidance))?;
+        sampling(diffmorl_diffusion::check_temperature(self.temperature))?;
         if let Some(steps) = self.sampler.steps() {
             if steps == 0 || steps > self.diffusion_steps {
                 return bad(format!(
@@ -395,6 +400,32 @@ impl RunConfig for PlannerConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Values serde reads but the sampler or mixup cannot use are refused by key:
+    /// λ0 < 0 (an empty λ range, once a panic in mixup), a λ0 that trains to a loss of
+    /// 8e14, and guidance or temperature that overflow float32 in the sampler.
+    #[test]
+    fn out_of_range_mixup_guidance_and_temperature_are_refused_by_key() {
+        for (set, key) in [
+            ("augmentation.lambda0=-3", "augmentation.lambda0"),
+            ("augmentation.lambda0=1e9", "augmentation.lambda0"),
+            ("guidance=1e300", "guidance"),
+            ("guidance=-1e300", "guidance"),
+            ("temperature=1e30", "temperature"),
+            ("temperature=-0.5", "temperature"),
+        ] {
+            let e = PlannerConfig::default()
+                .with_overrides(&[set.to_string()])
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{set}: {e}");
+        }
+        for set in ["augmentation.lambda0=4", "guidance=2", "temperature=1"] {
+            PlannerConfig::default()
+                .with_overrides(&[set.to_string()])
+                .unwrap();
+        }
+    }
 
     #[test]
     fn overrides_reach_nested_keys_and_reject_typos() {

@@ -236,6 +236,9 @@ impl RunConfig for ModtConfig {
     /// Checks ranges that serde cannot.
     fn validate(&self) -> Result<(), BaselineError> {
         let bad = |m: String| Err(BaselineError::Config(m));
+        self.augmentation
+            .validate()
+            .map_err(BaselineError::Config)?;
         if self.context_len == 0 {
             return bad("context_len must be at least 1".into());
         }

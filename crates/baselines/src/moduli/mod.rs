@@ -306,6 +306,15 @@ impl RunConfig for ModuliConfig {
     #[allow(clippy::manual_is_multiple_of)]
     fn validate(&self) -> Result<(), BaselineError> {
         let bad = |m: String| Err(BaselineError::Config(m));
+        self.augmentation
+            .validate()
+            .map_err(BaselineError::Config)?;
+        for check in [
+            diffmorl_diffusion::check_guidance(self.guidance),
+            diffmorl_diffusion::check_temperature(self.temperature),
+        ] {
+            check.map_err(|e| BaselineError::Config(e.to_string()))?;
+        }
         if self.horizon.is_some_and(|h| h < 2) {
             return bad(format!(
                 "horizon = {:?}: the inverse dynamics needs at least 2 rows (s_t, s_t+1)",

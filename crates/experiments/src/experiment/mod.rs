@@ -216,6 +216,23 @@ impl Cell {
     }
 }
 
+/// Refuses a name that becomes a directory or file name under the results folder
+/// (`results/<experiment>`, `data/<dataset>.safetensors`, `cells/<dataset>/`) unless it is
+/// letters, digits, '-', '_' and '.' not in the first place, so that it cannot name a
+/// path outside that folder (`/tmp/x`, `../x`) or a hidden one.
+fn check_path_name(what: &str, name: &str) -> Result<(), ExperimentError> {
+    let ok = name
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        && name.chars().next().is_some_and(|c| c != '.');
+    if ok {
+        return Ok(());
+    }
+    Err(ExperimentError::Invalid(format!(
+        "{what} '{name}': use letters, digits, '-', '_' or '.' (not first)"
+    )))
+}
+
 /// `label` as a directory name: `MODT(P)` → `modt-p`.
 pub fn slug(label: &str) -> String {
     let mut s = String::new();
@@ -275,18 +292,10 @@ impl ExperimentConfig {
         if seeds.len() != self.seeds.len() {
             return bad(format!("seeds {:?} repeat a seed", self.seeds));
         }
+        check_path_name("experiment name", &self.name)?;
         let mut names = std::collections::BTreeSet::new();
         for d in &self.datasets {
-            let ok = !d.name.is_empty()
-                && d.name
-                    .chars()
-                    .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
-            if !ok {
-                return bad(format!(
-                    "dataset name '{}': use letters, digits, '-', '_' or '.'",
-                    d.name
-                ));
-            }
+            check_path_name("dataset name", &d.name)?;
             if !names.insert(d.name.clone()) {
                 return bad(format!("dataset name '{}' appears twice", d.name));
             }
@@ -310,6 +319,9 @@ impl ExperimentConfig {
             }
             runs::resolve_config(a.algo, &a.config)
                 .map_err(|e| ExperimentError::Invalid(format!("algorithm {}: {e}", a.label())))?;
+            a.sampling.validate().map_err(|e| {
+                ExperimentError::Invalid(format!("algorithm {} (sampling): {e}", a.label()))
+            })?;
             for (env, overrides) in &a.task_overrides {
                 if !self.datasets.iter().any(|d| d.env == *env) {
                     return bad(format!(
@@ -519,12 +531,20 @@ mod tests {
     use super::*;
 
     fn parse(task_overrides: &str) -> Result<ExperimentConfig, ExperimentError> {
+        parse_named("t", "lqr", task_overrides)
+    }
+
+    fn parse_named(
+        name: &str,
+        dataset: &str,
+        task_overrides: &str,
+    ) -> Result<ExperimentConfig, ExperimentError> {
         let text = format!(
             r#"
-name = "t"
+name = "{name}"
 seeds = [1]
 [[dataset]]
-name = "lqr"
+name = "{dataset}"
 env = "MO-LQR-2obj"
 source = {{ kind = "collect", trajectories = 10 }}
 [[dataset]]
@@ -568,5 +588,35 @@ overrides = ["train_steps=5"]
         assert!(e.to_string().contains("MO-Hopper-v2"), "{e}");
         let e = parse(r#"task_overrides = { "MO-PointMass" = ["trian_steps=7"] }"#).unwrap_err();
         assert!(e.to_string().contains("trian_steps"), "{e}");
+    }
+
+    /// Experiment and dataset names become paths under the results folder: one that
+    /// would leave it, or hide there, is refused by name before any work.
+    #[test]
+    fn names_that_would_leave_the_results_folder_are_refused() {
+        for bad in ["/tmp/x", "../x", "..", ".hidden", "a/b", "", "x y"] {
+            let e = parse_named(bad, "lqr", "").unwrap_err().to_string();
+            assert!(
+                e.contains("experiment name") && e.contains(bad),
+                "{bad}: {e}"
+            );
+            let e = parse_named("t", bad, "").unwrap_err().to_string();
+            assert!(e.contains("dataset name") && e.contains(bad), "{bad}: {e}");
+        }
+        assert!(parse_named("table1-cpu_v2.1", "hc-expert.narrow", "").is_ok());
+    }
+
+    /// Sampler settings of an algorithm are checked with the file, not in the rollouts.
+    #[test]
+    fn sampling_settings_out_of_range_are_refused_with_the_file() {
+        let e = parse("sampling = { guidance = 1e300 }")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("guidance") && e.contains("DiffMORL"), "{e}");
+        let e = parse("sampling = { temperature = -1 }")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("temperature"), "{e}");
+        assert!(parse("sampling = { guidance = 1.5, temperature = 0.5 }").is_ok());
     }
 }
