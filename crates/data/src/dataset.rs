@@ -71,6 +71,40 @@ impl DatasetMeta {
     }
 }
 
+/// The training data a run records ([`Dataset::fingerprint`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum DatasetFingerprint {
+    /// Trajectories, steps and the SHA-256 (hex) of the data's arrays.
+    Sha256 {
+        /// Trajectories.
+        trajectories: usize,
+        /// Steps.
+        steps: usize,
+        /// Hex digest.
+        sha256: String,
+    },
+    /// What runs recorded before: (trajectories, steps, Σ of every raw reward). The sum
+    /// is `null` where it overflowed (such runs could not be read back before).
+    Sum(usize, usize, Option<f64>),
+}
+
+impl DatasetFingerprint {
+    /// True if `dataset` is the data this fingerprint was taken of (a recorded sum is
+    /// compared as it was computed, so that runs written before the hash still resume).
+    pub fn matches(&self, dataset: &Dataset) -> bool {
+        match self {
+            Self::Sha256 { .. } => *self == dataset.fingerprint(),
+            Self::Sum(n, steps, sum) => {
+                let now: f64 = dataset.raw_rewards().iter().sum();
+                *n == dataset.len()
+                    && *steps == dataset.n_steps()
+                    && sum.is_some_and(|s| s == now)
+            }
+        }
+    }
+}
+
 /// A set of trajectories with one preference each.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
@@ -148,10 +182,37 @@ impl Dataset {
         self.len() == 0
     }
 
-    /// (trajectories, steps, Σ of every raw reward): what a run records to refuse resuming
-    /// on other data.
-    pub fn fingerprint(&self) -> (usize, usize, f64) {
-        (self.len(), self.n_steps(), self.raw_rewards().iter().sum())
+    /// What a run records of its training data to refuse resuming or distilling on other
+    /// data: the counts and a SHA-256 of every array (little-endian bytes, in a fixed
+    /// order), so that it is exact and always a readable number, whatever the rewards.
+    pub fn fingerprint(&self) -> DatasetFingerprint {
+        use sha2::Digest;
+        fn feed<T, const N: usize>(h: &mut sha2::Sha256, xs: &[T], le: impl Fn(&T) -> [u8; N]) {
+            let mut buf = Vec::with_capacity(4096 * N);
+            for chunk in xs.chunks(4096) {
+                buf.clear();
+                for x in chunk {
+                    buf.extend_from_slice(&le(x));
+                }
+                h.update(&buf);
+            }
+        }
+        let mut h = sha2::Sha256::new();
+        let dims = [self.meta.obs_dim, self.meta.act_dim, self.meta.n_objectives];
+        feed(&mut h, &dims, |&d| (d as u64).to_le_bytes());
+        feed(&mut h, &self.offsets, |&o| (o as u64).to_le_bytes());
+        feed(&mut h, &self.preferences, |v| v.to_le_bytes());
+        for a in [&self.observations, &self.next_observations, &self.actions] {
+            feed(&mut h, a, |v| v.to_le_bytes());
+        }
+        feed(&mut h, &self.raw_rewards, |v| v.to_le_bytes());
+        feed(&mut h, &self.terminals, |&t| [t as u8]);
+        let digest = h.finalize();
+        DatasetFingerprint::Sha256 {
+            trajectories: self.len(),
+            steps: self.n_steps(),
+            sha256: digest.iter().map(|b| format!("{b:02x}")).collect(),
+        }
     }
 
     /// Total number of steps.
@@ -474,6 +535,37 @@ pub(crate) mod tests {
             .unwrap();
         }
         b.finish().unwrap()
+    }
+
+    /// A run records its data by a hash that is always readable back: rewards of 1e306
+    /// summed to inf, which JSON stored as `null` and no run could read again. Fingerprints
+    /// written before (a sum) still read and still match their data.
+    #[test]
+    fn fingerprints_read_back_whatever_the_rewards_and_old_ones_still_match() {
+        let mut huge = toy(4);
+        huge.raw_rewards.iter_mut().for_each(|r| *r = 1e307);
+        assert!(huge.raw_rewards().iter().sum::<f64>().is_infinite());
+        let f = huge.fingerprint();
+        let json = serde_json::to_string(&f).unwrap();
+        let back: DatasetFingerprint = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, f);
+        assert!(back.matches(&huge));
+        // Any change of the data changes it.
+        let mut other = huge.clone();
+        other.raw_rewards[3] = 1e306;
+        assert!(!f.matches(&other));
+        let mut moved = huge.clone();
+        moved.observations[0] += 1.0;
+        assert!(!f.matches(&moved));
+        // The format of earlier runs: [trajectories, steps, sum].
+        let d = toy(4);
+        let sum: f64 = d.raw_rewards().iter().sum();
+        let old: DatasetFingerprint = serde_json::from_str(&format!("[4, 10, {sum}]")).unwrap();
+        assert!(old.matches(&d));
+        let wrong: DatasetFingerprint = serde_json::from_str("[4, 10, 1.5]").unwrap();
+        assert!(!wrong.matches(&d));
+        let null: DatasetFingerprint = serde_json::from_str("[4, 10, null]").unwrap();
+        assert!(!null.matches(&d));
     }
 
     #[test]

@@ -30,7 +30,7 @@ pub mod stats;
 pub mod stream;
 
 pub use collect::{collect, collect_to_file, CollectConfig};
-pub use dataset::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
+pub use dataset::{Dataset, DatasetBuilder, DatasetFingerprint, DatasetMeta, TrajectoryRef};
 pub use error::DataError;
 pub use incomplete::make_incomplete;
 pub use provenance::TrainingData;

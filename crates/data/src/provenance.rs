@@ -26,8 +26,8 @@ pub struct TrainingData {
     pub region: PreferenceRegion,
     /// Non-dominated returns of the training data (for plots).
     pub dataset_front: Vec<Vec<f64>>,
-    /// (trajectories, steps, Σ of all returns), see [`Dataset::fingerprint`].
-    pub dataset_fingerprint: (usize, usize, f64),
+    /// The training data's fingerprint, see [`Dataset::fingerprint`].
+    pub dataset_fingerprint: crate::DatasetFingerprint,
     /// Where the training data came from.
     pub dataset_name: String,
 }

@@ -136,7 +136,7 @@ pub fn distill(
     let teacher_checkpoint = crate::checkpoint::load(teacher_run)?;
     let teacher = DiffmorlPlanner::from_checkpoint(&teacher_checkpoint, device)?;
     let tdata = &teacher.meta().data;
-    if tdata.dataset_fingerprint != dataset.fingerprint() {
+    if !tdata.dataset_fingerprint.matches(dataset) {
         return Err(PlannerError::Config(format!(
             "distill: the dataset is not the one {} was trained on ({}); distil on the \
              teacher's training data",

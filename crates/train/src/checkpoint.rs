@@ -499,9 +499,9 @@ pub fn ensure_resumable<C: PartialEq>(
     checkpoint_path: &Path,
     saved_with_new_steps: &C,
     config: &C,
-    saved_fingerprint: (usize, usize, f64),
+    saved_fingerprint: &diffmorl_data::DatasetFingerprint,
     dataset_name: &str,
-    fingerprint: (usize, usize, f64),
+    dataset: &diffmorl_data::Dataset,
 ) -> Result<(), CheckpointError> {
     if saved_with_new_steps != config {
         return Err(CheckpointError(format!(
@@ -509,7 +509,7 @@ pub fn ensure_resumable<C: PartialEq>(
             checkpoint_path.display()
         )));
     }
-    if saved_fingerprint != fingerprint {
+    if !saved_fingerprint.matches(dataset) {
         return Err(CheckpointError(format!(
             "--resume: the dataset differs from the one {} was trained on ({dataset_name})",
             checkpoint_path.display()

@@ -246,9 +246,9 @@ where
                 &p.path,
                 &M::resumable(p.meta.config(), config),
                 config,
-                data.dataset_fingerprint,
+                &data.dataset_fingerprint,
                 &data.dataset_name,
-                request.dataset.fingerprint(),
+                request.dataset,
             )?;
             M::check_resume(p, config)?;
             // A run cannot be resumed to fewer steps than it has: config.json would record
