@@ -2201,3 +2201,64 @@ fn training_uses_one_thread_unless_asked() {
         |run: &str| std::fs::read(dir.path().join(run).join("checkpoint.safetensors")).unwrap();
     assert_eq!(ckpt("default"), ckpt("one"));
 }
+
+/// Rewrites the checkpoint's recorded `meta.env_id` (as a user editing the file would),
+/// keeping the safetensors layout: an 8-byte header length, the JSON header, the data.
+fn edit_checkpoint_env_id(path: &Path, env_id: &str) {
+    let bytes = std::fs::read(path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let meta = header["__metadata__"]["meta"].as_str().unwrap().to_string();
+    let mut meta: serde_json::Value = serde_json::from_str(&meta).unwrap();
+    // DiffMORL's metadata holds the data's description at its top, the baselines' under
+    // `data`.
+    let data = if meta.get("data").is_some() {
+        &mut meta["data"]
+    } else {
+        &mut meta
+    };
+    assert!(data.get("env_id").is_some(), "{data}");
+    data["env_id"] = serde_json::Value::String(env_id.into());
+    header["__metadata__"]["meta"] = serde_json::Value::String(meta.to_string());
+    let mut text = serde_json::to_vec(&header).unwrap();
+    while text.len() % 8 != 0 {
+        text.push(b' ');
+    }
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[8 + n..]);
+    std::fs::write(path, out).unwrap();
+}
+
+/// A checkpoint whose recorded task is not the one its networks were built for (an edited
+/// `meta.env_id`) is refused before any rollout, naming both, instead of running a network
+/// made for 2-D states on a 4-D task and labelling the returns with the other task's
+/// objectives.
+#[test]
+fn a_checkpoint_whose_task_does_not_match_its_networks_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 4, 0, &data);
+    for algo in ["diffmorl", "bc"] {
+        let run = p(&format!("run-{algo}"));
+        train_tiny("MO-LQR-2obj", data.to_str().unwrap(), algo, &run);
+        let ckpt = Path::new(&run).join("checkpoint.safetensors");
+        edit_checkpoint_env_id(&ckpt, "MO-PointMass");
+        let meta = std::fs::read(&ckpt).unwrap();
+        assert!(String::from_utf8_lossy(&meta).contains("MO-PointMass"));
+        fails(
+            &[
+                "eval",
+                "--run",
+                &run,
+                "--prefs",
+                "3",
+                "--out",
+                &p(&format!("e-{algo}")),
+            ],
+            &["MO-PointMass", "meta.env_id does not match the networks"],
+        );
+        assert!(!dir.path().join(format!("e-{algo}/results.json")).exists());
+    }
+}

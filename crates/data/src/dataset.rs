@@ -97,9 +97,7 @@ impl DatasetFingerprint {
             Self::Sha256 { .. } => *self == dataset.fingerprint(),
             Self::Sum(n, steps, sum) => {
                 let now: f64 = dataset.raw_rewards().iter().sum();
-                *n == dataset.len()
-                    && *steps == dataset.n_steps()
-                    && sum.is_some_and(|s| s == now)
+                *n == dataset.len() && *steps == dataset.n_steps() && sum.is_some_and(|s| s == now)
             }
         }
     }

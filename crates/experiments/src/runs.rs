@@ -209,12 +209,36 @@ pub fn load_agent(
         .to_string();
     let algo = Algorithm::parse(&name).map_err(|e| ExperimentError::file(run, e))?;
     let opened = algo.method().load(run, device, sampling)?;
+    check_task_dimensions(run, &opened.data)?;
     Ok(LoadedAgent {
         algo,
         agent: opened.agent,
         data: opened.data,
         sampling: opened.sampling,
     })
+}
+
+/// Refuses a run whose recorded task is not the one its networks were built for: the
+/// state, action and objective counts the checkpoint records (which the networks' weight
+/// shapes were checked against when they loaded) must be the task's. An edited or
+/// mislabelled `meta.env_id` would otherwise run a network on observations of another
+/// size, or label its returns with another task's objectives.
+fn check_task_dimensions(run: &Path, data: &TrainingData) -> Result<(), ExperimentError> {
+    let env = diffmorl_envs::make_env(&data.env_id).map_err(|e| ExperimentError::file(run, e))?;
+    let spec = env.spec();
+    let recorded = (data.obs_dim, data.act_dim, data.n_objectives);
+    let task = (spec.obs_dim, spec.act_dim, spec.n_objectives);
+    if recorded != task {
+        return Err(ExperimentError::file(
+            run,
+            format!(
+                "the checkpoint's networks take {} states, {} actions and {} objectives, \
+                 but its task {} has {}, {} and {} (meta.env_id does not match the networks)",
+                recorded.0, recorded.1, recorded.2, data.env_id, task.0, task.1, task.2
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// How an evaluation is run.
