@@ -2204,6 +2204,8 @@ fn training_uses_one_thread_unless_asked() {
 
 /// Rewrites the checkpoint's recorded `meta.env_id` (as a user editing the file would),
 /// keeping the safetensors layout: an 8-byte header length, the JSON header, the data.
+// `usize::is_multiple_of` needs Rust 1.87; the workspace declares 1.85.
+#[allow(clippy::manual_is_multiple_of)]
 fn edit_checkpoint_env_id(path: &Path, env_id: &str) {
     let bytes = std::fs::read(path).unwrap();
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
