@@ -426,6 +426,21 @@ pub(crate) fn check_trajectory(
     check_finite(t.next_observations, m.obs_dim, i, "next_observations")?;
     check_finite(t.actions, m.act_dim, i, "actions")?;
     check_finite(t.raw_rewards, m.n_objectives, i, "raw_rewards")?;
+    // Finite rewards can still sum to an infinite return (1.7e307 a step over 500 steps),
+    // which every later step (the normaliser, the behaviour front, the loss) would meet
+    // without a name.
+    for (k, g) in t.vector_return().iter().enumerate() {
+        if !g.is_finite() {
+            return Err(invalid(
+                i,
+                "raw_rewards",
+                format!(
+                    "objective {k}'s rewards sum to a return of {g} over {steps} steps \
+                     (expected a finite return; rescale the rewards)"
+                ),
+            ));
+        }
+    }
     Ok(())
 }
 
@@ -564,6 +579,35 @@ pub(crate) mod tests {
         assert!(!wrong.matches(&d));
         let null: DatasetFingerprint = serde_json::from_str("[4, 10, null]").unwrap();
         assert!(!null.matches(&d));
+    }
+
+    /// Rewards that are finite but sum to an infinite return are refused when the
+    /// trajectory is read, naming the trajectory and the field, instead of surfacing as
+    /// a NaN loss or a non-finite front point with no name.
+    #[test]
+    fn rewards_that_overflow_the_return_are_refused_by_trajectory_and_field() {
+        let mut b = DatasetBuilder::new(DatasetMeta::new(1, 1, 2));
+        let ok_rew = [1.0, 2.0, 3.0, 4.0];
+        let t = |rew: &'static [f64]| TrajectoryRef {
+            preference: &[0.5, 0.5],
+            observations: &[0.0, 1.0],
+            next_observations: &[1.0, 2.0],
+            actions: &[0.0, 0.0],
+            raw_rewards: rew,
+            terminals: &[false, true],
+        };
+        b.push(TrajectoryRef {
+            raw_rewards: &ok_rew,
+            ..t(&[0.0; 4])
+        })
+        .unwrap();
+        let e = b
+            .push(t(&[1.0, 1.7e308, 1.0, 1.7e308]))
+            .unwrap_err()
+            .to_string();
+        for needle in ["trajectory 1", "raw_rewards", "objective 1", "inf"] {
+            assert!(e.contains(needle), "'{needle}' not in: {e}");
+        }
     }
 
     #[test]
