@@ -2025,6 +2025,16 @@ fn bad_arguments_are_refused_before_work_starts() {
         ],
         &["--goals", "goals 1 to 5", "no goal 9"],
     );
+    // A count whose memory cannot exist (once an abort, exit 134).
+    std::fs::write(p("points.csv"), "1,2\n2,1\n").unwrap();
+    fails(
+        &["metrics", &p("points.csv"), "--weights", "1000000000000"],
+        &[
+            "--weights",
+            "a grid of 1000000000000 preferences",
+            "GiB available",
+        ],
+    );
     // Finite doubles that overflow the sampler's float32 (once a panic in the sampler),
     // refused at parse time in one line; so are --jobs 0 and a bad OMP_NUM_THREADS.
     fails(

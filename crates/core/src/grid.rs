@@ -37,6 +37,9 @@ pub enum GridError {
         /// Nearest achievable count above.
         above: usize,
     },
+    /// The grid would not fit in memory.
+    #[error(transparent)]
+    TooLarge(#[from] crate::memory::TooLarge),
 }
 
 /// Number of points of the simplex lattice with `levels` levels over `n` objectives:
@@ -78,7 +81,14 @@ impl PreferenceGrid {
             });
         }
         let steps = levels - 1;
-        let mut points = Vec::with_capacity(lattice_size(n_objectives, levels));
+        let size = lattice_size(n_objectives, levels);
+        // Each point is a Vec of n f64 (and its 24-byte header).
+        crate::memory::check_fits(
+            || format!("a grid of {size} preferences over {n_objectives} objectives"),
+            size as u128,
+            (24 + 8 * n_objectives) as u128,
+        )?;
+        let mut points = Vec::with_capacity(size);
         let mut counts = vec![0usize; n_objectives];
         fill(&mut points, &mut counts, 0, steps, steps);
         Ok(Self {

@@ -12,11 +12,13 @@
 //! - [`seed`]: one master seed → independent, reproducible streams ([`SeedStream`]).
 //! - [`io`]: atomic writes (temp + rename) that never silently overwrite ([`write_atomic`]).
 //! - [`markdown`]: the one Markdown table formatter ([`markdown::Table`]).
+//! - [`memory`]: counts checked against the memory available before they are allocated.
 
 pub mod config;
 pub mod grid;
 pub mod io;
 pub mod markdown;
+pub mod memory;
 pub mod preference;
 pub mod region;
 pub mod sampler;

@@ -106,10 +106,4 @@ pub fn check_fits_in_memory(parameters: u64) -> Result<(), NetError> {
     Ok(())
 }
 
-/// `MemAvailable` of `/proc/meminfo` in bytes, where the system has it.
-fn available_memory_bytes() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
-}
+use diffmorl_core::memory::available_bytes as available_memory_bytes;

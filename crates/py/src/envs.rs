@@ -66,6 +66,15 @@ impl PyVectorEnv {
                 )))
             }
         };
+        // One copy of a task holds its state and, for MuJoCo, its model data: about
+        // 0.2 MiB for MO-Ant, the largest (the peak resident memory of `diffmorl bench
+        // env` with 10 and 2 000 copies), so 1 MiB a copy bounds num_envs safely.
+        diffmorl_core::memory::check_fits(
+            || format!("num_envs = {num_envs} copies of {id}"),
+            num_envs as u128,
+            1 << 20,
+        )
+        .map_err(py_err)?;
         if num_envs == 0 {
             return Err(invalid("num_envs is 0; expected at least 1"));
         }
@@ -368,8 +377,10 @@ fn preference_grid<'py>(
 /// (one environment seed per preference, the agent's seed).
 #[pyfunction]
 #[pyo3(signature = (seed, n, episode=0))]
-fn evaluation_seeds(seed: u64, n: usize, episode: usize) -> (Vec<u64>, u64) {
-    diffmorl_eval::episode_seeds(seed, n, episode)
+fn evaluation_seeds(seed: u64, n: usize, episode: usize) -> PyResult<(Vec<u64>, u64)> {
+    diffmorl_core::memory::check_fits(|| format!("evaluation_seeds: n = {n} seeds"), n as u128, 8)
+        .map_err(py_err)?;
+    Ok(diffmorl_eval::episode_seeds(seed, n, episode))
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -135,3 +135,15 @@ def test_bad_input_is_a_one_line_error(tmp_path):
         diffmorl.load_dataset(bad)
     with pytest.raises(diffmorl.DiffmorlError, match="MO-NoSuchTask"):
         diffmorl.dataset_from_trajectories(d4morl_trajectories(rng, n=2), env_id="MO-NoSuchTask")
+
+
+def test_huge_counts_are_an_error_not_an_abort():
+    # Each once aborted the interpreter (SIGABRT on a failed allocation) or grew until
+    # killed; now each is a DiffmorlError naming the request.
+    with pytest.raises(diffmorl.DiffmorlError, match="grid of 1000000000000 preferences"):
+        diffmorl.preference_grid(2, 10**12)
+    with pytest.raises(diffmorl.DiffmorlError, match="n = 1000000000000 seeds"):
+        diffmorl.evaluation_seeds(0, 10**12)
+    with pytest.raises(diffmorl.DiffmorlError, match="num_envs = 100000000 copies"):
+        diffmorl.envs.make("MO-LQR-2obj", num_envs=10**8)
+    assert diffmorl.preference_grid(2, 5).shape == (5, 2)
