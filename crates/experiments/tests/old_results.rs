@@ -41,6 +41,9 @@ fn committed_results_load_and_get_the_new_indicators() {
     for f in &files {
         let json: serde_json::Value = serde_json::from_slice(&std::fs::read(f).unwrap()).unwrap();
         old += usize::from(json.get("eum").is_none());
+        let holds_complete_front = json
+            .pointer("/setup/rm_reference_front")
+            .is_some_and(|f| !f.is_null());
         let mut r: EvalReport =
             serde_json::from_value(json).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         r.score_indicators()
@@ -77,8 +80,20 @@ fn committed_results_load_and_get_the_new_indicators() {
                 "{what}"
             );
         }
-        // None of them holds the complete data's front, so none gets U against it.
-        assert_eq!(r.utility_complete, None, "{what}");
+        // U against the complete data's front exactly where the file holds that front
+        // (evaluations with --reference written since; none of the older ones).
+        assert_eq!(
+            r.utility_complete.is_some(),
+            holds_complete_front,
+            "{what}"
+        );
+        if holds_complete_front {
+            assert_eq!(
+                r.utility_complete_reference,
+                Some(UtilityReference::CompleteDatasetFront),
+                "{what}"
+            );
+        }
     }
     assert!(old > 0, "some committed results predate the new fields");
     // The report reads the experiment cells among them and tables the new indicators.
