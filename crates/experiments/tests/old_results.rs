@@ -82,11 +82,7 @@ fn committed_results_load_and_get_the_new_indicators() {
         }
         // U against the complete data's front exactly where the file holds that front
         // (evaluations with --reference written since; none of the older ones).
-        assert_eq!(
-            r.utility_complete.is_some(),
-            holds_complete_front,
-            "{what}"
-        );
+        assert_eq!(r.utility_complete.is_some(), holds_complete_front, "{what}");
         if holds_complete_front {
             assert_eq!(
                 r.utility_complete_reference,
