@@ -110,7 +110,10 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     .unwrap();
     assert!(err.to_string().contains("configuration differs"), "{err}");
     // ... and names the key that changed, with both values.
-    assert!(err.to_string().contains("cql_alpha: 5.0 -> 10.0"), "{err}");
+    assert!(
+        err.to_string().contains("cql_alpha: 5.0 then, 10.0 now"),
+        "{err}"
+    );
     // Loading twice gives the same policy; the metadata names the algorithm and data.
     let mut p = CqlPolicy::load(&straight, Device::Cpu).unwrap();
     let mut q = CqlPolicy::load(&halves, Device::Cpu).unwrap();

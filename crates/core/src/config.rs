@@ -147,6 +147,42 @@ fn set_path(
     }
 }
 
+/// The keys in which two JSON values (configurations, dataset specifications) differ, as
+/// `key: A then, B now` (nested keys joined with dots); empty when they are the same.
+pub fn json_differences(then: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {
+    fn walk(
+        path: &str,
+        a: Option<&serde_json::Value>,
+        b: Option<&serde_json::Value>,
+        out: &mut Vec<String>,
+    ) {
+        use serde_json::Value::Object;
+        match (a, b) {
+            (Some(Object(x)), Some(Object(y))) => {
+                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+                for k in keys {
+                    let p = if path.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{path}.{k}")
+                    };
+                    walk(&p, x.get(k), y.get(k), out);
+                }
+            }
+            (a, b) if a != b => {
+                let show = |v: Option<&serde_json::Value>| {
+                    v.map_or("(unset)".to_string(), |v| v.to_string())
+                };
+                out.push(format!("{path}: {} then, {} now", show(a), show(b)));
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk("", Some(then), Some(now), &mut out);
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -492,38 +492,6 @@ impl LossLog {
     }
 }
 
-/// The dotted keys at which two JSON values differ, each as `key: then -> now`.
-fn differing_keys(
-    then: &serde_json::Value,
-    now: &serde_json::Value,
-    at: &str,
-    out: &mut Vec<String>,
-) {
-    use serde_json::Value;
-    match (then, now) {
-        (Value::Object(a), Value::Object(b)) => {
-            let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
-            for k in keys {
-                let path = if at.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{at}.{k}")
-                };
-                match (a.get(k), b.get(k)) {
-                    (Some(x), Some(y)) => differing_keys(x, y, &path, out),
-                    (x, y) => out.push(format!(
-                        "{path}: {} -> {}",
-                        x.map_or("(unset)".into(), |v| v.to_string()),
-                        y.map_or("(unset)".into(), |v| v.to_string())
-                    )),
-                }
-            }
-        }
-        (a, b) if a != b => out.push(format!("{at}: {a} -> {b}")),
-        _ => {}
-    }
-}
-
 /// The checks of `--resume`: the configuration may differ from the checkpoint's only in
 /// its step count (`saved_with_new_steps` is the saved configuration with the new
 /// `train_steps` put in), and the training data must have the recorded fingerprint.
@@ -538,8 +506,7 @@ pub fn ensure_resumable<C: PartialEq + Serialize>(
     if saved_with_new_steps != config {
         let then = serde_json::to_value(saved_with_new_steps).expect("configs serialise");
         let now = serde_json::to_value(config).expect("configs serialise");
-        let mut keys = Vec::new();
-        differing_keys(&then, &now, "", &mut keys);
+        let keys = diffmorl_core::config::json_differences(&then, &now);
         return Err(CheckpointError(format!(
             "--resume: the configuration differs from the one {} was trained with in {} \
              (only train_steps may change)",
