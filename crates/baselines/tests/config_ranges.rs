@@ -7,49 +7,34 @@ use diffmorl_baselines::{
 };
 use diffmorl_core::config::RunConfig;
 
-fn refused<C: RunConfig + Default>(set: &str, key: &str)
+/// `C`'s defaults with `sets` applied are refused, and the error names `key`.
+fn refused<C: RunConfig + Default>(sets: &[&str], key: &str)
 where
     C::Error: std::fmt::Display,
 {
-    let e = match C::default().with_overrides(&[set.to_string()]) {
-        Ok(_) => panic!("{set} was accepted"),
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let e = match C::default().with_overrides(&sets) {
+        Ok(_) => panic!("{sets:?} was accepted"),
         Err(e) => e.to_string(),
     };
-    assert!(e.contains(key), "{set}: {e}");
+    assert!(e.contains(key), "{sets:?}: {e}");
 }
 
 #[test]
 fn every_baseline_refuses_a_mixup_lambda0_out_of_range() {
     for set in ["augmentation.lambda0=-3", "augmentation.lambda0=1e9"] {
-        let mixup = ["augmentation.kind=mixup".to_string(), set.to_string()];
-        for e in [
-            MlpPolicyConfig::default()
-                .with_overrides(&mixup)
-                .err()
-                .map(|e| e.to_string()),
-            CqlConfig::default()
-                .with_overrides(&mixup)
-                .err()
-                .map(|e| e.to_string()),
-            ModtConfig::default()
-                .with_overrides(&mixup)
-                .err()
-                .map(|e| e.to_string()),
-            ModuliConfig::default()
-                .with_overrides(&mixup)
-                .err()
-                .map(|e| e.to_string()),
-        ] {
-            let e = e.unwrap_or_else(|| panic!("{set} was accepted"));
-            assert!(e.contains("augmentation.lambda0"), "{set}: {e}");
-        }
+        let mixup = ["augmentation.kind=mixup", set];
+        refused::<MlpPolicyConfig>(&mixup, "augmentation.lambda0");
+        refused::<CqlConfig>(&mixup, "augmentation.lambda0");
+        refused::<ModtConfig>(&mixup, "augmentation.lambda0");
+        refused::<ModuliConfig>(&mixup, "augmentation.lambda0");
     }
 }
 
 #[test]
 fn moduli_refuses_guidance_and_temperature_out_of_range() {
-    refused::<ModuliConfig>("guidance=1e300", "guidance");
-    refused::<ModuliConfig>("temperature=1e30", "temperature");
+    refused::<ModuliConfig>(&["guidance=1e300"], "guidance");
+    refused::<ModuliConfig>(&["temperature=1e30"], "temperature");
     ModuliConfig::default()
         .with_overrides(&["guidance=3".to_string(), "temperature=1".to_string()])
         .unwrap();
