@@ -33,16 +33,17 @@
 
 use std::path::Path;
 
+use diffmorl_core::memory::{Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
 use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{
-    FragmentConfig, FragmentSampler, Normaliser, ReturnLabel, StateScaling,
+    Batch, FragmentConfig, FragmentSampler, Normaliser, ReturnLabel, StateScaling,
 };
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{DataError, Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::{trainable_by_name, Adam};
-use diffmorl_nets::{Activation, Mlp, MlpConfig};
+use diffmorl_nets::{estimate, Activation, Mlp, MlpConfig};
 use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::nn;
@@ -153,6 +154,29 @@ impl RunConfig for MlpPolicyConfig {
             }),
             _ => None,
         }
+    }
+
+    /// The MLP's parameters (with ω and the return condition as inputs) and activations
+    /// over a batch with its augmentation, and the batch.
+    fn footprint(&self, task: &TaskShape) -> Footprint {
+        let rows = self
+            .batch_size
+            .saturating_add(self.augmentation.extra_rows(self.batch_size));
+        let batch = self.augmentation.batch_keys(self.batch_size);
+        let hidden = format!("hidden = {:?}", self.hidden);
+        let input = task.obs_dim + 2 * task.n_objectives;
+        let mut f = Footprint::new();
+        f.add(
+            hidden.clone(),
+            estimate::mlp_parameters(input, &self.hidden, task.act_dim)
+                .saturating_mul(TRAINED_PARAMETER_BYTES),
+        )
+        .add(
+            format!("{batch}, {hidden}"),
+            estimate::mlp_activations(rows, &self.hidden).saturating_mul(F32),
+        )
+        .add(batch, Batch::bytes(rows, 1, task));
+        f
     }
 
     /// Checks ranges that serde cannot.

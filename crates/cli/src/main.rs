@@ -119,10 +119,75 @@ fn exit_quietly_on_closed_pipe() {
     }
 }
 
+/// The error line of a failed libtorch allocation, kept by the panic hook for `main`.
+static FAILED_ALLOCATION: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+
+/// libtorch's failed allocations reach Rust as panics (`tch` unwraps its errors). The hook
+/// keeps their one-line error quietly, so that the panic unwinds through the code that
+/// cleans up after a failed run (`runs::train_run`) and `main` reports it as every other
+/// error. Any other panic is a bug and keeps the default report.
+fn report_failed_allocations_as_errors() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        match failed_allocation(message) {
+            Some(line) => {
+                let mut kept = FAILED_ALLOCATION.lock().unwrap_or_else(|e| e.into_inner());
+                kept.get_or_insert(line);
+            }
+            None => default(info),
+        }
+    }));
+}
+
+/// The one-line error for a panic message of a failed libtorch allocation.
+fn failed_allocation(message: &str) -> Option<String> {
+    const MARKERS: [&str; 3] = [
+        "can't allocate memory",
+        "CUDA out of memory",
+        "DefaultCPUAllocator",
+    ];
+    let line = message
+        .lines()
+        .find(|l| MARKERS.iter().any(|m| l.contains(m)))?;
+    // From the allocator's own words on: what tch wraps around them says nothing more.
+    let start = MARKERS
+        .iter()
+        .filter_map(|m| line.find(m))
+        .min()
+        .unwrap_or(0);
+    // tch writes the C++ backtrace after the message, with its line breaks escaped.
+    let cause = line[start..]
+        .split("\\n")
+        .next()
+        .unwrap_or("")
+        .trim_end_matches(['"', ')', ' ']);
+    Some(format!(
+        "libtorch could not allocate memory ({cause}); lower the configuration's sizes \
+         (batch_size, horizon, network widths) or use a machine with more memory"
+    ))
+}
+
 fn main() {
     exit_quietly_on_closed_pipe();
+    report_failed_allocations_as_errors();
     let cli = Cli::try_parse().unwrap_or_else(|e| exit_on_parse_error(e));
-    if let Err(e) = run(cli) {
+    let result = std::panic::catch_unwind(|| run(cli)).unwrap_or_else(|panic| {
+        let kept = FAILED_ALLOCATION
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take();
+        match kept {
+            Some(line) => Err(anyhow::anyhow!(line)),
+            None => std::panic::resume_unwind(panic),
+        }
+    });
+    if let Err(e) = result {
         // One line: the cause chain joined, each cause once.
         eprintln!("error: {}", diffmorl_core::error_message(e.as_ref()));
         std::process::exit(1);
@@ -161,4 +226,23 @@ fn check_omp_num_threads(value: &str) -> anyhow::Result<()> {
     anyhow::bail!(
         "OMP_NUM_THREADS = '{value}': expected a positive whole number (or unset it and pass --threads N)"
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::failed_allocation;
+
+    #[test]
+    fn a_failed_libtorch_allocation_becomes_one_line_and_other_panics_do_not() {
+        let tch = "called `Result::unwrap()` on an `Err` value: Torch(\"[enforce fail at alloc_cpu.cpp:117] \
+                   data. DefaultCPUAllocator: not enough memory: you tried to allocate 80000000000 bytes.\\nframe #0: c10::ThrowEnforceNotMet\")";
+        let line = failed_allocation(tch).unwrap();
+        assert!(
+            line.starts_with("libtorch could not allocate memory (DefaultCPUAllocator: not enough memory: you tried to allocate 80000000000 bytes.)"),
+            "{line}"
+        );
+        assert!(!line.contains('\n'));
+        assert!(failed_allocation("CUDA out of memory. Tried to allocate 2.00 GiB").is_some());
+        assert_eq!(failed_allocation("index out of bounds: the len is 3"), None);
+    }
 }

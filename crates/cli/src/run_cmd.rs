@@ -275,6 +275,20 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
             a.out.display()
         );
     }
+    // One writer per --out, and a folder that cannot be made or written is refused now.
+    let made = diffmorl_core::io::MadeHere::before(&a.out, &[diffmorl_core::io::LOCK_FILE]);
+    std::fs::create_dir_all(&a.out)
+        .and_then(|()| diffmorl_core::io::lock_dir(&a.out))
+        .with_context(|| format!("--out {}", a.out.display()))?;
+    let report = evaluate_into(&a);
+    if report.is_err() && !a.out.join("results.json").exists() {
+        made.remove();
+    }
+    report
+}
+
+/// The evaluation of `eval_cmd` once its output folder is locked.
+fn evaluate_into(a: &EvalArgs) -> anyhow::Result<EvalReport> {
     let device = parse_device(&a.device)?;
     let sampling = SamplingOverrides {
         sampler: a.sampler.clone(),

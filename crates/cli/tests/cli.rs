@@ -1891,30 +1891,148 @@ fn resuming_to_fewer_steps_than_trained_is_refused() {
     ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
 }
 
-/// A U-Net too large for the machine is refused with one line before any allocation,
-/// instead of a panic inside libtorch's variable store.
+/// A configuration too large for the machine is refused with one line naming its key,
+/// before any allocation and before the run directory exists: a U-Net width (once a panic
+/// inside libtorch's variable store), a batch size and mixup's b′ (once an abort, exit
+/// 134), a DiT width and an MLP's hidden widths (once panics), a horizon and MODT's context
+/// (once gigabytes with no output).
 #[test]
-fn a_network_too_large_for_memory_is_refused_with_one_line() {
+fn a_configuration_too_large_for_memory_is_refused_with_one_line() {
     if !Path::new("/proc/meminfo").exists() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("lqr.safetensors");
     collect_data("MO-LQR-2obj", 4, 0, &data);
-    fails(
-        &[
+    let run_dir = dir.path().join("run");
+    let cases: &[(&str, &[&str], &str)] = &[
+        ("diffmorl", &["dim=100000"], "dim = 100000"),
+        (
+            "diffmorl",
+            &["batch_size=1000000000"],
+            "batch_size = 1000000000",
+        ),
+        (
+            "diffmorl",
+            &["augmentation.kind=mixup", "augmentation.extra=1000000000"],
+            "augmentation.extra = 1000000000",
+        ),
+        (
+            "diffmorl",
+            &["network.kind=dit", "network.d_model=100000"],
+            "network.d_model = 100000",
+        ),
+        (
+            "diffmorl",
+            &["diffusion_steps=10000000000"],
+            "diffusion_steps",
+        ),
+        ("diffmorl", &["horizon=1000000"], "horizon = 1000000"),
+        ("bc", &["hidden=[10000000,10000000]"], "hidden"),
+        (
+            "modt",
+            &["context_len=100000", "eval_context=1"],
+            "context_len = 100000",
+        ),
+    ];
+    for (algo, sets, key) in cases {
+        let mut args = vec![
             "train",
             "--env",
             "MO-LQR-2obj",
+            "--algo",
+            algo,
             "--dataset",
             data.to_str().unwrap(),
-            "--set",
-            "dim=100000",
             "--out",
-            dir.path().join("run").to_str().unwrap(),
-        ],
-        &["parameters", "GiB of memory is available", "lower dim"],
+            run_dir.to_str().unwrap(),
+        ];
+        for s in *sets {
+            args.extend(["--set", s]);
+        }
+        fails(&args, &[key, "GiB available", &format!("training {algo}")]);
+        assert!(
+            !run_dir.exists(),
+            "{algo} {sets:?} left {}",
+            run_dir.display()
+        );
+    }
+}
+
+/// An allocation libtorch cannot make (here under a 3 GB address-space limit, with a
+/// network whose estimate fits the machine's free memory) is one error line, not a panic,
+/// and the refused run leaves no directory behind.
+#[cfg(unix)]
+#[test]
+fn a_failed_libtorch_allocation_is_one_error_line() {
+    let free_gib = diffmorl_core::memory::available_bytes().unwrap_or(0) >> 30;
+    if free_gib < 12 {
+        return; // the estimate itself would refuse dim = 512 (about 8 GiB)
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 4, 0, &data);
+    let run_dir = dir.path().join("run");
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 3000000; exec \"$0\" train --env MO-LQR-2obj --dataset \"$1\" --set dim=512 --set train_steps=2 --out \"$2\"")
+        .arg(env!("CARGO_BIN_EXE_diffmorl"))
+        .arg(&data)
+        .arg(&run_dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(
+        lines[0].starts_with("error: libtorch could not allocate memory (")
+            && lines[0].contains("lower"),
+        "{err}"
     );
+    assert!(!err.contains("frame #"), "{err}");
+    assert!(
+        !run_dir.exists(),
+        "the failed run left {}",
+        run_dir.display()
+    );
+}
+
+/// `eval` checks what it can before the rollouts: an `--out` another process holds (two
+/// evaluations into one folder), an `--out` that cannot be made, and an HV reference point
+/// against which even the training data's front overflows. Each is one line, with no
+/// rollout run and no folder left behind.
+#[test]
+fn eval_refuses_a_held_or_unmakeable_out_and_an_overflowing_ref_before_rolling_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 4, 0, &data);
+    train_tiny("MO-LQR-2obj", data.to_str().unwrap(), "bc", &p("run"));
+    let before_rollouts = |args: &[&str], needles: &[&str]| {
+        let mut all = vec!["eval", "--run", p("run").leak(), "--prefs", "3"];
+        all.extend_from_slice(args);
+        fails(&all, needles);
+    };
+    std::fs::create_dir(p("held")).unwrap();
+    diffmorl_core::io::lock_dir(Path::new(&p("held"))).unwrap();
+    before_rollouts(
+        &["--out", p("held").leak()],
+        &["--out", "in use by another diffmorl process"],
+    );
+    assert!(!dir.path().join("held/results.json").exists());
+    std::fs::write(p("file"), "x").unwrap();
+    before_rollouts(&["--out", p("file/sub").leak()], &["--out", "file/sub"]);
+    before_rollouts(
+        &["--out", p("e").leak(), "--ref=-1e300,-1e300"],
+        &["HV reference point", "not a finite 64-bit number"],
+    );
+    assert!(
+        !dir.path().join("e").exists(),
+        "a refused eval left its --out"
+    );
+    ok(&["eval", "--run", &p("run"), "--prefs", "3", "--out", &p("e")]);
+    assert!(dir.path().join("e/results.json").exists());
 }
 
 /// A pickle of ten million empty lists (20 MB) is refused within a 600 MB data-segment
@@ -2000,6 +2118,17 @@ fn bad_arguments_are_refused_before_work_starts() {
         &["train_steps is 0"],
     );
     assert!(!dir.path().join("run/checkpoint.safetensors").exists());
+    // Refused once the run has started (by the network): its config.json, lock file and
+    // directory go again.
+    let a = train(&["--set", "horizon=5"]);
+    fails(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        &["horizon 5 must be divisible by 4"],
+    );
+    assert!(
+        !dir.path().join("run").exists(),
+        "a refused train left its directory"
+    );
     fails(
         &["demo", "--steps", "0", "--out", &p("demo")],
         &["--steps 0", "at least 1 training step"],

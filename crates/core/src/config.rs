@@ -26,6 +26,23 @@ pub trait RunConfig: Serialize + DeserializeOwned + Sized {
     /// Checks ranges that serde cannot; the error names the field and what was expected.
     fn validate(&self) -> Result<(), Self::Error>;
 
+    /// The memory training this configuration takes on a task of `task`'s dimensions,
+    /// part by part with the keys each grows with; [`crate::memory::Footprint::check`]
+    /// refuses it by key before anything is allocated.
+    fn footprint(&self, task: &crate::memory::TaskShape) -> crate::memory::Footprint;
+
+    /// [`RunConfig::footprint`] checked against the memory available now, as this
+    /// configuration's error.
+    fn check_footprint(
+        &self,
+        job: &str,
+        task: &crate::memory::TaskShape,
+    ) -> Result<(), Self::Error> {
+        self.footprint(task)
+            .check(job)
+            .map_err(|e| ConfigError(e.to_string()).into())
+    }
+
     /// A named preset (see [`RunConfig::PRESETS`]).
     fn preset(name: &str) -> Result<Self, Self::Error> {
         Self::named_preset(name).ok_or_else(|| {
@@ -222,6 +239,12 @@ mod tests {
             } else {
                 Err(ConfigError(format!("lr = {} must be > 0", self.lr)))
             }
+        }
+
+        fn footprint(&self, _task: &crate::memory::TaskShape) -> crate::memory::Footprint {
+            let mut f = crate::memory::Footprint::new();
+            f.add(format!("steps = {}", self.steps), self.steps as u128);
+            f
         }
     }
 

@@ -172,6 +172,42 @@ mod tests {
 /// The name of the lock file [`lock_dir`] keeps in a directory.
 pub const LOCK_FILE: &str = ".diffmorl.lock";
 
+/// What a job's output directory held before the job started, so that a job refused or
+/// failed before it wrote anything worth keeping takes back what it made: the files named
+/// that it created, and the directory when it created it and nothing else is left there.
+#[derive(Debug, Clone)]
+pub struct MadeHere {
+    dir: PathBuf,
+    made_dir: bool,
+    made_files: Vec<&'static str>,
+}
+
+impl MadeHere {
+    /// Notes which of `files` (names inside `dir`) and whether `dir` exist now.
+    pub fn before(dir: &Path, files: &[&'static str]) -> Self {
+        Self {
+            dir: dir.to_path_buf(),
+            made_dir: !dir.exists(),
+            made_files: files
+                .iter()
+                .copied()
+                .filter(|f| !dir.join(f).exists())
+                .collect(),
+        }
+    }
+
+    /// Removes the files and the directory the job made (best effort: the job's own error
+    /// is the one to report).
+    pub fn remove(&self) {
+        for f in &self.made_files {
+            let _ = fs::remove_file(self.dir.join(f));
+        }
+        if self.made_dir {
+            let _ = fs::remove_dir(&self.dir);
+        }
+    }
+}
+
 /// Locks `dir` (an existing directory) for writing by this process until it exits: an
 /// exclusive advisory lock on `dir/.diffmorl.lock`, which records the holder's process id.
 /// A second diffmorl process that asks for the same directory (two `train` runs into one

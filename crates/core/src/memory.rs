@@ -47,6 +47,87 @@ pub fn check_fits(
     Ok(())
 }
 
+/// The dimensions of a task that a method's memory grows with, besides its configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskShape {
+    /// Observation dimension.
+    pub obs_dim: usize,
+    /// Action dimension.
+    pub act_dim: usize,
+    /// Objectives.
+    pub n_objectives: usize,
+    /// Steps of the longest training trajectory (a sequence model embeds each timestep).
+    pub longest_trajectory: usize,
+}
+
+/// Bytes of a float32.
+pub const F32: u128 = 4;
+
+/// Bytes each trained float32 parameter takes: the weight, its gradient, Adam's two
+/// moments and the exponential moving average.
+pub const TRAINED_PARAMETER_BYTES: u128 = 5 * F32;
+
+/// The product of `sizes`, saturating instead of overflowing (a huge key must give a huge
+/// estimate, never a wrapped small one).
+pub fn product(sizes: &[usize]) -> u128 {
+    sizes
+        .iter()
+        .fold(1u128, |acc, &s| acc.saturating_mul(s as u128))
+}
+
+/// An estimate of the memory a job takes, part by part, each part naming the
+/// configuration keys it grows with, so that a configuration that cannot fit is refused
+/// by the key that makes it too large, before anything is allocated. The parts count the
+/// largest tensors (parameters with their optimiser state, the activations a training
+/// step keeps for its backward pass, tables of the diffusion schedule), so the estimate
+/// is below what a job really takes: it refuses what cannot fit, not everything that
+/// will not.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Footprint {
+    parts: Vec<(String, u128)>,
+}
+
+impl Footprint {
+    /// An empty estimate.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds `bytes` that grow with `keys` (e.g. `"batch_size = 64, horizon = 4"`).
+    pub fn add(&mut self, keys: impl Into<String>, bytes: u128) -> &mut Self {
+        self.parts.push((keys.into(), bytes));
+        self
+    }
+
+    /// The whole estimate in bytes (saturating).
+    pub fn bytes(&self) -> u128 {
+        self.parts
+            .iter()
+            .fold(0u128, |acc, (_, b)| acc.saturating_add(*b))
+    }
+
+    /// The keys of the largest part.
+    pub fn largest(&self) -> Option<&str> {
+        self.parts
+            .iter()
+            .max_by_key(|(_, b)| *b)
+            .map(|(k, _)| k.as_str())
+    }
+
+    /// Refuses the estimate when it does not fit in the memory available now; the error
+    /// names `job` and the keys of the largest part.
+    pub fn check(&self, job: &str) -> Result<(), TooLarge> {
+        check_fits(
+            || match self.largest() {
+                Some(keys) => format!("{job} (mostly for {keys})"),
+                None => job.to_string(),
+            },
+            self.bytes(),
+            1,
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -64,5 +145,24 @@ mod tests {
         check_fits(|| "small".into(), 1000, 8).unwrap();
         // No overflow of the product.
         assert!(check_fits(|| "max".into(), u128::MAX, u128::MAX).is_err());
+    }
+
+    #[test]
+    fn a_footprint_names_the_keys_of_its_largest_part_and_never_wraps() {
+        let mut f = Footprint::new();
+        f.add("dim = 32", 1 << 20).add(
+            "batch_size = 1000000000, horizon = 4",
+            product(&[1_000_000_000, 4, 4096]) * F32,
+        );
+        let e = f.check("training X").unwrap_err().to_string();
+        assert!(
+            e.contains("training X (mostly for batch_size = 1000000000, horizon = 4)"),
+            "{e}"
+        );
+        assert_eq!(product(&[usize::MAX, usize::MAX, usize::MAX]), u128::MAX);
+        let mut small = Footprint::new();
+        small.add("dim = 32", 1 << 20);
+        small.check("training X").unwrap();
+        assert_eq!(small.bytes(), 1 << 20);
     }
 }

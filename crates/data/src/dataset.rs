@@ -237,6 +237,16 @@ impl Dataset {
         (0..self.len()).map(|i| self.trajectory(i))
     }
 
+    /// The dimensions a method's memory grows with ([`diffmorl_core::memory::TaskShape`]).
+    pub fn task_shape(&self) -> diffmorl_core::memory::TaskShape {
+        diffmorl_core::memory::TaskShape {
+            obs_dim: self.meta.obs_dim,
+            act_dim: self.meta.act_dim,
+            n_objectives: self.meta.n_objectives,
+            longest_trajectory: self.longest_trajectory(),
+        }
+    }
+
     /// Steps of the longest trajectory (at least 1): the episode length a sequence model
     /// sizes its timestep embedding or return horizon by.
     pub fn longest_trajectory(&self) -> usize {

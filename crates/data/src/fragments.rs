@@ -231,6 +231,18 @@ impl FragmentConfig {
     }
 }
 
+impl Batch {
+    /// Bytes a training step holds for a batch of `rows` samples of `horizon` rows on a
+    /// task of `task`'s dimensions: the buffers (fragment, mask, per-row labels) and about
+    /// three copies as tensors (normalised, noised, the prediction), for memory estimates
+    /// before anything is drawn.
+    pub fn bytes(rows: usize, horizon: usize, task: &diffmorl_core::memory::TaskShape) -> u128 {
+        let channels = task.obs_dim + task.act_dim + 3 * task.n_objectives + 1;
+        diffmorl_core::memory::product(&[rows, horizon, channels, 4])
+            .saturating_mul(diffmorl_core::memory::F32)
+    }
+}
+
 /// A batch of samples, row-major f32 buffers ready to become tensors.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Batch {

@@ -105,6 +105,28 @@ impl Augmentation {
         Ok(())
     }
 
+    /// The rows appended to a batch of `batch_size` while augmenting (b′; 0 without
+    /// augmentation), for memory estimates.
+    pub fn extra_rows(&self, batch_size: usize) -> usize {
+        match *self {
+            Augmentation::None => 0,
+            Augmentation::Mixup(MixupConfig { extra, .. }) | Augmentation::Noise { extra, .. } => {
+                extra.unwrap_or(batch_size / 2)
+            }
+        }
+    }
+
+    /// The batch size and b′ as a footprint's keys name them.
+    pub fn batch_keys(&self, batch_size: usize) -> String {
+        match *self {
+            Augmentation::None => format!("batch_size = {batch_size}"),
+            _ => format!(
+                "batch_size = {batch_size}, augmentation.extra = {}",
+                self.extra_rows(batch_size)
+            ),
+        }
+    }
+
     /// The augmented batch for training step `step` (the input batch followed by the
     /// synthetic samples), or the batch unchanged when augmentation is off or stopped.
     pub fn apply(&self, batch: Batch, step: usize, rng: &mut Rng) -> Batch {

@@ -40,6 +40,12 @@ pub struct NoiseSchedule {
 }
 
 impl NoiseSchedule {
+    /// Bytes a schedule of `k` steps takes: its 12 f64 tables and a few more while they
+    /// are computed and copied to tensors (for memory estimates before it is built).
+    pub fn bytes(k: usize) -> u128 {
+        (k as u128).saturating_mul(16 * 8)
+    }
+
     /// The cosine schedule with the standard offset [`COSINE_S`] over `k` steps.
     pub fn cosine(k: usize) -> Result<Self> {
         Self::cosine_with_offset(k, COSINE_S)

@@ -50,6 +50,14 @@ pub trait Method: Send + Sync + 'static {
     /// experiment runner compares it with a finished cell's to tell whether it changed.
     fn resolve_config(&self, choice: &ConfigChoice) -> Result<serde_json::Value, ExperimentError>;
 
+    /// The memory training the configuration takes on a task of `task`'s dimensions
+    /// ([`RunConfig::footprint`]); training refuses it when it cannot fit.
+    fn footprint(
+        &self,
+        choice: &ConfigChoice,
+        task: &diffmorl_core::memory::TaskShape,
+    ) -> Result<diffmorl_core::memory::Footprint, ExperimentError>;
+
     /// Trains into `request.run_dir`, reporting progress.
     fn train(
         &self,

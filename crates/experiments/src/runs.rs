@@ -73,13 +73,26 @@ pub fn load_dataset(env_id: &str, path: &Path) -> Result<Dataset, ExperimentErro
 }
 
 /// Trains `algo` as `request` asks (see each method's crate for the run directory's
-/// layout and resuming).
+/// layout and resuming). A run refused or failed before its first checkpoint leaves no
+/// trace of itself: the `config.json` and lock file it made go again, and so does the
+/// run directory when it made it and nothing else is there.
 pub fn train_run(
     algo: Algorithm,
     request: &TrainRequest<'_>,
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, ExperimentError> {
-    algo.method().train(request, on_progress)
+    use diffmorl_core::io::LOCK_FILE;
+    use diffmorl_train::checkpoint::CHECKPOINT_FILE;
+    let dir = request.run_dir;
+    let made = diffmorl_core::io::MadeHere::before(dir, &["config.json", LOCK_FILE]);
+    // A panic (libtorch's failed allocations are panics) cleans up too, then goes on.
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        algo.method().train(request, on_progress)
+    }));
+    if !matches!(result, Ok(Ok(_))) && !dir.join(CHECKPOINT_FILE).exists() {
+        made.remove();
+    }
+    result.unwrap_or_else(|panic| std::panic::resume_unwind(panic))
 }
 
 /// Sampler settings that replace a DiffMORL run's own at evaluation (all optional; other
@@ -310,6 +323,17 @@ pub fn evaluate(
                 "HV reference point {r:?} has {} values, {} has {n_obj} objectives",
                 r.len(),
                 meta.env_id
+            )));
+        }
+        // Checked before the rollouts, not when the report is built: a reference so far
+        // below the returns that the HV overflows even for the training data's front.
+        if !meta.dataset_front.is_empty()
+            && !diffmorl_metrics::hypervolume(&meta.dataset_front, r).is_ok_and(f64::is_finite)
+        {
+            return Err(ExperimentError::Invalid(format!(
+                "HV reference point {r:?}: the hypervolume of the training data's front \
+                 against it is not a finite 64-bit number; choose a reference point near the \
+                 returns (the origin for the D4MORL tasks)"
             )));
         }
         setup.hv_reference = r.clone();

@@ -50,6 +50,7 @@ pub mod bench;
 pub mod condition;
 pub mod dit;
 mod error;
+pub mod estimate;
 pub mod init;
 pub mod inverse_dynamics;
 mod layers;
@@ -83,10 +84,6 @@ pub fn with_seeded_init<T>(seed: u64, build: impl FnOnce() -> T) -> T {
     build()
 }
 
-/// Bytes per parameter while training: the float32 weight, its gradient, Adam's two moments
-/// and the exponential moving average.
-const TRAINING_BYTES_PER_PARAMETER: u64 = 5 * 4;
-
 /// Refuses `parameters` when training them would not fit in the memory available now
 /// (`MemAvailable` of `/proc/meminfo`; on systems without it nothing is checked), instead
 /// of letting libtorch fail (or panic) on an allocation of that size.
@@ -94,7 +91,7 @@ pub fn check_fits_in_memory(parameters: u64) -> Result<(), NetError> {
     let Some(available) = available_memory_bytes() else {
         return Ok(());
     };
-    let need = parameters.saturating_mul(TRAINING_BYTES_PER_PARAMETER);
+    let need = parameters.saturating_mul(diffmorl_core::memory::TRAINED_PARAMETER_BYTES as u64);
     if need > available {
         let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
         return Err(NetError::TooLarge {

@@ -161,20 +161,22 @@ impl UnetConfig {
     /// condition encoders, computed from the sizes alone (nothing is allocated), so that a
     /// configuration too large for the machine is refused before libtorch tries.
     pub fn parameter_count(&self) -> u64 {
-        let u = |v: usize| v as u64;
+        // Saturating, so that a huge width gives a huge count instead of a wrapped small one.
+        type N = std::num::Saturating<u64>;
+        let u = |v: usize| std::num::Saturating(v as u64);
         let (dim, k, n) = (u(self.dim), u(self.kernel_size), u(self.n_objectives));
-        let linear = |i: u64, o: u64| i * o + o;
-        let conv = |i: u64, o: u64, k: u64| i * o * k + o;
-        let mlp2 = |i: u64, h: u64, o: u64| linear(i, h) + linear(h, o);
-        let conv_block = |i: u64, o: u64| conv(i, o, k) + 2 * o;
+        let linear = |i: N, o: N| i * o + o;
+        let conv = |i: N, o: N, k: N| i * o * k + o;
+        let mlp2 = |i: N, h: N, o: N| linear(i, h) + linear(h, o);
+        let conv_block = |i: N, o: N| conv(i, o, k) + u(2) * o;
         let embed = u(self.embed_dim());
-        let res_block = |i: u64, o: u64| {
+        let res_block = |i: N, o: N| {
             conv_block(i, o)
                 + conv_block(o, o)
                 + linear(embed, o)
-                + if i != o { conv(i, o, 1) } else { 0 }
+                + if i != o { conv(i, o, u(1)) } else { u(0) }
         };
-        let mut total = mlp2(dim, 4 * dim, dim) + mlp2(embed, 4 * dim, embed);
+        let mut total = mlp2(dim, u(4) * dim, dim) + mlp2(embed, u(4) * dim, embed);
         if self.condition_mode == ConditionMode::Ipe {
             total += mlp2(n, dim, dim);
         }
@@ -188,16 +190,16 @@ impl UnetConfig {
             let (din, dout) = (dims[l], dims[l + 1]);
             total += res_block(din, dout) + res_block(dout, dout);
             if l + 1 < levels {
-                total += conv(dout, dout, 3);
+                total += conv(dout, dout, u(3));
             }
         }
         let widest = dims[levels];
-        total += 2 * res_block(widest, widest);
+        total += u(2) * res_block(widest, widest);
         for l in (1..levels).rev() {
             let (din, dout) = (dims[l], dims[l + 1]);
-            total += res_block(2 * dout, din) + res_block(din, din) + din * din * 4 + din;
+            total += res_block(u(2) * dout, din) + res_block(din, din) + din * din * u(4) + din;
         }
-        total + conv_block(dims[1], dim) + conv(dim, u(self.transition_dim), 1)
+        (total + conv_block(dims[1], dim) + conv(dim, u(self.transition_dim), u(1))).0
     }
 
     /// Number of condition embeddings concatenated before `cond_mlp` (step, preference, return).

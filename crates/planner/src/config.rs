@@ -1,9 +1,10 @@
 //! All hyper-parameters of a DiffMORL run.
 
-use diffmorl_data::fragments::{ReturnLabel, StateScaling};
+use diffmorl_core::memory::{product, Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
+use diffmorl_data::fragments::{Batch, ReturnLabel, StateScaling};
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
 use diffmorl_diffusion::{EmaConfig, Prediction, Sampler};
-use diffmorl_nets::ConditionMode;
+use diffmorl_nets::{estimate, ConditionMode, UnetConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::PlannerError;
@@ -320,6 +321,73 @@ impl RunConfig for PlannerConfig {
         }
     }
 
+    /// The denoising network's parameters and activations over a batch with its
+    /// augmentation, the batch itself, the diffusion schedule and the inverse dynamics.
+    fn footprint(&self, task: &TaskShape) -> Footprint {
+        let (o, u, n) = (task.obs_dim, task.act_dim, task.n_objectives);
+        let rows = self
+            .batch_size
+            .saturating_add(self.augmentation.extra_rows(self.batch_size));
+        let batch = self.augmentation.batch_keys(self.batch_size);
+        let h = self.horizon;
+        let mut f = Footprint::new();
+        match self.network {
+            Network::Unet => {
+                let sizes = format!("dim = {}, dim_mults = {:?}", self.dim, self.dim_mults);
+                let params = self.unet(o, u, n).parameter_count() as u128;
+                f.add(
+                    sizes.clone(),
+                    params.saturating_mul(TRAINED_PARAMETER_BYTES),
+                );
+                f.add(
+                    format!("{batch}, horizon = {h}, {sizes}"),
+                    estimate::unet_activations(rows, h, self.dim, &self.dim_mults)
+                        .saturating_mul(F32),
+                );
+            }
+            Network::Dit {
+                emb_dim,
+                d_model,
+                n_heads,
+                depth,
+            } => {
+                let sizes = format!("network.d_model = {d_model}, network.depth = {depth}");
+                let params = estimate::transformer_parameters(d_model, depth)
+                    .saturating_add(product(&[emb_dim, d_model, 4]));
+                f.add(
+                    sizes.clone(),
+                    params.saturating_mul(TRAINED_PARAMETER_BYTES),
+                );
+                f.add(
+                    format!("{batch}, horizon = {h}, {sizes}, network.n_heads = {n_heads}"),
+                    estimate::transformer_activations(rows, h, d_model, n_heads, depth)
+                        .saturating_mul(F32),
+                );
+            }
+        }
+        // The drawn fragments, their augmentation and the noised copies of a step.
+        f.add(
+            format!("{batch}, horizon = {h}"),
+            Batch::bytes(rows, h, task),
+        );
+        f.add(
+            format!("diffusion_steps = {}", self.diffusion_steps),
+            diffmorl_diffusion::NoiseSchedule::bytes(self.diffusion_steps),
+        );
+        if let ActionSource::InverseDynamics { hidden } = self.action {
+            let params = estimate::mlp_parameters(2 * o, &[hidden, hidden], u);
+            f.add(
+                format!("action.hidden = {hidden}"),
+                params.saturating_mul(TRAINED_PARAMETER_BYTES),
+            );
+            f.add(
+                format!("{batch}, action.hidden = {hidden}"),
+                estimate::mlp_activations(rows, &[hidden, hidden]).saturating_mul(F32),
+            );
+        }
+        f
+    }
+
     /// Checks ranges that serde cannot.
     fn validate(&self) -> Result<(), PlannerError> {
         let bad = |m: String| Err(PlannerError::Config(m));
@@ -396,7 +464,23 @@ impl RunConfig for PlannerConfig {
     }
 }
 
-/// Sets `value` at the dotted path `parts` of a JSON object tree; the key must exist.
+impl PlannerConfig {
+    /// The U-Net of this configuration for a task with these dimensions (what
+    /// `network = unet` builds).
+    pub fn unet(&self, obs_dim: usize, act_dim: usize, n_objectives: usize) -> UnetConfig {
+        UnetConfig {
+            horizon: self.horizon,
+            transition_dim: obs_dim + act_dim,
+            n_objectives,
+            dim: self.dim,
+            dim_mults: self.dim_mults.clone(),
+            kernel_size: self.kernel_size,
+            condition_mode: self.condition_mode,
+            ..UnetConfig::default()
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -14,7 +14,7 @@ use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_diffusion::{DiffusionConfig, Ema, GaussianDiffusion, NoiseRng};
 use diffmorl_nets::dit::{ConditionedDit, DitConfig, PreferenceReturnEncoder};
 use diffmorl_nets::inverse_dynamics::InvDynamics;
-use diffmorl_nets::{Condition, Denoiser, TemporalUnet, UnetConfig};
+use diffmorl_nets::{Condition, Denoiser, TemporalUnet};
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
@@ -40,16 +40,7 @@ pub fn build_model(
 ) -> Result<(PlannerNetwork, GaussianDiffusion), PlannerError> {
     let net: PlannerNetwork = match cfg.network {
         Network::Unet => {
-            let unet_cfg = UnetConfig {
-                horizon: cfg.horizon,
-                transition_dim: obs_dim + act_dim,
-                n_objectives,
-                dim: cfg.dim,
-                dim_mults: cfg.dim_mults.clone(),
-                kernel_size: cfg.kernel_size,
-                condition_mode: cfg.condition_mode,
-                ..UnetConfig::default()
-            };
+            let unet_cfg = cfg.unet(obs_dim, act_dim, n_objectives);
             Box::new(TemporalUnet::new(&vs.root(), &unet_cfg)?)
         }
         Network::Dit {

@@ -212,6 +212,9 @@ where
 {
     let (run_dir, config, resume) = (request.run_dir, request.config, request.resume);
     config.validate()?;
+    // Before the run directory exists: a configuration too large for the machine is
+    // refused by its key instead of aborting on an allocation, and leaves nothing behind.
+    config.check_footprint(&format!("training {algo}"), &request.dataset.task_shape())?;
     let total = M::schedule(config).total;
     if total == 0 {
         return Err(CheckpointError(

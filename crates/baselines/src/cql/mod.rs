@@ -81,9 +81,11 @@ mod tests;
 mod train;
 
 use diffmorl_core::config::RunConfig;
-use diffmorl_data::fragments::StateScaling;
+use diffmorl_core::memory::{product, Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
+use diffmorl_data::fragments::{Batch, StateScaling};
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::TrainingData;
+use diffmorl_nets::estimate;
 use serde::{Deserialize, Serialize};
 
 use crate::BaselineError;
@@ -182,6 +184,40 @@ impl RunConfig for CqlConfig {
             }),
             _ => None,
         }
+    }
+
+    /// The actor's and the four critics' parameters, their activations over a batch with
+    /// its augmentation, the critics' over the `cql_samples` sampled actions of each row
+    /// (random, at s and at s′), and the batch.
+    fn footprint(&self, task: &TaskShape) -> Footprint {
+        let (o, u, n) = (task.obs_dim, task.act_dim, task.n_objectives);
+        let rows = self
+            .batch_size
+            .saturating_add(self.augmentation.extra_rows(self.batch_size));
+        let batch = self.augmentation.batch_keys(self.batch_size);
+        let hidden = format!("hidden = {:?}", self.hidden);
+        let params = estimate::mlp_parameters(o + n, &self.hidden, 2 * u)
+            .saturating_add(estimate::mlp_parameters(o + n + u, &self.hidden, 1).saturating_mul(4));
+        // Each row's critics see `cql_samples` actions three times (random, at s and at
+        // s′), twice (two critics).
+        let sampled = product(&[self.cql_samples, 3, 2]);
+        let mut f = Footprint::new();
+        f.add(
+            hidden.clone(),
+            params.saturating_mul(TRAINED_PARAMETER_BYTES),
+        )
+        .add(
+            format!("{batch}, {hidden}"),
+            estimate::mlp_activations(rows.saturating_mul(5), &self.hidden).saturating_mul(F32),
+        )
+        .add(
+            format!("{batch}, cql_samples = {}, {hidden}", self.cql_samples),
+            estimate::mlp_activations(rows, &self.hidden)
+                .saturating_mul(sampled)
+                .saturating_mul(F32),
+        )
+        .add(batch, Batch::bytes(rows, 2, task));
+        f
     }
 
     /// Checks ranges that serde cannot.

@@ -116,6 +116,7 @@
 
 use std::path::Path;
 
+use diffmorl_core::memory::{product, Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
 use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{
@@ -124,6 +125,7 @@ use diffmorl_data::fragments::{
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
+use diffmorl_nets::estimate;
 use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_nets::transformer::Gpt2Block;
 use diffmorl_nets::Activation;
@@ -231,6 +233,39 @@ impl RunConfig for ModtConfig {
             }),
             _ => None,
         }
+    }
+
+    /// The transformer's parameters with the timestep embedding (a row per step of the
+    /// longest trajectory), its activations over a batch of `context_len` steps of three
+    /// tokens each (return, state, action), and the batch.
+    fn footprint(&self, task: &TaskShape) -> Footprint {
+        let rows = self
+            .batch_size
+            .saturating_add(self.augmentation.extra_rows(self.batch_size));
+        let batch = self.augmentation.batch_keys(self.batch_size);
+        let (d, layers, k) = (self.embed_dim, self.n_layer, self.context_len);
+        let sizes = format!("embed_dim = {d}, n_layer = {layers}");
+        let params = estimate::transformer_parameters(d, layers)
+            .saturating_add(product(&[task.longest_trajectory, d]));
+        let tokens = k.saturating_mul(3);
+        let mut f = Footprint::new();
+        f.add(
+            sizes.clone(),
+            params.saturating_mul(TRAINED_PARAMETER_BYTES),
+        )
+        .add(
+            format!(
+                "{batch}, context_len = {k}, {sizes}, n_head = {}",
+                self.n_head
+            ),
+            estimate::transformer_activations(rows, tokens, d, self.n_head, layers)
+                .saturating_mul(F32),
+        )
+        .add(
+            format!("{batch}, context_len = {k}"),
+            Batch::bytes(rows, k, task),
+        );
+        f
     }
 
     /// Checks ranges that serde cannot.

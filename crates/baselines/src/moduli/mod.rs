@@ -92,6 +92,7 @@ pub use train::train;
 
 use std::path::Path;
 
+use diffmorl_core::memory::{product, Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
 use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{
@@ -104,6 +105,7 @@ use diffmorl_diffusion::{
     Sampler,
 };
 use diffmorl_eval::{Agent, AgentError};
+use diffmorl_nets::estimate;
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::{Condition, Denoiser};
 use diffmorl_train::checkpoint::{self, Checkpoint, CheckpointError, TrainOutcome, TrainProgress};
@@ -299,6 +301,61 @@ impl RunConfig for ModuliConfig {
             }),
             _ => None,
         }
+    }
+
+    /// The planner DiT's (and the slider's) parameters and activations over a batch of
+    /// state fragments with its augmentation, the condition MLP, the inverse dynamics, the
+    /// diffusion schedule and the batch. Without `horizon` set, the larger of MODULI's two
+    /// defaults (32) is counted.
+    fn footprint(&self, task: &TaskShape) -> Footprint {
+        let (o, u, n) = (task.obs_dim, task.act_dim, task.n_objectives);
+        let rows = self
+            .batch_size
+            .saturating_add(self.augmentation.extra_rows(self.batch_size));
+        let batch = self.augmentation.batch_keys(self.batch_size);
+        let h = self.horizon.unwrap_or(32);
+        let mut f = Footprint::new();
+        let mut dit = |prefix: &str, d: usize, heads: usize, depth: usize| {
+            let sizes = format!("{prefix}d_model = {d}, {prefix}depth = {depth}");
+            let params = estimate::transformer_parameters(d, depth)
+                .saturating_add(product(&[self.emb_dim, d, 4]))
+                .saturating_add(estimate::mlp_parameters(
+                    2 * n,
+                    &[self.cond_hidden],
+                    self.emb_dim,
+                ));
+            f.add(
+                sizes.clone(),
+                params.saturating_mul(TRAINED_PARAMETER_BYTES),
+            );
+            f.add(
+                format!("{batch}, horizon = {h}, {sizes}, {prefix}n_heads = {heads}"),
+                estimate::transformer_activations(rows, h, d, heads, depth).saturating_mul(F32),
+            );
+        };
+        dit("", self.d_model, self.n_heads, self.depth);
+        if self.slider.steps > 0 {
+            let s = &self.slider;
+            dit("slider.", s.d_model, s.n_heads, s.depth);
+        }
+        let inv = [self.invdyn_hidden, self.invdyn_hidden];
+        f.add(
+            format!("invdyn_hidden = {}", self.invdyn_hidden),
+            estimate::mlp_parameters(2 * o, &inv, u).saturating_mul(TRAINED_PARAMETER_BYTES),
+        )
+        .add(
+            format!("{batch}, invdyn_hidden = {}", self.invdyn_hidden),
+            estimate::mlp_activations(rows, &inv).saturating_mul(F32),
+        )
+        .add(
+            format!("diffusion_steps = {}", self.diffusion_steps),
+            diffmorl_diffusion::NoiseSchedule::bytes(self.diffusion_steps),
+        )
+        .add(
+            format!("{batch}, horizon = {h}"),
+            Batch::bytes(rows, h, task),
+        );
+        f
     }
 
     /// Checks ranges that serde cannot.

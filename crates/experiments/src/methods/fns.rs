@@ -66,6 +66,14 @@ where
         resolve_json::<C>(choice)
     }
 
+    fn footprint(
+        &self,
+        choice: &ConfigChoice,
+        task: &diffmorl_core::memory::TaskShape,
+    ) -> Result<diffmorl_core::memory::Footprint, ExperimentError> {
+        Ok(resolve::<C>(choice)?.footprint(task))
+    }
+
     fn train(
         &self,
         r: &TrainRequest<'_>,
