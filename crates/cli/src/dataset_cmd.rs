@@ -397,6 +397,12 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
 
 fn stats(a: StatsArgs) -> anyhow::Result<()> {
     let d = diffmorl_data::load(&a.file)?;
+    // A label no task answers to is a damaged or foreign file: every other command would
+    // refuse it, so its statistics are not printed as if it were fine.
+    if let Some(id) = &d.meta().env_id {
+        diffmorl_envs::make_env(id)
+            .with_context(|| format!("{}: labelled with task '{id}'", a.file.display()))?;
+    }
     let reference = match &a.reference {
         Some(r) => parse_vector(r)
             .map_err(anyhow::Error::msg)

@@ -1692,6 +1692,13 @@ fn a_dataset_labelled_with_the_wrong_task_is_refused_at_load() {
         "obs_dim is 3, but MO-LQR-2obj has 2",
     ];
     fails(&["dataset", "stats", bad.to_str().unwrap()], &needles);
+    d.meta_mut().env_id = Some("MO-Nope".into());
+    let nope = dir.path().join("nope.safetensors");
+    diffmorl_data::native::write(&d, &nope, diffmorl_core::OverwritePolicy::Refuse).unwrap();
+    fails(
+        &["dataset", "stats", nope.to_str().unwrap()],
+        &["nope.safetensors", "labelled with task 'MO-Nope'"],
+    );
     let run_dir = dir.path().join("run");
     fails(
         &[
@@ -2111,6 +2118,17 @@ fn bad_arguments_are_refused_before_work_starts() {
             ".yaml config files are not read",
             ".toml or .json",
         ],
+    );
+    std::fs::write(p("bad.toml"), "train_steps = \"x\"\n").unwrap();
+    let a = train(&["--config", &p("bad.toml")]);
+    fails(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        &["bad.toml", "line 1, column 15", "expected usize"],
+    );
+    std::fs::write(p("bad-experiment.toml"), "name = \n").unwrap();
+    fails(
+        &["experiment", "list", &p("bad-experiment.toml")],
+        &["bad-experiment.toml", "line 1, column 8"],
     );
     let a = train(&["--set", "train_steps=0"]);
     fails(

@@ -91,8 +91,31 @@ pub fn read_config_file<T: DeserializeOwned>(path: &std::path::Path) -> Result<T
     if json {
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
     } else {
-        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+        parse_toml(&text).map_err(|e| format!("{}: {e}", path.display()))
     }
+}
+
+/// Parses TOML `text`, with an error of one line: `line L, column C: what was wrong`
+/// (toml's own report spans several lines, with the source line and a caret).
+pub fn parse_toml<T: DeserializeOwned>(text: &str) -> Result<T, String> {
+    toml::from_str(text).map_err(|e| {
+        let what = e
+            .message()
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .collect::<Vec<_>>()
+            .join("; ");
+        match e.span() {
+            Some(span) => {
+                let before = &text[..span.start.min(text.len())];
+                let line = before.matches('\n').count() + 1;
+                let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+                format!("TOML error at line {line}, column {column}: {what}")
+            }
+            None => format!("TOML error: {what}"),
+        }
+    })
 }
 
 /// Applies `key=value` overrides to `cfg` (dotted keys reach nested fields, e.g.
@@ -246,6 +269,19 @@ mod tests {
             f.add(format!("steps = {}", self.steps), self.steps as u128);
             f
         }
+    }
+
+    /// toml's report of a bad file (4–5 lines with the source and a caret) becomes one
+    /// line naming the line and column.
+    #[test]
+    fn toml_errors_are_one_line_with_their_position() {
+        let e = parse_toml::<Toy>("lr = 0.5\nsteps = \"x\"\n").unwrap_err();
+        assert_eq!(e.lines().count(), 1, "{e}");
+        assert!(e.starts_with("TOML error at line 2, column 9: "), "{e}");
+        assert!(e.contains("expected usize"), "{e}");
+        let e = parse_toml::<Toy>("steps = \n").unwrap_err();
+        assert_eq!(e.lines().count(), 1, "{e}");
+        assert!(e.starts_with("TOML error at line 1, column 9: "), "{e}");
     }
 
     #[test]

@@ -106,14 +106,27 @@ fn terminal_flags(path: &Path, i: usize, a: &NdArray) -> Result<Vec<bool>, DataE
             format!("has shape {:?}, expected (T,)", a.shape),
         ));
     }
-    Ok(match &a.data {
-        ArrayData::Bool(v) => v.clone(),
-        ArrayData::U8(v) => v.iter().map(|&x| x != 0).collect(),
-        ArrayData::I64(v) => v.iter().map(|&x| x != 0).collect(),
-        ArrayData::I32(v) => v.iter().map(|&x| x != 0).collect(),
-        ArrayData::F64(v) => v.iter().map(|&x| x != 0.0).collect(),
-        ArrayData::F32(v) => v.iter().map(|&x| x != 0.0).collect(),
-    })
+    // Numbers must be 0 or 1, as the native format's flags: a 3 is not a flag but a sign
+    // of a field written from something else.
+    let flags = |values: Vec<f64>| -> Result<Vec<bool>, DataError> {
+        match values.iter().position(|&x| x != 0.0 && x != 1.0) {
+            Some(pos) => Err(bad(
+                path,
+                i,
+                "terminals",
+                format!("has value {} at step {pos}, expected 0 or 1", values[pos]),
+            )),
+            None => Ok(values.iter().map(|&x| x == 1.0).collect()),
+        }
+    };
+    match &a.data {
+        ArrayData::Bool(v) => Ok(v.clone()),
+        ArrayData::U8(v) => flags(v.iter().map(|&x| f64::from(x)).collect()),
+        ArrayData::I64(v) => flags(v.iter().map(|&x| x as f64).collect()),
+        ArrayData::I32(v) => flags(v.iter().map(|&x| f64::from(x)).collect()),
+        ArrayData::F64(v) => flags(v.clone()),
+        ArrayData::F32(v) => flags(v.iter().map(|&x| f64::from(x)).collect()),
+    }
 }
 
 /// Converts the unpickled value of a D4MORL file into a [`Dataset`].
@@ -330,4 +343,44 @@ pub fn write(dataset: &Dataset, path: &Path, policy: OverwritePolicy) -> Result<
         path: path.to_path_buf(),
         source: e,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Numeric terminal flags are 0 or 1, as the native format's; a 3 (once read as
+    /// `true`), 0.5 or NaN is refused naming the file, the field and the step.
+    #[test]
+    fn numeric_terminals_must_be_zero_or_one() {
+        let p = Path::new("t.pkl");
+        let flags = |data: ArrayData| {
+            terminal_flags(
+                p,
+                2,
+                &NdArray {
+                    shape: vec![3],
+                    data,
+                },
+            )
+        };
+        let want = vec![false, false, true];
+        assert_eq!(flags(ArrayData::I64(vec![0, 0, 1])).unwrap(), want);
+        assert_eq!(flags(ArrayData::F32(vec![0.0, 0.0, 1.0])).unwrap(), want);
+        assert_eq!(flags(ArrayData::Bool(want.clone())).unwrap(), want);
+        for data in [
+            ArrayData::I64(vec![0, 3, 1]),
+            ArrayData::U8(vec![0, 7, 1]),
+            ArrayData::F64(vec![0.0, 0.5, 1.0]),
+            ArrayData::F64(vec![0.0, f64::NAN, 1.0]),
+        ] {
+            let e = flags(data).unwrap_err().to_string();
+            assert!(
+                e.contains("t.pkl")
+                    && e.contains("terminals")
+                    && e.contains("at step 1, expected 0 or 1"),
+                "{e}"
+            );
+        }
+    }
 }

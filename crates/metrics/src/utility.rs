@@ -498,23 +498,54 @@ fn eum(points: &Flat, weights: &Flat) -> f64 {
     total / weights.n() as f64
 }
 
-/// Both sets validated and non-empty, of equal dimension.
+/// Both sets validated and non-empty, of equal dimension. Squared distances beyond
+/// `f64::MAX` (coordinates around 1e155 and up) are measured again on a scale where they
+/// fit, so that an IGD that fits in a double is never reported as infinite; results that
+/// do not overflow are computed exactly as before.
 fn igd_flat(reference: &Flat, points: &Flat) -> f64 {
-    let total: f64 = (0..reference.n())
+    let distances: Vec<f64> = (0..reference.n())
         .map(|r| {
             let a = reference.row(r);
-            (0..points.n())
+            let squared = (0..points.n())
                 .map(|i| {
                     a.iter()
                         .zip(points.row(i))
                         .map(|(x, y)| (x - y) * (x - y))
                         .sum::<f64>()
                 })
-                .fold(f64::INFINITY, f64::min)
-                .sqrt()
+                .fold(f64::INFINITY, f64::min);
+            if squared.is_finite() {
+                squared.sqrt()
+            } else {
+                (0..points.n())
+                    .map(|i| scaled_distance(a, points.row(i)))
+                    .fold(f64::INFINITY, f64::min)
+            }
         })
-        .sum();
-    total / reference.n() as f64
+        .collect();
+    let n = reference.n() as f64;
+    let mean = distances.iter().sum::<f64>() / n;
+    if mean.is_finite() {
+        mean
+    } else {
+        distances.iter().map(|d| d / n).sum()
+    }
+}
+
+/// The Euclidean distance of `a` and `b` computed on the scale of their largest
+/// coordinate difference (no overflow of the squares).
+fn scaled_distance(a: &[f64], b: &[f64]) -> f64 {
+    let diffs: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    let scale = diffs.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+    if scale == 0.0 || !scale.is_finite() {
+        return scale;
+    }
+    scale
+        * diffs
+            .iter()
+            .map(|d| (d / scale) * (d / scale))
+            .sum::<f64>()
+            .sqrt()
 }
 
 #[cfg(test)]
@@ -535,6 +566,17 @@ mod tests {
             expected_utility(&[[-1.0, -2.0], [-3.0, 0.0]], &[[1.0, 0.0]]).unwrap(),
             -1.0
         );
+    }
+
+    /// A front at 1e200 against points at the origin: the squared distances overflow, the
+    /// IGD itself (about 1.41e200) does not.
+    #[test]
+    fn igd_of_fronts_far_from_the_points_fits_in_a_double() {
+        let igd = igd(&[[1e200, 1e200], [2e200, 0.0]], &[[0.0, 0.0]]).unwrap();
+        let want = (2f64.sqrt() * 1e200 + 2e200) / 2.0;
+        assert!((igd / want - 1.0).abs() < 1e-14, "{igd} vs {want}");
+        // Coordinates whose differences overflow themselves stay an error.
+        assert!(super::igd(&[[1.7e308, 0.0]], &[[-1.7e308, 0.0]]).is_err());
     }
 
     #[test]

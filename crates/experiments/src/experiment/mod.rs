@@ -251,7 +251,8 @@ impl ExperimentConfig {
     /// the file's directory.
     pub fn from_file(path: &Path) -> Result<Self, ExperimentError> {
         let text = std::fs::read_to_string(path).map_err(ExperimentError::io(path))?;
-        let mut cfg: Self = toml::from_str(&text).map_err(|e| ExperimentError::file(path, e))?;
+        let mut cfg: Self =
+            diffmorl_core::config::parse_toml(&text).map_err(|e| ExperimentError::file(path, e))?;
         let base = path.parent().unwrap_or(Path::new("."));
         let rebase = |p: &mut PathBuf| {
             if p.is_relative() {
