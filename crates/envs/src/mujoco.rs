@@ -279,6 +279,7 @@ const HOPPER_INIT_HEIGHT: f64 = 1.25;
 /// # Errors
 /// MuJoCo's compiler message if the text does not compile.
 pub fn compile_model(xml: &str) -> Result<MjModel, EnvError> {
+    warnings_to_the_console_only();
     let mut model = MjModel::from_xml_string(xml)
         .map_err(|e| EnvError::InvalidConfig(format!("MuJoCo could not compile the model: {e}")))?;
     let total_mass = model
@@ -290,6 +291,21 @@ pub fn compile_model(xml: &str) -> Result<MjModel, EnvError> {
         data.set_const();
     }
     Ok(model)
+}
+
+/// MuJoCo's default log handler also appends every warning (an unstable simulation, say)
+/// to `MUJOCO_LOG.TXT` in the working directory; a library leaves no files where its
+/// caller runs, so warnings go to the console only. Set once, before the first model is
+/// compiled (every MuJoCo object here comes from [`compile_model`]).
+fn warnings_to_the_console_only() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        use mujoco_rs::wrappers::mj_logging::{log_config, set_log_config};
+        let config = log_config().with_logto_file(false);
+        // SAFETY: `Once` runs this on one thread, and no MuJoCo object exists yet: every
+        // model is compiled after it returns.
+        unsafe { set_log_config(config) }
+    });
 }
 
 /// The compiled model of `task`, compiled once per process and shared.

@@ -230,6 +230,7 @@ impl PyVectorEnv {
         let a = actions
             .as_slice()
             .map_err(|_| invalid("actions: expected a C-contiguous array"))?;
+        finite_actions(a, ad)?;
         let pending = std::mem::replace(&mut self.pending_reset, vec![false; n]);
         let mut seeds = vec![0u64; n];
         for i in (0..n).filter(|&i| pending[i]) {
@@ -297,6 +298,20 @@ impl PyVectorEnv {
 /// single-environment interface (no batching, no threads): the reference the tests
 /// compare `VectorEnv` with. Returns (observations (T+1, obs_dim), rewards (T, n_obj),
 /// terminated (T,), truncated (T,)); stops early where the episode ends.
+/// Refuses NaN or infinite actions (rows of `act_dim`), which would step the physics into
+/// NaN states without a word.
+fn finite_actions(a: &[f64], act_dim: usize) -> PyResult<()> {
+    match a.iter().position(|v| !v.is_finite()) {
+        Some(k) => Err(invalid(format!(
+            "actions: row {}, column {} is {}; expected finite numbers",
+            k / act_dim.max(1),
+            k % act_dim.max(1),
+            a[k]
+        ))),
+        None => Ok(()),
+    }
+}
+
 #[pyfunction]
 #[allow(clippy::type_complexity)]
 fn single_env_rollout<'py>(
@@ -322,6 +337,7 @@ fn single_env_rollout<'py>(
     let a = actions
         .as_slice()
         .map_err(|_| invalid("actions: expected a C-contiguous array"))?;
+    finite_actions(a, spec.act_dim)?;
     let (mut obs, mut rew, mut term, mut trunc) = (env.reset(seed), vec![], vec![], vec![]);
     for row in a.chunks(spec.act_dim) {
         let s = env.step(row);

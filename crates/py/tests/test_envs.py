@@ -102,3 +102,34 @@ def test_reset_mask_and_errors():
     with pytest.raises(diffmorl.DiffmorlError, match="autoreset_mode 'sometimes'"):
         envs.make("MO-PointMass", autoreset_mode="sometimes")
     assert "MO-Hopper-v3" in envs.ids() and not any(i.startswith("mo-") for i in envs.ids())
+
+
+def test_counts_seeds_and_actions_out_of_range_are_diffmorl_errors():
+    # Once an OverflowError (-1, 2**70), a silent truncation (2.5 → 2) and NaN
+    # observations after NaN actions.
+    for bad, match in [
+        (dict(num_envs=-1), r"num_envs = -1: expected a whole number in \[1, "),
+        (dict(num_envs=0), r"num_envs = 0: expected a whole number in \[1, "),
+        (dict(num_envs=2.5), r"num_envs = 2.5: expected a whole number"),
+        (dict(num_envs="3"), r"num_envs = '3': expected a whole number"),
+        (dict(seed=2**70), r"seed = 1180591620717411303424: expected a whole number in \[0, "),
+        (dict(seed=-1), r"seed = -1"),
+    ]:
+        with pytest.raises(diffmorl.DiffmorlError, match=match):
+            envs.make("MO-PointMass", **bad)
+    assert envs.make("MO-PointMass", num_envs=np.int64(2), seed=np.uint64(2**64 - 1)).num_envs == 2
+    env = envs.make("MO-PointMass", num_envs=2)
+    env.reset(seed=0)
+    with pytest.raises(diffmorl.DiffmorlError, match=r"seed = 2.5"):
+        env.reset(seed=[1, 2.5])
+    actions = np.zeros((2, env.single_action_space.shape[0]))
+    actions[1, 0] = np.nan
+    with pytest.raises(diffmorl.DiffmorlError, match=r"actions: row 1, column 0 is NaN; expected finite numbers"):
+        env.step(actions)
+    actions[1, 0] = np.inf
+    with pytest.raises(diffmorl.DiffmorlError, match=r"row 1, column 0 is inf"):
+        env.step(actions)
+    with pytest.raises(diffmorl.DiffmorlError, match=r"count = 2.5"):
+        diffmorl.preference_grid(2, 2.5)
+    with pytest.raises(diffmorl.DiffmorlError, match=r"n = -1"):
+        diffmorl.evaluation_seeds(0, -1)

@@ -130,3 +130,8 @@ def test_bad_points_are_errors():
         metrics.maximum_utility_loss([[1.0, 2.0]], [[1.0, 2.0, 3.0]], [[1.0, 0.0]])
     with pytest.raises(diffmorl.DiffmorlError, match="weights is empty"):
         metrics.maximum_utility_loss([[1.0, 2.0]], [[1.0, 2.0]], np.zeros((0, 2)))
+    # Not numbers at all: once numpy's own ValueError.
+    with pytest.raises(diffmorl.DiffmorlError, match="points: expected numbers"):
+        metrics.hypervolume("abc", [0.0, 0.0])
+    with pytest.raises(diffmorl.DiffmorlError, match="ref: expected numbers"):
+        metrics.hypervolume([[1.0, 2.0]], ["x", 0.0])

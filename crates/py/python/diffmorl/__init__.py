@@ -17,7 +17,7 @@ import os as _os
 import numpy as _np
 
 from ._core import Dataset, DiffmorlError, __version__
-from . import _core, envs, metrics
+from . import _args, _core, envs, metrics
 from ._agent import Agent, load_agent
 
 __all__ = [
@@ -81,7 +81,7 @@ def generate(env_id, quality="expert", preferences="uniform", trajectories=1000,
     `diffmorl dataset generate` does. `policies` is the policy file; by default it is
     looked up under `$DIFFMORL_PGMORL` (D4MORL's `pgmorl` folder)."""
     return _core.generate(
-        env_id, quality, preferences, int(trajectories), int(seed),
+        env_id, quality, preferences, _args.whole(trajectories, "trajectories"), _args.seed(seed),
         None if policies is None else _os.fspath(policies),
     )
 
@@ -99,11 +99,11 @@ def stats(dataset, reference=None):
 def preference_grid(n_objectives, count=None):
     """The evaluation's preference grid: `count` evenly spaced points of the simplex
     (default 501 for two objectives, 325 for three, as `diffmorl eval`)."""
-    return _core.preference_grid(int(n_objectives), None if count is None else int(count))
+    return _core.preference_grid(_args.whole(n_objectives, "n_objectives"), _args.optional(count, "count"))
 
 
 def evaluation_seeds(seed, n, episode=0):
     """(environment seeds, agent seed) that `diffmorl eval --seed seed` uses for `n`
     preferences in episode `episode`: reset a `VectorEnv` with the first and the agent
     with the second to reproduce the command line's evaluation."""
-    return _core.evaluation_seeds(int(seed), int(n), int(episode))
+    return _core.evaluation_seeds(_args.seed(seed), _args.whole(n, "n"), _args.whole(episode, "episode"))

@@ -5,6 +5,7 @@ import os as _os
 
 import numpy as _np
 
+from . import _args
 from ._core import DiffmorlError
 
 _TORCH_VERSION = "2.11"
@@ -65,9 +66,10 @@ class Agent:
     def reset(self, preferences, seed=0):
         """Starts a batch: environment i is conditioned on `preferences[i]`."""
         p = _np.ascontiguousarray(_np.atleast_2d(preferences), dtype=_np.float64)
-        self._call(self._inner.reset, p, int(seed))
+        seed = _args.seed(seed)
+        self._call(self._inner.reset, p, seed)
         self._prefs = p.copy()
-        self._seed = int(seed)
+        self._seed = seed
 
     def act(self, observations, preferences=None, active=None):
         """Actions (k, act_dim) for observations (k, obs_dim) of the environments `active`
@@ -78,13 +80,13 @@ class Agent:
             if self._prefs is None or p.shape != self._prefs.shape or not _np.array_equal(p, self._prefs):
                 self.reset(p, self._seed)
         obs = _np.ascontiguousarray(_np.atleast_2d(observations), dtype=_np.float64)
-        act = None if active is None else [int(i) for i in active]
+        act = None if active is None else [_args.whole(i, "active") for i in active]
         return self._call(self._inner.act, obs, act)
 
     def observe(self, rewards, active=None):
         """The vector rewards (k, n_objectives) the last actions of `active` earned."""
         r = _np.ascontiguousarray(_np.atleast_2d(rewards), dtype=_np.float64)
-        act = None if active is None else [int(i) for i in active]
+        act = None if active is None else [_args.whole(i, "active") for i in active]
         self._call(self._inner.observe, r, act)
 
     def __repr__(self):
@@ -104,10 +106,10 @@ def load_agent(run_dir, device="cpu", sampler=None, steps=None, guidance=None, t
     try:
         inner = module.load(
             _os.fspath(run_dir), device, sampler,
-            None if steps is None else int(steps),
+            _args.optional(steps, "steps", 1),
             None if guidance is None else float(guidance),
             None if temperature is None else float(temperature),
-            None if threads is None else int(threads),
+            _args.optional(threads, "threads", 1),
             None if support is None else str(support),
             None if return_target is None else str(return_target),
         )

@@ -13,7 +13,7 @@ same fields.
 
 import numpy as _np
 
-from . import _core
+from . import _args, _core
 
 __all__ = ["Box", "VectorEnv", "ids", "make", "single_rollout"]
 
@@ -55,7 +55,7 @@ class VectorEnv:
     metadata = {"autoreset_mode": "next_step"}
 
     def __init__(self, id, num_envs=1, seed=0, autoreset_mode="next_step"):
-        self._env = _core.VectorEnv(id, int(num_envs), int(seed), autoreset_mode)
+        self._env = _core.VectorEnv(id, _args.whole(num_envs, "num_envs", 1), _args.seed(seed), autoreset_mode)
         e = self._env
         self.metadata = {"autoreset_mode": autoreset_mode}
         self.spec_id = e.id
@@ -82,9 +82,9 @@ class VectorEnv:
         if options and "reset_mask" in options:
             mask = [bool(m) for m in _np.asarray(options["reset_mask"]).reshape(-1)]
         if seed is not None and not isinstance(seed, (int, _np.integer)):
-            seed = [int(s) for s in seed]
+            seed = [_args.seed(s) for s in seed]
         elif seed is not None:
-            seed = int(seed)
+            seed = _args.seed(seed)
         return self._env.reset(seed, mask), {}
 
     def step(self, actions):
@@ -137,4 +137,4 @@ def single_rollout(id, seed, actions):
     stopping where it ends: (observations (T+1, obs_dim), rewards (T, n_objectives),
     terminated (T,), truncated (T,)). The reference `VectorEnv` is tested against."""
     a = _np.ascontiguousarray(actions, dtype=_np.float64)
-    return _core.single_env_rollout(id, int(seed), a)
+    return _core.single_env_rollout(id, _args.seed(seed), a)

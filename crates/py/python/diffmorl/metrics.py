@@ -26,8 +26,15 @@ __all__ = [
 ]
 
 
+def _floats(x, name):
+    try:
+        return _np.ascontiguousarray(x, dtype=_np.float64)
+    except (TypeError, ValueError) as e:
+        raise _core.DiffmorlError(f"{name}: expected numbers ({e})") from None
+
+
 def _points(x, name="points"):
-    a = _np.ascontiguousarray(x, dtype=_np.float64)
+    a = _floats(x, name)
     if a.ndim == 1:
         a = a.reshape(1, -1) if a.size else a.reshape(0, 1)
     if a.ndim != 2:
@@ -36,7 +43,7 @@ def _points(x, name="points"):
 
 
 def _vector(x, name):
-    a = _np.ascontiguousarray(x, dtype=_np.float64)
+    a = _floats(x, name)
     if a.ndim != 1:
         raise _core.DiffmorlError(f"{name}: has shape {a.shape}, expected (n_objectives,)")
     return a
