@@ -194,15 +194,11 @@ impl RunConfig for MlpPolicyConfig {
         if !(0.0..1.0).contains(&self.dropout) {
             return bad(format!("dropout = {} must be in [0, 1)", self.dropout));
         }
-        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return bad(format!(
-                "learning_rate = {} must be > 0",
-                self.learning_rate
-            ));
-        }
-        if !(self.weight_decay >= 0.0 && self.weight_decay.is_finite()) {
-            return bad(format!("weight_decay = {} must be ≥ 0", self.weight_decay));
-        }
+        use diffmorl_core::config::{check_range, MAX_LEARNING_RATE, MAX_WEIGHT_DECAY};
+        check_range("learning_rate", self.learning_rate, true, MAX_LEARNING_RATE)
+            .map_err(BaselineError::Config)?;
+        check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
+            .map_err(BaselineError::Config)?;
         if self.batch_size == 0 || self.checkpoint_every == 0 || self.log_every == 0 {
             return bad("batch_size, checkpoint_every and log_every must be at least 1".into());
         }

@@ -168,8 +168,8 @@ fn failed_allocation(message: &str) -> Option<String> {
         .unwrap_or("")
         .trim_end_matches(['"', ')', ' ']);
     Some(format!(
-        "libtorch could not allocate memory ({cause}); lower the configuration's sizes \
-         (batch_size, horizon, network widths) or use a machine with more memory"
+        "libtorch could not allocate memory ({cause}); ask for less (a configuration's \
+         batch_size, horizon or widths, eval's --prefs) or use a machine with more memory"
     ))
 }
 

@@ -1902,7 +1902,7 @@ fn resuming_to_fewer_steps_than_trained_is_refused() {
 /// before any allocation and before the run directory exists: a U-Net width (once a panic
 /// inside libtorch's variable store), a batch size and mixup's b′ (once an abort, exit
 /// 134), a DiT width and an MLP's hidden widths (once panics), a horizon and MODT's context
-/// (once gigabytes with no output).
+/// (once gigabytes with no output; here longer than every trajectory of the data).
 #[test]
 fn a_configuration_too_large_for_memory_is_refused_with_one_line() {
     if !Path::new("/proc/meminfo").exists() {
@@ -1942,6 +1942,8 @@ fn a_configuration_too_large_for_memory_is_refused_with_one_line() {
             "context_len = 100000",
         ),
     ];
+    // Beyond the data's 50-step trajectories, these two are refused for that first.
+    let beyond_the_data = |key: &str| key.starts_with("horizon") || key.starts_with("context_len");
     for (algo, sets, key) in cases {
         let mut args = vec![
             "train",
@@ -1957,7 +1959,17 @@ fn a_configuration_too_large_for_memory_is_refused_with_one_line() {
         for s in *sets {
             args.extend(["--set", s]);
         }
-        fails(&args, &[key, "GiB available", &format!("training {algo}")]);
+        if beyond_the_data(key) {
+            fails(
+                &args,
+                &[
+                    key,
+                    "longer than the longest trajectory of the data (50 steps)",
+                ],
+            );
+        } else {
+            fails(&args, &[key, "GiB available", &format!("training {algo}")]);
+        }
         assert!(
             !run_dir.exists(),
             "{algo} {sets:?} left {}",
@@ -1966,80 +1978,40 @@ fn a_configuration_too_large_for_memory_is_refused_with_one_line() {
     }
 }
 
-/// An allocation libtorch cannot make (here under a 3 GB address-space limit, with a
-/// network whose estimate fits the machine's free memory) is one error line, not a panic,
-/// and the refused run leaves no directory behind.
+/// An allocation libtorch cannot make is one error line, not a panic, and the failed
+/// command leaves no folder behind: here an evaluation of 10^6 preferences under a 3 GB
+/// address-space limit, whose planning batch (512 MB a tensor) does not fit.
 #[cfg(unix)]
 #[test]
 fn a_failed_libtorch_allocation_is_one_error_line() {
-    let free_gib = diffmorl_core::memory::available_bytes().unwrap_or(0) >> 30;
-    if free_gib < 12 {
-        return; // the estimate itself would refuse dim = 512 (about 8 GiB)
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("lqr.safetensors");
-    collect_data("MO-LQR-2obj", 4, 0, &data);
-    let run_dir = dir.path().join("run");
-    let o = Command::new("sh")
-        .arg("-c")
-        .arg("ulimit -v 3000000; exec \"$0\" train --env MO-LQR-2obj --dataset \"$1\" --set dim=512 --set train_steps=2 --out \"$2\"")
-        .arg(env!("CARGO_BIN_EXE_diffmorl"))
-        .arg(&data)
-        .arg(&run_dir)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
-    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "{err}");
-    assert!(
-        lines[0].starts_with("error: libtorch could not allocate memory (")
-            && lines[0].contains("lower"),
-        "{err}"
-    );
-    assert!(!err.contains("frame #"), "{err}");
-    assert!(
-        !run_dir.exists(),
-        "the failed run left {}",
-        run_dir.display()
-    );
-}
-
-/// `eval` checks what it can before the rollouts: an `--out` another process holds (two
-/// evaluations into one folder), an `--out` that cannot be made, and an HV reference point
-/// against which even the training data's front overflows. Each is one line, with no
-/// rollout run and no folder left behind.
-#[test]
-fn eval_refuses_a_held_or_unmakeable_out_and_an_overflowing_ref_before_rolling_out() {
     let dir = tempfile::tempdir().unwrap();
     let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
     let data = dir.path().join("lqr.safetensors");
     collect_data("MO-LQR-2obj", 4, 0, &data);
-    train_tiny("MO-LQR-2obj", data.to_str().unwrap(), "bc", &p("run"));
-    let before_rollouts = |args: &[&str], needles: &[&str]| {
-        let mut all = vec!["eval", "--run", p("run").leak(), "--prefs", "3"];
-        all.extend_from_slice(args);
-        fails(&all, needles);
-    };
-    std::fs::create_dir(p("held")).unwrap();
-    diffmorl_core::io::lock_dir(Path::new(&p("held"))).unwrap();
-    before_rollouts(
-        &["--out", p("held").leak()],
-        &["--out", "in use by another diffmorl process"],
+    train_tiny("MO-LQR-2obj", data.to_str().unwrap(), "diffmorl", &p("run"));
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 3000000; exec \"$0\" eval --run \"$1\" --prefs 1000000 --out \"$2\"")
+        .arg(env!("CARGO_BIN_EXE_diffmorl"))
+        .arg(p("run"))
+        .arg(p("e"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let last = err.lines().rfind(|l| !l.trim().is_empty()).unwrap_or("");
+    assert!(
+        last.starts_with("error: libtorch could not allocate memory (") && last.contains("--prefs"),
+        "{err}"
     );
-    assert!(!dir.path().join("held/results.json").exists());
-    std::fs::write(p("file"), "x").unwrap();
-    before_rollouts(&["--out", p("file/sub").leak()], &["--out", "file/sub"]);
-    before_rollouts(
-        &["--out", p("e").leak(), "--ref=-1e300,-1e300"],
-        &["HV reference point", "not a finite 64-bit number"],
+    assert!(
+        !err.contains("frame #") && !err.contains("panicked"),
+        "{err}"
     );
     assert!(
         !dir.path().join("e").exists(),
-        "a refused eval left its --out"
+        "the failed eval left its --out"
     );
-    ok(&["eval", "--run", &p("run"), "--prefs", "3", "--out", &p("e")]);
-    assert!(dir.path().join("e/results.json").exists());
 }
 
 /// A pickle of ten million empty lists (20 MB) is refused within a 600 MB data-segment

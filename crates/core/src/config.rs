@@ -31,6 +31,14 @@ pub trait RunConfig: Serialize + DeserializeOwned + Sized {
     /// refuses it by key before anything is allocated.
     fn footprint(&self, task: &crate::memory::TaskShape) -> crate::memory::Footprint;
 
+    /// Checks the sizes that depend on the training data, such as a fragment longer than
+    /// every trajectory (which padding would fill almost entirely, at the cost of a
+    /// network over that length). Methods without such sizes keep this default, which
+    /// accepts every configuration.
+    fn check_task(&self, _task: &crate::memory::TaskShape) -> Result<(), Self::Error> {
+        Ok(())
+    }
+
     /// [`RunConfig::footprint`] checked against the memory available now, as this
     /// configuration's error.
     fn check_footprint(
@@ -67,6 +75,38 @@ pub trait RunConfig: Serialize + DeserializeOwned + Sized {
         cfg.validate()?;
         Ok(cfg)
     }
+}
+
+/// The largest learning rate accepted. Adam moves each weight by about the learning rate
+/// per step, so above 1 every weight moves by more than its own scale each step (a learning
+/// rate of 1e18 trained to non-finite weights).
+pub const MAX_LEARNING_RATE: f64 = 1.0;
+
+/// The largest weight decay accepted: AdamW scales each weight by 1 − lr·wd per step.
+pub const MAX_WEIGHT_DECAY: f64 = 1.0;
+
+/// The largest |return target| accepted, in units of the data's normalised returns (1 is
+/// the data's best): far beyond it the condition leaves every value the network was
+/// trained on, and -1e300 planned NaN actions.
+pub const MAX_RETURN_TARGET: f64 = 100.0;
+
+/// Checks that `key`'s `value` lies in `(0, max]` (`positive`) or `[0, max]`; the message
+/// names the key, its value and the range.
+pub fn check_range(key: &str, value: f64, positive: bool, max: f64) -> Result<(), String> {
+    let low_ok = if positive { value > 0.0 } else { value >= 0.0 };
+    if low_ok && value <= max {
+        return Ok(());
+    }
+    let open = if positive { "(" } else { "[" };
+    Err(format!("{key} = {value} must be in {open}0, {max}]"))
+}
+
+/// Checks that `key`'s `value` lies in `[-max, max]`.
+pub fn check_magnitude(key: &str, value: f64, max: f64) -> Result<(), String> {
+    if value.abs() <= max {
+        return Ok(());
+    }
+    Err(format!("{key} = {value} must be in [-{max}, {max}]"))
 }
 
 /// Reads a config file (`.json` or `.toml`; any other extension is refused); keys it does
@@ -108,10 +148,19 @@ pub fn parse_toml<T: DeserializeOwned>(text: &str) -> Result<T, String> {
             .join("; ");
         match e.span() {
             Some(span) => {
-                let before = &text[..span.start.min(text.len())];
+                let start = span.start.min(text.len());
+                let before = &text[..start];
                 let line = before.matches('\n').count() + 1;
-                let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
-                format!("TOML error at line {line}, column {column}: {what}")
+                let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+                let column = start - line_start + 1;
+                // The key of a `key = value` line, so the message names what was wrong.
+                let source = text[line_start..].lines().next().unwrap_or("");
+                match source.split_once('=').map(|(k, _)| k.trim()) {
+                    Some(key) if !key.is_empty() && !key.starts_with('#') => {
+                        format!("TOML error at line {line}, column {column} (key {key}): {what}")
+                    }
+                    _ => format!("TOML error at line {line}, column {column}: {what}"),
+                }
             }
             None => format!("TOML error: {what}"),
         }
@@ -144,7 +193,24 @@ pub fn apply_overrides<T: Serialize + DeserializeOwned>(
             }
         }
     }
-    serde_json::from_value(v).map_err(|e| format!("--set: {e}"))
+    serde_json::from_value(v).map_err(|e| {
+        // Name the override that made the configuration unreadable: the first after which
+        // it no longer reads, of those that are not undone by a later one.
+        let culprit = (1..=overrides.len()).find(|&k| {
+            let mut partial = serde_json::to_value(cfg).expect("config serialises");
+            overrides[..k].iter().all(|o| {
+                let (key, value) = o.split_once('=').expect("checked above");
+                let parsed = serde_json::from_str(value)
+                    .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
+                let parts: Vec<&str> = key.split('.').collect();
+                set_path(&mut partial, &parts, parsed).is_ok()
+            }) && serde_json::from_value::<T>(partial).is_err()
+        });
+        match culprit {
+            Some(k) => format!("--set '{}': {e}", overrides[k - 1]),
+            None => format!("--set: {e}"),
+        }
+    })
 }
 
 fn set_path(
@@ -277,11 +343,23 @@ mod tests {
     fn toml_errors_are_one_line_with_their_position() {
         let e = parse_toml::<Toy>("lr = 0.5\nsteps = \"x\"\n").unwrap_err();
         assert_eq!(e.lines().count(), 1, "{e}");
-        assert!(e.starts_with("TOML error at line 2, column 9: "), "{e}");
+        assert!(
+            e.starts_with("TOML error at line 2, column 9 (key steps): "),
+            "{e}"
+        );
         assert!(e.contains("expected usize"), "{e}");
+        // An override of the wrong type is named, not only the type.
+        let e = Toy::default()
+            .with_overrides(&["lr=0.5".into(), "steps=x".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("--set 'steps=x': invalid type"), "{e}");
         let e = parse_toml::<Toy>("steps = \n").unwrap_err();
         assert_eq!(e.lines().count(), 1, "{e}");
-        assert!(e.starts_with("TOML error at line 1, column 9: "), "{e}");
+        assert!(
+            e.starts_with("TOML error at line 1, column 9 (key steps): "),
+            "{e}"
+        );
     }
 
     #[test]

@@ -2,12 +2,55 @@
 //! that a huge value is an error naming it instead of an aborted process (a failed
 //! allocation aborts in Rust) or a machine that swaps until the process is killed.
 
-/// `MemAvailable` of `/proc/meminfo` in bytes, where the system has it.
+/// The memory this process may still take, in bytes: `MemAvailable` of `/proc/meminfo`,
+/// lowered to what is left under the address-space limit (`ulimit -v`) and a cgroup v2
+/// memory limit where the process runs under one; `None` where the system says nothing.
 pub fn available_bytes() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib.saturating_mul(1024))
+    let limits = [
+        meminfo_kib("/proc/meminfo", "MemAvailable:").map(|k| k.saturating_mul(1024)),
+        address_space_left(),
+        cgroup_left(),
+    ];
+    limits.into_iter().flatten().min()
+}
+
+/// A `kB` field of a `/proc` file (`/proc/meminfo`, `/proc/self/status`).
+fn meminfo_kib(path: &str, field: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let line = text.lines().find(|l| l.starts_with(field))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// The soft `RLIMIT_AS` less the address space already mapped (`VmSize`).
+fn address_space_left() -> Option<u64> {
+    #[cfg(unix)]
+    {
+        let mut limit = libc::rlimit {
+            rlim_cur: 0,
+            rlim_max: 0,
+        };
+        // SAFETY: getrlimit writes one rlimit struct we own.
+        if unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut limit) } != 0
+            || limit.rlim_cur == libc::RLIM_INFINITY
+        {
+            return None;
+        }
+        let mapped = meminfo_kib("/proc/self/status", "VmSize:")?.saturating_mul(1024);
+        Some((limit.rlim_cur as u64).saturating_sub(mapped))
+    }
+    #[cfg(not(unix))]
+    None
+}
+
+/// A cgroup v2 `memory.max` less `memory.current`, for the process's own cgroup.
+fn cgroup_left() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    let path = text.lines().find_map(|l| l.strip_prefix("0::"))?;
+    let dir = std::path::Path::new("/sys/fs/cgroup").join(path.trim_start_matches('/'));
+    let read = |f: &str| std::fs::read_to_string(dir.join(f)).ok();
+    let max: u64 = read("memory.max")?.trim().parse().ok()?; // "max" (no limit) fails here
+    let current: u64 = read("memory.current")?.trim().parse().ok()?;
+    Some(max.saturating_sub(current))
 }
 
 /// An amount of memory that does not fit.
@@ -58,6 +101,18 @@ pub struct TaskShape {
     pub n_objectives: usize,
     /// Steps of the longest training trajectory (a sequence model embeds each timestep).
     pub longest_trajectory: usize,
+}
+
+/// The error of a sequence length (`key = length`) longer than every trajectory of the
+/// data, for [`crate::config::RunConfig::check_task`].
+pub fn longer_than_the_data(key: &str, length: usize, task: &TaskShape) -> Option<String> {
+    (length > task.longest_trajectory).then(|| {
+        format!(
+            "{key} = {length} is longer than the longest trajectory of the data ({} steps): \
+             every fragment would be mostly padding; choose {key} <= {}",
+            task.longest_trajectory, task.longest_trajectory
+        )
+    })
 }
 
 /// Bytes of a float32.
@@ -145,6 +200,28 @@ mod tests {
         check_fits(|| "small".into(), 1000, 8).unwrap();
         // No overflow of the product.
         assert!(check_fits(|| "max".into(), u128::MAX, u128::MAX).is_err());
+    }
+
+    /// `ulimit -v` lowers what is available to what is left under it (a child process, as
+    /// the limit is inherited and cannot be raised again).
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn the_address_space_limit_lowers_the_available_memory() {
+        if std::env::var_os("DIFFMORL_MEMORY_CHILD").is_some() {
+            let left = available_bytes().unwrap();
+            assert!(left < 4 << 30, "{left} bytes left under a 4 GB limit");
+            return;
+        }
+        let exe = std::env::current_exe().unwrap();
+        let o = std::process::Command::new("sh")
+            .arg("-c")
+            .arg("ulimit -v 4000000; exec \"$0\" --exact memory::tests::the_address_space_limit_lowers_the_available_memory --nocapture")
+            .arg(&exe)
+            .env("DIFFMORL_MEMORY_CHILD", "1")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("1 passed"));
     }
 
     #[test]

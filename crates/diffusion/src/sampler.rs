@@ -69,6 +69,18 @@ impl Sampler {
         Sampler::Ddim { steps, eta: 0.0 }
     }
 
+    /// Checks DDIM's η ∈ [0, 1] (NaN included); the message names the key.
+    pub fn validate(&self) -> Result<()> {
+        if let Sampler::Ddim { eta, .. } = *self {
+            if !(0.0..=1.0).contains(&eta) {
+                return Err(DiffusionError::InvalidConfig(format!(
+                    "sampler.eta = {eta}: DDIM's eta must lie in [0, 1]"
+                )));
+            }
+        }
+        Ok(())
+    }
+
     /// The number of network evaluations it was given (`None` for DDPM, which visits
     /// all K steps).
     pub fn steps(&self) -> Option<usize> {
@@ -83,13 +95,7 @@ impl Sampler {
     /// uniform, ending at K−1 (the step whose marginal x_K ~ N(0, I) approximates), and
     /// equal to 0..K−1 when S = K.
     pub fn timesteps(&self, k: usize) -> Result<Vec<usize>> {
-        if let Sampler::Ddim { eta, .. } = *self {
-            if !(0.0..=1.0).contains(&eta) {
-                return Err(DiffusionError::InvalidConfig(format!(
-                    "DDIM eta must lie in [0, 1], got {eta}"
-                )));
-            }
-        }
+        self.validate()?;
         let Some(steps) = self.steps() else {
             return Ok((0..k).collect());
         };

@@ -8,7 +8,9 @@ use diffmorl_nets::{estimate, ConditionMode, UnetConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::PlannerError;
-use diffmorl_core::config::RunConfig;
+use diffmorl_core::config::{
+    check_magnitude, check_range, RunConfig, MAX_LEARNING_RATE, MAX_RETURN_TARGET,
+};
 
 /// The denoising network: the temporal U-Net of the paper (Fig. 7; its sizes are the
 /// flat keys `dim`, `dim_mults`, `kernel_size`, `condition_mode`) or CleanDiffuser's
@@ -336,7 +338,7 @@ impl RunConfig for PlannerConfig {
                 let sizes = format!("dim = {}, dim_mults = {:?}", self.dim, self.dim_mults);
                 let params = self.unet(o, u, n).parameter_count() as u128;
                 f.add(
-                    sizes.clone(),
+                    format!("{sizes}, kernel_size = {}", self.kernel_size),
                     params.saturating_mul(TRAINED_PARAMETER_BYTES),
                 );
                 f.add(
@@ -388,6 +390,14 @@ impl RunConfig for PlannerConfig {
         f
     }
 
+    /// The fragment must fit in the data's longest trajectory.
+    fn check_task(&self, task: &TaskShape) -> Result<(), PlannerError> {
+        match diffmorl_core::memory::longer_than_the_data("horizon", self.horizon, task) {
+            Some(m) => Err(PlannerError::Config(m)),
+            None => Ok(()),
+        }
+    }
+
     /// Checks ranges that serde cannot.
     fn validate(&self) -> Result<(), PlannerError> {
         let bad = |m: String| Err(PlannerError::Config(m));
@@ -400,12 +410,13 @@ impl RunConfig for PlannerConfig {
                 self.cond_drop_prob
             ));
         }
-        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return bad(format!(
-                "learning_rate = {} must be positive",
-                self.learning_rate
-            ));
-        }
+        check_range("learning_rate", self.learning_rate, true, MAX_LEARNING_RATE)
+            .map_err(PlannerError::Config)?;
+        check_magnitude("target_return", self.target_return, MAX_RETURN_TARGET)
+            .map_err(PlannerError::Config)?;
+        self.sampler
+            .validate()
+            .map_err(|e| PlannerError::Config(e.to_string()))?;
         if self.checkpoint_every == 0 || self.log_every == 0 {
             return bad("checkpoint_every and log_every must be at least 1".into());
         }

@@ -119,6 +119,17 @@ impl Schedule {
     }
 }
 
+/// The name of a variable of `store` with a NaN or infinite value, if there is one.
+fn non_finite_variable(store: &VarStore) -> Option<String> {
+    let _guard = tch::no_grad_guard();
+    let mut variables: Vec<(String, Tensor)> = store.variables().into_iter().collect();
+    variables.sort_by(|a, b| a.0.cmp(&b.0));
+    variables
+        .into_iter()
+        .find(|(_, t)| t.isfinite().all().int64_value(&[]) == 0)
+        .map(|(name, _)| name)
+}
+
 /// Runs `learner` from `schedule.start` to `schedule.total` in `run_dir`, writing
 /// checkpoints with `meta` (see [`crate::checkpoint`] for the layout).
 pub fn fit<S: TrainStep, M: Serialize>(
@@ -148,6 +159,14 @@ pub fn fit<S: TrainStep, M: Serialize>(
         log.record(done, loss, on_progress);
         if log.checkpoint_due(done, checkpoint_every) {
             let w = learner.weights();
+            // A finite loss can still leave non-finite weights (a step too large); such a
+            // checkpoint could never be evaluated, so it is not written.
+            if let Some(name) = non_finite_variable(w.model) {
+                return Err(Diverged(format!(
+                    "weight '{name}' is not finite after step {done}; lower learning_rate"
+                ))
+                .into());
+            }
             log.save_checkpoint(
                 run_dir,
                 &CheckpointParts {

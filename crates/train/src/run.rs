@@ -214,7 +214,9 @@ where
     config.validate()?;
     // Before the run directory exists: a configuration too large for the machine is
     // refused by its key instead of aborting on an allocation, and leaves nothing behind.
-    config.check_footprint(&format!("training {algo}"), &request.dataset.task_shape())?;
+    let task = request.dataset.task_shape();
+    config.check_task(&task)?;
+    config.check_footprint(&format!("training {algo}"), &task)?;
     let total = M::schedule(config).total;
     if total == 0 {
         return Err(CheckpointError(

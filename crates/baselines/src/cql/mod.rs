@@ -232,14 +232,15 @@ impl RunConfig for CqlConfig {
                 self.hidden
             ));
         }
-        for (name, v) in [
-            ("policy_lr", self.policy_lr),
-            ("critic_lr", self.critic_lr),
-            ("cql_temperature", self.cql_temperature),
+        use diffmorl_core::config::{check_range, MAX_LEARNING_RATE};
+        // The logsumexp temperature: far above the Q-values' scale the penalty overflows
+        // (1e300 made the critic loss inf at step 0).
+        for (name, v, max) in [
+            ("policy_lr", self.policy_lr, MAX_LEARNING_RATE),
+            ("critic_lr", self.critic_lr, MAX_LEARNING_RATE),
+            ("cql_temperature", self.cql_temperature, 100.0),
         ] {
-            if !(v > 0.0 && v.is_finite()) {
-                return bad(format!("{name} = {v} must be > 0"));
-            }
+            check_range(name, v, true, max).map_err(BaselineError::Config)?;
         }
         if !(0.0..=1.0).contains(&self.discount) {
             return bad(format!("discount = {} must be in [0, 1]", self.discount));

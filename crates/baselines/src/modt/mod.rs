@@ -268,6 +268,14 @@ impl RunConfig for ModtConfig {
         f
     }
 
+    /// The context must fit in the data's longest trajectory.
+    fn check_task(&self, task: &TaskShape) -> Result<(), BaselineError> {
+        match diffmorl_core::memory::longer_than_the_data("context_len", self.context_len, task) {
+            Some(m) => Err(BaselineError::Config(m)),
+            None => Ok(()),
+        }
+    }
+
     /// Checks ranges that serde cannot.
     fn validate(&self) -> Result<(), BaselineError> {
         let bad = |m: String| Err(BaselineError::Config(m));
@@ -295,15 +303,11 @@ impl RunConfig for ModtConfig {
         if !(0.0..1.0).contains(&self.dropout) {
             return bad(format!("dropout = {} must be in [0, 1)", self.dropout));
         }
-        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return bad(format!(
-                "learning_rate = {} must be > 0",
-                self.learning_rate
-            ));
-        }
-        if !(self.weight_decay >= 0.0 && self.weight_decay.is_finite()) {
-            return bad(format!("weight_decay = {} must be ≥ 0", self.weight_decay));
-        }
+        use diffmorl_core::config::{check_range, MAX_LEARNING_RATE, MAX_WEIGHT_DECAY};
+        check_range("learning_rate", self.learning_rate, true, MAX_LEARNING_RATE)
+            .map_err(BaselineError::Config)?;
+        check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
+            .map_err(BaselineError::Config)?;
         if !(self.grad_clip >= 0.0 && self.grad_clip.is_finite()) {
             return bad(format!(
                 "grad_clip = {} must be ≥ 0 (0: no clipping)",

@@ -317,16 +317,21 @@ impl RunConfig for ModuliConfig {
         let mut f = Footprint::new();
         let mut dit = |prefix: &str, d: usize, heads: usize, depth: usize| {
             let sizes = format!("{prefix}d_model = {d}, {prefix}depth = {depth}");
-            let params = estimate::transformer_parameters(d, depth)
-                .saturating_add(product(&[self.emb_dim, d, 4]))
-                .saturating_add(estimate::mlp_parameters(
-                    2 * n,
-                    &[self.cond_hidden],
-                    self.emb_dim,
-                ));
+            let params = estimate::transformer_parameters(d, depth);
             f.add(
                 sizes.clone(),
                 params.saturating_mul(TRAINED_PARAMETER_BYTES),
+            );
+            // The step and condition embeddings and their projections into the blocks.
+            let condition = product(&[self.emb_dim, d, 4]).saturating_add(
+                estimate::mlp_parameters(2 * n, &[self.cond_hidden], self.emb_dim),
+            );
+            f.add(
+                format!(
+                    "emb_dim = {}, cond_hidden = {}, {prefix}d_model = {d}",
+                    self.emb_dim, self.cond_hidden
+                ),
+                condition.saturating_mul(TRAINED_PARAMETER_BYTES),
             );
             f.add(
                 format!("{batch}, horizon = {h}, {sizes}, {prefix}n_heads = {heads}"),
@@ -356,6 +361,17 @@ impl RunConfig for ModuliConfig {
             Batch::bytes(rows, h, task),
         );
         f
+    }
+
+    /// A horizon that is set must fit in the data's longest trajectory.
+    fn check_task(&self, task: &TaskShape) -> Result<(), BaselineError> {
+        let too_long = self
+            .horizon
+            .and_then(|h| diffmorl_core::memory::longer_than_the_data("horizon", h, task));
+        match too_long {
+            Some(m) => Err(BaselineError::Config(m)),
+            None => Ok(()),
+        }
     }
 
     /// Checks ranges that serde cannot.
@@ -408,11 +424,16 @@ impl RunConfig for ModuliConfig {
             ("invdyn_learning_rate", self.invdyn_learning_rate),
             ("slider.learning_rate", self.slider.learning_rate),
         ];
+        use diffmorl_core::config::{
+            check_magnitude, check_range, MAX_LEARNING_RATE, MAX_RETURN_TARGET, MAX_WEIGHT_DECAY,
+        };
         for (name, v) in positive {
-            if !(v > 0.0 && v.is_finite()) {
-                return bad(format!("{name} = {v} must be > 0"));
-            }
+            check_range(name, v, true, MAX_LEARNING_RATE).map_err(BaselineError::Config)?;
         }
+        check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
+            .map_err(BaselineError::Config)?;
+        check_magnitude("target_value", self.target_value, MAX_RETURN_TARGET)
+            .map_err(BaselineError::Config)?;
         let non_negative = [
             ("weight_decay", self.weight_decay),
             ("next_state_weight", self.next_state_weight),
