@@ -453,7 +453,8 @@ fn collect_cmd(a: CollectArgs) -> anyhow::Result<()> {
     let bounds = PreferenceBounds::new(
         parse_bound(&a.pref_min, 0.0, "--pref-min")?,
         parse_bound(&a.pref_max, 1.0, "--pref-max")?,
-    )?;
+    )
+    .context("--pref-min/--pref-max")?;
     let sampler = PreferenceSampler::new(kind, bounds)?;
     if !(a.noise.is_finite() && a.noise >= 0.0) {
         bail!("--noise must be a finite number >= 0 (got {})", a.noise);

@@ -38,7 +38,7 @@ pub struct RunArgs {
     #[command(flatten)]
     common: CommonArgs,
     /// Cells in parallel (at least 1).
-    #[arg(long, default_value_t = 1, value_parser = parse_jobs)]
+    #[arg(long, default_value_t = 1, value_parser = parse_at_least_one)]
     jobs: usize,
     /// Run only this cell (repeatable; indices from `experiment list`).
     #[arg(long = "cell")]
@@ -225,8 +225,9 @@ pub fn report_cmd(a: ReportArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `--jobs`: a whole number of at least 1 (0 used to run as 1 without a word).
-fn parse_jobs(s: &str) -> Result<usize, String> {
+/// A count option (`--jobs`, `--seeds`, `--episodes`): a whole number of at least 1 (0
+/// used to run as 1, or to fail only after the work had started).
+pub(crate) fn parse_at_least_one(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(n) if n >= 1 => Ok(n),
         _ => Err(format!("expected a whole number of at least 1, got '{s}'")),

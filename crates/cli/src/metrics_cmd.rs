@@ -104,7 +104,7 @@ pub fn run(a: MetricsArgs) -> anyhow::Result<()> {
     let m = diffmorl_metrics::multi_policy_metrics(&points, grid.points(), igd_front.as_deref())
         .with_context(|| a.file.display().to_string())?;
     let s = diffmorl_metrics::summarize_with_progress(&points, &reference, &mut progress)
-        .with_context(|| a.file.display().to_string())?;
+        .with_context(|| format!("{} against --ref {reference:?}", a.file.display()))?;
     bar.finish_and_clear();
     let out = Output {
         summary: s,

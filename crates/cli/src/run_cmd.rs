@@ -209,10 +209,10 @@ pub struct EvalArgs {
     #[arg(long)]
     pub prefs: Option<usize>,
     /// Number of evaluation seeds.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = crate::experiment_cmd::parse_at_least_one)]
     pub seeds: usize,
     /// Episodes per preference and seed.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::experiment_cmd::parse_at_least_one)]
     pub episodes: usize,
     /// ddim, ddpm or dpm2m (DPM-Solver++(2M)) (default: the run's).
     #[arg(long)]

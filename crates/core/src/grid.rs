@@ -43,12 +43,22 @@ pub enum GridError {
 }
 
 /// Number of points of the simplex lattice with `levels` levels over `n` objectives:
-/// C(levels − 1 + n − 1, n − 1).
+/// C(levels − 1 + n − 1, n − 1) = C(a + b, min(a, b)) with a = n − 1, b = levels − 1,
+/// computed in min(a, b) exact steps (so 10^12 objectives take one step, not 10^12),
+/// saturating at `usize::MAX`.
 fn lattice_size(n: usize, levels: usize) -> usize {
-    let steps = levels - 1;
+    let (a, b) = (
+        n.saturating_sub(1) as u128,
+        levels.saturating_sub(1) as u128,
+    );
+    let (small, large) = (a.min(b), a.max(b));
     let mut c: u128 = 1;
-    for k in 1..n {
-        c = c * (steps + k) as u128 / k as u128;
+    for k in 1..=small {
+        // c · (large + k) is divisible by k: c is C(large + k − 1, k − 1).
+        match c.checked_mul(large + k) {
+            Some(v) => c = v / k,
+            None => return usize::MAX,
+        }
         if c > usize::MAX as u128 {
             return usize::MAX;
         }
@@ -100,11 +110,25 @@ impl PreferenceGrid {
     /// A grid with exactly `count` points: for 2 objectives linspace(0, 1, count); for 3 or
     /// more the lattice whose size is `count` (an error names the nearest sizes otherwise).
     pub fn with_count(n_objectives: usize, count: usize) -> Result<Self, GridError> {
-        if n_objectives == 1 && count == 1 {
+        if n_objectives == 0 || (n_objectives == 1 && count != 1) {
+            // One objective has the single preference [1].
+            return Err(GridError::TooSmall {
+                n_objectives,
+                levels: count,
+            });
+        }
+        if n_objectives == 1 {
             return Ok(Self::default_for(1));
         }
-        if n_objectives <= 2 {
-            return Self::lattice(n_objectives.max(1), count);
+        // Before searching the lattices for `count` points (a search as long as the count
+        // is large): a count that cannot be held is refused at once.
+        crate::memory::check_fits(
+            || format!("a grid of {count} preferences over {n_objectives} objectives"),
+            count as u128,
+            24 + 8 * n_objectives as u128,
+        )?;
+        if n_objectives == 2 {
+            return Self::lattice(2, count);
         }
         let mut levels = 2;
         loop {
@@ -171,6 +195,26 @@ fn fill(out: &mut Vec<Vec<f64>>, counts: &mut [usize], i: usize, left: usize, st
 mod tests {
     use super::*;
     use crate::validate_preference;
+
+    /// Huge objective counts or point counts are refused at once (10^12 objectives once
+    /// looped 10^12 times), 0 objectives and a count other than 1 for one objective are
+    /// errors, and the sizes are the binomial coefficients.
+    #[test]
+    fn huge_or_degenerate_grids_are_refused_at_once() {
+        assert_eq!(lattice_size(3, 25), 325);
+        assert_eq!(lattice_size(4, 8), 120);
+        assert_eq!(lattice_size(2, 501), 501);
+        assert_eq!(lattice_size(1_000_000_000_000, 2), 1_000_000_000_000);
+        assert_eq!(lattice_size(usize::MAX, usize::MAX), usize::MAX);
+        let start = std::time::Instant::now();
+        assert!(PreferenceGrid::with_count(1_000_000_000_000, 3).is_err());
+        assert!(PreferenceGrid::with_count(3, usize::MAX).is_err());
+        assert!(start.elapsed().as_secs() < 2, "{:?}", start.elapsed());
+        assert!(PreferenceGrid::with_count(0, 3).is_err());
+        assert!(PreferenceGrid::with_count(1, 3).is_err());
+        assert_eq!(PreferenceGrid::with_count(1, 1).unwrap().len(), 1);
+        assert_eq!(PreferenceGrid::with_count(3, 325).unwrap().len(), 325);
+    }
 
     #[test]
     fn default_sizes_match_spec() {

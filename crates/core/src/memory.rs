@@ -36,7 +36,10 @@ fn address_space_left() -> Option<u64> {
             return None;
         }
         let mapped = meminfo_kib("/proc/self/status", "VmSize:")?.saturating_mul(1024);
-        Some((limit.rlim_cur as u64).saturating_sub(mapped))
+        // `rlim_t` is u64 on Linux but not on every Unix.
+        #[allow(clippy::unnecessary_cast)]
+        let limit = limit.rlim_cur as u64;
+        Some(limit.saturating_sub(mapped))
     }
     #[cfg(not(unix))]
     None

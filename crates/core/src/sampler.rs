@@ -62,7 +62,7 @@ pub enum SamplerError {
     },
     /// A bound is outside [0, 1], not finite, or lo > hi.
     #[error(
-        "preference bounds for objective {index}: [{lo}, {hi}] must satisfy 0 <= lo <= hi <= 1"
+        "preference bounds for objective {index}: [{lo:?}, {hi:?}] must satisfy 0 <= lo <= hi <= 1"
     )]
     Range {
         /// Objective.

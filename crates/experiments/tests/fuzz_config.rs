@@ -126,7 +126,7 @@ fn leaves(v: &Value, prefix: &str, out: &mut Vec<String>) {
 /// The configuration as TOML lines `dotted.key = value` (nulls, i.e. unset options, left
 /// out), with `key` set to the TOML text `value`.
 fn toml_with(config: &Value, key: &str, value: &str) -> String {
-    fn walk(v: &Value, prefix: &str, key: &str, value: &str, out: &mut String) {
+    fn walk(v: &Value, prefix: &str, key: &str, out: &mut String) {
         if let Value::Object(m) = v {
             for (k, child) in m {
                 let path = if prefix.is_empty() {
@@ -138,7 +138,7 @@ fn toml_with(config: &Value, key: &str, value: &str) -> String {
                     continue;
                 }
                 match child {
-                    Value::Object(_) => walk(child, &path, key, value, out),
+                    Value::Object(_) => walk(child, &path, key, out),
                     Value::Null => {}
                     other => out.push_str(&format!("{path} = {other}\n")),
                 }
@@ -146,7 +146,7 @@ fn toml_with(config: &Value, key: &str, value: &str) -> String {
         }
     }
     let mut out = format!("{key} = {value}\n");
-    walk(config, "", key, value, &mut out);
+    walk(config, "", key, &mut out);
     out
 }
 
