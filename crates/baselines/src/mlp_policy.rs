@@ -159,10 +159,7 @@ impl RunConfig for MlpPolicyConfig {
     /// The MLP's parameters (with ω and the return condition as inputs) and activations
     /// over a batch with its augmentation, and the batch.
     fn footprint(&self, task: &TaskShape) -> Footprint {
-        let rows = self
-            .batch_size
-            .saturating_add(self.augmentation.extra_rows(self.batch_size));
-        let batch = self.augmentation.batch_keys(self.batch_size);
+        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
         let hidden = format!("hidden = {:?}", self.hidden);
         let input = task.obs_dim + 2 * task.n_objectives;
         let mut f = Footprint::new();

@@ -280,11 +280,7 @@ pub fn eval_cmd(a: EvalArgs) -> anyhow::Result<EvalReport> {
     std::fs::create_dir_all(&a.out)
         .and_then(|()| diffmorl_core::io::lock_dir(&a.out))
         .with_context(|| format!("--out {}", a.out.display()))?;
-    let report = evaluate_into(&a);
-    if report.is_err() && !a.out.join("results.json").exists() {
-        made.remove();
-    }
-    report
+    made.clean_up_after("results.json", || evaluate_into(&a))
 }
 
 /// The evaluation of `eval_cmd` once its output folder is locked.

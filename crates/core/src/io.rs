@@ -196,6 +196,21 @@ impl MadeHere {
         }
     }
 
+    /// Runs `job`. When it fails, by an error or a panic (libtorch's failed allocations are
+    /// panics), before `done` (the file whose presence means its work is kept, e.g. a
+    /// checkpoint) exists, removes what it made; a panic then goes on unwinding.
+    pub fn clean_up_after<T, E>(
+        &self,
+        done: &str,
+        job: impl FnOnce() -> Result<T, E>,
+    ) -> Result<T, E> {
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(job));
+        if !matches!(result, Ok(Ok(_))) && !self.dir.join(done).exists() {
+            self.remove();
+        }
+        result.unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    }
+
     /// Removes the files and the directory the job made (best effort: the job's own error
     /// is the one to report).
     pub fn remove(&self) {

@@ -116,15 +116,15 @@ impl Augmentation {
         }
     }
 
-    /// The batch size and b′ as a footprint's keys name them.
-    pub fn batch_keys(&self, batch_size: usize) -> String {
-        match *self {
+    /// The rows of a batch of `batch_size` once augmented (saturating), and the keys a
+    /// memory estimate names them by (`batch_size = 64, augmentation.extra = 32`).
+    pub fn footprint_rows(&self, batch_size: usize) -> (usize, String) {
+        let extra = self.extra_rows(batch_size);
+        let keys = match *self {
             Augmentation::None => format!("batch_size = {batch_size}"),
-            _ => format!(
-                "batch_size = {batch_size}, augmentation.extra = {}",
-                self.extra_rows(batch_size)
-            ),
-        }
+            _ => format!("batch_size = {batch_size}, augmentation.extra = {extra}"),
+        };
+        (batch_size.saturating_add(extra), keys)
     }
 
     /// The augmented batch for training step `step` (the input batch followed by the

@@ -85,14 +85,9 @@ pub fn train_run(
     use diffmorl_train::checkpoint::CHECKPOINT_FILE;
     let dir = request.run_dir;
     let made = diffmorl_core::io::MadeHere::before(dir, &["config.json", LOCK_FILE]);
-    // A panic (libtorch's failed allocations are panics) cleans up too, then goes on.
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+    made.clean_up_after(CHECKPOINT_FILE, || {
         algo.method().train(request, on_progress)
-    }));
-    if !matches!(result, Ok(Ok(_))) && !dir.join(CHECKPOINT_FILE).exists() {
-        made.remove();
-    }
-    result.unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    })
 }
 
 /// Sampler settings that replace a DiffMORL run's own at evaluation (all optional; other

@@ -327,10 +327,7 @@ impl RunConfig for PlannerConfig {
     /// augmentation, the batch itself, the diffusion schedule and the inverse dynamics.
     fn footprint(&self, task: &TaskShape) -> Footprint {
         let (o, u, n) = (task.obs_dim, task.act_dim, task.n_objectives);
-        let rows = self
-            .batch_size
-            .saturating_add(self.augmentation.extra_rows(self.batch_size));
-        let batch = self.augmentation.batch_keys(self.batch_size);
+        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
         let h = self.horizon;
         let mut f = Footprint::new();
         match self.network {

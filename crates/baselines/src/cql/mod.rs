@@ -191,10 +191,7 @@ impl RunConfig for CqlConfig {
     /// (random, at s and at s′), and the batch.
     fn footprint(&self, task: &TaskShape) -> Footprint {
         let (o, u, n) = (task.obs_dim, task.act_dim, task.n_objectives);
-        let rows = self
-            .batch_size
-            .saturating_add(self.augmentation.extra_rows(self.batch_size));
-        let batch = self.augmentation.batch_keys(self.batch_size);
+        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
         let hidden = format!("hidden = {:?}", self.hidden);
         let params = estimate::mlp_parameters(o + n, &self.hidden, 2 * u)
             .saturating_add(estimate::mlp_parameters(o + n + u, &self.hidden, 1).saturating_mul(4));

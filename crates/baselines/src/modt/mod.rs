@@ -239,10 +239,7 @@ impl RunConfig for ModtConfig {
     /// longest trajectory), its activations over a batch of `context_len` steps of three
     /// tokens each (return, state, action), and the batch.
     fn footprint(&self, task: &TaskShape) -> Footprint {
-        let rows = self
-            .batch_size
-            .saturating_add(self.augmentation.extra_rows(self.batch_size));
-        let batch = self.augmentation.batch_keys(self.batch_size);
+        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
         let (d, layers, k) = (self.embed_dim, self.n_layer, self.context_len);
         let sizes = format!("embed_dim = {d}, n_layer = {layers}");
         let params = estimate::transformer_parameters(d, layers)

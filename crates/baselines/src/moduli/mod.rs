@@ -309,10 +309,7 @@ impl RunConfig for ModuliConfig {
     /// defaults (32) is counted.
     fn footprint(&self, task: &TaskShape) -> Footprint {
         let (o, u, n) = (task.obs_dim, task.act_dim, task.n_objectives);
-        let rows = self
-            .batch_size
-            .saturating_add(self.augmentation.extra_rows(self.batch_size));
-        let batch = self.augmentation.batch_keys(self.batch_size);
+        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
         let h = self.horizon.unwrap_or(32);
         let mut f = Footprint::new();
         let mut dit = |prefix: &str, d: usize, heads: usize, depth: usize| {
