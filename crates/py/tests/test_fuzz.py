@@ -34,6 +34,7 @@ CHILD = textwrap.dedent(
         "VectorEnv.reset.seed": lambda v: envs.make("MO-PointMass", num_envs=2).reset(seed=v),
         "VectorEnv.step.actions": lambda v: (lambda e: (e.reset(seed=0), e.step(np.full((2, 2), v, dtype=float) if isinstance(v, float) else v)))(envs.make("MO-PointMass", num_envs=2)),
         "single_rollout.seed": lambda v: envs.single_rollout("MO-PointMass", v, np.zeros((3, 2))),
+        "single_rollout.actions": lambda v: envs.single_rollout("MO-PointMass", 0, v),
     }
     array_calls = {
         "hypervolume.points": lambda v: metrics.hypervolume(v, ref),

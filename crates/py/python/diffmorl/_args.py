@@ -4,6 +4,8 @@ number in range, so that 2.5 is refused instead of truncated to 2, and -1 or 2**
 
 import numbers as _numbers
 
+import numpy as _np
+
 from . import _core
 
 SEED_MAX = 2**64 - 1
@@ -23,6 +25,15 @@ def whole(value, name, low=0, high=COUNT_MAX):
 def seed(value, name="seed"):
     """A seed: a whole number in [0, 2**64 - 1]."""
     return whole(value, name, 0, SEED_MAX)
+
+
+def floats(x, name):
+    """`x` as a C-contiguous float64 array, else a `DiffmorlError` naming `name` (instead of
+    numpy's own ValueError or TypeError)."""
+    try:
+        return _np.ascontiguousarray(x, dtype=_np.float64)
+    except (TypeError, ValueError) as e:
+        raise _core.DiffmorlError(f"{name}: expected numbers ({e})") from None
 
 
 def optional(value, name, low=0, high=COUNT_MAX):

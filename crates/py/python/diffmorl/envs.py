@@ -81,7 +81,7 @@ class VectorEnv:
         mask = None
         if options and "reset_mask" in options:
             mask = [bool(m) for m in _np.asarray(options["reset_mask"]).reshape(-1)]
-        if seed is not None and not isinstance(seed, (int, _np.integer)):
+        if isinstance(seed, (list, tuple, _np.ndarray)):
             seed = [_args.seed(s) for s in seed]
         elif seed is not None:
             seed = _args.seed(seed)
@@ -92,9 +92,14 @@ class VectorEnv:
         (observations, vector rewards (num_envs, n_objectives), terminated, truncated, info).
         In the default next-step autoreset mode a copy that finished is reset by the next
         call (its action ignored, reward 0, flags False), as Gymnasium's vector envs do."""
-        a = _np.ascontiguousarray(actions, dtype=_np.float64)
+        a = _args.floats(actions, "actions")
         if a.ndim == 1 and self.num_envs == 1:
             a = a.reshape(1, -1)
+        if a.ndim != 2:
+            shape = (self.num_envs, self.single_action_space.shape[0])
+            raise _core.DiffmorlError(
+                f"actions: has shape {a.shape}, expected (num_envs, act_dim) = {shape}"
+            )
         obs, rew, term, trunc = self._env.step(a)
         return obs, rew, term, trunc, {}
 
@@ -136,5 +141,7 @@ def single_rollout(id, seed, actions):
     (T, act_dim) through the plain single-environment interface (no batch, no threads),
     stopping where it ends: (observations (T+1, obs_dim), rewards (T, n_objectives),
     terminated (T,), truncated (T,)). The reference `VectorEnv` is tested against."""
-    a = _np.ascontiguousarray(actions, dtype=_np.float64)
+    a = _args.floats(actions, "actions")
+    if a.ndim != 2:
+        raise _core.DiffmorlError(f"actions: has shape {a.shape}, expected (T, act_dim)")
     return _core.single_env_rollout(id, _args.seed(seed), a)

@@ -9,7 +9,7 @@ U(ω) = ω·(G(ω) − z) / max_{p ∈ front} ω·(p − z).
 
 import numpy as _np
 
-from . import _core
+from . import _args, _core
 
 __all__ = [
     "hypervolume",
@@ -26,15 +26,8 @@ __all__ = [
 ]
 
 
-def _floats(x, name):
-    try:
-        return _np.ascontiguousarray(x, dtype=_np.float64)
-    except (TypeError, ValueError) as e:
-        raise _core.DiffmorlError(f"{name}: expected numbers ({e})") from None
-
-
 def _points(x, name="points"):
-    a = _floats(x, name)
+    a = _args.floats(x, name)
     if a.ndim == 1:
         a = a.reshape(1, -1) if a.size else a.reshape(0, 1)
     if a.ndim != 2:
@@ -43,7 +36,7 @@ def _points(x, name="points"):
 
 
 def _vector(x, name):
-    a = _floats(x, name)
+    a = _args.floats(x, name)
     if a.ndim != 1:
         raise _core.DiffmorlError(f"{name}: has shape {a.shape}, expected (n_objectives,)")
     return a
