@@ -176,7 +176,10 @@ pub fn apply_overrides<T: Serialize + DeserializeOwned>(
     overrides: &[String],
 ) -> Result<T, String> {
     let mut v = serde_json::to_value(cfg).expect("config serialises");
-    for o in overrides {
+    // Overrides applied while the configuration still read: the next one is the first of
+    // those that left it unreadable for good, the one an error names.
+    let mut readable_until = 0;
+    for (i, o) in overrides.iter().enumerate() {
         let (key, value) = o
             .split_once('=')
             .ok_or_else(|| format!("--set '{o}': expected key=value"))?;
@@ -184,32 +187,19 @@ pub fn apply_overrides<T: Serialize + DeserializeOwned>(
             .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
         let parts: Vec<&str> = key.split('.').collect();
         set_path(&mut v, &parts, parsed).map_err(|m| format!("--set '{o}': {m}"))?;
-        if parts.last() == Some(&"kind") {
-            // A new variant starts with its defaults, so later overrides can name its
-            // fields (`augmentation.kind=mixup`, then `augmentation.extra=32`). Variants
-            // with required fields stay bare until those are set.
-            if let Ok(filled) = serde_json::from_value::<T>(v.clone()) {
-                v = serde_json::to_value(filled).expect("config serialises");
+        if let Ok(read) = serde_json::from_value::<T>(v.clone()) {
+            readable_until = i + 1;
+            if parts.last() == Some(&"kind") {
+                // A new variant starts with its defaults, so later overrides can name its
+                // fields (`augmentation.kind=mixup`, then `augmentation.extra=32`).
+                // Variants with required fields stay bare until those are set.
+                v = serde_json::to_value(read).expect("config serialises");
             }
         }
     }
-    serde_json::from_value(v).map_err(|e| {
-        // Name the override that made the configuration unreadable: the first after which
-        // it no longer reads, of those that are not undone by a later one.
-        let culprit = (1..=overrides.len()).find(|&k| {
-            let mut partial = serde_json::to_value(cfg).expect("config serialises");
-            overrides[..k].iter().all(|o| {
-                let (key, value) = o.split_once('=').expect("checked above");
-                let parsed = serde_json::from_str(value)
-                    .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
-                let parts: Vec<&str> = key.split('.').collect();
-                set_path(&mut partial, &parts, parsed).is_ok()
-            }) && serde_json::from_value::<T>(partial).is_err()
-        });
-        match culprit {
-            Some(k) => format!("--set '{}': {e}", overrides[k - 1]),
-            None => format!("--set: {e}"),
-        }
+    serde_json::from_value(v).map_err(|e| match overrides.get(readable_until) {
+        Some(o) => format!("--set '{o}': {e}"),
+        None => format!("--set: {e}"),
     })
 }
 

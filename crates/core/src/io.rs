@@ -213,7 +213,7 @@ impl MadeHere {
 
     /// Removes the files and the directory the job made (best effort: the job's own error
     /// is the one to report).
-    pub fn remove(&self) {
+    fn remove(&self) {
         for f in &self.made_files {
             let _ = fs::remove_file(self.dir.join(f));
         }

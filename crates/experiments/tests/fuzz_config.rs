@@ -106,8 +106,8 @@ const HOSTILE: &[&str] = &[
 /// Hostile values that are not large, for [`RUN_LENGTH_KEYS`].
 const NOT_LARGE: &[&str] = &["0", "-1", "nan", "inf", "\"x\"", "[]", "{}"];
 
-/// Every leaf key of a JSON object, dotted (`augmentation.lambda0`).
-fn leaves(v: &Value, prefix: &str, out: &mut Vec<String>) {
+/// Every leaf of a JSON object with its dotted key (`augmentation.lambda0`).
+fn leaves<'a>(v: &'a Value, prefix: &str, out: &mut Vec<(String, &'a Value)>) {
     if let Value::Object(m) = v {
         for (k, child) in m {
             let key = if prefix.is_empty() {
@@ -117,7 +117,7 @@ fn leaves(v: &Value, prefix: &str, out: &mut Vec<String>) {
             };
             match child {
                 Value::Object(_) => leaves(child, &key, out),
-                _ => out.push(key),
+                _ => out.push((key, child)),
             }
         }
     }
@@ -126,27 +126,14 @@ fn leaves(v: &Value, prefix: &str, out: &mut Vec<String>) {
 /// The configuration as TOML lines `dotted.key = value` (nulls, i.e. unset options, left
 /// out), with `key` set to the TOML text `value`.
 fn toml_with(config: &Value, key: &str, value: &str) -> String {
-    fn walk(v: &Value, prefix: &str, key: &str, out: &mut String) {
-        if let Value::Object(m) = v {
-            for (k, child) in m {
-                let path = if prefix.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{prefix}.{k}")
-                };
-                if path == key {
-                    continue;
-                }
-                match child {
-                    Value::Object(_) => walk(child, &path, key, out),
-                    Value::Null => {}
-                    other => out.push_str(&format!("{path} = {other}\n")),
-                }
-            }
+    let mut all = Vec::new();
+    leaves(config, "", &mut all);
+    let mut out = format!("{key} = {value}\n");
+    for (path, v) in all {
+        if path != key && !v.is_null() {
+            out.push_str(&format!("{path} = {v}\n"));
         }
     }
-    let mut out = format!("{key} = {value}\n");
-    walk(config, "", key, &mut out);
     out
 }
 
@@ -268,7 +255,7 @@ fn every_key_of_every_method_runs_or_is_refused_by_name() {
         .unwrap();
         let mut keys = Vec::new();
         leaves(&base, "", &mut keys);
-        for key in keys {
+        for (key, _) in keys {
             let pool = if RUN_LENGTH_KEYS.contains(&key.as_str()) {
                 NOT_LARGE
             } else {
