@@ -169,7 +169,7 @@ fn failed_allocation(message: &str) -> Option<String> {
         .trim_end_matches(['"', ')', ' ']);
     Some(format!(
         "libtorch could not allocate memory ({cause}); ask for less (a configuration's \
-         batch_size, horizon or widths, eval's --prefs) or use a machine with more memory"
+         batch_size, horizon or widths, eval's --batch) or use a machine with more memory"
     ))
 }
 

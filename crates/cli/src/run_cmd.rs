@@ -211,6 +211,12 @@ pub struct EvalArgs {
     /// Number of evaluation seeds.
     #[arg(long, default_value_t = 3, value_parser = crate::experiment_cmd::parse_at_least_one)]
     pub seeds: usize,
+    /// Most preferences rolled out at once: more run in batches of this size, one after
+    /// another, which bounds the memory an evaluation holds (the environments' seeds do not
+    /// depend on it; the planner's noise of each later batch is its own).
+    #[arg(long, default_value_t = diffmorl_eval::DEFAULT_BATCH,
+          value_parser = crate::experiment_cmd::parse_at_least_one)]
+    pub batch: usize,
     /// Episodes per preference and seed.
     #[arg(long, default_value_t = 1, value_parser = crate::experiment_cmd::parse_at_least_one)]
     pub episodes: usize,
@@ -311,6 +317,7 @@ fn evaluate_into(a: &EvalArgs) -> anyhow::Result<EvalReport> {
         reference: a.reference.clone(),
         hv_reference,
         label: None,
+        batch: a.batch,
     };
     let report = evaluate_with_progress(&mut loaded, &a.run, &spec, &a.device)?;
     write_results(&a.out, &report, a.force)?;
@@ -319,7 +326,8 @@ fn evaluate_into(a: &EvalArgs) -> anyhow::Result<EvalReport> {
     Ok(report)
 }
 
-/// [`runs::evaluate`] with a progress bar per seed.
+/// [`runs::evaluate`] with a progress bar per seed, and a line per finished batch where
+/// the preferences run in several batches (the bar is not drawn off a terminal).
 pub fn evaluate_with_progress(
     loaded: &mut runs::LoadedAgent,
     run: &std::path::Path,
@@ -337,6 +345,7 @@ pub fn evaluate_with_progress(
         )
         .expect("template"),
     );
+    let mut batch_start = std::time::Instant::now();
     let report = runs::evaluate(
         loaded,
         run,
@@ -344,9 +353,32 @@ pub fn evaluate_with_progress(
         device_name,
         &mut |seed, p| {
             crate::busy::warn_once();
+            if p.step == 0 {
+                batch_start = std::time::Instant::now();
+            }
             bar.set_prefix(seed.to_string());
-            bar.set_position((p.episode * max_steps + p.step) as u64);
-            bar.set_message(format!("{}/{} running", p.running, p.total));
+            bar.set_length((max_steps * spec.episodes * p.batches) as u64);
+            let done = (p.episode * p.batches + p.batch) * max_steps;
+            bar.set_position((done + p.step) as u64);
+            let batch = if p.batches > 1 {
+                format!("batch {}/{}: ", p.batch + 1, p.batches)
+            } else {
+                String::new()
+            };
+            bar.set_message(format!("{batch}{}/{} running", p.running, p.total));
+            if p.batches > 1 && p.running == 0 {
+                bar.suspend(|| {
+                    eprintln!(
+                        "eval seed {seed}: episode {}/{}, batch {}/{} ({} preferences) in {:.1} s",
+                        p.episode + 1,
+                        spec.episodes,
+                        p.batch + 1,
+                        p.batches,
+                        p.total,
+                        batch_start.elapsed().as_secs_f64()
+                    )
+                });
+            }
         },
         &mut |seed, secs| {
             bar.reset();

@@ -1978,9 +1978,61 @@ fn a_configuration_too_large_for_memory_is_refused_with_one_line() {
     }
 }
 
+/// An evaluation of 10^6 preferences runs in batches (1024 by default): within a 3 GB
+/// address-space limit, where one batch of all of them fails (the test above), and it says
+/// so batch by batch off a terminal, the first line after one batch's rollout.
+#[cfg(unix)]
+#[test]
+fn a_million_preferences_run_in_batches_within_a_memory_limit_and_show_progress() {
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let data = dir.path().join("lqr.safetensors");
+    collect_data("MO-LQR-2obj", 4, 0, &data);
+    train_tiny("MO-LQR-2obj", data.to_str().unwrap(), "diffmorl", &p("run"));
+    let mut child = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 3000000; exec \"$0\" eval --run \"$1\" --prefs 1000000 --batch 250 --out \"$2\"")
+        .arg(env!("CARGO_BIN_EXE_diffmorl"))
+        .arg(p("run"))
+        .arg(p("e"))
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    // Two batches' lines, or what the command said before it ended; killed after 300 s.
+    let (finished, waiting) = std::sync::mpsc::channel::<()>();
+    let watchdog = std::thread::spawn(move || {
+        if waiting
+            .recv_timeout(std::time::Duration::from_secs(300))
+            .is_err()
+        {
+            let _ = Command::new("kill").arg(pid.to_string()).status();
+        }
+    });
+    let lines: Vec<String> = std::io::BufReader::new(child.stderr.take().unwrap())
+        .lines()
+        .map_while(Result::ok)
+        .take(2)
+        .collect();
+    let _ = child.kill();
+    let _ = child.wait();
+    // The child is reaped: stop the watchdog before its pid can be anyone else's.
+    let _ = finished.send(());
+    watchdog.join().unwrap();
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    assert!(
+        lines[0].starts_with("eval seed 0: episode 1/1, batch 1/4000 (250 preferences) in ")
+            && lines[1].starts_with("eval seed 0: episode 1/1, batch 2/4000 (250 preferences) in "),
+        "{lines:?}"
+    );
+}
+
 /// An allocation libtorch cannot make is one error line, not a panic, and the failed
-/// command leaves no folder behind: here an evaluation of 10^6 preferences under a 3 GB
-/// address-space limit, whose planning batch (512 MB a tensor) does not fit.
+/// command leaves no folder behind: here an evaluation of 10^6 preferences in one batch
+/// (`--batch 1000000`) under a 3 GB address-space limit, whose planning batch (512 MB a
+/// tensor) does not fit.
 #[cfg(unix)]
 #[test]
 fn a_failed_libtorch_allocation_is_one_error_line() {
@@ -1991,7 +2043,7 @@ fn a_failed_libtorch_allocation_is_one_error_line() {
     train_tiny("MO-LQR-2obj", data.to_str().unwrap(), "diffmorl", &p("run"));
     let o = Command::new("sh")
         .arg("-c")
-        .arg("ulimit -v 3000000; exec \"$0\" eval --run \"$1\" --prefs 1000000 --out \"$2\"")
+        .arg("ulimit -v 3000000; exec \"$0\" eval --run \"$1\" --prefs 1000000 --batch 1000000 --out \"$2\"")
         .arg(env!("CARGO_BIN_EXE_diffmorl"))
         .arg(p("run"))
         .arg(p("e"))
@@ -2001,7 +2053,7 @@ fn a_failed_libtorch_allocation_is_one_error_line() {
     assert_eq!(o.status.code(), Some(1), "{err}");
     let last = err.lines().rfind(|l| !l.trim().is_empty()).unwrap_or("");
     assert!(
-        last.starts_with("error: libtorch could not allocate memory (") && last.contains("--prefs"),
+        last.starts_with("error: libtorch could not allocate memory (") && last.contains("--batch"),
         "{err}"
     );
     assert!(

@@ -161,6 +161,7 @@ fn every_numeric_argument_runs_or_is_refused_by_name() {
         (eval(&p("e")), "--prefs", SCALARS),
         (eval(&p("e")), "--seeds", NOT_LARGE),
         (eval(&p("e")), "--episodes", NOT_LARGE),
+        (eval(&p("e")), "--batch", SCALARS),
         (eval(&p("e")), "--seed", SCALARS),
         (eval(&p("e")), "--steps", SCALARS),
         (eval(&p("e")), "--guidance", SCALARS),

@@ -18,7 +18,9 @@ pub mod write;
 
 pub use agent::{Agent, AgentError};
 pub use report::{EvalReport, EvalSetup, MeanSe, SeedResult, UtilityOverSeeds, UtilityReference};
-pub use rollout::{episode_seeds, run_episodes};
+pub use rollout::{
+    batch_seeds, episode_seeds, run_episodes, run_episodes_in_batches, DEFAULT_BATCH,
+};
 pub use write::write_results;
 
 /// Errors of evaluation.

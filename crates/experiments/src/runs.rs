@@ -16,7 +16,7 @@ use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_diffusion::Sampler;
 use diffmorl_eval::report::build_report;
 use diffmorl_eval::rollout::RolloutProgress;
-use diffmorl_eval::{run_episodes, Agent, EvalReport, EvalSetup};
+use diffmorl_eval::{run_episodes_in_batches, Agent, EvalReport, EvalSetup};
 use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 use serde::{Deserialize, Serialize};
 use tch::Device;
@@ -267,6 +267,10 @@ pub struct EvalSpec {
     pub hv_reference: Option<Vec<f64>>,
     /// The agent's name in the results (default: the algorithm's `--algo` name).
     pub label: Option<String>,
+    /// Most preferences rolled out at once (default [`diffmorl_eval::DEFAULT_BATCH`]):
+    /// more are run in batches of this size, which bounds the evaluation's memory; the
+    /// environments' seeds do not depend on it.
+    pub batch: usize,
 }
 
 impl Default for EvalSpec {
@@ -279,6 +283,7 @@ impl Default for EvalSpec {
             reference: None,
             hv_reference: None,
             label: None,
+            batch: diffmorl_eval::DEFAULT_BATCH,
         }
     }
 }
@@ -296,6 +301,9 @@ pub fn evaluate(
 ) -> Result<EvalReport, ExperimentError> {
     if spec.seeds == 0 {
         return Err(ExperimentError::Invalid("seeds must be at least 1".into()));
+    }
+    if spec.batch == 0 {
+        return Err(ExperimentError::Invalid("batch must be at least 1".into()));
     }
     let meta = &loaded.data;
     let env = diffmorl_envs::make_env(&meta.env_id)?;
@@ -347,18 +355,20 @@ pub fn evaluate(
         "sampling": loaded.sampling,
         "episodes": spec.episodes,
         "seeds": spec.seeds,
+        "batch": spec.batch,
         "device": device_name,
     });
     let mut runs = Vec::new();
     for s in 0..spec.seeds as u64 {
         let seed = spec.seed + s;
         let start = std::time::Instant::now();
-        let returns = run_episodes(
+        let returns = run_episodes_in_batches(
             loaded.agent.as_mut(),
             &setup.env_id,
             &setup.prefs,
             seed,
             spec.episodes,
+            spec.batch,
             &mut |p| on_progress(seed, p),
         )?;
         on_seed(seed, start.elapsed().as_secs_f64());
