@@ -211,6 +211,56 @@ pub fn run(cmd: ExperimentCommand) -> anyhow::Result<()> {
     }
 }
 
+/// Arguments of `diffmorl paper-comparison`.
+#[derive(Args)]
+pub struct PaperComparisonArgs {
+    /// The paper's values and claims (TOML: `[[value]]` rows of its tables, `[[claim]]`s
+    /// of its text; this repository's is experiments/paper/values.toml).
+    #[arg(long)]
+    pub values: PathBuf,
+    /// Folders holding finished cells (searched recursively).
+    #[arg(long, required = true)]
+    pub cells: Vec<PathBuf>,
+    /// The Markdown page to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace an earlier page.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `diffmorl paper-comparison`.
+pub fn paper_comparison_cmd(a: PaperComparisonArgs) -> anyhow::Result<()> {
+    let values = report::read_paper_values(&a.values)?;
+    let cells = report::collect_cells(&a.cells)?;
+    let rows = report::compare_with_paper(&values, &cells);
+    let page_dir = match a.out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let md = report::comparison_markdown(&rows, &a.values, &page_dir);
+    let policy = if a.force {
+        diffmorl_core::OverwritePolicy::Replace
+    } else {
+        diffmorl_core::OverwritePolicy::Refuse
+    };
+    diffmorl_core::write_atomic(&a.out, policy, |w| {
+        std::io::Write::write_all(w, md.as_bytes())
+    })
+    .with_context(|| a.out.display().to_string())?;
+    let count = |v: report::Verdict| rows.iter().filter(|r| r.verdict == v).count();
+    eprintln!(
+        "wrote {}: {} rows, {} reproduced, {} partly, {} not reproduced, {} not run",
+        a.out.display(),
+        rows.len(),
+        count(report::Verdict::Reproduced),
+        count(report::Verdict::Partly),
+        count(report::Verdict::NotReproduced),
+        count(report::Verdict::NotRun)
+    );
+    Ok(())
+}
+
 /// `diffmorl report`.
 pub fn report_cmd(a: ReportArgs) -> anyhow::Result<()> {
     let cells = report::collect_cells(&a.results)?;

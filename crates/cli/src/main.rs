@@ -58,6 +58,9 @@ enum Command {
     Experiment(experiment_cmd::ExperimentCommand),
     /// Tables (Markdown, CSV) and Pareto figures from finished experiment cells.
     Report(experiment_cmd::ReportArgs),
+    /// The paper's numbers and claims beside ours: one Markdown page from the cells and a
+    /// table of the paper's values.
+    PaperComparison(experiment_cmd::PaperComparisonArgs),
     /// Diagnostics of a trained agent (MO-LQR first action, noise levels, action error on a dataset).
     #[command(subcommand)]
     Diagnose(diagnose_cmd::DiagnoseCommand),
@@ -83,6 +86,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Distill(a) => run_cmd::distill_cmd(a),
         Command::Experiment(c) => experiment_cmd::run(c),
         Command::Report(a) => experiment_cmd::report_cmd(a),
+        Command::PaperComparison(a) => experiment_cmd::paper_comparison_cmd(a),
         Command::Diagnose(c) => diagnose_cmd::run(c),
         Command::Methods => {
             for a in diffmorl_experiments::Algorithm::all() {

@@ -13,10 +13,15 @@
 //! The tables themselves are in the private module `table`, the radius sweeps in `sweep`,
 //! the utility curves in `utility` (their items re-exported here).
 
+mod paper;
 mod sweep;
 mod table;
 mod utility;
 
+pub use paper::{
+    compare_with_paper, comparison_markdown, read_paper_values, ComparisonRow, PaperClaim,
+    PaperRow, PaperValues, Verdict,
+};
 pub use sweep::{radius_sweeps, RadiusSweep, SWEEP_METRICS};
 pub use table::{build_tables, Metric, Row, Table};
 pub use utility::{utility_by_preference, UtilityByPreference};

@@ -95,7 +95,8 @@ impl Metric {
         }
     }
 
-    fn higher_is_better(self) -> bool {
+    /// Whether a higher value is better.
+    pub fn higher_is_better(self) -> bool {
         matches!(
             self,
             Metric::Hv
@@ -224,7 +225,7 @@ pub(super) fn column_order(cells: &[FinishedCell]) -> Vec<String> {
 
 /// The best entries of a row (several when their means tie). A sparsity of 0 is a front of
 /// one point, not a dense one: the paper omits such entries, so they are never the best.
-fn best_entries(metric: Metric, entries: &[Option<(MeanSe, usize)>]) -> Vec<usize> {
+pub(super) fn best_entries(metric: Metric, entries: &[Option<(MeanSe, usize)>]) -> Vec<usize> {
     let values: Vec<(usize, f64)> = entries
         .iter()
         .enumerate()
@@ -318,7 +319,8 @@ pub fn build_tables(cells: &[FinishedCell]) -> Vec<Table> {
 
 /// `v` with 3 significant digits (scientific beyond 1e4 or below 1e-2, as HV and SP span
 /// many orders of magnitude across tasks).
-fn num(v: f64) -> String {
+/// A number with three significant digits (exponent notation outside [0.01, 10⁴)).
+pub(super) fn num(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
         format!("{v}")
     } else if v.abs() >= 1e4 || v.abs() < 1e-2 {
