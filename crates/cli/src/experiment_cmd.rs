@@ -227,6 +227,9 @@ pub struct PaperComparisonArgs {
     /// Replace an earlier page.
     #[arg(long)]
     pub force: bool,
+    /// Write nothing: fail unless --out is what the cells and values give now.
+    #[arg(long, conflicts_with = "force")]
+    pub check: bool,
 }
 
 /// `diffmorl paper-comparison`.
@@ -239,6 +242,27 @@ pub fn paper_comparison_cmd(a: PaperComparisonArgs) -> anyhow::Result<()> {
         _ => PathBuf::from("."),
     };
     let md = report::comparison_markdown(&rows, &a.values, &page_dir);
+    if a.check {
+        let current =
+            std::fs::read_to_string(&a.out).with_context(|| a.out.display().to_string())?;
+        if current != md {
+            bail!(
+                "{} is not what the cells and {} give now; regenerate it with \
+                 `diffmorl paper-comparison --values {} --cells {} --out {} --force`",
+                a.out.display(),
+                a.values.display(),
+                a.values.display(),
+                a.cells
+                    .iter()
+                    .map(|c| c.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(" --cells "),
+                a.out.display()
+            );
+        }
+        eprintln!("{} is current ({} rows)", a.out.display(), rows.len());
+        return Ok(());
+    }
     let policy = if a.force {
         diffmorl_core::OverwritePolicy::Replace
     } else {

@@ -2445,3 +2445,42 @@ fn a_checkpoint_whose_task_does_not_match_its_networks_is_refused() {
         assert!(!dir.path().join(format!("e-{algo}/results.json")).exists());
     }
 }
+
+/// docs/results/paper-comparison.md is what the committed cells and the paper's values give
+/// (a page left stale by new cells fails here), and `--check` of a stale page is one error
+/// line that says how to regenerate it.
+#[test]
+fn the_paper_comparison_page_is_current() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let args = |out: &str| {
+        vec![
+            "paper-comparison".to_string(),
+            "--values".into(),
+            "experiments/paper/values.toml".into(),
+            "--cells".into(),
+            "docs/results/cells".into(),
+            "--out".into(),
+            out.to_string(),
+            "--check".into(),
+        ]
+    };
+    let o = bin()
+        .current_dir(&root)
+        .args(args("docs/results/paper-comparison.md"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let dir = tempfile::tempdir().unwrap();
+    let stale = dir.path().join("page.md");
+    std::fs::write(&stale, "# an older page\n").unwrap();
+    let o = bin()
+        .current_dir(&root)
+        .args(args(stale.to_str().unwrap()))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("is not what the cells") && err.contains("--force"), "{err}");
+    assert_eq!(std::fs::read_to_string(&stale).unwrap(), "# an older page\n");
+}
