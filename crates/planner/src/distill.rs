@@ -43,7 +43,7 @@ use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::config::Distillation;
-use crate::optim::Adam;
+use diffmorl_nets::optim::Adam;
 use crate::train::{
     batch_tensors, build_inverse_dynamics, build_model, descend, restore_with_average,
     PlannerNetwork,
@@ -239,7 +239,7 @@ impl<'a> DistillStep<'a> {
             cfg.action_weight,
             device,
         );
-        let trainable: Vec<(String, Tensor)> = crate::optim::trainable_by_name(&vs, &[])
+        let trainable: Vec<(String, Tensor)> = diffmorl_nets::optim::trainable_by_name(&vs, &[])
             .into_iter()
             .filter(|(name, _)| !name.starts_with("invdyn"))
             .collect();

@@ -16,8 +16,6 @@ pub mod checkpoint;
 pub mod config;
 pub mod diagnose;
 pub mod distill;
-/// The optimiser (moved to `diffmorl-nets`, shared with the baselines).
-pub use diffmorl_nets::optim;
 pub mod plan;
 pub mod train;
 

@@ -19,7 +19,7 @@ use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::config::{ActionSource, Network};
-use crate::optim::Adam;
+use diffmorl_nets::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
 use diffmorl_train::{start_run, AdamRef, TrainRequest, TrainStep, Weights};
 use serde::Serialize;
@@ -276,7 +276,7 @@ fn build_learner<'a>(
         let invdyn = build_inverse_dynamics(cfg, data.obs_dim, data.act_dim, &vs);
         Ok::<_, PlannerError>((unet, diffusion, invdyn))
     })?;
-    let adam = Adam::new(crate::optim::trainable_by_name(&vs, &[]), cfg.learning_rate);
+    let adam = Adam::new(diffmorl_nets::optim::trainable_by_name(&vs, &[]), cfg.learning_rate);
     let ema = Ema::new(&vs, cfg.ema.clone())?;
     Ok(DiffmorlStep {
         cfg,

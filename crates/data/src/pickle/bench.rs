@@ -1,67 +1,11 @@
-//! Timing helpers for the benchmark command (not tests): how fast D4MORL-layout pickles
-//! load and write.
+//! Synthetic D4MORL-layout pickles for the benchmark command (not tests), written as fast
+//! as the writer goes.
 
 use std::fs::File;
 use std::io::{self, BufWriter};
 use std::path::Path;
-use std::time::Instant;
 
-use super::{read_pickle_file, ArrayData, NdArray, PickleError, PickleWriter, Value};
-
-/// What one timed load did.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LoadTiming {
-    /// Size of the file.
-    pub file_bytes: u64,
-    /// Wall-clock seconds for [`read_pickle_file`].
-    pub seconds: f64,
-    /// `file_bytes / seconds`, in MB/s (10^6 bytes).
-    pub mb_per_s: f64,
-    /// numpy arrays in the result.
-    pub arrays: usize,
-    /// Bytes of array data in the result.
-    pub array_bytes: u64,
-}
-
-fn count_arrays(v: &Value, arrays: &mut usize, bytes: &mut u64) {
-    match v {
-        Value::Array(a) => {
-            *arrays += 1;
-            *bytes += (a.len() * a.data.itemsize()) as u64;
-        }
-        Value::List(items) | Value::Tuple(items) => {
-            items.iter().for_each(|x| count_arrays(x, arrays, bytes))
-        }
-        Value::Dict(pairs) => pairs.iter().for_each(|(k, x)| {
-            count_arrays(k, arrays, bytes);
-            count_arrays(x, arrays, bytes);
-        }),
-        _ => {}
-    }
-}
-
-/// Loads `path` with [`read_pickle_file`] and reports how long it took. The value is
-/// returned too, so the caller can keep it or check it.
-pub fn time_read_pickle_file(path: &Path) -> Result<(Value, LoadTiming), PickleError> {
-    let file_bytes = std::fs::metadata(path)
-        .map_err(|source| PickleError::Io { offset: 0, source })?
-        .len();
-    let t0 = Instant::now();
-    let value = read_pickle_file(path)?;
-    let seconds = t0.elapsed().as_secs_f64();
-    let (mut arrays, mut array_bytes) = (0, 0);
-    count_arrays(&value, &mut arrays, &mut array_bytes);
-    Ok((
-        value,
-        LoadTiming {
-            file_bytes,
-            seconds,
-            mb_per_s: file_bytes as f64 / seconds.max(1e-9) / 1e6,
-            arrays,
-            array_bytes,
-        },
-    ))
-}
+use super::{ArrayData, NdArray, PickleWriter, Value};
 
 /// Shape of a synthetic D4MORL-layout file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
