@@ -36,10 +36,9 @@ use std::path::Path;
 use diffmorl_core::memory::{Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
 use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
-use diffmorl_data::fragments::{
-    Batch, FragmentConfig, FragmentSampler, Normaliser, ReturnLabel, StateScaling,
-};
+use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, ReturnLabel};
 use diffmorl_data::mixup::Augmentation;
+use diffmorl_data::normaliser::{Normaliser, StateScaling};
 use diffmorl_data::{DataError, Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::{trainable_by_name, Adam};

@@ -4,8 +4,8 @@
 
 use diffmorl_baselines::cql::{train, training_batch, transition_sampler, CqlConfig, CqlPolicy};
 use diffmorl_baselines::mlp_policy::{self, MlpPolicyConfig, PolicyKind};
-use diffmorl_data::fragments::{Normaliser, StateScaling};
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
+use diffmorl_data::normaliser::{Normaliser, StateScaling};
 use diffmorl_eval::Agent;
 use diffmorl_train::TrainRequest;
 use tch::Device;

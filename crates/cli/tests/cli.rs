@@ -2481,6 +2481,12 @@ fn the_paper_comparison_page_is_current() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("is not what the cells") && err.contains("--force"), "{err}");
-    assert_eq!(std::fs::read_to_string(&stale).unwrap(), "# an older page\n");
+    assert!(
+        err.contains("is not what the cells") && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(&stale).unwrap(),
+        "# an older page\n"
+    );
 }

@@ -22,6 +22,7 @@ pub mod fragments;
 pub mod incomplete;
 pub mod mixup;
 pub mod native;
+pub mod normaliser;
 pub mod pgmorl;
 pub mod pickle;
 pub mod points;

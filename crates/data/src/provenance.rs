@@ -4,7 +4,7 @@
 use diffmorl_core::PreferenceRegion;
 use serde::{Deserialize, Serialize};
 
-use crate::fragments::{Normaliser, StateScaling};
+use crate::normaliser::{Normaliser, StateScaling};
 use crate::{DataError, Dataset};
 
 /// The training data as a run's checkpoint describes it.

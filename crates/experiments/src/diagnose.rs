@@ -454,7 +454,7 @@ pub fn rollout_errors(
     }
     let (o, u) = (spec.obs_dim, spec.act_dim);
     let variance = action_variance(data);
-    let (lo, hi) = diffmorl_data::fragments::min_max(data.observations(), o);
+    let (lo, hi) = diffmorl_data::normaliser::min_max(data.observations(), o);
     let mut rec = Recording {
         inner: agent,
         obs_dim: o,

@@ -1,8 +1,9 @@
 //! All hyper-parameters of a DiffMORL run.
 
 use diffmorl_core::memory::{product, Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
-use diffmorl_data::fragments::{Batch, ReturnLabel, StateScaling};
+use diffmorl_data::fragments::{Batch, ReturnLabel};
 use diffmorl_data::mixup::{Augmentation, MixupConfig};
+use diffmorl_data::normaliser::StateScaling;
 use diffmorl_diffusion::{EmaConfig, Prediction, Sampler};
 use diffmorl_nets::{estimate, ConditionMode, UnetConfig};
 use serde::{Deserialize, Serialize};

@@ -43,12 +43,12 @@ use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::config::Distillation;
-use diffmorl_nets::optim::Adam;
 use crate::train::{
     batch_tensors, build_inverse_dynamics, build_model, descend, restore_with_average,
     PlannerNetwork,
 };
 use crate::{DiffmorlPlanner, PlannerConfig, PlannerError};
+use diffmorl_nets::optim::Adam;
 use diffmorl_train::{start_run, AdamRef, TrainStep, Weights};
 
 pub use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};

@@ -19,8 +19,8 @@ use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::config::{ActionSource, Network};
-use diffmorl_nets::optim::Adam;
 use crate::{PlannerConfig, PlannerError};
+use diffmorl_nets::optim::Adam;
 use diffmorl_train::{start_run, AdamRef, TrainRequest, TrainStep, Weights};
 use serde::Serialize;
 use std::time::Instant;
@@ -276,7 +276,10 @@ fn build_learner<'a>(
         let invdyn = build_inverse_dynamics(cfg, data.obs_dim, data.act_dim, &vs);
         Ok::<_, PlannerError>((unet, diffusion, invdyn))
     })?;
-    let adam = Adam::new(diffmorl_nets::optim::trainable_by_name(&vs, &[]), cfg.learning_rate);
+    let adam = Adam::new(
+        diffmorl_nets::optim::trainable_by_name(&vs, &[]),
+        cfg.learning_rate,
+    );
     let ema = Ema::new(&vs, cfg.ema.clone())?;
     Ok(DiffmorlStep {
         cfg,

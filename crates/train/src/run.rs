@@ -7,7 +7,7 @@ use std::path::Path;
 
 use diffmorl_core::config::RunConfig;
 /// How a configuration scales the states (re-exported for [`run_meta!`](crate::run_meta)).
-pub use diffmorl_data::fragments::StateScaling;
+pub use diffmorl_data::normaliser::StateScaling;
 /// The training data's description, as [`RunMeta::data`] returns it (re-exported for
 /// [`run_meta!`](crate::run_meta)).
 pub use diffmorl_data::TrainingData;

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use diffmorl_data::fragments::Normaliser;
+use diffmorl_data::normaliser::Normaliser;
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::Mlp;
 use diffmorl_train::checkpoint::Checkpoint;

@@ -12,7 +12,7 @@
 //!
 //! **Data.** Transitions come from [`FragmentSampler`](diffmorl_data::fragments::FragmentSampler) with horizon 2 and row labels: row
 //! 0 gives (s, a, r, done), row 1's state is s'. States go through the run's
-//! [`Normaliser`](diffmorl_data::fragments::Normaliser), actions are the data's min-max-normalised actions in [−1, 1], and the
+//! [`Normaliser`](diffmorl_data::normaliser::Normaliser), actions are the data's min-max-normalised actions in [−1, 1], and the
 //! reward is ω · r with r = [`Batch::reward`](diffmorl_data::fragments::Batch::reward) (raw rewards scaled by T/(R_max − R_low), so a
 //! step earns O(1) on every task). A transition whose row 1 is padding and whose `done` is
 //! 0 ended by time-out: it has no next state and gets weight 0 in the critic losses (the
@@ -82,8 +82,9 @@ mod train;
 
 use diffmorl_core::config::RunConfig;
 use diffmorl_core::memory::{product, Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
-use diffmorl_data::fragments::{Batch, StateScaling};
+use diffmorl_data::fragments::Batch;
 use diffmorl_data::mixup::Augmentation;
+use diffmorl_data::normaliser::StateScaling;
 use diffmorl_data::TrainingData;
 use diffmorl_nets::estimate;
 use serde::{Deserialize, Serialize};

@@ -3,7 +3,8 @@
 
 use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
-use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, Normaliser, ReturnLabel};
+use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, ReturnLabel};
+use diffmorl_data::normaliser::Normaliser;
 use diffmorl_data::Dataset;
 use diffmorl_diffusion::NoiseRng;
 use diffmorl_nets::optim::{trainable_by_name, Adam};
