@@ -426,6 +426,7 @@ impl FragmentSampler {
 mod tests {
     use super::*;
     use crate::dataset::tests::toy;
+    use crate::normaliser::StateScaling;
     use diffmorl_core::SeedStream;
 
     #[test]
