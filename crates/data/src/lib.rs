@@ -24,7 +24,8 @@ pub mod mixup;
 pub mod native;
 pub mod normaliser;
 pub mod pgmorl;
-pub mod pickle;
+/// The data-only pickle reader and writer (the `diffmorl-pickle` crate).
+pub use diffmorl_pickle as pickle;
 pub mod points;
 pub mod provenance;
 pub mod stats;

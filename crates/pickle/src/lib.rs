@@ -28,7 +28,7 @@
 //! [`write_pickle`]. Timing: [`mod@bench`].
 //!
 //! ```
-//! use diffmorl_data::pickle::{read_pickle, write_pickle, ArrayData, Limits, NdArray, Value};
+//! use diffmorl_pickle::{read_pickle, write_pickle, ArrayData, Limits, NdArray, Value};
 //! let traj = Value::Dict(vec![(
 //!     Value::Str("terminals".into()),
 //!     Value::Array(NdArray::new(vec![2], ArrayData::Bool(vec![false, true])).unwrap()),

@@ -15,7 +15,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use diffmorl_data::pickle::{
+use diffmorl_pickle::{
     read_pickle, read_pickle_file, write_pickle, ArrayData, Limits, NdArray, PickleWriter, Value,
 };
 use serde_json::{json, Value as Json};

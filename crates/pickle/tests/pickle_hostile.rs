@@ -9,7 +9,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use diffmorl_data::pickle::{
+use diffmorl_pickle::{
     read_pickle, write_pickle, ArrayData, Limits, NdArray, PickleError, PickleWriter, Value,
 };
 

@@ -64,7 +64,7 @@ fn dtype_index(d: &ArrayData) -> usize {
 /// Lists may be nested: `begin_list` inside an open list opens an element list.
 ///
 /// ```
-/// use diffmorl_data::pickle::{PickleWriter, Value};
+/// use diffmorl_pickle::{PickleWriter, Value};
 /// let mut w = PickleWriter::new(Vec::new())?;
 /// w.begin_list()?;
 /// w.write_value(&Value::Int(1))?;
