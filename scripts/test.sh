@@ -16,7 +16,7 @@ cargo test --release --workspace "$@"
 cargo run --release -p diffmorl-experiments --example minimal
 # The MuJoCo part is a feature: the environment and data crates also build and pass their
 # tests without it (registry of the built-in tasks only).
-cargo test --release -p diffmorl-envs -p diffmorl-data --lib "$@"
+cargo test --release -p diffmorl-envs -p diffmorl-data -p diffmorl-collect --lib "$@"
 # The Python package: wheels built and installed into a fresh virtual environment, tested
 # against real Python (scripts/python-test.sh; DIFFMORL_PY_TORCH=1 adds the one-libtorch test).
 ./scripts/python-test.sh

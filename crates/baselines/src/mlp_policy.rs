@@ -548,8 +548,8 @@ mod tests {
         let sampler =
             PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
         let policy = diffmorl_envs::behaviour_policy("MO-PointMass", 0.1).unwrap();
-        let data = diffmorl_data::collect(
-            &diffmorl_data::CollectConfig::new("MO-PointMass", 10, 0, sampler),
+        let data = diffmorl_collect::collect(
+            &diffmorl_collect::CollectConfig::new("MO-PointMass", 10, 0, sampler),
             policy.as_ref(),
             None,
             &|_| {},

@@ -6,7 +6,7 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use diffmorl_data::pgmorl::{PgmorlPolicies, SinglePolicy};
+use diffmorl_collect::pgmorl::{PgmorlPolicies, SinglePolicy};
 use serde::Serialize;
 
 use crate::BenchError;

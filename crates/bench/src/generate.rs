@@ -5,7 +5,9 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use diffmorl_data::pgmorl::{generate as generate_d4morl, GenerateConfig, PgmorlPolicies, Quality};
+use diffmorl_collect::pgmorl::{
+    generate as generate_d4morl, GenerateConfig, PgmorlPolicies, Quality,
+};
 use serde::Serialize;
 
 use crate::BenchError;

@@ -4,11 +4,11 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use clap::{Args, Subcommand};
+use diffmorl_collect::{collect_to_file, CollectConfig};
 use diffmorl_core::preference::parse_vector;
 use diffmorl_core::{
     LackingRegion, OverwritePolicy, PreferenceBounds, PreferenceSampler, SamplerKind,
 };
-use diffmorl_data::{collect_to_file, CollectConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Dataset subcommands.
@@ -29,7 +29,7 @@ pub enum DatasetCommand {
 }
 
 /// Where the policy files come from, for error messages and help texts.
-use diffmorl_data::pgmorl::POLICY_SOURCE;
+use diffmorl_collect::pgmorl::POLICY_SOURCE;
 
 #[derive(Args)]
 pub struct GenerateArgs {
@@ -92,7 +92,7 @@ pub struct ReplayArgs {
 fn policy_file(env: &str, given: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
     match given {
         Some(p) => Ok(p.clone()),
-        None => diffmorl_data::pgmorl::policy_file_from_env(env).ok_or_else(|| {
+        None => diffmorl_collect::pgmorl::policy_file_from_env(env).ok_or_else(|| {
             anyhow::anyhow!(
                 "no policy file for {env}: pass --policies FILE or set DIFFMORL_PGMORL to a folder holding {env}.safetensors. {POLICY_SOURCE}"
             )
@@ -128,7 +128,7 @@ fn make_task_env(env: &str, reset_noise: Option<f64>) -> anyhow::Result<Factory>
 }
 
 fn generate_cmd(a: GenerateArgs) -> anyhow::Result<()> {
-    use diffmorl_data::pgmorl::{generate_to_file, GenerateConfig, PgmorlPolicies, Quality};
+    use diffmorl_collect::pgmorl::{generate_to_file, GenerateConfig, PgmorlPolicies, Quality};
     refuse_existing(&a.out, a.force)?;
     diffmorl_data::Format::from_path(&a.out)?;
     let quality: Quality = a.quality.parse().map_err(anyhow::Error::msg)?;
@@ -181,7 +181,7 @@ fn generate_cmd(a: GenerateArgs) -> anyhow::Result<()> {
 }
 
 fn replay_cmd(a: ReplayArgs) -> anyhow::Result<()> {
-    use diffmorl_data::pgmorl::{replay, PgmorlPolicies};
+    use diffmorl_collect::pgmorl::{replay, PgmorlPolicies};
     let file = policy_file(&a.env, &a.policies)?;
     let policies = PgmorlPolicies::load(&file)?;
     let indices: Vec<usize> = match &a.only {
@@ -197,7 +197,7 @@ fn replay_cmd(a: ReplayArgs) -> anyhow::Result<()> {
     };
     let make = make_task_env(&a.env, a.reset_noise)?;
     let rows = replay(&policies, &*make, &indices, a.episodes, a.seed)?;
-    let outside: Vec<&diffmorl_data::pgmorl::ReplayRow> = rows
+    let outside: Vec<&diffmorl_collect::pgmorl::ReplayRow> = rows
         .iter()
         .filter(|r| r.worst_deviation() > a.tolerance)
         .collect();

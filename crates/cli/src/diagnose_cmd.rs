@@ -170,12 +170,12 @@ pub fn run(c: DiagnoseCommand) -> anyhow::Result<()> {
             let mut loaded = a.agent.load()?;
             let env = loaded.data.env_id.clone();
             let dataset = runs::load_dataset(&env, &a.dataset)?;
-            let file = diffmorl_data::pgmorl::policy_file_from_env(&env).ok_or_else(|| {
+            let file = diffmorl_collect::pgmorl::policy_file_from_env(&env).ok_or_else(|| {
                 anyhow::anyhow!(
                     "the rollout-error diagnostic needs {env}'s PGMORL policies: set DIFFMORL_PGMORL to the folder holding {env}.safetensors (see `diffmorl dataset generate --help`)"
                 )
             })?;
-            use diffmorl_data::pgmorl::{D4morlBehaviour, PgmorlPolicies, Quality};
+            use diffmorl_collect::pgmorl::{D4morlBehaviour, PgmorlPolicies, Quality};
             let policies = PgmorlPolicies::load(&file)?;
             let spec = diffmorl_envs::make_env(&env)?.spec().clone();
             let expert = D4morlBehaviour::new(&policies, &spec, Quality::Expert)?;

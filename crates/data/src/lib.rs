@@ -6,15 +6,14 @@
 //!   JSON header, memory-mapped on load),
 //! - read from and written to D4MORL pickles ([`d4morl`], through the data-only
 //!   [`pickle`] reader that never runs code),
-//! - collected from any behaviour policy on any environment ([`collect()`]),
 //! - made incomplete by removing preference regions ([`incomplete`]),
 //! - summarised ([`stats`]: sizes, R_max, preference coverage, behaviour HV/SP),
-//! - written while it is produced, in bounded memory ([`stream`], [`collect_to_file`]).
+//! - written while it is produced, in bounded memory ([`stream`]; collection and
+//!   D4MORL regeneration, which run environments, are the `diffmorl-collect` crate).
 //!
 //! [`load`] and [`save`] pick the format from the file extension.
 #![warn(missing_docs)]
 
-pub mod collect;
 pub mod d4morl;
 pub mod dataset;
 pub mod error;
@@ -23,7 +22,6 @@ pub mod incomplete;
 pub mod mixup;
 pub mod native;
 pub mod normaliser;
-pub mod pgmorl;
 /// The data-only pickle reader and writer (the `diffmorl-pickle` crate).
 pub use diffmorl_pickle as pickle;
 pub mod points;
@@ -31,7 +29,6 @@ pub mod provenance;
 pub mod stats;
 pub mod stream;
 
-pub use collect::{collect, collect_to_file, CollectConfig};
 pub use dataset::{Dataset, DatasetBuilder, DatasetFingerprint, DatasetMeta, TrajectoryRef};
 pub use error::DataError;
 pub use incomplete::make_incomplete;

@@ -20,9 +20,9 @@ fn main() -> anyhow::Result<()> {
     // 1. Data: 200 trajectories of the task's noisy behaviour policy, one preference
     //    each, drawn uniformly from the simplex.
     let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))?;
-    let collect = diffmorl_data::CollectConfig::new(ENV, 200, 0, sampler);
+    let collect = diffmorl_collect::CollectConfig::new(ENV, 200, 0, sampler);
     let behaviour = diffmorl_envs::behaviour_policy(ENV, 0.3)?;
-    let dataset = diffmorl_data::collect(&collect, behaviour.as_ref(), None, &|_| {})?;
+    let dataset = diffmorl_collect::collect(&collect, behaviour.as_ref(), None, &|_| {})?;
     println!("collected {} trajectories of {ENV}", dataset.len());
 
     // 2. Train: the cpu preset, shortened; any registered method works the same way.

@@ -113,10 +113,10 @@ pub fn run_demo(
     // 1–2. Data.
     let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))
         .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
-    let mut cc = diffmorl_data::CollectConfig::new(ENV, a.trajectories, a.seed, sampler);
+    let mut cc = diffmorl_collect::CollectConfig::new(ENV, a.trajectories, a.seed, sampler);
     cc.max_attempts_per_trajectory = 1;
     let behaviour = diffmorl_envs::behaviour_policy(ENV, 0.3)?;
-    let complete = diffmorl_data::collect(&cc, behaviour.as_ref(), None, &|_| {})?;
+    let complete = diffmorl_collect::collect(&cc, behaviour.as_ref(), None, &|_| {})?;
     let complete_path = out.join("complete.safetensors");
     diffmorl_data::save(&complete, &complete_path, OverwritePolicy::Refuse)?;
     let region = LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2)

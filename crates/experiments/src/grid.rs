@@ -11,9 +11,9 @@
 use std::path::Path;
 
 use diffmorl_baselines::mlp_policy::{train_in_memory, MlpPolicyConfig, PolicyKind};
+use diffmorl_collect::CollectConfig;
 use diffmorl_core::{OverwritePolicy, PreferenceBounds, PreferenceSampler, SamplerKind};
 use diffmorl_data::mixup::Augmentation;
-use diffmorl_data::CollectConfig;
 use diffmorl_envs::grid::{
     achieved_matrix, case_study_distances, goal_of_return, goal_preference, goal_return, n_goals,
 };
@@ -129,7 +129,7 @@ pub fn run_grid_case_study(
     let policy = diffmorl_envs::behaviour_policy(ENV, 0.0)?;
     // The paper's data: random trajectories ending at g2 or g4 (0-based 1 and 3).
     let accept = |r: &[f64]| matches!(goal_of_return(SIDE, r), Some(1) | Some(3));
-    let data = diffmorl_data::collect(&cc, policy.as_ref(), Some(&accept), &|_| {})?;
+    let data = diffmorl_collect::collect(&cc, policy.as_ref(), Some(&accept), &|_| {})?;
     diffmorl_data::save(
         &data,
         &out.join("data.safetensors"),

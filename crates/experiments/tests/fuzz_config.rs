@@ -234,9 +234,9 @@ fn every_key_of_every_method_runs_or_is_refused_by_name() {
         .unwrap_or(2);
     let sampler =
         PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
-    let collect = diffmorl_data::CollectConfig::new(ENV, 8, 0, sampler);
+    let collect = diffmorl_collect::CollectConfig::new(ENV, 8, 0, sampler);
     let behaviour = diffmorl_envs::behaviour_policy(ENV, 0.3).unwrap();
-    let dataset = diffmorl_data::collect(&collect, behaviour.as_ref(), None, &|_| {}).unwrap();
+    let dataset = diffmorl_collect::collect(&collect, behaviour.as_ref(), None, &|_| {}).unwrap();
     let work = tempfile::tempdir().unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(38);
     let mut cases: Vec<(Algorithm, String, String)> = REGRESSIONS

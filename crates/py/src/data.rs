@@ -3,8 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
+use diffmorl_collect::pgmorl::{
+    generate as generate_d4morl, GenerateConfig, PgmorlPolicies, Quality,
+};
 use diffmorl_core::{LackingRegion, OverwritePolicy, SamplerKind};
-use diffmorl_data::pgmorl::{generate as generate_d4morl, GenerateConfig, PgmorlPolicies, Quality};
 use diffmorl_data::{d4morl, Dataset};
 use numpy::ndarray::{ArrayView1, ArrayView2};
 use numpy::{PyArray1, PyArray2};
@@ -291,7 +293,7 @@ fn generate(
     diffmorl_envs::make_env(&env_id).map_err(py_err)?;
     let file = match policies {
         Some(p) => p,
-        None => diffmorl_data::pgmorl::policy_file_from_env(&env_id).ok_or_else(|| {
+        None => diffmorl_collect::pgmorl::policy_file_from_env(&env_id).ok_or_else(|| {
             invalid(format!(
                 "no PGMORL policies for {env_id}: pass policies=PATH or set DIFFMORL_PGMORL \
                  to the folder of D4MORL's behaviour policies"

@@ -8,8 +8,8 @@ fn toy_meta(d: usize, heads: usize, layers: usize) -> ModtMeta {
     let sampler =
         PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
     let policy = diffmorl_envs::behaviour_policy("MO-LQR-2obj", 0.1).unwrap();
-    let data = diffmorl_data::collect(
-        &diffmorl_data::CollectConfig::new("MO-LQR-2obj", 3, 0, sampler),
+    let data = diffmorl_collect::collect(
+        &diffmorl_collect::CollectConfig::new("MO-LQR-2obj", 3, 0, sampler),
         policy.as_ref(),
         None,
         &|_| {},

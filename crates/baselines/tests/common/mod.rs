@@ -2,8 +2,9 @@
 //! policy and the scores of a policy against the exact (Riccati) optimum.
 #![allow(dead_code)] // each test file uses its own subset
 
+use diffmorl_collect::{collect, CollectConfig};
 use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
-use diffmorl_data::{collect, CollectConfig, Dataset};
+use diffmorl_data::Dataset;
 use diffmorl_eval::{known_front, run_episodes, Agent};
 use diffmorl_train::checkpoint::TrainProgress;
 

@@ -129,8 +129,8 @@ pub fn prepare_dataset(
                 "collecting {trajectories} trajectories of {} for dataset {}",
                 spec.env, spec.name
             ));
-            diffmorl_data::collect(
-                &diffmorl_data::CollectConfig::new(&spec.env, *trajectories, *seed, sampler),
+            diffmorl_collect::collect(
+                &diffmorl_collect::CollectConfig::new(&spec.env, *trajectories, *seed, sampler),
                 policy.as_ref(),
                 None,
                 &|_| {},
@@ -205,13 +205,13 @@ pub(super) fn generate(
     policies: &Option<PathBuf>,
     log: &(dyn Fn(&str) + Sync),
 ) -> Result<Dataset, ExperimentError> {
-    use diffmorl_data::pgmorl::{GenerateConfig, PgmorlPolicies};
+    use diffmorl_collect::pgmorl::{GenerateConfig, PgmorlPolicies};
     let file = match policies {
         Some(p) => p.clone(),
-        None => diffmorl_data::pgmorl::policy_file_from_env(env).ok_or_else(|| {
+        None => diffmorl_collect::pgmorl::policy_file_from_env(env).ok_or_else(|| {
             ExperimentError::Invalid(format!(
                 "no policy file for {env}: set `policies = PATH` in the dataset or DIFFMORL_PGMORL to a folder holding {env}.safetensors. {}",
-                diffmorl_data::pgmorl::POLICY_SOURCE
+                diffmorl_collect::pgmorl::POLICY_SOURCE
             ))
         })?,
     };
@@ -227,5 +227,9 @@ pub(super) fn generate(
         "generating {trajectories} {quality}-{preferences} trajectories of {env} from {}",
         file.display()
     ));
-    Ok(diffmorl_data::pgmorl::generate(&cfg, &policies, &|_| {})?)
+    Ok(diffmorl_collect::pgmorl::generate(
+        &cfg,
+        &policies,
+        &|_| {},
+    )?)
 }

@@ -24,9 +24,9 @@
 //! task_overrides = { "MO-Walker2d-v2" = ["train_steps=16000"] }   # optional, per task
 //! ```
 //!
-//! Sources: `generate` (PGMORL behaviour policies, [`diffmorl_data::pgmorl::generate`];
+//! Sources: `generate` (PGMORL behaviour policies, [`diffmorl_collect::pgmorl::generate`];
 //! the policy file comes from `policies = PATH` or `$DIFFMORL_PGMORL`), `collect` (a
-//! built-in task's behaviour policy, [`diffmorl_data::collect()`]) or `file` (a
+//! built-in task's behaviour policy, [`diffmorl_collect::collect()`]) or `file` (a
 //! `.safetensors` or D4MORL `.pkl` file). Relative paths are relative to the config file.
 //! With `incomplete`, cells train on the data without the lacking region and Return
 //! Mismatch is measured against the complete data (paper §4.1).

@@ -1,7 +1,8 @@
 //! What the planner's test files share: MO-LQR data from its behaviour policy.
 
+use diffmorl_collect::{collect, CollectConfig};
 use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
-use diffmorl_data::{collect, CollectConfig, Dataset};
+use diffmorl_data::Dataset;
 
 /// The task of these tests, whose optimum is known exactly.
 pub const ENV: &str = "MO-LQR-2obj";

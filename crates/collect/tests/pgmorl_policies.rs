@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use diffmorl_data::pgmorl::{PgmorlPolicies, HIDDEN};
+use diffmorl_collect::pgmorl::{PgmorlPolicies, HIDDEN};
 use safetensors::tensor::TensorView;
 use safetensors::Dtype;
 

@@ -3,8 +3,9 @@
 
 use std::path::Path;
 
+use diffmorl_collect::{collect, collect_to_file, CollectConfig};
 use diffmorl_core::{OverwritePolicy, PreferenceBounds, PreferenceSampler, SamplerKind};
-use diffmorl_data::{collect, collect_to_file, save, write_streamed, CollectConfig, DataError};
+use diffmorl_data::{save, write_streamed, DataError};
 
 fn config(n: usize) -> CollectConfig {
     let bounds = PreferenceBounds::new(vec![0.0; 2], vec![1.0; 2]).unwrap();
@@ -85,7 +86,7 @@ fn streamed_files_equal_saved_ones_byte_for_byte() {
 fn a_failing_producer_leaves_nothing_behind() {
     let dir = tempfile::tempdir().unwrap();
     let policy = diffmorl_envs::behaviour_policy("MO-PointMass", 0.1).unwrap();
-    let meta = diffmorl_data::collect::collection_meta(&config(5)).unwrap();
+    let meta = diffmorl_collect::collect::collection_meta(&config(5)).unwrap();
     let source = collect(&config(5), policy.as_ref(), None, &|_| {}).unwrap();
     for ext in ["pkl", "safetensors"] {
         let path = dir.path().join(format!("broken.{ext}"));

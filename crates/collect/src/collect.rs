@@ -13,9 +13,9 @@ use std::path::Path;
 
 use diffmorl_core::OverwritePolicy;
 
-use crate::dataset::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
-use crate::stream::{write_streamed, TrajectorySink, Written};
-use crate::DataError;
+use diffmorl_data::dataset::{Dataset, DatasetBuilder, DatasetMeta, TrajectoryRef};
+use diffmorl_data::stream::{write_streamed, TrajectorySink, Written};
+use diffmorl_data::DataError;
 
 /// Which trajectories to collect.
 #[derive(Debug, Clone)]
@@ -133,7 +133,7 @@ pub fn collect(
 
 /// [`collect`] straight into the file `path` (format by extension), written as the
 /// trajectories come: memory stays bounded by one batch of rollouts whatever
-/// `cfg.n_trajectories` is, and the file equals the one [`crate::save`] writes for
+/// `cfg.n_trajectories` is, and the file equals the one [`diffmorl_data::save`] writes for
 /// [`collect`]'s dataset.
 pub fn collect_to_file(
     cfg: &CollectConfig,

@@ -4,8 +4,8 @@
 
 use std::path::PathBuf;
 
+use diffmorl_collect::pgmorl::{generate, replay, GenerateConfig, PgmorlPolicies, Quality};
 use diffmorl_core::SamplerKind;
-use diffmorl_data::pgmorl::{generate, replay, GenerateConfig, PgmorlPolicies, Quality};
 
 fn policies(id: &str) -> Option<PgmorlPolicies> {
     let dir = std::env::var_os("DIFFMORL_SHARED")

@@ -35,7 +35,7 @@ use diffmorl_envs::Policy;
 use rand::Rng as _;
 use safetensors::{Dtype, SafeTensors};
 
-use crate::DataError;
+use diffmorl_data::DataError;
 
 /// Hidden width of every PGMORL policy.
 pub const HIDDEN: usize = 64;
@@ -532,7 +532,7 @@ pub fn generate(
     cfg: &GenerateConfig,
     policies: &PgmorlPolicies,
     progress: &(dyn Fn(usize) + Sync),
-) -> Result<crate::Dataset, DataError> {
+) -> Result<diffmorl_data::Dataset, DataError> {
     let (behaviour, cc) = recipe(cfg, policies)?;
     crate::collect(&cc, &behaviour, None, progress)
 }
@@ -553,15 +553,15 @@ fn recipe<'a>(
 }
 
 /// [`generate`] straight into the file `path` (format by extension), in memory bounded
-/// independently of the number of trajectories (see [`crate::stream`]); the file equals the
-/// one [`crate::save`] writes for [`generate`]'s dataset.
+/// independently of the number of trajectories (see [`diffmorl_data::stream`]); the file equals the
+/// one [`diffmorl_data::save`] writes for [`generate`]'s dataset.
 pub fn generate_to_file(
     cfg: &GenerateConfig,
     policies: &PgmorlPolicies,
     progress: &(dyn Fn(usize) + Sync),
     path: &Path,
     overwrite: diffmorl_core::OverwritePolicy,
-) -> Result<crate::Written, DataError> {
+) -> Result<diffmorl_data::Written, DataError> {
     let (behaviour, cc) = recipe(cfg, policies)?;
     crate::collect_to_file(&cc, &behaviour, None, progress, path, overwrite)
 }
