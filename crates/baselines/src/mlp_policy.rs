@@ -54,13 +54,14 @@ use diffmorl_train::{start_run, TrainRequest, TrainStep, Weights};
 
 /// Which MLP-policy baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
 pub enum PolicyKind {
     /// BC without the preference: input \[s\].
-    Plain,
+    Plain = 0,
     /// BC(P): input [s, ω].
-    Bc,
+    Bc = 1,
     /// MORvS(P): input [s, ω, ḡ].
-    Rvs,
+    Rvs = 2,
 }
 
 impl PolicyKind {
@@ -70,6 +71,20 @@ impl PolicyKind {
             PolicyKind::Plain => "bc-plain",
             PolicyKind::Bc => "bc",
             PolicyKind::Rvs => "morvs",
+        }
+    }
+
+    /// The kind whose discriminant (`kind as u8`) is `k`, for code that names a kind in
+    /// a const generic (a method's `fn` pointers).
+    ///
+    /// # Panics
+    /// On a `k` that no kind has (a compile-time error in a const context).
+    pub const fn from_discriminant(k: u8) -> Self {
+        match k {
+            0 => PolicyKind::Plain,
+            1 => PolicyKind::Bc,
+            2 => PolicyKind::Rvs,
+            _ => panic!("no PolicyKind has this discriminant"),
         }
     }
 

@@ -193,11 +193,8 @@ pub fn run_grid_case_study(
             format!("{:.3}", r.interpolation),
             format!("{:.3}", r.extrapolation),
         ]);
-        let name = if r.method == "DiffMORL" {
-            "heatmap-diffmorl"
-        } else {
-            "heatmap-bc"
-        };
+        // Named by the method's label: `heatmap-diffmorl`, `heatmap-bc-p`.
+        let name = format!("heatmap-{}", crate::experiment::slug(&r.method));
         Heatmap::goal_matrix(
             format!("{}: achieved (rows) vs requested (columns)", r.method),
             r.matrix.clone(),

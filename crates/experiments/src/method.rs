@@ -239,9 +239,18 @@ mod tests {
 
     #[test]
     fn the_table_order_is_the_papers() {
-        assert_eq!(
-            Algorithm::names(),
-            ["modt", "morvs", "bc", "cql", "moduli", "diffmorl", "bc-plain"]
-        );
+        // The paper's columns keep its order among the registry's names (a new method may
+        // stand anywhere), and every name is one method's.
+        let names = Algorithm::names();
+        let paper = ["modt", "morvs", "bc", "cql", "moduli", "diffmorl"];
+        let positions: Vec<usize> = paper
+            .iter()
+            .map(|p| names.iter().position(|n| n == p).expect(p))
+            .collect();
+        assert!(positions.windows(2).all(|w| w[0] < w[1]), "{names:?}");
+        let mut unique = names.to_vec();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), names.len(), "{names:?}");
     }
 }

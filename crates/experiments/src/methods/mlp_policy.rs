@@ -10,19 +10,23 @@ use diffmorl_train::TrainRequest;
 use super::fns::{opened, MethodFns};
 
 /// BC(P) (`--algo bc`): behaviour cloning conditioned on the preference.
-pub static BC: MethodFns<MlpPolicyConfig, BaselineError> = of_kind::<1>("BC(P)");
+pub static BC: MethodFns<MlpPolicyConfig, BaselineError> =
+    of_kind::<{ PolicyKind::Bc as u8 }>("BC(P)");
 
 /// MORvS(P) (`--algo morvs`): BC(P) also conditioned on the weighted return-to-go.
-pub static MORVS: MethodFns<MlpPolicyConfig, BaselineError> = of_kind::<2>("MORvS(P)");
+pub static MORVS: MethodFns<MlpPolicyConfig, BaselineError> =
+    of_kind::<{ PolicyKind::Rvs as u8 }>("MORvS(P)");
 
 /// BC (`--algo bc-plain`): behaviour cloning that does not see the preference, the
 /// sanity baseline a preference-conditioned method must beat.
-pub static BC_PLAIN: MethodFns<MlpPolicyConfig, BaselineError> = of_kind::<0>("BC (no ω)");
+pub static BC_PLAIN: MethodFns<MlpPolicyConfig, BaselineError> =
+    of_kind::<{ PolicyKind::Plain as u8 }>("BC (no ω)");
 
-/// The method of `PolicyKind::ALL[K]` under the table label `label`.
-const fn of_kind<const K: usize>(label: &'static str) -> MethodFns<MlpPolicyConfig, BaselineError> {
+/// The method of the kind whose discriminant is `K` (`PolicyKind::Bc as u8`) under the
+/// table label `label`.
+const fn of_kind<const K: u8>(label: &'static str) -> MethodFns<MlpPolicyConfig, BaselineError> {
     MethodFns {
-        name: PolicyKind::ALL[K].algo(),
+        name: PolicyKind::from_discriminant(K).algo(),
         label,
         has_sampler: false,
         sampling_keys: &[],
@@ -31,11 +35,11 @@ const fn of_kind<const K: usize>(label: &'static str) -> MethodFns<MlpPolicyConf
     }
 }
 
-fn train_kind<const K: usize>(
+fn train_kind<const K: u8>(
     request: &TrainRequest<'_, MlpPolicyConfig>,
     progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, BaselineError> {
-    mlp_policy::train(PolicyKind::ALL[K], request, progress)
+    mlp_policy::train(PolicyKind::from_discriminant(K), request, progress)
 }
 
 /// Any kind: the checkpoint records which.
