@@ -23,9 +23,10 @@ numpy, on the same machine and in the same run as the Rust numbers. It measures,
 It also prints the mean return vector (and mean length) of the completed policy episodes of the
 ``env_steps_per_s`` loop as a sanity check.
 
-Inputs (read-only): models in /work/shared/reference/mujoco-models/ (``half_cheetah.xml``,
-``ant.xml``, ``hopper.mj3.xml``, ``walker2d.mj3.xml``, ``swimmer.mj3.xml``) and behaviour
-policies in /work/shared/pgmorl/<ENV_ID>.safetensors (parsed by hand below: no safetensors or
+Inputs (read-only): the published reference models in ``--models`` (default
+``$DIFFMORL_MUJOCO_MODELS``: ``half_cheetah.xml``, ``ant.xml``, ``hopper.mj3.xml``,
+``walker2d.mj3.xml``, ``swimmer.mj3.xml``) and the behaviour policies in ``--policies`` (default
+``$DIFFMORL_PGMORL``: <ENV_ID>.safetensors (parsed by hand below: no safetensors or
 torch package is needed). Only numpy and mujoco are required; everything runs on one thread.
 
 Example (from the repository root)::
@@ -53,8 +54,8 @@ import time
 import mujoco
 import numpy as np
 
-MODELS_DIR = "/work/shared/reference/mujoco-models"
-POLICIES_DIR = "/work/shared/pgmorl"
+MODELS_DIR = os.environ.get("DIFFMORL_MUJOCO_MODELS")
+POLICIES_DIR = os.environ.get("DIFFMORL_PGMORL")
 MAX_EPISODE_STEPS = 500
 
 
@@ -374,6 +375,10 @@ def main():
     ap.add_argument("--policies", default=POLICIES_DIR)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
+    for flag, value, var in (("--models", args.models, "DIFFMORL_MUJOCO_MODELS"),
+                             ("--policies", args.policies, "DIFFMORL_PGMORL")):
+        if not value:
+            ap.error(f"{flag}: pass a folder or set {var}")
 
     rng = np.random.default_rng(args.seed)
     envs = list(dict.fromkeys(list(args.envs) + [g for g in args.gen_env if g not in args.envs]))

@@ -25,9 +25,7 @@ if [ -n "${DIFFMORL_PY_TORCH:-}" ]; then
   echo "[python-test] installing torch==2.11.0 with its dependencies into $venv" >&2
   "$venv/bin/pip" install -q --disable-pip-version-check torch==2.11.0
 fi
-# D4MORL's behaviour policies, where the workplace has them (the generation test needs them).
-if [ -z "${DIFFMORL_PGMORL:-}" ] && [ -d "$root/../shared/pgmorl" ]; then
-  export DIFFMORL_PGMORL="$root/../shared/pgmorl"
-fi
+# The generation test needs D4MORL's behaviour policies in $DIFFMORL_PGMORL (skipped, and
+# reported by -rs, without them).
 cd crates/py/tests
 "$venv/bin/python" -m pytest -q -p no:cacheprovider -rs "$@"

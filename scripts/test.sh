@@ -11,7 +11,18 @@ export LD_LIBRARY_PATH="$PWD/.deps/libtorch/lib:$PWD/.deps/cuda-lib:$PWD/.deps/m
 # Several test binaries' threads share 2 cores: OpenMP threads that spin while waiting
 # would steal them from each other.
 export OMP_WAIT_POLICY=PASSIVE
-cargo test --release --workspace "$@"
+# The tests that need files this repository does not ship are #[ignore]d unless both folders
+# are given: PGMORL's policy files (DIFFMORL_PGMORL, from the PEDA/PGMORL projects: README,
+# "Datasets") and the published MuJoCo models (DIFFMORL_MUJOCO_MODELS). MODULI's cpu-preset
+# test stays out (ignored for its length: `cargo test --test moduli -- --ignored`).
+external=()
+if [ -d "${DIFFMORL_PGMORL:-}" ] && [ -d "${DIFFMORL_MUJOCO_MODELS:-}" ]; then
+  external=(-- --include-ignored --skip cpu_preset_on_expert_lqr)
+else
+  echo "test.sh: DIFFMORL_PGMORL and DIFFMORL_MUJOCO_MODELS are not both set: the tests that need" \
+       "PGMORL's policy files or the reference MuJoCo models are ignored (counted as ignored below)"
+fi
+cargo test --release --workspace "$@" "${external[@]}"
 # The minimal library example (ARCHITECTURE.md) builds and runs, and its plans follow ω.
 cargo run --release -p diffmorl-experiments --example minimal
 # The MuJoCo part is a feature: the environment and data crates also build and pass their

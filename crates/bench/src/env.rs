@@ -84,6 +84,10 @@ pub fn env(opts: &EnvOptions) -> Result<EnvReport, BenchError> {
         (Some(p), false) => {
             let mut args = vec!["--envs".to_string()];
             args.extend(mujoco.iter().cloned());
+            // The policies the Rust side runs (the models come from $DIFFMORL_MUJOCO_MODELS).
+            if let Some(d) = dir {
+                args.extend(["--policies".to_string(), d.display().to_string()]);
+            }
             for x in [
                 "--steps",
                 &opts.steps.to_string(),

@@ -76,6 +76,8 @@ pub fn generate(opts: &GenerateOptions) -> Result<GenerateReport, BenchError> {
                     opts.env.clone(),
                     "--trajectories".into(),
                     opts.python_trajectories.to_string(),
+                    "--policies".into(),
+                    opts.policy_dir.display().to_string(),
                 ],
             )?;
             let p = r[opts.env.as_str()]["trajectories_per_s"]

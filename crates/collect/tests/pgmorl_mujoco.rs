@@ -1,25 +1,20 @@
 //! D4MORL regeneration and the replay check on the MuJoCo tasks (feature `mujoco`;
-//! needs the workplace's `shared/pgmorl/`, see `pgmorl_policies.rs`).
+//! needs PGMORL's policy files in `$DIFFMORL_PGMORL`).
 #![cfg(feature = "mujoco")]
-
-use std::path::PathBuf;
 
 use diffmorl_collect::pgmorl::{generate, replay, GenerateConfig, PgmorlPolicies, Quality};
 use diffmorl_core::SamplerKind;
 
-fn policies(id: &str) -> Option<PgmorlPolicies> {
-    let dir = std::env::var_os("DIFFMORL_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
-    let file = dir.join(format!("pgmorl/{id}.safetensors"));
-    if !file.is_file() {
-        eprintln!("SKIPPED: no {} (set DIFFMORL_SHARED)", file.display());
-        return None;
-    }
-    Some(PgmorlPolicies::load(&file).unwrap())
+/// PGMORL's policies for `id` from `$DIFFMORL_PGMORL` (these tests are ignored unless run
+/// with `--ignored`, as scripts/test.sh does where it is set).
+fn policies(id: &str) -> PgmorlPolicies {
+    let file = diffmorl_collect::pgmorl::policy_file_from_env(id)
+        .unwrap_or_else(|| panic!("no {id}.safetensors in $DIFFMORL_PGMORL"));
+    PgmorlPolicies::load(&file).unwrap()
 }
 
 #[test]
+#[ignore = "needs PGMORL's policy files: set DIFFMORL_PGMORL to their folder (scripts/test.sh then runs it)"]
 fn replayed_policies_reproduce_the_recorded_objectives() {
     // Eight evenly spaced policies per task, one noisy-reset episode each. Bounds are the
     // measured behaviour with a margin (full tables: `diffmorl dataset replay`): the
@@ -36,7 +31,7 @@ fn replayed_policies_reproduce_the_recorded_objectives() {
         ("MO-Swimmer-v2", 0.05, 0.05),
     ];
     for (id, median_tol, mean_tol) in cases {
-        let Some(p) = policies(id) else { return };
+        let p = policies(id);
         let n = p.len();
         let picks: Vec<usize> = (0..8).map(|k| (k * (n - 1) + 3) / 7).collect();
         let make = || diffmorl_envs::make_env(id);
@@ -59,10 +54,9 @@ fn replayed_policies_reproduce_the_recorded_objectives() {
 }
 
 #[test]
+#[ignore = "needs PGMORL's policy files: set DIFFMORL_PGMORL to their folder (scripts/test.sh then runs it)"]
 fn generation_is_deterministic_and_follows_the_recipe() {
-    let Some(p) = policies("MO-Swimmer-v2") else {
-        return;
-    };
+    let p = policies("MO-Swimmer-v2");
     let cfg = GenerateConfig {
         env_id: "MO-Swimmer-v2".into(),
         quality: Quality::Expert,
@@ -115,10 +109,9 @@ fn generation_is_deterministic_and_follows_the_recipe() {
 }
 
 #[test]
+#[ignore = "needs PGMORL's policy files: set DIFFMORL_PGMORL to their folder (scripts/test.sh then runs it)"]
 fn every_quality_and_preference_variant_generates() {
-    let Some(p) = policies("MO-Hopper-v2") else {
-        return;
-    };
+    let p = policies("MO-Hopper-v2");
     for quality in [Quality::Expert, Quality::Amateur] {
         for preferences in [SamplerKind::Uniform, SamplerKind::Wide, SamplerKind::Narrow] {
             let cfg = GenerateConfig {
@@ -139,7 +132,7 @@ fn every_quality_and_preference_variant_generates() {
             }
         }
     }
-    let swimmer = policies("MO-Swimmer-v2").unwrap();
+    let swimmer = policies("MO-Swimmer-v2");
     let err = generate(
         &GenerateConfig {
             env_id: "MO-Hopper-v2".into(),

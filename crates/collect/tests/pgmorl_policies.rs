@@ -13,11 +13,17 @@ use diffmorl_collect::pgmorl::{PgmorlPolicies, HIDDEN};
 use safetensors::tensor::TensorView;
 use safetensors::Dtype;
 
-fn shared_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("DIFFMORL_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
-    dir.join("pgmorl").is_dir().then_some(dir)
+/// `$DIFFMORL_PGMORL`, the folder of PGMORL's `<env>.safetensors` files (the tests that
+/// need it are ignored unless run with `--ignored`, as scripts/test.sh does where it is set).
+fn pgmorl_dir() -> PathBuf {
+    let dir =
+        PathBuf::from(std::env::var_os("DIFFMORL_PGMORL").expect("DIFFMORL_PGMORL is not set"));
+    assert!(
+        dir.is_dir(),
+        "DIFFMORL_PGMORL={} is not a folder",
+        dir.display()
+    );
+    dir
 }
 
 const TASKS: [(&str, usize, usize, usize, usize); 6] = [
@@ -30,13 +36,11 @@ const TASKS: [(&str, usize, usize, usize, usize); 6] = [
 ];
 
 #[test]
+#[ignore = "needs PGMORL's policy files: set DIFFMORL_PGMORL to their folder (scripts/test.sh then runs it)"]
 fn the_six_policy_files_load_with_their_dimensions() {
-    let Some(dir) = shared_dir() else {
-        eprintln!("SKIPPED: no shared/pgmorl (set DIFFMORL_SHARED)");
-        return;
-    };
+    let dir = pgmorl_dir();
     for (id, n, obs, act, obj) in TASKS {
-        let p = PgmorlPolicies::load(&dir.join(format!("pgmorl/{id}.safetensors"))).unwrap();
+        let p = PgmorlPolicies::load(&dir.join(format!("{id}.safetensors"))).unwrap();
         assert_eq!(
             (p.len(), p.obs_dim(), p.act_dim(), p.n_objectives()),
             (n, obs, act, obj),
@@ -57,11 +61,9 @@ fn the_six_policy_files_load_with_their_dimensions() {
 }
 
 #[test]
+#[ignore = "needs PGMORL's policy files: set DIFFMORL_PGMORL to their folder (scripts/test.sh then runs it)"]
 fn recorded_objectives_have_the_papers_dataset_hypervolume() {
-    let Some(dir) = shared_dir() else {
-        eprintln!("SKIPPED: no shared/pgmorl (set DIFFMORL_SHARED)");
-        return;
-    };
+    let dir = pgmorl_dir();
     // Paper Table 1, "Dataset" column (the behaviour policies' HV estimated from the
     // dataset), its scale and the relative tolerance: 0.2 % (the paper prints three
     // digits), 2 % for Hopper-3obj, whose generated data is 1.6 % away from the paper's value.
@@ -74,7 +76,7 @@ fn recorded_objectives_have_the_papers_dataset_hypervolume() {
         ("MO-Walker2d-v2", 5.22, 1e6, 0.002),
     ];
     for (id, value, scale, tol) in paper {
-        let p = PgmorlPolicies::load(&dir.join(format!("pgmorl/{id}.safetensors"))).unwrap();
+        let p = PgmorlPolicies::load(&dir.join(format!("{id}.safetensors"))).unwrap();
         let objs: Vec<Vec<f64>> = (0..p.len()).map(|k| p.objectives(k).to_vec()).collect();
         let hv = diffmorl_metrics::hypervolume(&objs, &vec![0.0; p.n_objectives()]).unwrap();
         eprintln!(
@@ -99,15 +101,13 @@ fn python() -> Option<PathBuf> {
 }
 
 #[test]
+#[ignore = "needs PGMORL's policy files: set DIFFMORL_PGMORL to their folder (scripts/test.sh then runs it)"]
 fn actions_match_an_independent_numpy_implementation() {
-    let Some(dir) = shared_dir() else {
-        eprintln!("SKIPPED: no shared/pgmorl (set DIFFMORL_SHARED)");
-        return;
-    };
+    let dir = pgmorl_dir();
     let python = python().expect("no Python: run scripts/setup.sh (or set DIFFMORL_PYTHON)");
     let bench = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../benchmarks");
     for (id, n, obs_dim, _, _) in TASKS {
-        let file = dir.join(format!("pgmorl/{id}.safetensors"));
+        let file = dir.join(format!("{id}.safetensors"));
         let p = PgmorlPolicies::load(&file).unwrap();
         // Observations of every scale, including ones that saturate the ±10 clip.
         let obs: Vec<Vec<f64>> = (0..4)

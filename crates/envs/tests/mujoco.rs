@@ -1,9 +1,9 @@
 //! The D4MORL MuJoCo tasks: model parity against the published reference models and the
 //! task semantics of the paper's App. B.1 (PGMORL / PEDA environment code). Needs the cargo feature `mujoco`.
 //!
-//! The reference models live in the read-only `shared/reference/mujoco-models/` folder
-//! next to the checkout (present in CI, not on users' machines); `DIFFMORL_SHARED`
-//! overrides its location. Without it the parity test says so and checks nothing else.
+//! The reference models are the published D4MORL/PGMORL XML files (MuJoCo 2.3.3 re-saves
+//! where 3.17 does not compile the originals), not part of this repository: the parity
+//! test reads them from `$DIFFMORL_MUJOCO_MODELS` and is ignored where it is not set.
 #![cfg(feature = "mujoco")]
 
 use std::path::PathBuf;
@@ -14,11 +14,18 @@ use diffmorl_envs::{make_env, MoEnv, VecEnv};
 use mujoco_rs::wrappers::mj_data::MjData;
 use mujoco_rs::wrappers::mj_model::{MjModel, MjtObjBase};
 
-fn shared_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("DIFFMORL_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
-    dir.join("reference/mujoco-models").is_dir().then_some(dir)
+/// `$DIFFMORL_MUJOCO_MODELS`, the folder of the published reference models (the parity
+/// test is ignored unless run with `--ignored`, as scripts/test.sh does where it is set).
+fn models_dir() -> PathBuf {
+    let dir = PathBuf::from(
+        std::env::var_os("DIFFMORL_MUJOCO_MODELS").expect("DIFFMORL_MUJOCO_MODELS is not set"),
+    );
+    assert!(
+        dir.is_dir(),
+        "DIFFMORL_MUJOCO_MODELS={} is not a folder",
+        dir.display()
+    );
+    dir
 }
 
 /// The reference file MuJoCo 3.17 loads for each model: the published file where it
@@ -52,9 +59,7 @@ fn published_ranges(task: Task) -> &'static [(&'static str, f64, f64)] {
 }
 
 fn load_reference(dir: &std::path::Path, task: Task, restore_ranges: bool) -> MjModel {
-    let path = dir
-        .join("reference/mujoco-models")
-        .join(reference_file(task));
+    let path = dir.join(reference_file(task));
     let xml = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut model = compile_model(&xml).unwrap();
     if restore_ranges {
@@ -109,11 +114,9 @@ fn trajectory_difference(a: &MjModel, b: &MjModel, task: Task, steps: usize) -> 
 }
 
 #[test]
+#[ignore = "needs the reference MuJoCo models: set DIFFMORL_MUJOCO_MODELS to their folder (scripts/test.sh then runs it)"]
 fn models_match_the_reference_models_bit_for_bit() {
-    let Some(dir) = shared_dir() else {
-        eprintln!("SKIPPED: no shared/reference/mujoco-models (set DIFFMORL_SHARED)");
-        return;
-    };
+    let dir = models_dir();
     for task in [
         Task::HalfCheetah,
         Task::Hopper,

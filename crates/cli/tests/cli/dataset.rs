@@ -276,10 +276,9 @@ pickle.dump([t, t], open(sys.argv[1], 'wb'), protocol=5)
 
 #[cfg(feature = "mujoco")]
 #[test]
+#[ignore = "needs PGMORL's policy files: set DIFFMORL_PGMORL to their folder (scripts/test.sh then runs it)"]
 fn generate_writes_d4morl_pickles_python_reads_and_replay_prints_the_table() {
-    let Some(policies) = shared_pgmorl("MO-Swimmer-v2") else {
-        return;
-    };
+    let policies = pgmorl_policy("MO-Swimmer-v2");
     let dir = tempfile::tempdir().unwrap();
     let pkl = dir.path().join("MO-Swimmer-v2_3_amateur_wide.pkl");
     let p = policies.to_str().unwrap();

@@ -62,17 +62,12 @@ fn json(s: &str) -> serde_json::Value {
     serde_json::from_str(s).unwrap_or_else(|e| panic!("{e}: {s}"))
 }
 
-fn shared_pgmorl(id: &str) -> Option<PathBuf> {
-    let dir = std::env::var_os("DIFFMORL_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared"));
-    let f = dir.join(format!("pgmorl/{id}.safetensors"));
-    if f.is_file() {
-        Some(f)
-    } else {
-        eprintln!("SKIPPED: no {} (set DIFFMORL_SHARED)", f.display());
-        None
-    }
+/// PGMORL's policy file for `id` from `$DIFFMORL_PGMORL` (the tests that need it are
+/// ignored unless run with `--ignored`, as scripts/test.sh does where it is set).
+#[cfg(feature = "mujoco")]
+fn pgmorl_policy(id: &str) -> PathBuf {
+    diffmorl_collect::pgmorl::policy_file_from_env(id)
+        .unwrap_or_else(|| panic!("no {id}.safetensors in $DIFFMORL_PGMORL"))
 }
 
 /// Every line of a JSON-lines file, parsed.

@@ -327,10 +327,9 @@ fn every_algorithm_trains_and_evaluates_on_the_built_in_tasks() {
 
 #[cfg(feature = "mujoco")]
 #[test]
+#[ignore = "needs PGMORL's policy files: set DIFFMORL_PGMORL to their folder (scripts/test.sh then runs it)"]
 fn every_algorithm_trains_and_evaluates_on_a_generated_mujoco_dataset() {
-    let Some(policies) = shared_pgmorl("MO-HalfCheetah-v2") else {
-        return;
-    };
+    let policies = pgmorl_policy("MO-HalfCheetah-v2");
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("hc.safetensors");
     ok(&[
