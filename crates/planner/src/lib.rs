@@ -45,8 +45,8 @@ pub enum PlannerError {
     #[error("libtorch: {0}")]
     Tch(#[from] tch::TchError),
     /// Checkpoint or run-directory problem (names the file).
-    #[error("{0}")]
-    Checkpoint(String),
+    #[error(transparent)]
+    Checkpoint(#[from] diffmorl_train::checkpoint::CheckpointError),
     /// Training diverged.
     #[error("{0}")]
     Diverged(String),
@@ -55,12 +55,6 @@ pub enum PlannerError {
 impl From<diffmorl_core::config::ConfigError> for PlannerError {
     fn from(e: diffmorl_core::config::ConfigError) -> Self {
         Self::Config(e.0)
-    }
-}
-
-impl From<diffmorl_train::checkpoint::CheckpointError> for PlannerError {
-    fn from(e: diffmorl_train::checkpoint::CheckpointError) -> Self {
-        PlannerError::Checkpoint(e.0)
     }
 }
 

@@ -18,10 +18,137 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
-/// A checkpoint or run-directory problem; the message names the file.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{0}")]
-pub struct CheckpointError(pub String);
+/// A checkpoint or run-directory problem; every message names the file (the command
+/// line prints it as one line). Callers match the case: a missing file is an [`Io`]
+/// error of kind `NotFound` ([`CheckpointError::is_missing`]), another method's run is
+/// [`OtherMethod`] or [`ResumeOtherMethod`], a changed setting is [`ResumeChangedConfig`]
+/// with the keys.
+///
+/// [`Io`]: CheckpointError::Io
+/// [`OtherMethod`]: CheckpointError::OtherMethod
+/// [`ResumeOtherMethod`]: CheckpointError::ResumeOtherMethod
+/// [`ResumeChangedConfig`]: CheckpointError::ResumeChangedConfig
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// A file or folder of the run could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not a diffmorl checkpoint, or it is damaged (`what` says how).
+    #[error("{}: {what}", path.display())]
+    Malformed {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// A checkpoint tensor the network needs is not there.
+    #[error("{}: tensor '{key}' is missing", path.display())]
+    MissingTensor {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// The tensor's name (`model.…`, `ema.…`).
+        key: String,
+    },
+    /// A checkpoint tensor has another shape than the network's variable.
+    #[error("{}: '{key}' has shape {found:?}, the network expects {expected:?}", path.display())]
+    Shape {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// The tensor's name.
+        key: String,
+        /// Its shape in the file.
+        found: Vec<i64>,
+        /// The variable's shape.
+        expected: Vec<i64>,
+    },
+    /// The run was written by another method than the one that opens it.
+    #[error("{}: a '{found}' checkpoint, not a {expected} one", path.display())]
+    OtherMethod {
+        /// The run directory or checkpoint.
+        path: PathBuf,
+        /// The method that wrote it.
+        found: String,
+        /// The methods accepted, in words.
+        expected: String,
+    },
+    /// A new run into a directory that already holds one.
+    #[error(
+        "{} already holds a run ({}); pass --resume to continue it or choose another --out",
+        dir.display(),
+        checkpoint.display()
+    )]
+    AlreadyHoldsARun {
+        /// The run directory.
+        dir: PathBuf,
+        /// Its checkpoint.
+        checkpoint: PathBuf,
+    },
+    /// `--resume` where there is no checkpoint.
+    #[error("--resume: {} does not exist", checkpoint.display())]
+    NothingToResume {
+        /// The checkpoint looked for.
+        checkpoint: PathBuf,
+    },
+    /// `--resume` of another method's run.
+    #[error("--resume: {} holds a '{found}' run, not '{algo}'", dir.display())]
+    ResumeOtherMethod {
+        /// The run directory.
+        dir: PathBuf,
+        /// The method that wrote it.
+        found: String,
+        /// The method asked for.
+        algo: String,
+    },
+    /// `--resume` with another configuration than the run's (only `train_steps` may
+    /// change).
+    #[error(
+        "--resume: the configuration differs from the one {} was trained with in {} (only \
+         train_steps may change)",
+        checkpoint.display(),
+        if keys.is_empty() { "some key".to_string() } else { keys.join(", ") }
+    )]
+    ResumeChangedConfig {
+        /// The checkpoint.
+        checkpoint: PathBuf,
+        /// The keys that differ.
+        keys: Vec<String>,
+    },
+    /// `--resume` on other data than the run's.
+    #[error(
+        "--resume: the dataset differs from the one {} was trained on ({dataset})",
+        checkpoint.display()
+    )]
+    ResumeChangedData {
+        /// The checkpoint.
+        checkpoint: PathBuf,
+        /// The dataset's name.
+        dataset: String,
+    },
+    /// A run or a resume that cannot be done as asked (the message says why and what to
+    /// change).
+    #[error("{0}")]
+    Refused(String),
+}
+
+impl CheckpointError {
+    /// `path`'s I/O error `source`.
+    pub fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Self {
+        let path = path.into();
+        move |source| CheckpointError::Io { path, source }
+    }
+
+    /// Whether the error is a file that is not there.
+    pub fn is_missing(&self) -> bool {
+        matches!(self, CheckpointError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound)
+            || matches!(self, CheckpointError::NothingToResume { .. })
+    }
+}
 
 /// File name of the checkpoint inside a run directory.
 pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
@@ -81,7 +208,7 @@ pub fn save<M: Serialize>(
         owned.push((format!("model.{name}"), shape.clone(), to_f32(t)));
         if let Some(ema) = parts.ema {
             let e = ema.get(name).ok_or_else(|| {
-                CheckpointError(format!("EMA has no average for variable '{name}'"))
+                CheckpointError::Refused(format!("EMA has no average for variable '{name}'"))
             })?;
             owned.push((format!("ema.{name}"), shape, to_f32(e)));
         }
@@ -113,7 +240,7 @@ pub fn save<M: Serialize>(
     ]);
     let path = run_dir.join(CHECKPOINT_FILE);
     write_safetensors(&path, OverwritePolicy::Replace, &entries, &metadata)
-        .map_err(|e| CheckpointError(format!("{}: {e}", path.display())))?;
+        .map_err(CheckpointError::io(&path))?;
     Ok(path)
 }
 
@@ -121,7 +248,10 @@ pub fn save<M: Serialize>(
 /// algorithm wrote it).
 pub fn read_meta_json(run: &Path) -> Result<serde_json::Value, CheckpointError> {
     let (path, md) = read_header_metadata(run)?;
-    let err = |m: String| CheckpointError(format!("{}: {m}", path.display()));
+    let err = |what: String| CheckpointError::Malformed {
+        path: path.clone(),
+        what,
+    };
     let m = md
         .get("meta")
         .and_then(|m| m.as_str())
@@ -136,7 +266,10 @@ pub fn read_step(run: &Path) -> Result<usize, CheckpointError> {
     md.get("step")
         .and_then(|s| s.as_str())
         .and_then(|s| s.parse().ok())
-        .ok_or_else(|| CheckpointError(format!("{}: no 'step'", path.display())))
+        .ok_or_else(|| CheckpointError::Malformed {
+            path,
+            what: "no 'step'".into(),
+        })
 }
 
 /// The checkpoint's path and the `__metadata__` object of its header (`Null` if it has
@@ -144,16 +277,18 @@ pub fn read_step(run: &Path) -> Result<usize, CheckpointError> {
 fn read_header_metadata(run: &Path) -> Result<(PathBuf, serde_json::Value), CheckpointError> {
     use std::io::Read;
     let path = checkpoint_path(run);
-    let err = |m: String| CheckpointError(format!("{}: {m}", path.display()));
-    let not_a_checkpoint = |e: String| err(format!("not a checkpoint ({e})"));
+    let not_a_checkpoint = |e: String| CheckpointError::Malformed {
+        path: path.clone(),
+        what: format!("not a checkpoint ({e})"),
+    };
     // Only the header: a safetensors file starts with its length (u64, little-endian) and
     // the JSON header, whose `__metadata__` holds `meta`; the tensors are not read.
-    let mut file = std::fs::File::open(&path).map_err(|e| err(e.to_string()))?;
+    let mut file = std::fs::File::open(&path).map_err(CheckpointError::io(&path))?;
     let mut len = [0u8; 8];
     file.read_exact(&mut len)
         .map_err(|e| not_a_checkpoint(e.to_string()))?;
     let len = u64::from_le_bytes(len);
-    let file_len = file.metadata().map_err(|e| err(e.to_string()))?.len();
+    let file_len = file.metadata().map_err(CheckpointError::io(&path))?.len();
     if len > file_len.saturating_sub(8) {
         return Err(not_a_checkpoint(format!(
             "header of {len} bytes in a file of {file_len}"
@@ -183,8 +318,11 @@ impl<M: DeserializeOwned> Checkpoint<M> {
     /// Reads `run_dir/checkpoint.safetensors` (or a checkpoint file given directly).
     pub fn load(run: &Path) -> Result<Self, CheckpointError> {
         let path = checkpoint_path(run);
-        let err = |m: String| CheckpointError(format!("{}: {m}", path.display()));
-        let bytes = std::fs::read(&path).map_err(|e| err(e.to_string()))?;
+        let err = |what: String| CheckpointError::Malformed {
+            path: path.clone(),
+            what,
+        };
+        let bytes = std::fs::read(&path).map_err(CheckpointError::io(&path))?;
         let (_, header) = SafeTensors::read_metadata(&bytes)
             .map_err(|e| err(format!("not a checkpoint ({e})")))?;
         let md = header.metadata().clone().unwrap_or_default();
@@ -255,12 +393,13 @@ impl<M> Checkpoint<M> {
         device: Device,
     ) -> Result<Tensor, CheckpointError> {
         let key = format!("{prefix}.{name}");
-        let (shape, data) = self.tensors.get(&key).ok_or_else(|| {
-            CheckpointError(format!(
-                "{}: tensor '{key}' is missing",
-                self.path.display()
-            ))
-        })?;
+        let (shape, data) =
+            self.tensors
+                .get(&key)
+                .ok_or_else(|| CheckpointError::MissingTensor {
+                    path: self.path.clone(),
+                    key: key.clone(),
+                })?;
         let shape: Vec<i64> = shape.iter().map(|&d| d as i64).collect();
         Ok(Tensor::from_slice(data)
             .view(shape.as_slice())
@@ -274,12 +413,12 @@ impl<M> Checkpoint<M> {
         for (name, mut var) in vs.variables() {
             let t = self.tensor(prefix, &name, device)?;
             if t.size() != var.size() {
-                return Err(CheckpointError(format!(
-                    "{}: '{prefix}.{name}' has shape {:?}, the network expects {:?}",
-                    self.path.display(),
-                    t.size(),
-                    var.size()
-                )));
+                return Err(CheckpointError::Shape {
+                    path: self.path.clone(),
+                    key: format!("{prefix}.{name}"),
+                    found: t.size(),
+                    expected: var.size(),
+                });
             }
             var.copy_(&t);
         }
@@ -297,18 +436,16 @@ pub fn open_run<M: DeserializeOwned>(
     let ckpt_path = run_dir.join(CHECKPOINT_FILE);
     if ckpt_path.exists() {
         if !resume {
-            return Err(CheckpointError(format!(
-                "{} already holds a run ({}); pass --resume to continue it or choose another --out",
-                run_dir.display(),
-                ckpt_path.display()
-            )));
+            return Err(CheckpointError::AlreadyHoldsARun {
+                dir: run_dir.to_path_buf(),
+                checkpoint: ckpt_path,
+            });
         }
         Ok(Some(Checkpoint::load(run_dir)?))
     } else if resume {
-        Err(CheckpointError(format!(
-            "--resume: {} does not exist",
-            ckpt_path.display()
-        )))
+        Err(CheckpointError::NothingToResume {
+            checkpoint: ckpt_path,
+        })
     } else {
         Ok(None)
     }
@@ -316,14 +453,13 @@ pub fn open_run<M: DeserializeOwned>(
 
 /// Creates `run_dir` and writes `config.json` (the exact configuration) atomically.
 pub fn write_config<C: Serialize>(run_dir: &Path, config: &C) -> Result<(), CheckpointError> {
-    std::fs::create_dir_all(run_dir)
-        .map_err(|e| CheckpointError(format!("{}: {e}", run_dir.display())))?;
+    std::fs::create_dir_all(run_dir).map_err(CheckpointError::io(run_dir))?;
     let json = serde_json::to_vec_pretty(config).expect("config serialises");
     let path = run_dir.join("config.json");
     diffmorl_core::write_atomic(&path, OverwritePolicy::Replace, |w| {
         std::io::Write::write_all(w, &json)
     })
-    .map_err(|e| CheckpointError(format!("{}: {e}", path.display())))
+    .map_err(CheckpointError::io(&path))
 }
 
 /// Writes `train_log.csv` (`step,loss`) and `train_log.jsonl` (the same rows as
@@ -344,7 +480,7 @@ pub fn write_log(run_dir: &Path, history: &[(usize, f64)]) -> Result<(), Checkpo
         diffmorl_core::write_atomic(&p, OverwritePolicy::Replace, |w| {
             std::io::Write::write_all(w, text.as_bytes())
         })
-        .map_err(|e| CheckpointError(format!("{}: {e}", p.display())))?;
+        .map_err(CheckpointError::io(&p))?;
     }
     Ok(())
 }
@@ -507,22 +643,16 @@ pub fn ensure_resumable<C: PartialEq + Serialize>(
         let then = serde_json::to_value(saved_with_new_steps).expect("configs serialise");
         let now = serde_json::to_value(config).expect("configs serialise");
         let keys = diffmorl_core::config::json_differences(&then, &now);
-        return Err(CheckpointError(format!(
-            "--resume: the configuration differs from the one {} was trained with in {} \
-             (only train_steps may change)",
-            checkpoint_path.display(),
-            if keys.is_empty() {
-                "some key".to_string()
-            } else {
-                keys.join(", ")
-            }
-        )));
+        return Err(CheckpointError::ResumeChangedConfig {
+            checkpoint: checkpoint_path.to_path_buf(),
+            keys,
+        });
     }
     if !saved_fingerprint.matches(dataset) {
-        return Err(CheckpointError(format!(
-            "--resume: the dataset differs from the one {} was trained on ({dataset_name})",
-            checkpoint_path.display()
-        )));
+        return Err(CheckpointError::ResumeChangedData {
+            checkpoint: checkpoint_path.to_path_buf(),
+            dataset: dataset_name.to_string(),
+        });
     }
     Ok(())
 }
@@ -585,5 +715,70 @@ mod tests {
         let jsonl = std::fs::read_to_string(dir.join("train_log.jsonl")).unwrap();
         assert_eq!(jsonl, "{\"global_step\":1,\"train/loss\":null}\n");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Callers tell the cases apart by variant, not by message: a missing file, a
+    /// checkpoint of another method, a damaged file, a new run into a used directory.
+    #[test]
+    fn errors_are_matched_by_case_and_print_one_line_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("run");
+        let missing = Checkpoint::<serde_json::Value>::load(&run).err().unwrap();
+        assert!(missing.is_missing(), "{missing:?}");
+        assert!(matches!(missing, CheckpointError::Io { .. }));
+        let resume = open_run::<serde_json::Value>(&run, true).err().unwrap();
+        assert!(resume.is_missing() && matches!(resume, CheckpointError::NothingToResume { .. }));
+
+        let vs = VarStore::new(Device::Cpu);
+        let w = vs.root().zeros("w", &[2, 3]);
+        let adam = diffmorl_nets::optim::Adam::new(vec![("w".to_string(), w)], 1e-3);
+        std::fs::create_dir_all(&run).unwrap();
+        let meta = serde_json::json!({"algo": "bc"});
+        save(
+            &run,
+            &CheckpointParts {
+                step: 1,
+                meta: &meta,
+                model: &vs,
+                ema: None,
+                adam: &adam,
+            },
+        )
+        .unwrap();
+        let other = crate::run::load_run::<serde_json::Value>(&run, &["cql"], "CQL(P)")
+            .err()
+            .unwrap();
+        match &other {
+            CheckpointError::OtherMethod { found, .. } => assert_eq!(found, "bc"),
+            e => panic!("{e:?}"),
+        }
+        assert!(!other.is_missing());
+        let used = open_run::<serde_json::Value>(&run, false).err().unwrap();
+        assert!(
+            matches!(used, CheckpointError::AlreadyHoldsARun { .. }),
+            "{used:?}"
+        );
+        // A network of another shape.
+        let Ok(ckpt) = Checkpoint::<serde_json::Value>::load(&run) else {
+            panic!("the checkpoint just written does not load")
+        };
+        let mut wide = VarStore::new(Device::Cpu);
+        let _ = wide.root().zeros("w", &[2, 4]);
+        match ckpt.load_into("model", &mut wide).unwrap_err() {
+            CheckpointError::Shape {
+                found, expected, ..
+            } => {
+                assert_eq!((found, expected), (vec![2, 3], vec![2, 4]))
+            }
+            e => panic!("{e:?}"),
+        }
+        // A damaged file.
+        std::fs::write(run.join(CHECKPOINT_FILE), b"not safetensors").unwrap();
+        let bad = Checkpoint::<serde_json::Value>::load(&run).err().unwrap();
+        assert!(matches!(bad, CheckpointError::Malformed { .. }), "{bad:?}");
+        for e in [missing, other, used, bad] {
+            let text = e.to_string();
+            assert!(text.contains("run") && !text.contains('\n'), "{text}");
+        }
     }
 }

@@ -219,7 +219,7 @@ where
     config.check_footprint(&format!("training {algo}"), &task)?;
     let total = M::schedule(config).total;
     if total == 0 {
-        return Err(CheckpointError(
+        return Err(CheckpointError::Refused(
             "train_steps is 0: a run needs at least 1 step (it would leave no checkpoint)".into(),
         )
         .into());
@@ -228,12 +228,11 @@ where
     // before it reads or writes anything there.
     std::fs::create_dir_all(run_dir)
         .and_then(|()| diffmorl_core::io::lock_dir(run_dir))
-        .map_err(|e| CheckpointError(format!("{}: {e}", run_dir.display())))?;
-    let refuse = |found: &str| {
-        CheckpointError(format!(
-            "--resume: {} holds a '{found}' run, not '{algo}'",
-            run_dir.display()
-        ))
+        .map_err(CheckpointError::io(run_dir))?;
+    let refuse = |found: &str| CheckpointError::ResumeOtherMethod {
+        dir: run_dir.to_path_buf(),
+        found: found.to_string(),
+        algo: algo.to_string(),
     };
     if resume {
         if let Some(found) = recorded_algo(run_dir).filter(|a| a != algo) {
@@ -259,7 +258,7 @@ where
             // A run cannot be resumed to fewer steps than it has: config.json would record
             // a length the checkpoint already exceeds.
             if total < p.step {
-                return Err(CheckpointError(format!(
+                return Err(CheckpointError::Refused(format!(
                     "--resume: {} has trained {} steps, more than the {total} this \
                      configuration runs; set train_steps so that the run is at least {} steps",
                     p.path.display(),
@@ -298,10 +297,11 @@ pub fn load_run<M: DeserializeOwned>(
     if let Ok(meta) = checkpoint::read_meta_json(run) {
         let found = meta.get("algo").and_then(|a| a.as_str()).unwrap_or("?");
         if !algos.contains(&found) {
-            return Err(CheckpointError(format!(
-                "{}: a '{found}' checkpoint, not a {what} one",
-                run.display()
-            )));
+            return Err(CheckpointError::OtherMethod {
+                path: run.to_path_buf(),
+                found: found.to_string(),
+                expected: what.to_string(),
+            });
         }
     }
     Checkpoint::load(run)
@@ -314,7 +314,7 @@ pub fn in_temporary_run<T, E: From<CheckpointError>>(
     train: impl FnOnce(&Path) -> Result<(), E>,
     load: impl FnOnce(&Path) -> Result<T, E>,
 ) -> Result<T, E> {
-    let dir = tempfile::tempdir().map_err(|e| CheckpointError(format!("a temporary run: {e}")))?;
+    let dir = tempfile::tempdir().map_err(CheckpointError::io("a temporary run"))?;
     let run = dir.path().join(name);
     train(&run)?;
     load(&run)

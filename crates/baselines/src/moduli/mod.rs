@@ -540,7 +540,7 @@ impl diffmorl_train::RunMeta for ModuliMeta {
             && requested.train_steps != saved.train_steps
             && (previous.step > saved.train_steps || requested.train_steps < base_done)
         {
-            return Err(CheckpointError(format!(
+            return Err(CheckpointError::Refused(format!(
                 "--resume: {} has trained {base_done} base steps and its slider \
                  follows them; train_steps can no longer change to {}",
                 previous.path.display(),
