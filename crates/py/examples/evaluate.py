@@ -1,5 +1,5 @@
 """Evaluates a trained diffmorl agent over 101 preferences in a batched environment and
-prints HV and EUM beside the behaviour data's HV (README, "From Python").
+prints HV and EUM beside the behaviour data's HV (README, "From Python"; docs/guide/python.md).
 
     python crates/py/examples/evaluate.py DATA.pkl RUN_DIR
 """
