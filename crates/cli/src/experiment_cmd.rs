@@ -215,7 +215,7 @@ pub fn run(cmd: ExperimentCommand) -> anyhow::Result<()> {
 #[derive(Args)]
 pub struct PaperComparisonArgs {
     /// The paper's values and claims (TOML: `[[value]]` rows of its tables, `[[claim]]`s
-    /// of its text; this repository's is experiments/paper/values.toml).
+    /// of its text; this repository's is docs/results/paper-values.toml).
     #[arg(long)]
     pub values: PathBuf,
     /// Folders holding finished cells (searched recursively).

@@ -562,7 +562,7 @@ fn the_paper_comparison_page_is_current() {
         vec![
             "paper-comparison".to_string(),
             "--values".into(),
-            "experiments/paper/values.toml".into(),
+            "docs/results/paper-values.toml".into(),
             "--cells".into(),
             "docs/results/cells".into(),
             "--out".into(),

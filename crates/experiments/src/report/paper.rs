@@ -1,7 +1,7 @@
 //! The paper's numbers and claims beside ours: one row per cell of the paper's evaluation,
 //! with our mean ± s.e. from the finished cells, the ratio and a one-word verdict.
 //!
-//! The paper's side is a TOML file typed in from the paper (`experiments/paper/values.toml`
+//! The paper's side is a TOML file typed in from the paper (`docs/results/paper-values.toml`
 //! in this repository), each entry naming the table or figure and its row:
 //!
 //! - `[[value]]`: one row of a paper table for one metric and dataset: the paper's
@@ -28,7 +28,7 @@ use super::table::{best_entries, num};
 use super::{FinishedCell, Metric};
 use crate::ExperimentError;
 
-/// The paper's values and claims (`experiments/paper/values.toml`).
+/// The paper's values and claims (`docs/results/paper-values.toml`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PaperValues {

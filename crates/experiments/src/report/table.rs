@@ -319,6 +319,16 @@ pub fn build_tables(cells: &[FinishedCell]) -> Vec<Table> {
 
 /// `v` with 3 significant digits (scientific beyond 1e4 or below 1e-2, as HV and SP span
 /// many orders of magnitude across tasks).
+/// `text` as one CSV field (RFC 4180): quoted, with its quotes doubled, where it holds a
+/// comma, a quote or a line break (metric names such as "Spearman(ω_i, G_i), …" do).
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
+}
+
 /// A number with three significant digits (exponent notation outside [0.01, 10⁴)).
 pub(super) fn num(v: f64) -> String {
     if v == 0.0 || !v.is_finite() {
@@ -398,18 +408,15 @@ impl Table {
     pub fn to_csv_rows(&self) -> String {
         let mut s = String::new();
         for r in &self.rows {
-            let reference = r
-                .reference
-                .as_ref()
-                .map_or(String::new(), |t| format!("\"{}\"", t.replace('"', "\"\"")));
+            let reference = r.reference.as_deref().map_or(String::new(), csv_field);
             for (i, e) in r.entries.iter().enumerate() {
                 if let Some((m, n)) = e {
                     s += &format!(
                         "{},{},{},{},{},{},{},{},{reference}\n",
-                        r.env,
-                        r.dataset,
-                        self.columns[i],
-                        self.metric.name(),
+                        csv_field(&r.env),
+                        csv_field(&r.dataset),
+                        csv_field(&self.columns[i]),
+                        csv_field(self.metric.name()),
                         m.mean,
                         m.se,
                         n,
@@ -465,5 +472,61 @@ mod tests {
         assert_eq!(num(4.2577e4), "4.26e4");
         assert_eq!(num(7.76e-3), "7.76e-3");
         assert_eq!(num(0.0), "0");
+    }
+
+    /// Splits one CSV line (RFC 4180 quoting) into its fields.
+    fn csv_fields(line: &str) -> Vec<String> {
+        let (mut fields, mut field, mut quoted) = (Vec::new(), String::new(), false);
+        let mut chars = line.chars().peekable();
+        while let Some(c) = chars.next() {
+            match (c, quoted) {
+                ('"', true) if chars.peek() == Some(&'"') => {
+                    field.push('"');
+                    chars.next();
+                }
+                ('"', _) => quoted = !quoted,
+                (',', false) => fields.push(std::mem::take(&mut field)),
+                (c, _) => field.push(c),
+            }
+        }
+        fields.push(field);
+        fields
+    }
+
+    /// Every row of tables.csv has its nine fields, whatever commas or quotes the metric
+    /// name, the labels and the reference hold (the Spearman metrics' names have commas).
+    #[test]
+    fn csv_rows_quote_fields_with_commas_and_quotes() {
+        let entry = Some((MeanSe::of(&[0.5]).unwrap(), 1));
+        let table = Table {
+            metric: Metric::Spearman,
+            columns: vec!["b'=32, \"x\"".into()],
+            rows: vec![Row {
+                env: "MO-LQR".into(),
+                dataset: "d,1".into(),
+                behaviour_hv: 1.0,
+                reference: Some("[0, 0]".into()),
+                entries: vec![entry],
+                best: vec![0],
+            }],
+            best_count: vec![1],
+        };
+        let csv = table.to_csv_rows();
+        let fields = csv_fields(csv.trim_end());
+        assert_eq!(
+            fields,
+            [
+                "MO-LQR",
+                "d,1",
+                "b'=32, \"x\"",
+                Metric::Spearman.name(),
+                "0.5",
+                "0",
+                "1",
+                "true",
+                "[0, 0]"
+            ],
+            "{csv}"
+        );
     }
 }
