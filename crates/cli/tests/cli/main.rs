@@ -5,6 +5,7 @@
 
 mod bench;
 mod dataset;
+mod docs;
 mod experiment;
 mod metrics;
 mod process;
