@@ -1,35 +1,10 @@
-//! The MLP-policy baselines of PEDA, one mechanism with a parameter ([`PolicyKind`]):
-//!
-//! - **BC** (`--algo bc-plain`): behaviour cloning that does not see the preference,
-//!   `a = tanh(MLP(s))`: a sanity baseline. It plans the same for every ω, so its returns
-//!   cannot follow the preference; a preference-conditioned method that does no better
-//!   than it has not learned to use ω;
-//! - **BC(P)** (`--algo bc`): behaviour cloning conditioned on the preference (PEDA's
-//!   `mlp_bc` with the preference concatenated to the state, context 1):
-//!   `a = tanh(MLP([s, ω]))`;
-//! - **MORvS(P)** (`--algo morvs`): RvS (Emmons et al.) with the preference concatenated,
-//!   `a = tanh(MLP([s, ω, ḡ]))`, where ḡ is the average future vector reward from the
-//!   step to the end of its trajectory (PEDA's `find_avg_rtg_mo`). At evaluation ḡ is
-//!   PEDA's `use_max_rtg` target: `(ω ⊙ R_max − Σ_{k<t} ω ⊙ r_k) / (T − t)`, with R_max the
-//!   per-objective best return in the data and T the longest trajectory (500 on D4MORL).
-//!   The decrement by the *weighted* reward against an unweighted training label is PEDA's
-//!   own inconsistency, kept so that the numbers compare. ḡ is fed on the scale of a whole
-//!   return (ḡ·T through the run's return normaliser, so 1 is the data's best) and, our
-//!   addition, clamped to the range of the training labels: the decremented target leaves
-//!   that range when rewards are not stationary (MO-LQR's costs fall over an episode) or
-//!   negative (ω ⊙ R_max > R_max when R_max < 0), and the network then extrapolates its
-//!   condition (on expert MO-LQR data the clamp raises the HV ratio from 0.79 to 0.85).
-//!
-//! Both regress the data's normalised actions with MSE and AdamW. Batches are single steps
-//! drawn over the dataset (trajectories weighted by length, as every fragment sampler
-//! here) and, optionally, augmented by the same mixup as DiffMORL (paper Fig. 5), which
-//! mixes ω, s, a and ḡ with one λ per pair.
-//!
-//! A run directory holds what the planner's does: `config.json`, `train_log.csv` and
-//! `checkpoint.safetensors` (weights, Adam moments, and as metadata the configuration and
-//! a description of the training data), written every `checkpoint_every` steps; `--resume`
-//! continues bit-for-bit, since step s draws its batch from `(seed, s)` and seeds
-//! libtorch's dropout generator with `(seed, s)`.
+//! The MLP-policy baselines of PEDA, one mechanism with a parameter ([`PolicyKind`]): BC
+//! (`--algo bc-plain`, no preference: the sanity baseline), BC(P) (`--algo bc`,
+//! `a = tanh(MLP([s, ω]))`) and MORvS(P) (`--algo morvs`, also conditioned on the average
+//! future reward ḡ, PEDA's `use_max_rtg` target at evaluation, clamped to the training
+//! labels' range). Both regress the data's normalised actions with MSE and AdamW, optionally
+//! on mixup-augmented batches; runs resume bit for bit. Each input, target and deviation:
+//! `docs/guide/methods/bc-morvs.md`.
 
 use std::path::Path;
 

@@ -19,7 +19,7 @@ fn markdown_files() -> Vec<PathBuf> {
     .iter()
     .map(|f| root.join(f))
     .collect();
-    for dir in ["docs/guide", "docs/results"] {
+    for dir in ["docs/guide", "docs/guide/methods", "docs/results"] {
         for e in std::fs::read_dir(root.join(dir)).unwrap() {
             let p = e.unwrap().path();
             if p.extension().is_some_and(|x| x == "md") {

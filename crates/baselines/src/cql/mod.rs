@@ -1,78 +1,11 @@
 //! CQL(P) (`--algo cql`): conservative Q-learning (Kumar et al. 2020, CQL(H)) with the
 //! preference ω as an extra input of actor and critics and the scalarised reward ω · r, as
-//! PEDA's CQL(P) baseline is described (PEDA publishes no code for it, so every choice
-//! below follows the official CQL code, `aviralkumar2907/CQL`, `d4rl/rlkit/torch/sac/cql.py`
-//! with the launcher `d4rl/examples/cql_mujoco_new.py`, unless named a deviation).
-//!
-//! **Networks.** A SAC actor, the tanh-squashed Gaussian π(a | s, ω): an MLP on [s, ω]
-//! whose 2·act_dim outputs are the mean and the log-std, the log-std clamped to [−5, 2]
-//! (`LOG_SIG_MIN`/`LOG_SIG_MAX` of the CQL repository's `policies.py`); twin critics
-//! Q1, Q2, MLPs on [s, ω, a] → 1, and their Polyak-averaged targets (τ = 0.005, initialised
-//! as copies). ReLU everywhere. Evaluation is deterministic: a = tanh(mean), de-normalised.
-//!
-//! **Data.** Transitions come from [`FragmentSampler`](diffmorl_data::fragments::FragmentSampler) with horizon 2 and row labels: row
-//! 0 gives (s, a, r, done), row 1's state is s'. States go through the run's
-//! [`Normaliser`](diffmorl_data::normaliser::Normaliser), actions are the data's min-max-normalised actions in [−1, 1], and the
-//! reward is ω · r with r = [`Batch::reward`](diffmorl_data::fragments::Batch::reward) (raw rewards scaled by T/(R_max − R_low), so a
-//! step earns O(1) on every task). A transition whose row 1 is padding and whose `done` is
-//! 0 ended by time-out: it has no next state and gets weight 0 in the critic losses (the
-//! actor's and the temperature's losses need only s and use every transition). A true
-//! termination (padding with `done` = 1) keeps weight 1: its target is r alone. With mixup
-//! the sampler's per-row labels mix too, so `done` becomes soft and the target uses
-//! (1 − done), as intended; a mixed transition keeps weight 1 when either a real next state
-//! or a non-zero `done` backs it.
-//!
-//! **Losses** (one gradient step of each per training step, in rlkit's order):
-//! 1. temperature: `−log α · (log π(ã|s) + H̄)` with ã ~ π(·|s), H̄ = −act_dim (automatic
-//!    entropy tuning, SAC v2), log α starting at 0, Adam at the policy learning rate (as
-//!    rlkit); the policy loss then uses the updated α;
-//! 2. actor: `α log π(ã|s) − min(Q1, Q2)(s, ã)` (reparameterised), or during the first
-//!    `bc_warmup_steps` steps the behaviour-cloning loss `α log π(ã|s) − log π(a|s)`
-//!    (rlkit's `policy_eval_start`);
-//! 3. critics, each: the Bellman error `(Q(s, a) − y)²` with
-//!    `y = ω · r + γ (1 − done) min(Q1', Q2')(s', a')`, a' ~ π(·|s'), γ = 0.99 (no entropy
-//!    term: `deterministic_backup`, the launcher's default, CQL paper eq. 3), plus the
-//!    CQL(H) penalty (paper eq. 4, the importance-sampled `min_q_version = 3`)
-//!    `α_cql · (T log Σ_j exp(Q(s, a_j)/T − log μ(a_j)/T) − Q(s, a))` over N = 10 uniform
-//!    actions (μ = 2^−act_dim), N actions from π(·|s) and N from π(·|s') (all evaluated at
-//!    s, as the official code does), their log-densities subtracted, T = 1;
-//!    α_cql = 5 (the README's "5.0 or 10.0" for Gym-MuJoCo without the Lagrangian;
-//!    also SimpleSAC's `cql_min_q_weight`). The sampled actions carry no gradient (the
-//!    official code detaches them).
-//!
-//! After the updates the targets move by τ. The logged training loss is the Bellman error
-//! averaged over the two critics (the penalty and the actor's loss have no fixed sign or
-//! floor, so they do not show convergence).
-//!
-//! **Defaults and sources.** `paper` preset: hidden 3 × 256 (`layer_size = 256`,
-//! `hidden_sizes = [M, M, M]`), policy lr 1e-4 (launcher argparse; the README's kitchen
-//! example uses 3e-5), critic lr 3e-4, batch 256, Adam (β = 0.9, 0.999), γ = 0.99,
-//! τ = 5e-3, N = 10, T = 1, α_cql = 5, BC warm-up 40 000 steps (argparse
-//! `policy_eval_start`), 1 000 000 gradient steps (the usual D4RL budget; the official
-//! launcher's 3000 epochs × 1000 would be 3 M). `cpu` preset (the default): 2 × 64 hidden,
-//! batch 128, policy lr 3e-4, critic lr 1e-3, BC warm-up 500, 5 000 steps — about 75 steps/s
-//! with one libtorch thread on a busy 2-core machine (MO-LQR), so about a minute; not tuned
-//! for the paper's numbers. (With two libtorch threads on the same loaded machine the small
-//! networks ran 10× slower: 7 steps/s. The `paper` preset ran 4.7 steps/s on one CPU
-//! thread, i.e. days for 1 M steps without a GPU.)
-//!
-//! **Deviations.** (1) Weights use PyTorch's default initialisation ([`Mlp`](diffmorl_nets::Mlp)) rather than
-//! rlkit's `fanin_init` with 0.1 biases and ±1e-3 (actor) / ±3e-3 (critic) last layers; the
-//! targets start as copies (SimpleSAC) where rlkit initialises them independently. (2) The
-//! tanh log-Jacobian is the exact `2 (log 2 − u − softplus(−2u))` (SimpleSAC/SpinningUp)
-//! instead of rlkit's `log(1 − tanh² u + 1e-6)`; the BC warm-up's log π of data actions
-//! clamps them to ±(1 − 1e-6) before atanh and the mean to ±9, as rlkit does. (3) Time-out
-//! transitions without a next state get weight 0 (D4MORL stores no s' beyond the last
-//! step). (4) The temperature and the actor share one learning rate, `policy_lr`, as in
-//! rlkit; no Lagrangian α_cql. (5) One linear output layer gives mean and log-std (rlkit
-//! has two heads on the same last hidden layer: the same function class).
-//!
-//! A run directory holds `config.json`, `train_log.csv` and `checkpoint.safetensors` with
-//! every network (`model.actor.*`, `model.q1.*`, `model.q2.*`, `model.q1_target.*`,
-//! `model.q2_target.*`, `model.log_alpha`) and the Adam moments of all three optimisers
-//! (actor, both critics, temperature; they share one update count). `--resume` continues
-//! bit-for-bit: step s draws its batch from `(seed, s)` and every policy sample and uniform
-//! action from a [`NoiseRng`](diffmorl_diffusion::NoiseRng) seeded by `(seed, s)`.
+//! PEDA describes its CQL(P) baseline. PEDA publishes no code for it, so every choice
+//! follows the official CQL code (`aviralkumar2907/CQL`, `d4rl/rlkit/torch/sac/cql.py`)
+//! unless named a deviation: a tanh-Gaussian SAC actor on [s, ω], twin critics on
+//! [s, ω, a] with Polyak targets, the CQL(H) penalty from importance-sampled log-sum-exp.
+//! The networks, losses, defaults with their sources and every deviation:
+//! `docs/guide/methods/cql.md`.
 
 mod agent;
 mod network;

@@ -1,118 +1,14 @@
 //! MODT(P): PEDA's multi-objective Decision Transformer with the preference concatenated to
-//! every token (`--algo modt`).
+//! every token (`--algo modt`): the return, state and action tokens `[ω ⊙ g_t, ω]`,
+//! `[s_t, ω]` and `[a_t, ω]` with a timestep embedding go through causal GPT-2 blocks, and
+//! the action is read from the state token (Linear + Tanh), trained by MSE.
 //!
-//! # Method
-//!
-//! A trajectory is read as the token sequence `(R̂_1, s_1, a_1, R̂_2, s_2, a_2, …)`:
-//!
-//! - **Tokens.** Step t contributes three tokens, each from its own linear embedding of
-//!   the modality concatenated with the preference ω (PEDA's `concat_rtg_pref`,
-//!   `concat_state_pref`, `concat_act_pref` = 1): the return token `[ω ⊙ g_t, ω]`, the
-//!   state token `[s_t, ω]` and the action token `[a_t, ω]`, where g_t is the normalised
-//!   return-to-go vector and s_t, a_t are the run's normalised state and action. A learned
-//!   timestep embedding `Embedding(max_ep_len, d)` (max_ep_len = the longest trajectory of
-//!   the data, stored in the checkpoint) is added to all three tokens of a step; there is
-//!   no other positional embedding. The stacked embeddings go through a LayerNorm and
-//!   dropout (GPT-2's `embd_pdrop`).
-//! - **Transformer.** GPT-2 blocks, pre-LayerNorm: `x += proj(attn(ln_1(x)))`,
-//!   `x += mlp(ln_2(x))`, with causal multi-head self-attention (scaled dot product,
-//!   dropout on the attention weights and after each projection) and an MLP `d → 4d → d`
-//!   (ReLU, PEDA's `activation_function` default); a final LayerNorm `ln_f`. Attention is
-//!   [`Tensor::scaled_dot_product_attention`] with `is_causal` (checked against a plain
-//!   softmax implementation in this module's tests). The transformer's linear layers start
-//!   from GPT-2's N(0, 0.02) weights and zero biases (the `trajectory_gpt2.py` copy has no
-//!   extra scaling of the output projections); the embeddings and the action head keep
-//!   PyTorch's default initialisation, as in PEDA, where only the GPT-2 module is
-//!   re-initialised.
-//! - **Action head.** The action a_t is predicted from the hidden state of the *state*
-//!   token s_t (Linear + Tanh), so it sees `R̂_{≤t}, s_{≤t}, a_{<t}`.
-//! - **Loss.** MSE between predicted and data actions over the valid rows of each fragment
-//!   (the mask), averaged over rows and action dimensions.
-//! - **Optimiser.** AdamW with decoupled weight decay, linear warm-up of the learning rate
-//!   (`lr · min((step + 1)/warmup, 1)`, PEDA's `LambdaLR`), gradients clipped to a global
-//!   norm of 0.25 before each update.
-//!
-//! Training batches are [`FragmentSampler`] fragments of K rows with
-//! [`ReturnLabel::ToGo`] (γ = 1) and per-row labels: `row_ret` is each row's normalised
-//! return-to-go, `timestep` its step index and `mask` the valid rows. Starts are uniform
-//! over the steps of the data (trajectories weighted by length, as PEDA's `p_sample`).
-//! The optional mixup (paper Fig. 5, [`Augmentation`]) mixes states, actions, ω, the
-//! returns-to-go and the timesteps with one λ per pair; a mixed timestep is rounded and
-//! clamped to `[0, max_ep_len − 1]` before its embedding lookup.
-//!
-//! # Evaluation
-//!
-//! [`Modt`] keeps, per environment, the history of normalised states, chosen actions,
-//! return tokens and timesteps, and conditions on the last `eval_context` steps. All
-//! active environments share one history length (they start together; finished ones
-//! leave `active`), so one forward pass serves all of them per environment step (should
-//! lengths ever differ, each length gets its own pass). The return label starts at 1 per
-//! objective (the token ω ⊙ 1, i.e. ω ⊙ R_max: PEDA's `use_max_rtg` target) and after each
-//! step is decremented by the step's reward on the same scale, `r / (R_max − ret_low)` per
-//! objective, so the token is `ω ⊙ (1 − Σ_{k<t} r_k/(R_max − ret_low))`
-//! (PEDA: `ω ⊙ R_max/1000 − Σ ω ⊙ r_k/1000`). The action slot of the current step is a
-//! zero vector (with ω concatenated) until its action is chosen, as PEDA's evaluator pads
-//! it; the causal mask keeps it out of the state token's view anyway.
-//!
-//! # Defaults and their sources
-//!
-//! PEDA `experiment.py` argparse defaults and `all_env_uniform.sh` (MODT(P) runs):
-//! context K = 20, embedding d = 512, 3 layers, 1 head, ReLU, dropout 0.1 (attention,
-//! residual and embedding), AdamW lr 1e-4, weight decay 1e-3, warm-up 10 000 steps,
-//! grad-norm clip 0.25 (`modt/training/seq_trainer.py`), batch 64. PEDA's step counts
-//! (`--num_steps_per_iter` × `--max_iters 2`): Hopper / Hopper-3obj 2 × 200 000, Swimmer
-//! 2 × 130 000, Ant 2 × 10 000, HalfCheetah 2 × 40 000, Walker2d 2 × 180 000, i.e.
-//! 400 000, 260 000, 20 000, 80 000 and 360 000 updates in all. Presets:
-//!
-//! - `paper`: PEDA's sizes (d = 512, warm-up 10 000) with 200 000 steps; pass
-//!   `train_steps=<total above>` to match the script per environment;
-//! - `cpu` (the default): PEDA's network and optimiser at d = 64 (3 layers, 1 head,
-//!   K = 20, batch 64, lr 1e-4), warm-up 200 and 2 000 steps. Measured on this project's
-//!   2-core machine while other jobs shared it: 170 ms per step with one libtorch thread,
-//!   so about 6 minutes (d = 128 took 280 ms per step, about 9 minutes for 2 000 steps).
-//!   On expert MO-LQR-2obj data this preset reaches 0.83 of the optimal hypervolume.
-//!
-//! # Deviations from PEDA
-//!
-//! - **Return scale.** Returns-to-go are on the run's normaliser scale,
-//!   `(g − ret_low)/(R_max − ret_low)` per objective (1 = the best return in the data),
-//!   instead of PEDA's fixed `g/1000`: the same role, but free of the task's reward scale
-//!   (MO-LQR's returns are negative).
-//! - **Weighted return token in training.** The token is ω ⊙ g in training *and*
-//!   evaluation (the paper's §5.1 baselines). PEDA trains on the unweighted return-to-go but conditions and
-//!   decrements the weighted one at evaluation (`evaluator_dt.py`), an inconsistency of
-//!   its public code.
-//! - **True return-to-go.** PEDA's `loader.py` sums the rewards of the K-step window only
-//!   (`discount_cumsum(raw_rewards[start:start+K])`), so its training label is a 20-step
-//!   partial return while its evaluation target is a whole return; we label each row with
-//!   the return to the end of its trajectory, as the Decision Transformer defines it.
-//! - **Padding at the end.** Fragments that run past a trajectory's end are padded after
-//!   the real rows ([`FragmentSampler`]'s layout), not before them as PEDA does. With
-//!   causal attention a real token never attends to a later padded one, and the padded
-//!   rows are masked out of the loss, so the real rows' predictions and the loss are the
-//!   same. For the same reason evaluation needs no padding before the first K steps.
-//! - **Evaluation context.** PEDA's model truncates the evaluation history to
-//!   `eval_context_length`, whose argparse default 5 the script does not override; here
-//!   `eval_context` defaults to K = 20 (the last ≤ K steps). Set `eval_context = 5` (or
-//!   [`Modt::set_eval_context`]) to reproduce PEDA's evaluation; training fragments start
-//!   anywhere in a trajectory, so any context ≤ K is within the training distribution.
-//! - **States and actions.** States are min-max (or Gaussian) normalised by the run's
-//!   normaliser and actions mapped to [−1, 1] by the data's range, where PEDA uses fixed
-//!   behaviour-policy state statistics clipped to ±10 and divides actions by the action
-//!   bound.
-//! - PEDA's unused return and preference heads are not built (their losses are off by
-//!   default).
-//!
-//! A run directory holds `config.json`, `train_log.csv` and `checkpoint.safetensors`
-//! (weights, Adam moments and as metadata the configuration, max_ep_len and the training
-//! data), written every `checkpoint_every` steps; `--resume` continues bit-for-bit, since
-//! step s draws its batch from `(seed, s)`, seeds libtorch's dropout generator with
-//! `(seed, s)` and derives its learning rate from s. Tensor names are readable and stable:
-//! `embed_timestep.weight`, `embed_return.weight`, `embed_state.weight`,
-//! `embed_action.weight`, `embed_ln.weight`, `blocks.<i>.ln_1.weight`,
-//! `blocks.<i>.attn.qkv.weight`, `blocks.<i>.attn.proj.weight`, `blocks.<i>.ln_2.weight`,
-//! `blocks.<i>.mlp.fc.weight`, `blocks.<i>.mlp.proj.weight`, `ln_f.weight`,
-//! `predict_action.weight` (and the matching `.bias`).
+//! Source: PEDA's `modt/` code. The method in full, PEDA's settings and step counts, the
+//! presets and every deviation from PEDA (return scale, the weighted return token in
+//! training, the true return-to-go, padding, the evaluation context, normalisation) are in
+//! `docs/guide/methods/modt.md`. A run resumes bit for bit: step s draws its batch, its
+//! dropout and its learning rate from `(seed, s)`. Tensor names are stable
+//! (`embed_return.weight`, `blocks.<i>.attn.qkv.weight`, …, `predict_action.weight`).
 
 use std::path::Path;
 

@@ -1,80 +1,9 @@
-//! **MODULI** (Yuan et al., ICML 2025; `pickxiguapi/MODULI`, `dev/mo_pipelines/mo_dd.py`
-//! and `mo_dd_invdyn.py`, on a vendored CleanDiffuser): a diffusion planner over
-//! **states only**, conditioned on the preference and a normalised value, with a
-//! separate inverse-dynamics model for the actions, and optionally MODULI's sliding
-//! guidance for preferences the data lack (`--algo moduli`).
-//!
-//! # Method
-//! 1. **Labels** ([`value`]): every fragment of H states carries MODULI's normalised
-//!    value v ∈ [0, 1]ⁿ: average future reward per step, min-max normalised against the
-//!    trajectories of nearby preferences at the same step, discounted (0.997) over the
-//!    fragment. So v = 1 means "as good as the best neighbours", whatever the preference.
-//! 2. **Planner** ([`dit`]): CleanDiffuser's DiT1d over normalised state fragments
-//!    `[B, H, obs_dim]` (our [`GaussianDiffusion`] with `act_dim` = 0), conditioned by
-//!    adding MLP([ω, v]) to the diffusion-step embedding. As in MODULI it predicts the
-//!    clean fragment x₀ (`predict_noise=False`) with the loss ‖x̂₀ − x₀‖², and the shared
-//!    DDIM sampler reads it so ([`Prediction::Sample`]).
-//!    Row 0 is inpainted with the current state (excluded from the loss); row 1, the
-//!    next state, has loss weight 10.
-//!    Classifier-free training replaces the whole condition embedding by zeros with
-//!    probability 0.25 (`value_mask` = 0; unlike DiffMORL, whose null condition keeps
-//!    ω, MODULI's drops ω too). The value travels in `Condition::value`.
-//! 3. **Inverse dynamics** (`MlpInvDynamic`): a_t = tanh(MLP([s_t, s_{t+1}])), trained by
-//!    the same `train` call on the same batches (rows 0 and 1 of each fragment, pairs
-//!    whose row 1 is padding left out), with its own Adam.
-//! 4. **Acting**: at every environment step all active environments are planned in one
-//!    batched DDIM call (10 steps, guidance 1.5, temperature 0.5) conditioned on
-//!    [ω, v = 1 per objective] (`cond_val` = 1); the action is invdyn(s_0, ŝ_1).
-//! 5. **Slider** ([`slider`], optional, `slider.steps` > 0): after the base, a second
-//!    DiT is trained with the base frozen (its EMA weights) to predict the finite
-//!    difference of the base's prediction along a preference direction; at planning, a
-//!    preference farther than 0.01·√2 from every training preference is planned from the
-//!    nearest one plus Δ times that derivative. `slider.steps = 0` is plain MODULI.
-//!
-//! Training runs `train_steps` steps of planner + inverse dynamics, then `slider.steps`
-//! slider steps. The logged loss is planner + inverse-dynamics loss, then the slider's.
-//!
-//! # Defaults and their sources
-//! `paper` preset = MODULI's `mo_dd.py` argparse: DiT emb_dim 128, d_model 384, 6 heads,
-//! depth 4, positional time embedding; condition MLP 2·n_obj → 128 → 128 (SiLU), label
-//! dropout 0.25; horizon 32 for Hopper/Walker2d and 4 otherwise (`horizon = None`);
-//! batch 64; 200 000 steps; AdamW lr 2·10⁻⁴, weight decay 10⁻⁵ and EMA 0.995 every step
-//! (vendored `cleandiffuser/diffusion/basic.py`); next-state loss weight 10; DDIM with 10
-//! steps, `w_cfg` 1.5, temperature 0.5, `cond_val` 1; value discount 0.997, terminal
-//! penalty 100, neighbourhood ε 10⁻³ (3·10⁻³ for 3 objectives; `mo_dd_3obj.py`); inverse
-//! dynamics hidden 1024, Adam lr 5·10⁻⁴ (`MlpInvDynamic(obs, act, 1024, lr=5e-4)`);
-//! slider: a DiT of the base's size as MODULI's `controlnet` (its README describes it as
-//! LoRA), b_s ≤ 0.1, condition dropped with probability 0.5, threshold 0.01·√2,
-//! controlnet guidance 1.5 (`mo_dd_controlnet_shattered.py`). States are Gaussian
-//! normalised as MODULI's `GaussianNormalizer` (so x̂₀ is not clipped), actions min-max.
-//!
-//! The `cpu` preset (the default) keeps every method choice but shrinks the networks
-//! (DiT emb 64, d_model 64, 4 heads, depth 2; condition hidden 64; inverse dynamics 256;
-//! slider d_model 64, depth 1), fixes H = 4 and trains 3 000 steps.
-//!
-//! # Deviations
-//! * Our discrete cosine schedule (K = 20 training steps, DDIM over 10 of them, η = 0)
-//!   instead of MODULI's continuous linear VP-SDE (the network still predicts x₀; an
-//!   ε-prediction without clipping, which Gaussian-normalised states rule out, blew up
-//!   at the noisiest DDIM step on MO-LQR).
-//! * The inverse dynamics trains jointly with the planner for `train_steps` steps on the
-//!   planner's batch (MODULI: a separate script, 500 000 steps on its own batches).
-//! * Fragments run past trajectory ends (padded, masked out of every loss) where MODULI
-//!   cuts only complete windows; states are normalised over real steps only (MODULI's
-//!   normaliser also counts its zero padding); starts are uniform over all steps.
-//! * The neighbourhood ε widens for datasets smaller than D4MORL's 50 000 trajectories
-//!   (see [`value`]), so that tiny datasets do not get all-zero labels.
-//! * Slider: see [`slider`] (per-sample condition dropout, a direction input for more
-//!   than two objectives).
-//!
-//! A run directory holds `config.json`, `train_log.csv` and `checkpoint.safetensors`:
-//! one store with `planner.condition.mlp.{0,2}.*`, `planner.diffusion.*` (the DiT1d names
-//! of [`dit`]), `invdyn.mlp.{0,2,4}.*` and, with a slider, `slider.diffusion.*` and
-//! `slider.dir_proj.weight`; EMA weights under `ema.` (used for the planner and the
-//! slider), live weights under `model.` (used for the inverse dynamics), Adam moments
-//! under `adam_m.`/`adam_v.`. `--resume` continues bit-for-bit: step s draws its batch
-//! and mixup from `(seed, s)` and its diffusion noise from a [`NoiseRng`] seeded with
-//! `(seed, s)`; nothing else is random.
+//! MODULI (Yuan et al., ICML 2025; `pickxiguapi/MODULI`) (`--algo moduli`): a diffusion
+//! planner over states only ([`dit`], CleanDiffuser's DiT1d), conditioned on the preference
+//! and a neighbourhood-normalised value ([`value`]), with an inverse-dynamics model for the
+//! actions and optionally MODULI's sliding guidance for preferences the data lack. The
+//! method step by step, the defaults with their sources and every deviation:
+//! `docs/guide/methods/moduli.md`.
 
 mod agent;
 mod batch;

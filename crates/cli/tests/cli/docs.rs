@@ -78,8 +78,13 @@ fn subcommands_and_options(command: &str) -> (Vec<Vec<String>>, Vec<String>) {
 fn documented_commands_name_real_subcommands_and_options() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let mut pages = vec![root.join("README.md")];
-    for e in std::fs::read_dir(root.join("docs/guide")).unwrap() {
-        pages.push(e.unwrap().path());
+    for dir in ["docs/guide", "docs/guide/methods"] {
+        for e in std::fs::read_dir(root.join(dir)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "md") {
+                pages.push(p);
+            }
+        }
     }
     let mut checked = 0;
     let mut wrong = Vec::new();
