@@ -417,9 +417,8 @@ const SLIDER_FALL: f64 = 5.0;
 const SLIDE_SHIFT: f64 = 0.08;
 
 /// The `cpu` preset end to end on the expert MO-LQR data with two threads (too slow for
-/// the default run: `cargo test --test moduli -- --ignored cpu_preset`). Measured on the
-/// shared 2-core machine: 3 000 steps in 25 s when it was nearly idle (305 s under a load
-/// of ~4 from other jobs), HV ratio 0.979, the 21 episodes in 0.6 s.
+/// the default run: `cargo test --test moduli -- --ignored cpu_preset`); it reached an HV
+/// ratio of 0.979 when it was written.
 #[test]
 #[ignore]
 fn cpu_preset_on_expert_lqr() {

@@ -2,9 +2,9 @@
 //!
 //! A policy file `<env>.safetensors` stacks P small MLP policies (D4MORL used PGMORL's
 //! precomputed Pareto sets, published in the PEDA repository's history under
-//! `data_generation/Precomputed_Results/<Env>/final`; diffmorl's copies are the
-//! `shared/pgmorl/*.safetensors` files of this project's workplace, converted from those
-//! `.pt` / `.pkl` files without changing a value):
+//! `data_generation/Precomputed_Results/<Env>/final`; diffmorl reads them converted from
+//! those `.pt` / `.pkl` files without changing a value, from the folder
+//! `$DIFFMORL_PGMORL` or a path given):
 //!
 //! | tensor | shape | dtype |
 //! |---|---|---|

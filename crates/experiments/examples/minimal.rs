@@ -8,7 +8,7 @@
 //!
 //! Everything goes through the same calls as `diffmorl train` and `diffmorl eval`; the
 //! sizes are small (1 500 steps of a small U-Net; the README's demo trains a larger network
-//! for longer): 32 s on an idle 2-core machine once built.
+//! for longer), so it runs in well under a minute once built.
 
 use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
 use diffmorl_experiments::runs::{self, ConfigChoice, SamplingOverrides, TrainRequest};

@@ -40,10 +40,9 @@ pub fn mish_owned(x: Tensor) -> Tensor {
 
 /// Mish of every element of `data`, in place, on the calling thread.
 ///
-/// One thread on purpose: a 1 M-element call takes about 1 ms here, and splitting it over a second
-/// thread gained nothing inside a forward pass, where libtorch's OpenMP worker is still
-/// spin-waiting on the other core after the preceding GroupNorm (measured on the 2-core CI
-/// machine: 202–206 ms per cpu-size forward single-threaded against 206–220 ms split).
+/// One thread on purpose: splitting a call this small over a second thread gained nothing
+/// inside a forward pass, where libtorch's OpenMP worker is still spin-waiting on the other
+/// core after the preceding GroupNorm (measured with `diffmorl bench train`).
 pub fn mish_slice(data: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
