@@ -42,7 +42,8 @@ pub fn mish_owned(x: Tensor) -> Tensor {
 ///
 /// One thread on purpose: splitting a call this small over a second thread gained nothing
 /// inside a forward pass, where libtorch's OpenMP worker is still spin-waiting on the other
-/// core after the preceding GroupNorm (measured with `diffmorl bench train`).
+/// core after the preceding GroupNorm (the timings: BENCHMARKS.md, "Fused Mish and trimmed
+/// convolutions", and git history of this comment).
 pub fn mish_slice(data: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
