@@ -149,3 +149,27 @@ def test_the_readme_example_runs(runs, tmp_path, cli):
     assert f"agent HV {hv:.6g}" in out.stdout and f"EUM {eum:.6g}" in out.stdout, out.stdout
     behaviour = diffmorl.metrics.hypervolume(diffmorl.load_dataset(data).returns(), env.hv_reference)
     assert f"behaviour HV {behaviour:.6g}" in out.stdout
+
+
+def test_an_agent_used_on_another_thread_is_a_diffmorl_error(runs):
+    import threading
+
+    agent = diffmorl.load_agent(runs["bc"][0])
+    agent.reset(diffmorl.preference_grid(2, 3))
+    caught = []
+
+    def use():
+        try:
+            agent.act(np.zeros((3, agent.obs_dim)))
+        except BaseException as e:  # noqa: BLE001 - the test records whatever is raised
+            caught.append(e)
+        caught.append(repr(agent))
+
+    t = threading.Thread(target=use)
+    t.start()
+    t.join()
+    assert isinstance(caught[0], diffmorl.DiffmorlError), repr(caught[0])
+    assert "loaded on another thread" in str(caught[0])
+    assert "another thread" in caught[1]
+    # On its own thread it still acts.
+    assert agent.act(np.zeros((3, agent.obs_dim))).shape == (3, agent.act_dim)

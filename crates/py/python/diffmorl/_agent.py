@@ -2,6 +2,7 @@
 links libtorch (so the rest of the package imports without it)."""
 
 import os as _os
+import threading as _threading
 
 import numpy as _np
 
@@ -47,6 +48,9 @@ class Agent:
     """
 
     def __init__(self, inner, module):
+        # The Rust agent may be used only on the thread that made it (pyo3 would raise a
+        # PanicException elsewhere): checked here, as a DiffmorlError.
+        self._thread = _threading.get_ident()
         self._inner = inner
         self._error = module.AgentError
         self._prefs = None
@@ -57,7 +61,15 @@ class Agent:
         self.act_dim = inner.act_dim
         self.n_objectives = inner.n_objectives
 
+    def _check_thread(self):
+        if _threading.get_ident() != self._thread:
+            raise DiffmorlError(
+                "this agent was loaded on another thread and can act only there; "
+                "load one agent per thread (diffmorl.load_agent)"
+            )
+
     def _call(self, f, *args):
+        self._check_thread()
         try:
             return f(*args)
         except self._error as e:
@@ -90,6 +102,8 @@ class Agent:
         self._call(self._inner.observe, r, act)
 
     def __repr__(self):
+        if _threading.get_ident() != self._thread:
+            return f"<diffmorl.Agent {self.algo} on {self.env_id}, loaded on another thread>"
         return repr(self._inner)
 
 
