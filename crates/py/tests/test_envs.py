@@ -133,3 +133,13 @@ def test_counts_seeds_and_actions_out_of_range_are_diffmorl_errors():
         diffmorl.preference_grid(2, 2.5)
     with pytest.raises(diffmorl.DiffmorlError, match=r"n = -1"):
         diffmorl.evaluation_seeds(0, -1)
+
+
+def test_gymnasium_style_spec_and_keyword_only_reset():
+    env = envs.make("MO-LQR-2obj", num_envs=2)
+    assert env.spec.id == "MO-LQR-2obj" and env.spec.max_episode_steps == env.max_episode_steps
+    assert env.metadata["autoreset_mode"] == "next_step"
+    with pytest.raises(TypeError):
+        env.reset(0)  # Gymnasium's reset takes seed and options by keyword only
+    obs, info = env.reset(seed=0)
+    assert obs.shape[0] == 2 and info == {}

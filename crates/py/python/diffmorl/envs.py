@@ -49,6 +49,18 @@ def _box(low, high, shape, dtype):
     return GymBox(low=_np.broadcast_to(low, shape).astype(dtype), high=_np.broadcast_to(high, shape).astype(dtype), dtype=dtype)
 
 
+class EnvSpec:
+    """What Gymnasium's `EnvSpec` says of a task that diffmorl knows: its `id` and
+    `max_episode_steps`."""
+
+    def __init__(self, id, max_episode_steps):
+        self.id = id
+        self.max_episode_steps = max_episode_steps
+
+    def __repr__(self):
+        return f"EnvSpec(id={self.id!r}, max_episode_steps={self.max_episode_steps})"
+
+
 class VectorEnv:
     """`num_envs` copies of one task. See `make`."""
 
@@ -58,6 +70,8 @@ class VectorEnv:
         self._env = _core.VectorEnv(id, _args.whole(num_envs, "num_envs", 1), _args.seed(seed), autoreset_mode)
         e = self._env
         self.metadata = {"autoreset_mode": autoreset_mode}
+        # Gymnasium's `spec` (an EnvSpec there): the id and the episode length.
+        self.spec = EnvSpec(e.id, e.max_episode_steps)
         self.spec_id = e.id
         self.num_envs = e.num_envs
         self.objective_names = list(e.objective_names)
@@ -72,7 +86,7 @@ class VectorEnv:
         self.action_space = _box(_np.tile(low, (n, 1)), _np.tile(high, (n, 1)), (n, ad), _np.float32)
         self.reward_space = _box(-_np.inf, _np.inf, (n, no), _np.float64)
 
-    def reset(self, seed=None, options=None):
+    def reset(self, *, seed=None, options=None):
         """Starts new episodes: returns (observations (num_envs, obs_dim), info).
 
         `seed` an int s seeds copy i with s + i; a list gives one seed per copy; None
