@@ -1,0 +1,304 @@
+//! A test method, registered only under `cfg(test)`: one learned action for every state and
+//! preference (the data's mean normalised action, fitted by Adam on MSE). It shows that a
+//! method is one file and one `REGISTRY` line: this file is all of it, and through the
+//! registry it trains in the one training loop, resumes bit for bit, is evaluated and
+//! appears in an experiment's report with nothing else changed.
+
+use std::path::Path;
+
+use diffmorl_baselines::BaselineError;
+use diffmorl_core::config::{check_range, RunConfig};
+use diffmorl_core::memory::{Footprint, TaskShape};
+use diffmorl_core::SeedStream;
+use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, ReturnLabel};
+use diffmorl_data::normaliser::StateScaling;
+use diffmorl_data::TrainingData;
+use diffmorl_eval::{Agent, AgentError};
+use diffmorl_nets::optim::{trainable_by_name, Adam};
+use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
+use diffmorl_train::{start_run, TrainRequest, TrainStep, Weights};
+use serde::{Deserialize, Serialize};
+use tch::{nn, Device, Kind, Tensor};
+
+use super::fns::{opened, MethodFns};
+
+/// `--algo constant`.
+pub static CONSTANT: MethodFns<ConstantConfig, BaselineError> = MethodFns {
+    name: "constant",
+    label: "Constant (test)",
+    has_sampler: false,
+    sampling_keys: &[],
+    train,
+    load: |run, device, _| {
+        let p = ConstantPolicy::load(run, device)?;
+        let data = p.meta.data.clone();
+        Ok(opened(p, data))
+    },
+};
+
+/// The configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ConstantConfig {
+    /// Optimisation steps.
+    pub train_steps: usize,
+    /// Rows per step.
+    pub batch_size: usize,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// Log every this many steps.
+    pub log_every: usize,
+    /// Checkpoint every this many steps.
+    pub checkpoint_every: usize,
+    /// Seed of the batches.
+    pub seed: u64,
+    /// State scaling of the normaliser (unused by the action, recorded with the data).
+    pub state_scaling: StateScaling,
+}
+
+impl Default for ConstantConfig {
+    fn default() -> Self {
+        Self {
+            train_steps: 40,
+            batch_size: 32,
+            learning_rate: 0.05,
+            log_every: 10,
+            checkpoint_every: 20,
+            seed: 0,
+            state_scaling: StateScaling::default(),
+        }
+    }
+}
+
+impl RunConfig for ConstantConfig {
+    type Error = BaselineError;
+
+    fn named_preset(name: &str) -> Option<Self> {
+        matches!(name, "cpu" | "paper").then(Self::default)
+    }
+
+    fn validate(&self) -> Result<(), BaselineError> {
+        if self.batch_size == 0 || self.log_every == 0 || self.checkpoint_every == 0 {
+            return Err(BaselineError::Config(
+                "batch_size, log_every and checkpoint_every must be at least 1".into(),
+            ));
+        }
+        check_range("learning_rate", self.learning_rate, true, 1.0).map_err(BaselineError::Config)
+    }
+
+    fn footprint(&self, task: &TaskShape) -> Footprint {
+        let mut f = Footprint::new();
+        f.add(
+            format!("batch_size = {}", self.batch_size),
+            Batch::bytes(self.batch_size, 1, task),
+        );
+        f
+    }
+}
+
+/// The checkpoint's metadata.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ConstantMeta {
+    /// `constant`.
+    pub algo: String,
+    /// The run's configuration.
+    pub config: ConstantConfig,
+    /// The training data.
+    pub data: TrainingData,
+}
+
+diffmorl_train::run_meta!(ConstantMeta, ConstantConfig);
+
+fn train(
+    request: &TrainRequest<'_, ConstantConfig>,
+    progress: &mut dyn FnMut(&TrainProgress),
+) -> Result<TrainOutcome, BaselineError> {
+    let (cfg, dataset, run_dir, device) = request.parts();
+    let (previous, meta) = start_run(request, CONSTANT.name, |algo, config, data| {
+        Ok::<_, BaselineError>(ConstantMeta { algo, config, data })
+    })?;
+    let sampler = FragmentSampler::new(
+        dataset,
+        &meta.data.normaliser,
+        FragmentConfig::new(1, ReturnLabel::Trajectory),
+    )?;
+    let mut vs = nn::VarStore::new(device);
+    let action = vs.root().zeros("action", &[meta.data.act_dim as i64]);
+    let mut adam = Adam::new(trainable_by_name(&vs, &[]), cfg.learning_rate);
+    let schedule = diffmorl_train::restore(previous.as_ref(), request, &mut vs, &mut [&mut adam])?;
+    let mut step = ConstantStep {
+        cfg,
+        sampler,
+        action,
+        vs,
+        adam,
+        stream: SeedStream::new(cfg.seed, "constant-batch"),
+        dims: (meta.data.obs_dim, meta.data.act_dim),
+        device,
+    };
+    diffmorl_train::fit(&mut step, &meta, run_dir, schedule, progress)
+}
+
+struct ConstantStep<'a> {
+    cfg: &'a ConstantConfig,
+    sampler: FragmentSampler,
+    action: Tensor,
+    vs: nn::VarStore,
+    adam: Adam,
+    stream: SeedStream,
+    dims: (usize, usize),
+    device: Device,
+}
+
+impl TrainStep for ConstantStep<'_> {
+    type Error = BaselineError;
+
+    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+        let (o, u) = self.dims;
+        let mut rng = self.stream.rng(step as u64);
+        let b = self.sampler.sample(self.cfg.batch_size, &mut rng);
+        let x = Tensor::from_slice(&b.x)
+            .view([b.size as i64, (o + u) as i64])
+            .to_device(self.device);
+        let a = x.narrow(1, o as i64, u as i64);
+        let loss = (self.action.unsqueeze(0) - a).square().mean(Kind::Float);
+        self.adam.zero_grad();
+        loss.backward();
+        self.adam.step();
+        Ok(loss.double_value(&[]))
+    }
+
+    fn weights(&self) -> Weights<'_> {
+        Weights::plain(&self.vs, &self.adam)
+    }
+}
+
+/// The trained action, in the environment's units, for every environment.
+struct ConstantPolicy {
+    action: Vec<f64>,
+    meta: ConstantMeta,
+}
+
+impl ConstantPolicy {
+    fn load(run: &Path, _device: Device) -> Result<Self, BaselineError> {
+        let ckpt: Checkpoint<ConstantMeta> =
+            diffmorl_train::load_run(run, &[CONSTANT.name], "constant-action")?;
+        let normalised = Vec::<f32>::try_from(&ckpt.tensor("model", "action", Device::Cpu)?)?;
+        Ok(Self {
+            action: ckpt.meta.data.normaliser.denormalise_action(&normalised),
+            meta: ckpt.meta,
+        })
+    }
+}
+
+impl Agent for ConstantPolicy {
+    fn reset(&mut self, _: &[Vec<f64>], _: u64) -> Result<(), AgentError> {
+        Ok(())
+    }
+
+    fn act(&mut self, active: &[usize], _: &[f64]) -> Result<Vec<f64>, AgentError> {
+        Ok(active.iter().flat_map(|_| self.action.clone()).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::runs::Algorithm;
+
+    fn lqr_data() -> diffmorl_data::Dataset {
+        use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
+        let sampler =
+            PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
+        let cfg = diffmorl_collect::CollectConfig::new("MO-LQR-2obj", 20, 0, sampler);
+        let env = diffmorl_envs::make_env("MO-LQR-2obj").unwrap();
+        let policy = diffmorl_envs::behaviour_policy(env.spec().id.as_str(), 0.3).unwrap();
+        diffmorl_collect::collect(&cfg, &policy, None, &|_| {}).unwrap()
+    }
+
+    #[test]
+    fn the_test_method_trains_resumes_bit_for_bit_and_learns_the_mean_action() {
+        let data = lqr_data();
+        let dir = tempfile::tempdir().unwrap();
+        let full = ConstantConfig::default();
+        let half = ConstantConfig {
+            train_steps: 20,
+            ..full.clone()
+        };
+        let (straight, resumed) =
+            diffmorl_train::testing::straight_and_resumed(train, &full, &half, &data, dir.path());
+        assert!(
+            straight == resumed,
+            "a resumed run differs from a straight one"
+        );
+        let p = ConstantPolicy::load(&dir.path().join("straight"), Device::Cpu).unwrap();
+        // Per action dimension, the data's mean and range: the learned action is the mean
+        // (MSE's minimiser) to within 5 % of the range after 40 Adam steps.
+        let u = p.action.len();
+        let actions = data.actions();
+        for (k, learned) in p.action.iter().enumerate() {
+            let column: Vec<f64> = actions
+                .iter()
+                .skip(k)
+                .step_by(u)
+                .map(|&a| f64::from(a))
+                .collect();
+            let mean = column.iter().sum::<f64>() / column.len() as f64;
+            let (lo, hi) = column
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &a| {
+                    (l.min(a), h.max(a))
+                });
+            eprintln!("dim {k}: learned {learned:.4}, mean {mean:.4}, range {lo:.3}..{hi:.3}");
+            assert!(
+                (learned - mean).abs() < 0.05 * (hi - lo),
+                "dim {k}: learned {learned}, mean {mean}"
+            );
+        }
+        assert_eq!(
+            Algorithm::parse("constant").unwrap().label(),
+            "Constant (test)"
+        );
+    }
+
+    #[test]
+    fn the_test_method_runs_as_an_experiment_cell_and_appears_in_the_report() {
+        let dir = tempfile::tempdir().unwrap();
+        let toml = dir.path().join("constant.toml");
+        std::fs::write(
+            &toml,
+            r#"
+name = "constant-test"
+seeds = [1]
+
+[eval]
+prefs = 5
+seeds = 1
+
+[[dataset]]
+name = "lqr"
+env = "MO-LQR-2obj"
+source = { kind = "collect", trajectories = 20, seed = 0, noise = 0.3 }
+
+[[algorithm]]
+algo = "constant"
+"#,
+        )
+        .unwrap();
+        let cfg = crate::experiment::ExperimentConfig::from_file(&toml).unwrap();
+        let out = dir.path().join("out");
+        let opts = crate::experiment::RunOptions {
+            jobs: 1,
+            only: Vec::new(),
+            device: Device::Cpu,
+            device_name: "cpu".into(),
+        };
+        crate::experiment::run(&cfg, &out, &opts, &|_| {}).unwrap();
+        let cells = crate::report::collect_cells(std::slice::from_ref(&out)).unwrap();
+        assert_eq!(cells.len(), 1);
+        let written =
+            crate::report::write_report(&cells, &dir.path().join("report"), false).unwrap();
+        let tables = std::fs::read_to_string(written.markdown).unwrap();
+        assert!(tables.contains("Constant (test)"), "{tables}");
+    }
+}
