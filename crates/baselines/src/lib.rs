@@ -31,6 +31,10 @@ pub enum BaselineError {
     /// Bad configuration, override or run directory use.
     #[error("config: {0}")]
     Config(String),
+    /// A preset, file, override or value of the configuration refused, by case (a bad
+    /// value names its key: [`diffmorl_core::config::ConfigError::BadValue`]).
+    #[error("config: {0}")]
+    Settings(#[from] diffmorl_core::config::ConfigError),
     /// Data layer error.
     #[error(transparent)]
     Data(diffmorl_data::DataError),
@@ -46,12 +50,6 @@ pub enum BaselineError {
     /// Training diverged.
     #[error("{0}")]
     Diverged(String),
-}
-
-impl From<diffmorl_core::config::ConfigError> for BaselineError {
-    fn from(e: diffmorl_core::config::ConfigError) -> Self {
-        Self::Config(e.0)
-    }
 }
 
 impl From<diffmorl_train::Diverged> for BaselineError {

@@ -182,9 +182,9 @@ impl RunConfig for MlpPolicyConfig {
         }
         use diffmorl_core::config::{check_range, MAX_LEARNING_RATE, MAX_WEIGHT_DECAY};
         check_range("learning_rate", self.learning_rate, true, MAX_LEARNING_RATE)
-            .map_err(BaselineError::Config)?;
+            .map_err(BaselineError::from)?;
         check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
-            .map_err(BaselineError::Config)?;
+            .map_err(BaselineError::from)?;
         if self.batch_size == 0 || self.checkpoint_every == 0 || self.log_every == 0 {
             return bad("batch_size, checkpoint_every and log_every must be at least 1".into());
         }

@@ -187,3 +187,20 @@ fn plain_bc_ignores_the_preference_and_falls_short_of_bc_p() {
     // BC(P) on this kind of data reaches more than 0.95 (the test above).
     assert!(score.hv_ratio < 0.9, "HV ratio {:.4}", score.hv_ratio);
 }
+
+/// A value out of range is matched by its key, not by parsing the message, and prints as
+/// before.
+#[test]
+fn a_bad_value_is_matched_by_its_key() {
+    use diffmorl_core::config::RunConfig;
+    let e = diffmorl_baselines::mlp_policy::MlpPolicyConfig::default()
+        .with_overrides(&["learning_rate=0".into()])
+        .unwrap_err();
+    assert_eq!(e.to_string(), "config: learning_rate = 0 must be in (0, 1]");
+    match e {
+        diffmorl_baselines::BaselineError::Settings(c) => {
+            assert_eq!(c.key(), Some("learning_rate"))
+        }
+        e => panic!("{e:?}"),
+    }
+}

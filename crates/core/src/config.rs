@@ -5,10 +5,47 @@
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-/// A bad preset name, config file or override; the message names the file or key.
+/// A bad preset name, config file, override or value; every message names the file or the
+/// key. Callers match the case: a value out of its range is [`ConfigError::BadValue`] with
+/// its key.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{0}")]
-pub struct ConfigError(pub String);
+pub enum ConfigError {
+    /// `key`'s value is out of its range (`message` names the key, the value and the range).
+    #[error("{message}")]
+    BadValue {
+        /// The configuration key.
+        key: String,
+        /// The whole message.
+        message: String,
+    },
+    /// A configuration file that cannot be read or parsed (the message names it).
+    #[error("{0}")]
+    File(String),
+    /// A `--set key=value` override that does not apply (the message names it).
+    #[error("{0}")]
+    Override(String),
+    /// A preset name the method does not have.
+    #[error("unknown preset '{name}' (expected {expected})")]
+    UnknownPreset {
+        /// The name asked for.
+        name: String,
+        /// The presets there are, in words.
+        expected: String,
+    },
+    /// A configuration too large for the memory available (the message names the keys).
+    #[error("{0}")]
+    TooLarge(String),
+}
+
+impl ConfigError {
+    /// The key of a [`ConfigError::BadValue`].
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            ConfigError::BadValue { key, .. } => Some(key),
+            _ => None,
+        }
+    }
+}
 
 /// An algorithm's configuration: named presets, a config file, `key=value` overrides and
 /// range checks. An implementation names its presets and checks; loading, overriding and
@@ -48,30 +85,30 @@ pub trait RunConfig: Serialize + DeserializeOwned + Sized {
     ) -> Result<(), Self::Error> {
         self.footprint(task)
             .check(job)
-            .map_err(|e| ConfigError(e.to_string()).into())
+            .map_err(|e| ConfigError::TooLarge(e.to_string()).into())
     }
 
     /// A named preset (see [`RunConfig::PRESETS`]).
     fn preset(name: &str) -> Result<Self, Self::Error> {
         Self::named_preset(name).ok_or_else(|| {
-            ConfigError(format!(
-                "unknown preset '{name}' (expected {})",
-                Self::PRESETS.join(" or ")
-            ))
+            ConfigError::UnknownPreset {
+                name: name.to_string(),
+                expected: Self::PRESETS.join(" or "),
+            }
             .into()
         })
     }
 
     /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
     fn from_file(path: &std::path::Path) -> Result<Self, Self::Error> {
-        let cfg: Self = read_config_file(path).map_err(ConfigError)?;
+        let cfg: Self = read_config_file(path).map_err(ConfigError::File)?;
         cfg.validate()?;
         Ok(cfg)
     }
 
     /// Applies `key=value` overrides (see [`apply_overrides`]) and checks the result.
     fn with_overrides(&self, overrides: &[String]) -> Result<Self, Self::Error> {
-        let cfg = apply_overrides(self, overrides).map_err(ConfigError)?;
+        let cfg = apply_overrides(self, overrides).map_err(ConfigError::Override)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -92,21 +129,27 @@ pub const MAX_RETURN_TARGET: f64 = 100.0;
 
 /// Checks that `key`'s `value` lies in `(0, max]` (`positive`) or `[0, max]`; the message
 /// names the key, its value and the range.
-pub fn check_range(key: &str, value: f64, positive: bool, max: f64) -> Result<(), String> {
+pub fn check_range(key: &str, value: f64, positive: bool, max: f64) -> Result<(), ConfigError> {
     let low_ok = if positive { value > 0.0 } else { value >= 0.0 };
     if low_ok && value <= max {
         return Ok(());
     }
     let open = if positive { "(" } else { "[" };
-    Err(format!("{key} = {value} must be in {open}0, {max}]"))
+    Err(ConfigError::BadValue {
+        key: key.to_string(),
+        message: format!("{key} = {value} must be in {open}0, {max}]"),
+    })
 }
 
 /// Checks that `key`'s `value` lies in `[-max, max]`.
-pub fn check_magnitude(key: &str, value: f64, max: f64) -> Result<(), String> {
+pub fn check_magnitude(key: &str, value: f64, max: f64) -> Result<(), ConfigError> {
     if value.abs() <= max {
         return Ok(());
     }
-    Err(format!("{key} = {value} must be in [-{max}, {max}]"))
+    Err(ConfigError::BadValue {
+        key: key.to_string(),
+        message: format!("{key} = {value} must be in [-{max}, {max}]"),
+    })
 }
 
 /// Reads a config file (`.json` or `.toml`; any other extension is refused); keys it does
@@ -316,7 +359,10 @@ mod tests {
             if self.lr > 0.0 {
                 Ok(())
             } else {
-                Err(ConfigError(format!("lr = {} must be > 0", self.lr)))
+                Err(ConfigError::BadValue {
+                    key: "lr".into(),
+                    message: format!("lr = {} must be > 0", self.lr),
+                })
             }
         }
 
@@ -355,18 +401,24 @@ mod tests {
     #[test]
     fn presets_files_and_overrides_share_one_path_with_its_checks() {
         assert_eq!(Toy::preset("big").unwrap().steps, 1000);
-        let err = Toy::preset("huge").unwrap_err().0;
-        assert_eq!(err, "unknown preset 'huge' (expected small or big)");
+        let err = Toy::preset("huge").unwrap_err();
+        assert!(matches!(err, ConfigError::UnknownPreset { .. }), "{err:?}");
+        assert_eq!(
+            err.to_string(),
+            "unknown preset 'huge' (expected small or big)"
+        );
 
         let cfg = Toy::default().with_overrides(&["steps=7".into()]).unwrap();
         assert_eq!(cfg, Toy { steps: 7, lr: 0.1 });
         // The override is applied and then checked, typos included.
-        let err = Toy::default()
-            .with_overrides(&["lr=0".into()])
-            .unwrap_err()
-            .0;
-        assert!(err.contains("lr = 0 must be > 0"), "{err}");
-        assert!(Toy::default().with_overrides(&["stpes=7".into()]).is_err());
+        let err = Toy::default().with_overrides(&["lr=0".into()]).unwrap_err();
+        // A bad value is matched by its key, not by parsing the message.
+        assert_eq!(err.key(), Some("lr"), "{err:?}");
+        assert!(err.to_string().contains("lr = 0 must be > 0"), "{err}");
+        assert!(matches!(
+            Toy::default().with_overrides(&["stpes=7".into()]),
+            Err(ConfigError::Override(_))
+        ));
 
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path();
@@ -375,11 +427,16 @@ mod tests {
         assert_eq!(Toy::from_file(&good).unwrap(), Toy { steps: 3, lr: 0.1 });
         let bad = dir.join("bad.json");
         std::fs::write(&bad, r#"{"lr": -1.0}"#).unwrap();
-        let err = Toy::from_file(&bad).unwrap_err().0;
-        assert!(err.contains("lr = -1 must be > 0"), "{err}");
+        let err = Toy::from_file(&bad).unwrap_err();
+        assert_eq!(err.key(), Some("lr"));
+        assert!(err.to_string().contains("lr = -1 must be > 0"), "{err}");
         let typo = dir.join("typo.toml");
         std::fs::write(&typo, "step = 3\n").unwrap();
-        let err = Toy::from_file(&typo).unwrap_err().0;
-        assert!(err.contains("typo.toml"), "names the file: {err}");
+        let err = Toy::from_file(&typo).unwrap_err();
+        assert!(matches!(err, ConfigError::File(_)), "{err:?}");
+        assert!(
+            err.to_string().contains("typo.toml"),
+            "names the file: {err}"
+        );
     }
 }

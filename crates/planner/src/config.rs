@@ -409,9 +409,9 @@ impl RunConfig for PlannerConfig {
             ));
         }
         check_range("learning_rate", self.learning_rate, true, MAX_LEARNING_RATE)
-            .map_err(PlannerError::Config)?;
+            .map_err(PlannerError::from)?;
         check_magnitude("target_return", self.target_return, MAX_RETURN_TARGET)
-            .map_err(PlannerError::Config)?;
+            .map_err(PlannerError::from)?;
         self.sampler
             .validate()
             .map_err(|e| PlannerError::Config(e.to_string()))?;

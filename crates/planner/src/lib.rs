@@ -32,6 +32,10 @@ pub enum PlannerError {
     /// Bad configuration or override.
     #[error("config: {0}")]
     Config(String),
+    /// A preset, file, override or value of the configuration refused, by case (a bad
+    /// value names its key: [`diffmorl_core::config::ConfigError::BadValue`]).
+    #[error("config: {0}")]
+    Settings(#[from] diffmorl_core::config::ConfigError),
     /// Data layer error.
     #[error(transparent)]
     Data(#[from] diffmorl_data::DataError),
@@ -50,12 +54,6 @@ pub enum PlannerError {
     /// Training diverged.
     #[error("{0}")]
     Diverged(String),
-}
-
-impl From<diffmorl_core::config::ConfigError> for PlannerError {
-    fn from(e: diffmorl_core::config::ConfigError) -> Self {
-        Self::Config(e.0)
-    }
 }
 
 /// Parses a device name: `cpu`, `cuda` or `cuda:N`.

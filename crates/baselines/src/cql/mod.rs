@@ -171,7 +171,7 @@ impl RunConfig for CqlConfig {
             ("critic_lr", self.critic_lr, MAX_LEARNING_RATE),
             ("cql_temperature", self.cql_temperature, 100.0),
         ] {
-            check_range(name, v, true, max).map_err(BaselineError::Config)?;
+            check_range(name, v, true, max).map_err(BaselineError::from)?;
         }
         if !(0.0..=1.0).contains(&self.discount) {
             return bad(format!("discount = {} must be in [0, 1]", self.discount));

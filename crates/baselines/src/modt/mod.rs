@@ -197,9 +197,9 @@ impl RunConfig for ModtConfig {
         }
         use diffmorl_core::config::{check_range, MAX_LEARNING_RATE, MAX_WEIGHT_DECAY};
         check_range("learning_rate", self.learning_rate, true, MAX_LEARNING_RATE)
-            .map_err(BaselineError::Config)?;
+            .map_err(BaselineError::from)?;
         check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
-            .map_err(BaselineError::Config)?;
+            .map_err(BaselineError::from)?;
         if !(self.grad_clip >= 0.0 && self.grad_clip.is_finite()) {
             return bad(format!(
                 "grad_clip = {} must be ≥ 0 (0: no clipping)",

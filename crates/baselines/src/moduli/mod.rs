@@ -353,12 +353,12 @@ impl RunConfig for ModuliConfig {
             check_magnitude, check_range, MAX_LEARNING_RATE, MAX_RETURN_TARGET, MAX_WEIGHT_DECAY,
         };
         for (name, v) in positive {
-            check_range(name, v, true, MAX_LEARNING_RATE).map_err(BaselineError::Config)?;
+            check_range(name, v, true, MAX_LEARNING_RATE).map_err(BaselineError::from)?;
         }
         check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
-            .map_err(BaselineError::Config)?;
+            .map_err(BaselineError::from)?;
         check_magnitude("target_value", self.target_value, MAX_RETURN_TARGET)
-            .map_err(BaselineError::Config)?;
+            .map_err(BaselineError::from)?;
         let non_negative = [
             ("weight_decay", self.weight_decay),
             ("next_state_weight", self.next_state_weight),

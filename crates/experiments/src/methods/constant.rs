@@ -83,7 +83,7 @@ impl RunConfig for ConstantConfig {
                 "batch_size, log_every and checkpoint_every must be at least 1".into(),
             ));
         }
-        check_range("learning_rate", self.learning_rate, true, 1.0).map_err(BaselineError::Config)
+        check_range("learning_rate", self.learning_rate, true, 1.0).map_err(BaselineError::from)
     }
 
     fn footprint(&self, task: &TaskShape) -> Footprint {
