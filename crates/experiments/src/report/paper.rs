@@ -249,11 +249,11 @@ struct Group<'a> {
 }
 
 impl Group<'_> {
-    /// Mean ± s.e. over training seeds of `metric` for `label`, with the seed count.
-    fn metric(&self, label: &str, metric: Metric) -> Option<(MeanSe, usize)> {
+    /// Mean ± s.e. over training seeds of `metric` for `label` (its `n` is the seed count).
+    fn metric(&self, label: &str, metric: Metric) -> Option<MeanSe> {
         let cells = self.by_label.get(label)?;
         let values: Vec<f64> = cells.iter().filter_map(|c| metric.of(&c.report)).collect();
-        MeanSe::of(&values).map(|m| (m, values.len()))
+        MeanSe::of(&values)
     }
 
     fn behaviour_hv(&self) -> Option<f64> {
@@ -423,7 +423,7 @@ pub fn compare_with_paper(values: &PaperValues, cells: &[FinishedCell]) -> Vec<C
         let our_means: Vec<(String, f64)> = r
             .methods
             .iter()
-            .filter_map(|l| Some((l.clone(), g?.metric(l, metric)?.0.mean)))
+            .filter_map(|l| Some((l.clone(), g?.metric(l, metric)?.mean)))
             .collect();
         for ((label, mean), se) in r.methods.iter().zip(&r.mean).zip(&r.se) {
             // The paper's tables are over 3 training seeds.
@@ -435,7 +435,7 @@ pub fn compare_with_paper(values: &PaperValues, cells: &[FinishedCell]) -> Vec<C
             let ours = g.and_then(|g| g.metric(label, metric));
             let (ours_text, verdict, ratio) = match ours {
                 None => ("—".to_string(), Verdict::NotRun, None),
-                Some((m, _)) => {
+                Some(m) => {
                     let budget = g.map(|g| g.budget(label)).unwrap_or_default();
                     let ranks = if metric == Metric::Sp {
                         let p = rank(metric, &paper_means, label);
@@ -531,11 +531,11 @@ fn check_claim(c: &PaperClaim, g: Option<&Group>) -> ComparisonRow {
     } else {
         c.among.iter().map(String::as_str).collect()
     };
-    let entries: Vec<(&str, MeanSe, usize)> = among
+    let entries: Vec<(&str, MeanSe)> = among
         .iter()
-        .filter_map(|l| g.metric(l, metric).map(|(m, n)| (*l, m, n)))
+        .filter_map(|l| g.metric(l, metric).map(|m| (*l, m)))
         .collect();
-    let seeds = entries.iter().map(|e| e.2).min().unwrap_or(0);
+    let seeds = entries.iter().map(|e| e.1.n).min().unwrap_or(0);
     let combined = |a: MeanSe, b: MeanSe| 2.0 * (a.se.powi(2) + b.se.powi(2)).sqrt();
     let better = |a: f64, b: f64| {
         if metric.higher_is_better() {
@@ -551,7 +551,7 @@ fn check_claim(c: &PaperClaim, g: Option<&Group>) -> ComparisonRow {
                 return row;
             }
             let all: Vec<Option<(MeanSe, usize)>> =
-                entries.iter().map(|e| Some((e.1, e.2))).collect();
+                entries.iter().map(|e| Some((e.1, e.1.n))).collect();
             // The tables' rule: ties share the mark, and an SP of 0 (one point) is never best.
             let best: Vec<usize> = best_entries(metric, &all);
             let claimed = entries
@@ -588,8 +588,7 @@ fn check_claim(c: &PaperClaim, g: Option<&Group>) -> ComparisonRow {
             };
         }
         "near-data" => {
-            let (Some((m, n)), Some(data)) = (g.metric(&c.methods[0], metric), g.behaviour_hv())
-            else {
+            let (Some(m), Some(data)) = (g.metric(&c.methods[0], metric), g.behaviour_hv()) else {
                 return row;
             };
             let tolerance = c.tolerance.expect("checked when read");
@@ -599,7 +598,7 @@ fn check_claim(c: &PaperClaim, g: Option<&Group>) -> ComparisonRow {
                 c.methods[0],
                 ours_text(m),
                 num(data),
-                seeds_text(n)
+                seeds_text(m.n)
             );
             row.ratio = Some(ratio);
             row.verdict = if ratio >= 1.0 - tolerance {
@@ -611,7 +610,7 @@ fn check_claim(c: &PaperClaim, g: Option<&Group>) -> ComparisonRow {
             };
         }
         "not-below" => {
-            let (Some((m, n)), Some((r, _))) = (
+            let (Some(m), Some(r)) = (
                 g.metric(&c.methods[0], metric),
                 g.metric(&c.among[0], metric),
             ) else {
@@ -623,7 +622,7 @@ fn check_claim(c: &PaperClaim, g: Option<&Group>) -> ComparisonRow {
                 ours_text(m),
                 c.among[0],
                 ours_text(r),
-                seeds_text(n)
+                seeds_text(m.n)
             );
             row.ratio = Some(m.mean / r.mean);
             row.verdict = if !better(r.mean, m.mean) {
