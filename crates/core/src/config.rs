@@ -212,8 +212,9 @@ pub fn parse_toml<T: DeserializeOwned>(text: &str) -> Result<T, String> {
 
 /// Applies `key=value` overrides to `cfg` (dotted keys reach nested fields, e.g.
 /// `augmentation.lambda0=0.5`). Values are JSON when they parse as JSON (numbers,
-/// booleans, lists), strings otherwise. Setting a `kind` replaces the whole tagged
-/// object, e.g. `augmentation.kind=none`. Unknown keys are refused with the known ones.
+/// booleans, lists), strings otherwise. Setting a `kind` to another variant replaces the
+/// whole tagged object, e.g. `augmentation.kind=none`; setting it to the variant it has
+/// keeps its fields. Unknown keys are refused with the known ones.
 pub fn apply_overrides<T: Serialize + DeserializeOwned>(
     cfg: &T,
     overrides: &[String],
@@ -275,6 +276,11 @@ fn set_path(
     }
     if rest.is_empty() {
         if *first == "kind" {
+            if obj.get("kind") == Some(&value) {
+                // The variant already chosen: its fields stay as they are, so that a
+                // configuration's own value (`sampler.kind=ddim`) is a no-op.
+                return Ok(());
+            }
             // A new variant of a tagged enum: drop the old variant's fields.
             obj.clear();
         }
@@ -437,6 +443,47 @@ mod tests {
         assert!(
             err.to_string().contains("typo.toml"),
             "names the file: {err}"
+        );
+    }
+
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(tag = "kind", rename_all = "snake_case")]
+    enum Sampler {
+        Ddim { steps: usize },
+        Ddpm,
+    }
+
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct WithSampler {
+        sampler: Sampler,
+    }
+
+    #[test]
+    fn setting_a_kind_to_its_own_variant_keeps_its_fields_and_another_replaces_them() {
+        let cfg = WithSampler {
+            sampler: Sampler::Ddim { steps: 8 },
+        };
+        let set = |o: &[&str]| {
+            apply_overrides(&cfg, &o.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+        };
+        // What `diffmorl methods --keys` prints for a key is a value `--set` takes.
+        assert_eq!(set(&["sampler.kind=ddim"]).unwrap(), cfg);
+        assert_eq!(
+            set(&["sampler.steps=4", "sampler.kind=ddim"])
+                .unwrap()
+                .sampler,
+            Sampler::Ddim { steps: 4 }
+        );
+        assert_eq!(set(&["sampler.kind=ddpm"]).unwrap().sampler, Sampler::Ddpm);
+        // A variant chosen anew starts bare: its required fields must be set.
+        let e = set(&["sampler.kind=ddpm", "sampler.kind=ddim"]).unwrap_err();
+        assert!(e.contains("missing field `steps`"), "{e}");
+        assert_eq!(
+            set(&["sampler.kind=ddpm", "sampler.kind=ddim", "sampler.steps=3"])
+                .unwrap()
+                .sampler,
+            Sampler::Ddim { steps: 3 }
         );
     }
 }
