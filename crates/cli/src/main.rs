@@ -37,8 +37,9 @@ enum Command {
     Dataset(dataset_cmd::DatasetCommand),
     /// List the environment ids.
     Envs,
-    /// List the methods `train --algo` knows, with their names in the tables.
-    Methods,
+    /// List the methods `train --algo` knows, with their names in the tables, or one
+    /// method's configuration keys.
+    Methods(MethodsArgs),
     /// The end-to-end demo: collect → make incomplete → train (mixup vs none) → evaluate → compare.
     Demo(demo_cmd::DemoArgs),
     /// Throughput benchmarks (dataset loading, training, planning, environments).
@@ -66,6 +67,20 @@ enum Command {
     Diagnose(diagnose_cmd::DiagnoseCommand),
 }
 
+/// `diffmorl methods`.
+#[derive(clap::Args)]
+struct MethodsArgs {
+    /// Print this method's configuration keys instead, as a Markdown table of their values
+    /// under `--preset cpu` and `--preset paper` (◆ where they differ); every key is one
+    /// `train --set key=value` takes.
+    #[arg(long, value_name = "ALGO")]
+    keys: Option<String>,
+    /// With `--keys`: override a key in both presets first, as `train --set` does (e.g.
+    /// `--set network.kind=dit` lists the DiT's keys).
+    #[arg(long = "set", value_name = "KEY=VALUE", requires = "keys")]
+    set: Vec<String>,
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     // One thread unless asked for more: throughput then falls no more than the share of
     // cores other work takes, and the numbers do not depend on the machine's core count.
@@ -88,10 +103,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Report(a) => experiment_cmd::report_cmd(a),
         Command::PaperComparison(a) => experiment_cmd::paper_comparison_cmd(a),
         Command::Diagnose(c) => diagnose_cmd::run(c),
-        Command::Methods => {
+        Command::Methods(MethodsArgs { keys: None, .. }) => {
             for a in diffmorl_experiments::Algorithm::all() {
                 println!("{:<10} {}", a.algo(), a.label());
             }
+            Ok(())
+        }
+        Command::Methods(MethodsArgs {
+            keys: Some(name),
+            set,
+        }) => {
+            let keys = diffmorl_experiments::Algorithm::parse(&name)?.config_keys(&set)?;
+            print!("{}", diffmorl_experiments::method::config_key_table(&keys));
             Ok(())
         }
         Command::Envs => {

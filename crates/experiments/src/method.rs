@@ -163,6 +163,100 @@ impl Algorithm {
     pub fn method(self) -> &'static dyn Method {
         self.0
     }
+
+    /// Every configuration key with its value under the `cpu` and `paper` presets, each
+    /// with `overrides` applied (`--set` syntax; a variant chosen there, such as
+    /// `network.kind=dit`, shows its own keys), sorted by key (nested tables as dotted
+    /// keys, e.g. `augmentation.kind`): what `diffmorl methods --keys` prints.
+    pub fn config_keys(self, overrides: &[String]) -> Result<Vec<ConfigKey>, ExperimentError> {
+        let preset = |name: &str| {
+            self.0.resolve_config(&ConfigChoice {
+                preset: Some(name.to_string()),
+                file: None,
+                overrides: overrides.to_vec(),
+            })
+        };
+        let (cpu, paper) = (flatten(&preset("cpu")?), flatten(&preset("paper")?));
+        // A key only one preset has (an optional table set in one of them) is listed too.
+        let mut keys: Vec<String> = cpu.iter().chain(&paper).map(|(k, _)| k.clone()).collect();
+        keys.sort();
+        keys.dedup();
+        let value = |list: &[(String, String)], key: &str| {
+            list.iter()
+                .find(|(k, _)| k == key)
+                .map_or_else(|| UNSET.to_string(), |(_, v)| v.clone())
+        };
+        Ok(keys
+            .into_iter()
+            .map(|key| ConfigKey {
+                cpu: value(&cpu, &key),
+                paper: value(&paper, &key),
+                key,
+            })
+            .collect())
+    }
+}
+
+/// The value of a key that a preset leaves out of its configuration.
+pub const UNSET: &str = "(unset)";
+
+/// One configuration key of a method and its value in each preset ([`Algorithm::config_keys`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigKey {
+    /// The key as `--set` takes it (`learning_rate`, `augmentation.kind`).
+    pub key: String,
+    /// Its value under `--preset cpu`, as `--set` takes it ([`UNSET`] where the preset
+    /// leaves the key out, which means the behaviour of configurations written before it).
+    pub cpu: String,
+    /// Its value under `--preset paper`.
+    pub paper: String,
+}
+
+/// The keys as a Markdown table, `key | cpu | paper`, the rows where the presets differ
+/// marked in the last column.
+pub fn config_key_table(keys: &[ConfigKey]) -> String {
+    let mut out = String::from("| key | `cpu` preset | `paper` preset |\n|---|---|---|\n");
+    let cell = |v: &str| {
+        if v == UNSET {
+            v.to_string()
+        } else {
+            format!("`{v}`")
+        }
+    };
+    for k in keys {
+        let mark = if k.cpu == k.paper { "" } else { " ◆" };
+        out.push_str(&format!(
+            "| `{}` | {} | {}{mark} |\n",
+            k.key,
+            cell(&k.cpu),
+            cell(&k.paper)
+        ));
+    }
+    out
+}
+
+/// `(dotted key, value)` for every leaf of a resolved configuration, sorted; arrays
+/// are values (`[1, 2, 4]`), strings unquoted, `null` as `null`.
+fn flatten(value: &serde_json::Value) -> Vec<(String, String)> {
+    fn walk(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            serde_json::Value::Object(map) => {
+                for (k, child) in map {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&key, child, out);
+                }
+            }
+            serde_json::Value::String(s) => out.push((prefix.to_string(), s.clone())),
+            other => out.push((prefix.to_string(), other.to_string().replace(',', ", "))),
+        }
+    }
+    let mut out = Vec::new();
+    walk("", value, &mut out);
+    out
 }
 
 impl PartialEq for Algorithm {
@@ -252,5 +346,47 @@ mod tests {
         unique.sort_unstable();
         unique.dedup();
         assert_eq!(unique.len(), names.len(), "{names:?}");
+    }
+
+    #[test]
+    fn every_key_and_value_of_the_key_table_is_one_set_accepts() {
+        let diffmorl = Algorithm::parse("diffmorl")
+            .unwrap()
+            .config_keys(&[])
+            .unwrap();
+        let lr = diffmorl.iter().find(|k| k.key == "learning_rate").unwrap();
+        assert_eq!((lr.cpu.as_str(), lr.paper.as_str()), ("0.001", "0.0002"));
+        assert!(diffmorl.iter().any(|k| k.key == "augmentation.kind"));
+        // The U-Net is the default and is written only when set; a chosen DiT shows its keys.
+        assert!(!diffmorl.iter().any(|k| k.key.starts_with("network.")));
+        let dit = Algorithm::parse("diffmorl")
+            .unwrap()
+            .config_keys(&["network.kind=dit".into()])
+            .unwrap();
+        for key in ["network.kind", "network.d_model", "network.depth"] {
+            assert!(dit.iter().any(|k| k.key == key), "{key}: {dit:?}");
+        }
+        let table = config_key_table(&diffmorl);
+        assert!(
+            table.contains("| `learning_rate` | `0.001` | `0.0002` ◆ |"),
+            "{table}"
+        );
+        for algo in Algorithm::all() {
+            let keys = algo.config_keys(&[]).unwrap();
+            assert!(keys.len() > 3, "{algo:?}: {keys:?}");
+            let choice = |overrides: Vec<String>| ConfigChoice {
+                preset: Some("cpu".into()),
+                file: None,
+                overrides,
+            };
+            let cpu = algo.method().resolve_config(&choice(vec![])).unwrap();
+            // Setting a key to the value the table prints leaves the configuration as it
+            // was: the printed keys and values are ones `--set` takes.
+            for k in keys.iter().filter(|k| k.cpu != UNSET) {
+                let set = format!("{}={}", k.key, k.cpu);
+                let resolved = algo.method().resolve_config(&choice(vec![set.clone()]));
+                assert_eq!(resolved.unwrap(), cpu, "{algo:?}: --set {set}");
+            }
+        }
     }
 }

@@ -138,3 +138,79 @@ fn documented_commands_are_parsed_as_written() {
     );
     assert_eq!(options, ["--out", "--jobs"]);
 }
+
+#[test]
+fn the_configuration_page_lists_every_key_of_every_method() {
+    // docs/guide/configuration.md holds, between `<!-- keys: ARGS -->` and `<!-- /keys -->`,
+    // the table `diffmorl methods --keys ARGS` prints: one block per registered method
+    // (ARGS its name), and more with `--set` overrides (a chosen DiT's keys).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let page = std::fs::read_to_string(root.join("docs/guide/configuration.md")).unwrap();
+    let methods = run(&["methods"]);
+    assert!(methods.status.success());
+    let names: Vec<String> = String::from_utf8_lossy(&methods.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .collect();
+    assert!(names.len() >= 7, "{names:?}");
+    let blocks: Vec<(&str, &str)> = page
+        .split("<!-- keys: ")
+        .skip(1)
+        .map(|rest| {
+            let (args, rest) = rest
+                .split_once(" -->\n")
+                .expect("a keys marker ends with -->");
+            let (block, _) = rest
+                .split_once("<!-- /keys -->")
+                .expect("a keys block is closed");
+            (args, block)
+        })
+        .collect();
+    let mut wrong = Vec::new();
+    for name in &names {
+        if !blocks.iter().any(|(args, _)| args == name) {
+            wrong.push(format!(
+                "no block for {name}: `diffmorl methods --keys {name}`"
+            ));
+        }
+    }
+    for (args, block) in &blocks {
+        let mut argv = vec!["methods", "--keys"];
+        argv.extend(args.split_whitespace());
+        let o = run(&argv);
+        assert!(
+            o.status.success(),
+            "{args}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let table = String::from_utf8_lossy(&o.stdout);
+        if *block != table {
+            wrong.push(format!(
+                "stale block `{args}`; replace it with `diffmorl methods --keys {args}`:\n{table}"
+            ));
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "docs/guide/configuration.md: {}",
+        wrong.join("\n")
+    );
+}
+
+#[test]
+fn an_unknown_method_s_keys_are_refused_with_the_known_names() {
+    let o = run(&["methods", "--keys", "ppo"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("unknown algorithm 'ppo'") && err.contains("diffmorl"),
+        "{err}"
+    );
+    let o = run(&["methods", "--keys", "bc", "--set", "learning_rate=-1"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("learning_rate") && err.lines().count() == 1,
+        "{err}"
+    );
+}
