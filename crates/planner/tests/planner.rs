@@ -27,6 +27,16 @@ fn small_config(steps: usize) -> PlannerConfig {
     }
 }
 
+/// The CI-sized budget of the two release tests below: the demo's network for 3 000 steps
+/// at batch 128 (the demo trains at 256; half the batch halves their minutes of CI, and
+/// they keep their margins, printed by `--nocapture`).
+fn release_config() -> PlannerConfig {
+    PlannerConfig {
+        batch_size: 128,
+        ..small_config(3000)
+    }
+}
+
 fn quiet(_: &diffmorl_planner::TrainProgress) {}
 
 /// The tests of this file run in parallel on 2 cores: one libtorch thread each.
@@ -137,10 +147,11 @@ fn tiny_planner_with_inverse_dynamics_recovers_the_recorded_actions() {
         err / ((t.len() - 1) * u) as f64
     };
     let untrained = action_error(1);
-    let trained = action_error(1500);
+    let trained = action_error(500);
+    eprintln!("mean |â − a|: {untrained} after 1 step, {trained} after 500");
     assert!(
         trained < untrained / 4.0,
-        "mean |â − a| {trained} after 1500 steps against {untrained} after 1"
+        "mean |â − a| {trained} after 500 steps against {untrained} after 1"
     );
     // A planner without the model has none.
     let plain = tempfile::tempdir().unwrap();
@@ -201,7 +212,7 @@ fn planner_follows_the_preference_and_reaches_the_optimal_front_on_complete_data
         PreferenceBounds::simplex(2),
     );
     let dir = tempfile::tempdir().unwrap();
-    let cfg = small_config(3000);
+    let cfg = release_config();
     train(
         &TrainRequest::new(&cfg, &data, dir.path()).named("lqr"),
         &mut quiet,
@@ -481,7 +492,7 @@ fn planner_does_at_every_preference_what_its_data_does_for_it() {
     let bounds = PreferenceBounds::new(vec![0.4, 0.4], vec![0.6, 0.6]).unwrap();
     let data = lqr_data(1000, 0.1, 3, SamplerKind::Uniform, bounds);
     let dir = tempfile::tempdir().unwrap();
-    let cfg = small_config(3000);
+    let cfg = release_config();
     train(
         &TrainRequest::new(&cfg, &data, dir.path()).named("narrow"),
         &mut quiet,
