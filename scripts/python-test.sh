@@ -10,13 +10,17 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 ./scripts/setup.sh
-cargo build --release -q -p diffmorl          # the command line the tests compare with
+# The command line the tests compare with (scripts/test.sh has built it already: building
+# `-p diffmorl` alone would compile the workspace again with that package's features).
+if [ -z "${DIFFMORL_CLI_BUILT:-}" ]; then cargo build --release -q -p diffmorl; fi
 venv="$root/target/py-test-venv"
 rm -rf "$venv"
 "${PYTHON:-python3}" -m venv "$venv"
 "$venv/bin/pip" install -q --disable-pip-version-check --upgrade pip >/dev/null
 ./scripts/python-install.sh "$venv/bin/python"
-"$venv/bin/pip" install -q --disable-pip-version-check pytest pymoo==0.6.2
+# gymnasium for test_gymnasium.py (VectorEnv as a gymnasium.vector.VectorEnv, with gymnasium's
+# spaces) and mypy for the type checks below.
+"$venv/bin/pip" install -q --disable-pip-version-check pytest pymoo==0.6.2 gymnasium==1.4.0 mypy==2.5.0
 # morl-baselines' own indicators for test_morl_baselines.py. --no-deps: the package requires
 # torch, wandb, gymnasium, …, but the modules the test imports (common.performance_indicators,
 # common.pareto, common.weights) import only numpy, scipy and pymoo, all installed with pymoo.

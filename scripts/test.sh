@@ -23,11 +23,14 @@ else
        "PGMORL's policy files or the reference MuJoCo models are ignored (counted as ignored below)"
 fi
 cargo test --release --workspace "$@" "${external[@]}"
-# The minimal library example (ARCHITECTURE.md) builds and runs, and its plans follow ω.
-cargo run --release -p diffmorl-experiments --example minimal
+# The minimal library example (ARCHITECTURE.md) runs, and its plans follow ω. The cargo test
+# above built it, with the workspace's features; `cargo run -p diffmorl-experiments --example
+# minimal` would build the crates again with that package's own (minutes on 2 cores).
+./target/release/examples/minimal
 # The MuJoCo part is a feature: the environment and data crates also build and pass their
 # tests without it (registry of the built-in tasks only).
 cargo test --release -p diffmorl-envs -p diffmorl-data -p diffmorl-collect --lib "$@"
 # The Python package: wheels built and installed into a fresh virtual environment, tested
 # against real Python (scripts/python-test.sh; DIFFMORL_PY_TORCH=1 adds the one-libtorch test).
-./scripts/python-test.sh
+# The cargo test above built the command line the Python tests compare with.
+DIFFMORL_CLI_BUILT=1 ./scripts/python-test.sh
