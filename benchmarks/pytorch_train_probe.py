@@ -5,7 +5,7 @@ Trains the mirror with the ε-loss of crates/diffusion (cosine schedule, K = 20,
 left out of the loss, a quarter of the return conditions blocked, Adam lr 2e-4, batch 256, horizon
 32, min-max scaling, no mixup, live weights) on a native .safetensors dataset, then prints the
 ε error on the action channels at a few diffusion steps. It answers whether a training problem is
-ours or the architecture's (docs/results/README.md, "Why"):
+ours or the architecture's (docs/results/README.md, "How DiffMORL's MuJoCo settings were found"):
 
     /tmp/torchbench/bin/python benchmarks/pytorch_train_probe.py DATA.safetensors STEPS [THREADS]
 

@@ -29,6 +29,14 @@ if [ -n "${DIFFMORL_PY_TORCH:-}" ]; then
   echo "[python-test] installing torch==2.11.0 with its dependencies into $venv" >&2
   "$venv/bin/pip" install -q --disable-pip-version-check torch==2.11.0
 fi
+# Type information (about 20 s on 2 cores): the hand-written stubs of the two extension modules
+# against the built modules, and the package's Python modules with the README example under
+# mypy --strict (options: crates/py/pyproject.toml, [tool.mypy]).
+export MYPY_CACHE_DIR="$root/target/mypy-cache"
+"$venv/bin/python" -m mypy.stubtest --mypy-config-file crates/py/pyproject.toml \
+  --allowlist crates/py-agent/stubtest-allowlist.txt diffmorl._core diffmorl_agent
+"$venv/bin/python" -m mypy --config-file crates/py/pyproject.toml --strict \
+  crates/py/python/diffmorl crates/py/examples/evaluate.py
 # The generation test needs D4MORL's behaviour policies in $DIFFMORL_PGMORL (skipped, and
 # reported by -rs, without them).
 cd crates/py/tests

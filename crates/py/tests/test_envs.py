@@ -138,7 +138,14 @@ def test_counts_seeds_and_actions_out_of_range_are_diffmorl_errors():
 def test_gymnasium_style_spec_and_keyword_only_reset():
     env = envs.make("MO-LQR-2obj", num_envs=2)
     assert env.spec.id == "MO-LQR-2obj" and env.spec.max_episode_steps == env.max_episode_steps
-    assert env.metadata["autoreset_mode"] == "next_step"
+    # Gymnasium's AutoresetMode member (diffmorl's stand-in without gymnasium), as gymnasium's
+    # wrappers require; the mode the environment implements.
+    assert env.metadata["autoreset_mode"] is envs.AutoresetMode.NEXT_STEP
+    disabled = envs.make("MO-LQR-2obj", autoreset_mode="disabled")
+    assert disabled.metadata["autoreset_mode"] is envs.AutoresetMode.DISABLED
+    assert envs.make("MO-LQR-2obj", autoreset_mode=envs.AutoresetMode.DISABLED).metadata == disabled.metadata
+    with pytest.raises(diffmorl.DiffmorlError, match="autoreset_mode 'SameStep'"):
+        envs.make("MO-LQR-2obj", autoreset_mode=envs.AutoresetMode.SAME_STEP)
     with pytest.raises(TypeError):
         env.reset(0)  # Gymnasium's reset takes seed and options by keyword only
     obs, info = env.reset(seed=0)

@@ -11,14 +11,26 @@ Everything except `load_agent` works without libtorch. Errors are `DiffmorlError
 (a `ValueError`) with the command line's one-line messages.
 """
 
+from __future__ import annotations
+
 import json as _json
 import os as _os
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any, SupportsFloat, Union
 
 import numpy as _np
 
 from ._core import Dataset, DiffmorlError, __version__
 from . import _args, _core, envs, metrics
 from ._agent import Agent, load_agent
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike, NDArray
+
+    from ._args import Whole
+
+    # A file path as the API takes it.
+    StrPath = Union[str, "_os.PathLike[str]"]
 
 __all__ = [
     "Agent",
@@ -38,7 +50,7 @@ __all__ = [
 ]
 
 
-def load_dataset(path):
+def load_dataset(path: StrPath) -> Dataset:
     """Loads a dataset: `.pkl` (a D4MORL pickle, read without running any code) or
     `.safetensors` (diffmorl's native format, memory-mapped).
 
@@ -50,14 +62,16 @@ def load_dataset(path):
     return _core.load_dataset(_os.fspath(path))
 
 
-def dataset_from_trajectories(trajectories, env_id=None):
+def dataset_from_trajectories(trajectories: Iterable[dict[str, Any]], env_id: str | None = None) -> Dataset:
     """A `Dataset` from a list of D4MORL trajectory dicts (keys `observations`,
     `next_observations`, `actions`, `preference`, `terminals`, `raw_rewards`), checked as a
     D4MORL pickle is; `env_id` labels it with a task (checked against the task's shapes)."""
     return _core.dataset_from_trajectories(list(trajectories), env_id)
 
 
-def save_dataset(dataset, path, overwrite=False, env_id=None):
+def save_dataset(
+    dataset: Dataset | Iterable[dict[str, Any]], path: StrPath, overwrite: bool = False, env_id: str | None = None
+) -> None:
     """Writes `dataset` (a `Dataset` or a list of D4MORL trajectory dicts) atomically to
     `path`: `.pkl` writes a D4MORL pickle, `.safetensors` the native format (which also
     keeps the task id, objective names and lacking region). Refuses to replace an
@@ -67,15 +81,22 @@ def save_dataset(dataset, path, overwrite=False, env_id=None):
     _core.save_dataset(dataset, _os.fspath(path), bool(overwrite))
 
 
-def make_incomplete(dataset, centres, radii):
+def make_incomplete(dataset: Dataset, centres: ArrayLike, radii: ArrayLike) -> Dataset:
     """`dataset` without the trajectories whose preference ω lies in any ball
     ‖ω − centres[i]‖₁ ≤ radii[i] · n_objectives (the paper's lacking regions, §5.1)."""
-    centres = [[float(x) for x in c] for c in _np.atleast_2d(_np.asarray(centres, dtype=float))]
-    radii = [float(r) for r in _np.atleast_1d(_np.asarray(radii, dtype=float))]
-    return _core.make_incomplete(dataset, centres, radii)
+    balls = [[float(x) for x in c] for c in _np.atleast_2d(_np.asarray(centres, dtype=float))]
+    sizes = [float(r) for r in _np.atleast_1d(_np.asarray(radii, dtype=float))]
+    return _core.make_incomplete(dataset, balls, sizes)
 
 
-def generate(env_id, quality="expert", preferences="uniform", trajectories=1000, seed=0, policies=None):
+def generate(
+    env_id: str,
+    quality: str = "expert",
+    preferences: str = "uniform",
+    trajectories: Whole = 1000,
+    seed: Whole = 0,
+    policies: StrPath | None = None,
+) -> Dataset:
     """A D4MORL-style dataset of `env_id`, generated with D4MORL's PGMORL behaviour
     policies (`quality` expert or amateur, `preferences` uniform, wide or narrow), as
     `diffmorl dataset generate` does. `policies` is the policy file; by default it is
@@ -86,23 +107,24 @@ def generate(env_id, quality="expert", preferences="uniform", trajectories=1000,
     )
 
 
-def stats(dataset, reference=None):
+def stats(dataset: Dataset | StrPath, reference: Iterable[SupportsFloat] | None = None) -> dict[str, Any]:
     """The summary of `diffmorl dataset stats` as a dict (sizes, R_max, preference range,
     behaviour HV against `reference` — default the task's reference point — SP, front size).
     `dataset` is a `Dataset` or a path."""
     if not isinstance(dataset, Dataset):
         dataset = load_dataset(dataset)
     ref = None if reference is None else [float(x) for x in reference]
-    return _json.loads(_core.stats_json(dataset, ref))
+    out: dict[str, Any] = _json.loads(_core.stats_json(dataset, ref))
+    return out
 
 
-def preference_grid(n_objectives, count=None):
+def preference_grid(n_objectives: Whole, count: Whole | None = None) -> NDArray[_np.float64]:
     """The evaluation's preference grid: `count` evenly spaced points of the simplex
     (default 501 for two objectives, 325 for three, as `diffmorl eval`)."""
     return _core.preference_grid(_args.whole(n_objectives, "n_objectives"), _args.optional(count, "count"))
 
 
-def evaluation_seeds(seed, n, episode=0):
+def evaluation_seeds(seed: Whole, n: Whole, episode: Whole = 0) -> tuple[list[int], int]:
     """(environment seeds, agent seed) that `diffmorl eval --seed seed` uses for `n`
     preferences in episode `episode`: reset a `VectorEnv` with the first and the agent
     with the second to reproduce the command line's evaluation."""

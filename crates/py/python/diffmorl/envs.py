@@ -11,14 +11,66 @@ not MO-Gymnasium's `mo-*-v5`, whose rewards and limits differ. Spaces are
 same fields.
 """
 
+from __future__ import annotations
+
+import enum as _enum
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Union
+
 import numpy as _np
+from numpy.typing import ArrayLike, NDArray
 
 from . import _args, _core
 
-__all__ = ["Box", "VectorEnv", "ids", "make", "single_rollout"]
+__all__ = ["AutoresetMode", "Box", "VectorEnv", "ids", "make", "single_rollout"]
+
+if TYPE_CHECKING:
+    # The types describe an environment with gymnasium installed (the spaces, the spec and
+    # the base class are gymnasium's); without it the same names are diffmorl's stand-ins
+    # below, with the same fields.
+    from gymnasium.envs.registration import EnvSpec as _GymEnvSpec
+    from gymnasium.spaces import Box as _GymBox
+    from gymnasium.vector import AutoresetMode
+    from gymnasium.vector import VectorEnv as _GymVectorEnv
+
+    # A batch of observations (num_envs, obs_dim): float64, as MuJoCo computes them.
+    _Obs = NDArray[_np.float64]
+    # What `VectorEnv.reset` takes as `seed`: one whole number, one per copy, or None.
+    _Seeds = Union[_args.Whole, Sequence[_args.Whole], NDArray[_np.integer[Any]], None]
+    _Base = _GymVectorEnv[_Obs, NDArray[Any], NDArray[Any]]
+    _HAVE_GYMNASIUM: bool
+else:
+    try:
+        from gymnasium.envs.registration import EnvSpec as _GymEnvSpec
+        from gymnasium.spaces import Box as _GymBox
+        from gymnasium.vector import AutoresetMode
+        from gymnasium.vector import VectorEnv as _Base
+
+        _HAVE_GYMNASIUM = True
+    except ImportError:
+        _HAVE_GYMNASIUM = False
+
+        class _Base:
+            """What `gymnasium.vector.VectorEnv` declares, for when gymnasium is absent."""
+
+            metadata = {}
+            spec = None
+            render_mode = None
+            closed = False
+
+            @property
+            def unwrapped(self):
+                return self
+
+        class AutoresetMode(_enum.Enum):
+            """`gymnasium.vector.AutoresetMode` (its members and values), for when gymnasium is absent."""
+
+            NEXT_STEP = "NextStep"
+            SAME_STEP = "SameStep"
+            DISABLED = "Disabled"
 
 
-def ids():
+def ids() -> list[str]:
     """The registered environment ids (those `diffmorl envs` lists)."""
     return list(_core.env_ids())
 
@@ -26,59 +78,113 @@ def ids():
 class Box:
     """A box space (the fields of `gymnasium.spaces.Box`) for when gymnasium is absent."""
 
-    def __init__(self, low, high, shape=None, dtype=_np.float64):
+    def __init__(
+        self, low: ArrayLike, high: ArrayLike, shape: Sequence[int] | None = None, dtype: Any = _np.float64
+    ) -> None:
         self.dtype = _np.dtype(dtype)
-        shape = tuple(shape) if shape is not None else _np.shape(low)
-        self.low = _np.broadcast_to(_np.asarray(low, dtype=self.dtype), shape).copy()
-        self.high = _np.broadcast_to(_np.asarray(high, dtype=self.dtype), shape).copy()
-        self.shape = shape
+        shp = tuple(shape) if shape is not None else _np.shape(low)
+        self.low: NDArray[Any] = _np.broadcast_to(_np.asarray(low, dtype=self.dtype), shp).copy()
+        self.high: NDArray[Any] = _np.broadcast_to(_np.asarray(high, dtype=self.dtype), shp).copy()
+        self.shape: tuple[int, ...] = shp
 
-    def contains(self, x):
-        x = _np.asarray(x)
-        return x.shape == self.shape and bool(_np.all(x >= self.low) and _np.all(x <= self.high))
+    def contains(self, x: ArrayLike) -> bool:
+        """Whether `x` has the space's shape, a dtype that casts to its dtype safely and
+        lies within the bounds (as `gymnasium.spaces.Box.contains`)."""
+        try:
+            a = x if isinstance(x, _np.ndarray) else _np.asarray(x, dtype=self.dtype)
+        except (TypeError, ValueError):
+            return False
+        return (
+            a.shape == self.shape
+            and _np.can_cast(a.dtype, self.dtype)
+            and bool(_np.all(a >= self.low) and _np.all(a <= self.high))
+        )
 
-    def __repr__(self):
+    def __contains__(self, x: ArrayLike) -> bool:
+        return self.contains(x)
+
+    def __repr__(self) -> str:
         return f"Box({self.low.min()}, {self.high.max()}, {self.shape}, {self.dtype})"
 
 
-def _box(low, high, shape, dtype):
-    try:
-        from gymnasium.spaces import Box as GymBox
-    except ImportError:
-        return Box(low, high, shape, dtype)
-    return GymBox(low=_np.broadcast_to(low, shape).astype(dtype), high=_np.broadcast_to(high, shape).astype(dtype), dtype=dtype)
+def _box(low: ArrayLike, high: ArrayLike, shape: tuple[int, ...], dtype: Any) -> _GymBox:
+    lo = _np.broadcast_to(_np.asarray(low, dtype=dtype), shape)
+    hi = _np.broadcast_to(_np.asarray(high, dtype=dtype), shape)
+    if _HAVE_GYMNASIUM:
+        return _GymBox(low=lo, high=hi, dtype=dtype)
+    # diffmorl's stand-in, typed as gymnasium's Box whose fields it has.
+    return Box(lo, hi, shape, dtype)  # type: ignore[return-value]
 
 
 class EnvSpec:
     """What Gymnasium's `EnvSpec` says of a task that diffmorl knows: its `id` and
-    `max_episode_steps`."""
+    `max_episode_steps` (for when gymnasium is absent; with it, `spec` is gymnasium's)."""
 
-    def __init__(self, id, max_episode_steps):
+    def __init__(self, id: str, max_episode_steps: int) -> None:
         self.id = id
         self.max_episode_steps = max_episode_steps
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"EnvSpec(id={self.id!r}, max_episode_steps={self.max_episode_steps})"
 
 
-class VectorEnv:
-    """`num_envs` copies of one task. See `make`."""
+def _spec(id: str, max_episode_steps: int) -> _GymEnvSpec:
+    if _HAVE_GYMNASIUM:
+        return _GymEnvSpec(id=id, max_episode_steps=max_episode_steps)
+    return EnvSpec(id, max_episode_steps)  # type: ignore[return-value]
 
-    metadata = {"autoreset_mode": "next_step"}
 
-    def __init__(self, id, num_envs=1, seed=0, autoreset_mode="next_step"):
-        self._env = _core.VectorEnv(id, _args.whole(num_envs, "num_envs", 1), _args.seed(seed), autoreset_mode)
+# The Rust core's names of the modes it implements.
+_MODES = {AutoresetMode.NEXT_STEP: "next_step", AutoresetMode.DISABLED: "disabled"}
+
+
+def _mode_name(mode: str | AutoresetMode) -> str:
+    if isinstance(mode, AutoresetMode):
+        # SAME_STEP is not implemented: its value reaches the Rust core, which refuses it.
+        return _MODES.get(mode, str(mode.value))
+    return mode
+
+
+class VectorEnv(_Base):
+    """`num_envs` copies of one task, a `gymnasium.vector.VectorEnv` where gymnasium is
+    installed. See `make`."""
+
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+    spec: _GymEnvSpec
+    single_observation_space: _GymBox
+    single_action_space: _GymBox
+    observation_space: _GymBox
+    action_space: _GymBox
+
+    def __init__(
+        self,
+        id: str,
+        num_envs: _args.Whole = 1,
+        seed: _args.Whole = 0,
+        autoreset_mode: str | AutoresetMode = "next_step",
+    ) -> None:
+        self._env = _core.VectorEnv(
+            id, _args.whole(num_envs, "num_envs", 1), _args.seed(seed), _mode_name(autoreset_mode)
+        )
         e = self._env
-        self.metadata = {"autoreset_mode": autoreset_mode}
-        # Gymnasium's `spec` (an EnvSpec there): the id and the episode length.
-        self.spec = EnvSpec(e.id, e.max_episode_steps)
+        # The mode the core implements: next-step (a finished copy is reset by the next
+        # `step`, which returns its first observation, reward 0 and no flags) or disabled (a
+        # finished copy stays as it ended, earning 0, until `reset` with a reset_mask).
+        mode = AutoresetMode.NEXT_STEP if e.autoreset else AutoresetMode.DISABLED
+        self.metadata = {"autoreset_mode": mode}
+        # Gymnasium's `spec` (its EnvSpec where installed): the id and the episode length.
+        self.spec = _spec(e.id, e.max_episode_steps)
         self.spec_id = e.id
         self.num_envs = e.num_envs
         self.objective_names = list(e.objective_names)
         self.max_episode_steps = e.max_episode_steps
-        self.hv_reference = _np.asarray(e.hv_reference)
+        self.hv_reference: NDArray[_np.float64] = _np.asarray(e.hv_reference, dtype=_np.float64)
         n, od, ad, no = e.num_envs, e.obs_dim, e.act_dim, e.n_objectives
-        low, high = _np.asarray(e.action_low), _np.asarray(e.action_high)
+        low = _np.asarray(e.action_low, dtype=_np.float64)
+        high = _np.asarray(e.action_high, dtype=_np.float64)
+        # Observations are float64 (MuJoCo's own numbers, which the agents and the command
+        # line's evaluation use unrounded; docs/guide/python.md), actions float32 as in
+        # Gymnasium's MuJoCo tasks (`step` takes any real dtype and steps in float64).
         self.single_observation_space = _box(-_np.inf, _np.inf, (od,), _np.float64)
         self.single_action_space = _box(low, high, (ad,), _np.float32)
         self.single_reward_space = _box(-_np.inf, _np.inf, (no,), _np.float64)
@@ -86,7 +192,9 @@ class VectorEnv:
         self.action_space = _box(_np.tile(low, (n, 1)), _np.tile(high, (n, 1)), (n, ad), _np.float32)
         self.reward_space = _box(-_np.inf, _np.inf, (n, no), _np.float64)
 
-    def reset(self, *, seed=None, options=None):
+    def reset(
+        self, *, seed: _Seeds = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[_Obs, dict[str, Any]]:
         """Starts new episodes: returns (observations (num_envs, obs_dim), info).
 
         `seed` an int s seeds copy i with s + i; a list gives one seed per copy; None
@@ -95,13 +203,18 @@ class VectorEnv:
         mask = None
         if options and "reset_mask" in options:
             mask = [bool(m) for m in _np.asarray(options["reset_mask"]).reshape(-1)]
+        seeds: int | list[int] | None
         if isinstance(seed, (list, tuple, _np.ndarray)):
-            seed = [_args.seed(s) for s in seed]
+            seeds = [_args.seed(s) for s in seed]
         elif seed is not None:
-            seed = _args.seed(seed)
-        return self._env.reset(seed, mask), {}
+            seeds = _args.seed(seed)
+        else:
+            seeds = None
+        return self._env.reset(seeds, mask), {}
 
-    def step(self, actions):
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[_Obs, NDArray[_np.float64], NDArray[_np.bool_], NDArray[_np.bool_], dict[str, Any]]:
         """Steps every copy with its row of `actions` (num_envs, act_dim): returns
         (observations, vector rewards (num_envs, n_objectives), terminated, truncated, info).
         In the default next-step autoreset mode a copy that finished is reset by the next
@@ -118,39 +231,45 @@ class VectorEnv:
         return obs, rew, term, trunc, {}
 
     @property
-    def returns(self):
+    def returns(self) -> NDArray[_np.float64]:
         """(num_envs, n_objectives): each copy's undiscounted return since its last reset."""
         return self._env.returns
 
     @property
-    def episode_seeds(self):
+    def episode_seeds(self) -> list[int]:
         """The seed each copy's current episode was reset with."""
         return list(self._env.episode_seeds)
 
     @property
-    def lengths(self):
+    def lengths(self) -> NDArray[_np.int64]:
         """(num_envs,): steps since each copy's last reset."""
         return self._env.lengths
 
-    def close(self):
+    def close(self, **kwargs: Any) -> None:
         """Nothing to release (kept for the Gymnasium interface)."""
+        self.closed = True
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return repr(self._env)
 
 
-def make(id, num_envs=1, seed=0, autoreset_mode="next_step"):
+def make(
+    id: str, num_envs: _args.Whole = 1, seed: _args.Whole = 0, autoreset_mode: str | AutoresetMode = "next_step"
+) -> VectorEnv:
     """`num_envs` copies of task `id` as one vector environment.
 
     `autoreset_mode`: "next_step" (Gymnasium's default: a finished copy is reset by the
     next `step`) or "disabled" (a finished copy stays as it ended, is not stepped again
-    and earns reward 0 until `reset`: the mode for evaluating one episode per preference).
+    and earns reward 0 until `reset`: the mode for evaluating one episode per preference),
+    or the `AutoresetMode` member of either; `metadata["autoreset_mode"]` is that member.
     `seed` is the base of the copies' seed streams when `reset` is given none.
     """
     return VectorEnv(id, num_envs, seed, autoreset_mode)
 
 
-def single_rollout(id, seed, actions):
+def single_rollout(
+    id: str, seed: _args.Whole, actions: ArrayLike
+) -> tuple[_Obs, NDArray[_np.float64], NDArray[_np.bool_], NDArray[_np.bool_]]:
     """One episode of task `id` reset with `seed` and stepped with the rows of `actions`
     (T, act_dim) through the plain single-environment interface (no batch, no threads),
     stopping where it ends: (observations (T+1, obs_dim), rewards (T, n_objectives),
