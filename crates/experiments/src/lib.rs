@@ -98,12 +98,51 @@ pub enum ExperimentError {
         /// The cell's directory.
         dir: std::path::PathBuf,
     },
+    /// A bad value of one argument or setting: the message names it and what was
+    /// expected; [`ExperimentError::key`] gives the key without parsing the message.
+    #[error("{message}")]
+    BadValue {
+        /// The argument or configuration key (`seeds`, `support`, `guidance`, …).
+        key: String,
+        /// What is wrong with its value.
+        message: String,
+    },
+    /// A dataset recorded for another task than the one asked for.
+    #[error("{} was collected on {recorded}, not on {asked}", path.display())]
+    OtherTask {
+        /// The dataset.
+        path: std::path::PathBuf,
+        /// The task it records.
+        recorded: String,
+        /// The task asked for.
+        asked: String,
+    },
     /// A bad argument or setting (the message names it and what was expected).
     #[error("{0}")]
     Invalid(String),
 }
 
 impl ExperimentError {
+    /// The argument or configuration key whose value was refused, where the error is one:
+    /// [`ExperimentError::BadValue`], or a method's configuration error that names its key
+    /// ([`diffmorl_core::config::ConfigError::BadValue`]).
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            Self::BadValue { key, .. } => Some(key),
+            Self::Planner(diffmorl_planner::PlannerError::Settings(e))
+            | Self::Baseline(diffmorl_baselines::BaselineError::Settings(e)) => e.key(),
+            _ => None,
+        }
+    }
+
+    /// A bad value of `key`.
+    pub(crate) fn bad_value(key: &str, message: impl std::fmt::Display) -> Self {
+        Self::BadValue {
+            key: key.to_string(),
+            message: message.to_string(),
+        }
+    }
+
     /// An I/O error on `path`.
     pub(crate) fn io(path: &std::path::Path) -> impl Fn(std::io::Error) -> Self + '_ {
         move |source| Self::Io {

@@ -52,10 +52,11 @@ pub fn load_dataset(env_id: &str, path: &Path) -> Result<Dataset, ExperimentErro
     let mut dataset = diffmorl_data::load(path)?;
     match dataset.meta().env_id.clone() {
         Some(id) if id != env_id => {
-            return Err(ExperimentError::Invalid(format!(
-                "{} was collected on {id}, not on {env_id}",
-                path.display()
-            )))
+            return Err(ExperimentError::OtherTask {
+                path: path.to_path_buf(),
+                recorded: id,
+                asked: env_id.to_string(),
+            })
         }
         Some(_) => {}
         None => {
@@ -126,9 +127,10 @@ impl SamplingOverrides {
             Some("unit") => Some(ReturnTarget::Unit),
             Some("front") => Some(ReturnTarget::Front),
             Some(other) => {
-                return Err(ExperimentError::Invalid(format!(
-                    "--return-target {other}: expected unit or front"
-                )))
+                return Err(ExperimentError::bad_value(
+                    "return_target",
+                    format!("--return-target {other}: expected unit or front"),
+                ))
             }
         };
         self.support = match support {
@@ -141,15 +143,17 @@ impl SamplingOverrides {
                         Some(PreferenceSupport::Nearest { margin })
                     }
                     _ => {
-                        return Err(ExperimentError::Invalid(format!(
-                            "--support {s}: the margin must be a number in [0, 1]"
-                        )))
+                        return Err(ExperimentError::bad_value(
+                            "support",
+                            format!("--support {s}: the margin must be a number in [0, 1]"),
+                        ))
                     }
                 },
                 _ => {
-                    return Err(ExperimentError::Invalid(format!(
-                        "--support {s}: expected extrapolate, nearest or nearest:MARGIN"
-                    )))
+                    return Err(ExperimentError::bad_value(
+                        "support",
+                        format!("--support {s}: expected extrapolate, nearest or nearest:MARGIN"),
+                    ))
                 }
             },
         };
@@ -160,21 +164,21 @@ impl SamplingOverrides {
     /// ([`diffmorl_diffusion::check_guidance`], [`diffmorl_diffusion::check_temperature`]),
     /// so that a bad value fails before the run is opened, not in the rollouts.
     pub fn validate(&self) -> Result<(), ExperimentError> {
-        let check = |r: diffmorl_diffusion::Result<()>| {
-            r.map_err(|e| ExperimentError::Invalid(e.to_string()))
+        let check = |key: &str, r: diffmorl_diffusion::Result<()>| {
+            r.map_err(|e| ExperimentError::bad_value(key, e))
         };
         if let Some(w) = self.guidance {
-            check(diffmorl_diffusion::check_guidance(w))?;
+            check("guidance", diffmorl_diffusion::check_guidance(w))?;
         }
         if let Some(t) = self.temperature {
-            check(diffmorl_diffusion::check_temperature(t))?;
+            check("temperature", diffmorl_diffusion::check_temperature(t))?;
         }
         Ok(())
     }
 
     /// The sampler these settings select (`None`: the run's own).
     pub fn sampler(&self) -> Result<Option<Sampler>, ExperimentError> {
-        let bad = |m: &str| Err(ExperimentError::Invalid(m.to_string()));
+        let bad = |m: &str| Err(ExperimentError::bad_value("sampler", m));
         match (self.sampler.as_deref(), self.steps) {
             (None, None) => Ok(None),
             (Some("ddpm"), None) => Ok(Some(Sampler::Ddpm)),
@@ -300,17 +304,23 @@ pub fn evaluate(
     on_seed: &mut dyn FnMut(u64, f64),
 ) -> Result<EvalReport, ExperimentError> {
     if spec.seeds == 0 {
-        return Err(ExperimentError::Invalid("seeds must be at least 1".into()));
+        return Err(ExperimentError::bad_value(
+            "seeds",
+            "seeds must be at least 1",
+        ));
     }
     if spec.batch == 0 {
-        return Err(ExperimentError::Invalid("batch must be at least 1".into()));
+        return Err(ExperimentError::bad_value(
+            "batch",
+            "batch must be at least 1",
+        ));
     }
     let meta = &loaded.data;
     let env = diffmorl_envs::make_env(&meta.env_id)?;
     let n_obj = env.spec().n_objectives;
     let grid = match spec.prefs {
         Some(n) => PreferenceGrid::with_count(n_obj, n)
-            .map_err(|e| ExperimentError::Invalid(format!("prefs: {e}")))?,
+            .map_err(|e| ExperimentError::bad_value("prefs", format!("prefs: {e}")))?,
         None => PreferenceGrid::default_for(n_obj),
     };
     let mut setup = EvalSetup::for_task(
@@ -322,22 +332,28 @@ pub fn evaluate(
     )?;
     if let Some(r) = &spec.hv_reference {
         if r.len() != n_obj {
-            return Err(ExperimentError::Invalid(format!(
-                "HV reference point {r:?} has {} values, {} has {n_obj} objectives",
-                r.len(),
-                meta.env_id
-            )));
+            return Err(ExperimentError::bad_value(
+                "hv_reference",
+                format!(
+                    "HV reference point {r:?} has {} values, {} has {n_obj} objectives",
+                    r.len(),
+                    meta.env_id
+                ),
+            ));
         }
         // Checked before the rollouts, not when the report is built: a reference so far
         // below the returns that the HV overflows even for the training data's front.
         if !meta.dataset_front.is_empty()
             && !diffmorl_metrics::hypervolume(&meta.dataset_front, r).is_ok_and(f64::is_finite)
         {
-            return Err(ExperimentError::Invalid(format!(
-                "HV reference point {r:?}: the hypervolume of the training data's front \
-                 against it is not a finite 64-bit number; choose a reference point near the \
-                 returns (the origin for the D4MORL tasks)"
-            )));
+            return Err(ExperimentError::bad_value(
+                "hv_reference",
+                format!(
+                    "HV reference point {r:?}: the hypervolume of the training data's front \
+                     against it is not a finite 64-bit number; choose a reference point near \
+                     the returns (the origin for the D4MORL tasks)"
+                ),
+            ));
         }
         setup.hv_reference = r.clone();
     }
@@ -375,4 +391,52 @@ pub fn evaluate(
         runs.push((seed, returns));
     }
     Ok(build_report(setup, runs)?)
+}
+
+#[cfg(test)]
+mod error_tests {
+    use super::*;
+
+    #[test]
+    fn bad_arguments_name_their_key_without_parsing_the_message() {
+        let key_of = |r: Result<SamplingOverrides, ExperimentError>| {
+            r.err().and_then(|e| e.key().map(str::to_string))
+        };
+        let base = SamplingOverrides::default;
+        assert_eq!(
+            key_of(base().with_conditioning(Some("half"), None)).as_deref(),
+            Some("return_target")
+        );
+        assert_eq!(
+            key_of(base().with_conditioning(None, Some("nearest:2"))).as_deref(),
+            Some("support")
+        );
+        let hot = SamplingOverrides {
+            temperature: Some(1e9),
+            ..SamplingOverrides::default()
+        };
+        let e = hot.validate().unwrap_err();
+        assert_eq!(e.key(), Some("temperature"), "{e}");
+        let odd = SamplingOverrides {
+            sampler: Some("euler".into()),
+            ..SamplingOverrides::default()
+        };
+        let e = odd.sampler().unwrap_err();
+        assert_eq!(e.key(), Some("sampler"), "{e}");
+        assert!(
+            e.to_string().starts_with("--sampler euler: expected"),
+            "{e}"
+        );
+        // A method's configuration error keeps its key too.
+        let e = resolve_config(
+            Algorithm::parse("bc").unwrap(),
+            &ConfigChoice {
+                preset: None,
+                file: None,
+                overrides: vec!["learning_rate=-1".into()],
+            },
+        )
+        .unwrap_err();
+        assert_eq!(e.key(), Some("learning_rate"), "{e}");
+    }
 }
