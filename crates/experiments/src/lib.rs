@@ -117,6 +117,16 @@ pub enum ExperimentError {
         /// The task asked for.
         asked: String,
     },
+    /// An error of one part of a larger input (an experiment file's algorithm, an
+    /// evaluation's `--reference`), with that part named in front of it.
+    #[error("{context}: {source}")]
+    Within {
+        /// The part, e.g. `algorithm BC(P)` or `--reference`.
+        context: String,
+        /// Its error (matched, and its key read, through it).
+        #[source]
+        source: Box<ExperimentError>,
+    },
     /// A bad argument or setting (the message names it and what was expected).
     #[error("{0}")]
     Invalid(String),
@@ -129,9 +139,18 @@ impl ExperimentError {
     pub fn key(&self) -> Option<&str> {
         match self {
             Self::BadValue { key, .. } => Some(key),
+            Self::Within { source, .. } => source.key(),
             Self::Planner(diffmorl_planner::PlannerError::Settings(e))
             | Self::Baseline(diffmorl_baselines::BaselineError::Settings(e)) => e.key(),
             _ => None,
+        }
+    }
+
+    /// `self`, as the error of the part `context` of a larger input.
+    pub(crate) fn within(self, context: impl std::fmt::Display) -> Self {
+        Self::Within {
+            context: context.to_string(),
+            source: Box::new(self),
         }
     }
 

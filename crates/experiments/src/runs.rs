@@ -360,8 +360,7 @@ pub fn evaluate(
     if let Some(p) = &spec.reference {
         // The reference must be a dataset of the run's task: another task's data with as
         // many objectives would give a Return Mismatch that means nothing.
-        let reference = load_dataset(&meta.env_id, p)
-            .map_err(|e| ExperimentError::Invalid(format!("--reference: {e}")))?;
+        let reference = load_dataset(&meta.env_id, p).map_err(|e| e.within("--reference"))?;
         setup = setup.with_rm_reference(&p.display().to_string(), &reference)?;
     }
     // The checkpoint's training step: `global_step` of the evaluation's metrics.jsonl.
@@ -438,5 +437,12 @@ mod error_tests {
         )
         .unwrap_err();
         assert_eq!(e.key(), Some("learning_rate"), "{e}");
+        // Inside an experiment file's algorithm the key is still read, under the same line.
+        let within = e.within("algorithm BC(P)");
+        assert_eq!(within.key(), Some("learning_rate"));
+        assert!(
+            within.to_string().starts_with("algorithm BC(P): config: "),
+            "{within}"
+        );
     }
 }

@@ -319,10 +319,10 @@ impl ExperimentConfig {
                 ));
             }
             runs::resolve_config(a.algo, &a.config)
-                .map_err(|e| ExperimentError::Invalid(format!("algorithm {}: {e}", a.label())))?;
-            a.sampling.validate().map_err(|e| {
-                ExperimentError::Invalid(format!("algorithm {} (sampling): {e}", a.label()))
-            })?;
+                .map_err(|e| e.within(format!("algorithm {}", a.label())))?;
+            a.sampling
+                .validate()
+                .map_err(|e| e.within(format!("algorithm {} (sampling)", a.label())))?;
             for (env, overrides) in &a.task_overrides {
                 if !self.datasets.iter().any(|d| d.env == *env) {
                     return bad(format!(
@@ -333,10 +333,7 @@ impl ExperimentConfig {
                 let mut choice = a.config.clone();
                 choice.overrides.extend(overrides.iter().cloned());
                 runs::resolve_config(a.algo, &choice).map_err(|e| {
-                    ExperimentError::Invalid(format!(
-                        "algorithm {} on {env} (task_overrides): {e}",
-                        a.label()
-                    ))
+                    e.within(format!("algorithm {} on {env} (task_overrides)", a.label()))
                 })?;
             }
         }
