@@ -292,6 +292,33 @@ fn set_path(
     }
 }
 
+/// Every leaf of a JSON configuration with its dotted key (`augmentation.lambda0`), in key
+/// order; arrays and `null` are leaves, an empty table has none.
+pub fn json_leaves(value: &serde_json::Value) -> Vec<(String, &serde_json::Value)> {
+    fn walk<'a>(
+        prefix: &str,
+        v: &'a serde_json::Value,
+        out: &mut Vec<(String, &'a serde_json::Value)>,
+    ) {
+        match v {
+            serde_json::Value::Object(map) => {
+                for (k, child) in map {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&key, child, out);
+                }
+            }
+            leaf => out.push((prefix.to_string(), leaf)),
+        }
+    }
+    let mut out = Vec::new();
+    walk("", value, &mut out);
+    out
+}
+
 /// The keys in which two JSON values (configurations, dataset specifications) differ, as
 /// `key: A then, B now` (nested keys joined with dots); empty when they are the same.
 pub fn json_differences(then: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {

@@ -238,25 +238,13 @@ pub fn config_key_table(keys: &[ConfigKey]) -> String {
 /// `(dotted key, value)` for every leaf of a resolved configuration, sorted; arrays
 /// are values (`[1, 2, 4]`), strings unquoted, `null` as `null`.
 fn flatten(value: &serde_json::Value) -> Vec<(String, String)> {
-    fn walk(prefix: &str, v: &serde_json::Value, out: &mut Vec<(String, String)>) {
-        match v {
-            serde_json::Value::Object(map) => {
-                for (k, child) in map {
-                    let key = if prefix.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{prefix}.{k}")
-                    };
-                    walk(&key, child, out);
-                }
-            }
-            serde_json::Value::String(s) => out.push((prefix.to_string(), s.clone())),
-            other => out.push((prefix.to_string(), other.to_string().replace(',', ", "))),
-        }
-    }
-    let mut out = Vec::new();
-    walk("", value, &mut out);
-    out
+    diffmorl_core::config::json_leaves(value)
+        .into_iter()
+        .map(|(key, v)| match v {
+            serde_json::Value::String(s) => (key, s.clone()),
+            other => (key, other.to_string().replace(',', ", ")),
+        })
+        .collect()
 }
 
 impl PartialEq for Algorithm {

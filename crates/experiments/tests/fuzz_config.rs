@@ -106,28 +106,10 @@ const HOSTILE: &[&str] = &[
 /// Hostile values that are not large, for [`RUN_LENGTH_KEYS`].
 const NOT_LARGE: &[&str] = &["0", "-1", "nan", "inf", "\"x\"", "[]", "{}"];
 
-/// Every leaf of a JSON object with its dotted key (`augmentation.lambda0`).
-fn leaves<'a>(v: &'a Value, prefix: &str, out: &mut Vec<(String, &'a Value)>) {
-    if let Value::Object(m) = v {
-        for (k, child) in m {
-            let key = if prefix.is_empty() {
-                k.clone()
-            } else {
-                format!("{prefix}.{k}")
-            };
-            match child {
-                Value::Object(_) => leaves(child, &key, out),
-                _ => out.push((key, child)),
-            }
-        }
-    }
-}
-
 /// The configuration as TOML lines `dotted.key = value` (nulls, i.e. unset options, left
 /// out), with `key` set to the TOML text `value`.
 fn toml_with(config: &Value, key: &str, value: &str) -> String {
-    let mut all = Vec::new();
-    leaves(config, "", &mut all);
+    let all = diffmorl_core::config::json_leaves(config);
     let mut out = format!("{key} = {value}\n");
     for (path, v) in all {
         if path != key && !v.is_null() {
@@ -253,9 +235,7 @@ fn every_key_of_every_method_runs_or_is_refused_by_name() {
             },
         )
         .unwrap();
-        let mut keys = Vec::new();
-        leaves(&base, "", &mut keys);
-        for (key, _) in keys {
+        for (key, _) in diffmorl_core::config::json_leaves(&base) {
             let pool = if RUN_LENGTH_KEYS.contains(&key.as_str()) {
                 NOT_LARGE
             } else {
