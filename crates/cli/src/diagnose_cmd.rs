@@ -43,8 +43,8 @@ pub struct AgentArgs {
     /// DiffMORL's return target, unit or front (default: the run's; as `diffmorl eval`).
     #[arg(long)]
     return_target: Option<String>,
-    /// DiffMORL's preferences outside the data's range: extrapolate, nearest or
-    /// nearest:MARGIN (default: the run's; as `diffmorl eval`).
+    /// DiffMORL's preferences outside the data's range: extrapolate, nearest,
+    /// nearest:MARGIN or nearest:MARGIN:MIN_UTILITY (default: the run's; as `diffmorl eval`).
     #[arg(long)]
     support: Option<String>,
     /// Print JSON instead of Markdown.

@@ -237,9 +237,10 @@ pub struct EvalArgs {
     #[arg(long)]
     pub return_target: Option<String>,
     /// DiffMORL's preferences outside the data's range: extrapolate (condition on them as
-    /// asked, the paper's), nearest (plan for the nearest one inside the range) or
-    /// nearest:MARGIN (inside the range shrunk by MARGIN of its width on each side)
-    /// (default: the run's).
+    /// asked, the paper's), nearest (plan for the nearest one inside the range),
+    /// nearest:MARGIN (up to MARGIN, in preference units, further inside) or
+    /// nearest:MARGIN:MIN_UTILITY (the range where the data's median utility around a
+    /// preference is at least MIN_UTILITY) (default: the run's).
     #[arg(long)]
     pub support: Option<String>,
     /// Complete dataset for Return Mismatch (G*(ω) from its closest-preference trajectory).

@@ -170,7 +170,16 @@ fn every_numeric_argument_runs_or_is_refused_by_name() {
         (
             eval(&p("e")),
             "--support",
-            &["nearest:nan", "nearest:-1", "nearest:1e300", "x"],
+            &[
+                "nearest:nan",
+                "nearest:-1",
+                "nearest:1e300",
+                "x",
+                "nearest:0.02:nan",
+                "nearest:0.02:2",
+                "nearest:0:0:0",
+                "extrapolate:0.1",
+            ],
         ),
         (metrics(), "--weights", SCALARS),
         (metrics(), "--ref", VECTORS),

@@ -113,6 +113,28 @@ pub struct SamplingOverrides {
     pub support: Option<diffmorl_planner::PreferenceSupport>,
 }
 
+/// Reads `--support`: `extrapolate`, `nearest`, `nearest:MARGIN` or
+/// `nearest:MARGIN:MIN_UTILITY` (both numbers in [0, 1]).
+fn parse_support(s: &str) -> Result<diffmorl_planner::PreferenceSupport, ExperimentError> {
+    use diffmorl_planner::PreferenceSupport;
+    let refuse = |why: &str| ExperimentError::bad_value("support", format!("--support {s}: {why}"));
+    let number = |x: &str, what: &str| match x.parse::<f64>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        _ => Err(refuse(&format!("the {what} must be a number in [0, 1]"))),
+    };
+    let mut parts = s.split(':');
+    match (parts.next(), parts.next(), parts.next(), parts.next()) {
+        (Some("extrapolate"), None, _, _) => Ok(PreferenceSupport::Extrapolate),
+        (Some("nearest"), margin, min_utility, None) => Ok(PreferenceSupport::Nearest {
+            margin: margin.map_or(Ok(0.0), |m| number(m, "margin"))?,
+            min_utility: min_utility.map_or(Ok(0.0), |u| number(u, "minimum utility"))?,
+        }),
+        _ => Err(refuse(
+            "expected extrapolate, nearest, nearest:MARGIN or nearest:MARGIN:MIN_UTILITY",
+        )),
+    }
+}
+
 impl SamplingOverrides {
     /// Parses the command line's `--return-target` (`unit` | `front`) and `--support`
     /// (`extrapolate` | `nearest`) into these settings' fields.
@@ -121,7 +143,7 @@ impl SamplingOverrides {
         return_target: Option<&str>,
         support: Option<&str>,
     ) -> Result<Self, ExperimentError> {
-        use diffmorl_planner::{PreferenceSupport, ReturnTarget};
+        use diffmorl_planner::ReturnTarget;
         self.return_target = match return_target {
             None => None,
             Some("unit") => Some(ReturnTarget::Unit),
@@ -135,27 +157,7 @@ impl SamplingOverrides {
         };
         self.support = match support {
             None => None,
-            Some("extrapolate") => Some(PreferenceSupport::Extrapolate),
-            Some(s) => match s.split_once(':') {
-                None if s == "nearest" => Some(PreferenceSupport::Nearest { margin: 0.0 }),
-                Some(("nearest", m)) => match m.parse::<f64>() {
-                    Ok(margin) if (0.0..=1.0).contains(&margin) => {
-                        Some(PreferenceSupport::Nearest { margin })
-                    }
-                    _ => {
-                        return Err(ExperimentError::bad_value(
-                            "support",
-                            format!("--support {s}: the margin must be a number in [0, 1]"),
-                        ))
-                    }
-                },
-                _ => {
-                    return Err(ExperimentError::bad_value(
-                        "support",
-                        format!("--support {s}: expected extrapolate, nearest or nearest:MARGIN"),
-                    ))
-                }
-            },
+            Some(s) => Some(parse_support(s)?),
         };
         Ok(self)
     }
@@ -410,6 +412,30 @@ mod error_tests {
             key_of(base().with_conditioning(None, Some("nearest:2"))).as_deref(),
             Some("support")
         );
+        for bad in [
+            "nearest:0.02:1.5",
+            "nearest:0.02:x",
+            "nearest:0:0:0",
+            "extrapolate:1",
+        ] {
+            assert_eq!(
+                key_of(base().with_conditioning(None, Some(bad))).as_deref(),
+                Some("support"),
+                "{bad}"
+            );
+        }
+        use diffmorl_planner::PreferenceSupport;
+        let support = |s: &str| base().with_conditioning(None, Some(s)).unwrap().support;
+        let nearest = |margin, min_utility| {
+            Some(PreferenceSupport::Nearest {
+                margin,
+                min_utility,
+            })
+        };
+        assert_eq!(support("nearest"), nearest(0.0, 0.0));
+        assert_eq!(support("nearest:0.02"), nearest(0.02, 0.0));
+        assert_eq!(support("nearest:0.02:0.5"), nearest(0.02, 0.5));
+        assert_eq!(support("extrapolate"), Some(PreferenceSupport::Extrapolate));
         let hot = SamplingOverrides {
             temperature: Some(1e9),
             ..SamplingOverrides::default()

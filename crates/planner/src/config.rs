@@ -95,11 +95,20 @@ pub enum PreferenceSupport {
     /// The nearest preference inside the data's per-objective range, moved up to
     /// `margin` (preference units) further inside
     /// ([`diffmorl_core::PreferenceRegion::nearest_in_shrunk_range`]); preferences inside
-    /// the range, lacking regions included, are planned as asked.
+    /// the range, lacking regions included, are planned as asked. With `min_utility > 0`
+    /// the range is the part where the data does well
+    /// ([`diffmorl_data::TrainingData::reliable_region`]).
     Nearest {
         /// How far inside the range's edges to plan (0 = at its edges).
         #[serde(default)]
         margin: f64,
+        /// The range planned in is that of the data's preferences whose neighbours'
+        /// median own utility ([`diffmorl_data::provenance::preference_quality`]) is at
+        /// least this; 0 = the whole range (as runs recorded before this key were
+        /// evaluated). Amateur MO-Hopper's trajectories fall in 81–94 % of cases at
+        /// ω0 ≥ 0.48, and a planner conditioned there falls as they do.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        min_utility: f64,
     },
 }
 
@@ -115,6 +124,10 @@ pub enum ReturnTarget {
     /// training data's front that is best for ω (`argmax_p ω·p`): a return some
     /// trajectory of the data reached, instead of one none did.
     Front,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl ReturnTarget {
@@ -280,7 +293,10 @@ impl Default for PlannerConfig {
             guidance: 1.2,
             target_return: 1.0,
             return_target: ReturnTarget::Front,
-            support: PreferenceSupport::Nearest { margin: 0.02 },
+            support: PreferenceSupport::Nearest {
+                margin: 0.02,
+                min_utility: 0.5,
+            },
             temperature: 0.0,
             checkpoint_every: 1000,
             log_every: 100,
@@ -451,9 +467,18 @@ impl RunConfig for PlannerConfig {
                 );
             }
         }
-        if let PreferenceSupport::Nearest { margin } = self.support {
+        if let PreferenceSupport::Nearest {
+            margin,
+            min_utility,
+        } = self.support
+        {
             if !(margin.is_finite() && (0.0..=1.0).contains(&margin)) {
                 return bad(format!("support.margin = {margin} must be in [0, 1]"));
+            }
+            if !(min_utility.is_finite() && (0.0..=1.0).contains(&min_utility)) {
+                return bad(format!(
+                    "support.min_utility = {min_utility} must be in [0, 1]"
+                ));
             }
         }
         self.augmentation.validate().map_err(PlannerError::Config)?;
@@ -659,7 +684,31 @@ mod network_key_tests {
             ],
         )
         .unwrap();
-        assert_eq!(c.support, PreferenceSupport::Nearest { margin: 0.05 });
+        assert_eq!(
+            c.support,
+            PreferenceSupport::Nearest {
+                margin: 0.05,
+                min_utility: 0.0
+            }
+        );
+        let c = set(&c, &["support.min_utility=0.7"]).unwrap();
+        assert_eq!(
+            c.support,
+            PreferenceSupport::Nearest {
+                margin: 0.05,
+                min_utility: 0.7
+            }
+        );
+        let mut bad = c.clone();
+        bad.support = PreferenceSupport::Nearest {
+            margin: 0.05,
+            min_utility: 1.5,
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("support.min_utility"));
         assert_eq!(c.return_target, ReturnTarget::Front);
         let back = set(&c, &["support.kind=extrapolate"]).unwrap();
         assert_eq!(back.support, PreferenceSupport::Extrapolate);

@@ -206,6 +206,32 @@ impl DiffmorlPlanner {
         (self.return_target, self.support)
     }
 
+    /// Where the support in use cannot be applied as asked, why (one line): `min_utility`
+    /// on a run whose checkpoint records no quality of its data (trained before it
+    /// existed), which then plans in the data's whole range; `None` otherwise.
+    pub fn support_note(&self) -> Option<String> {
+        match self.support {
+            PreferenceSupport::Nearest { min_utility, .. }
+                if min_utility > 0.0 && self.meta.data.preference_quality.is_empty() =>
+            {
+                Some(format!(
+                    "support.min_utility = {min_utility}: this run records no quality of its \
+                     training data (trained before the key existed), so it plans in the \
+                     data's whole preference range; train it again to use the key"
+                ))
+            }
+            PreferenceSupport::Nearest { min_utility, .. }
+                if min_utility > 0.0 && self.meta.data.reliable_region(min_utility).is_none() =>
+            {
+                Some(format!(
+                    "support.min_utility = {min_utility}: no preference of the training data \
+                     reaches it, so the planner plans in the data's whole preference range"
+                ))
+            }
+            _ => None,
+        }
+    }
+
     /// Replaces the run's `return_target` and `support` (planning-time keys of
     /// [`crate::PlannerConfig`]); `None` keeps the current one.
     pub fn set_conditioning(
@@ -230,8 +256,19 @@ impl DiffmorlPlanner {
         let data = &self.meta.data;
         let w = match self.support {
             PreferenceSupport::Extrapolate => pref.to_vec(),
-            PreferenceSupport::Nearest { margin } => {
-                data.region.nearest_in_shrunk_range(pref, margin)
+            PreferenceSupport::Nearest {
+                margin,
+                min_utility,
+            } => {
+                // A run recorded before the data's quality existed has none: the whole
+                // range (`support_note` says so).
+                let reliable = (min_utility > 0.0)
+                    .then(|| data.reliable_region(min_utility))
+                    .flatten();
+                reliable
+                    .as_ref()
+                    .unwrap_or(&data.region)
+                    .nearest_in_shrunk_range(pref, margin)
             }
         };
         let goal: Vec<f64> = match (target, self.return_target) {

@@ -147,7 +147,10 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, PlannerError> {
     let (cfg, dataset, run_dir, device) = request.parts();
+    // The data's quality per preference is recorded for `support.min_utility`, which
+    // evaluation may set whatever the training configuration says.
     let (previous, meta) = start_run(request, ALGO, |algo, config, data| {
+        let data = data.with_preference_quality(dataset);
         Ok::<_, PlannerError>(PlannerMeta { algo, config, data })
     })?;
 

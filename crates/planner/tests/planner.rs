@@ -413,14 +413,36 @@ fn planning_conditions_follow_the_support_and_the_return_target() {
     let (lo, hi) = (region.pref_min[0], region.pref_max[0]);
     assert!(lo >= 0.4 && hi <= 0.6 && lo < hi, "{region:?}");
     let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
+    let nearest = |margin, min_utility| {
+        Some(PreferenceSupport::Nearest {
+            margin,
+            min_utility,
+        })
+    };
     // The cpu default: the nearest preference 0.02 inside the range, the front's return.
     assert_eq!(
         planner.conditioning(),
         (
             ReturnTarget::Front,
-            PreferenceSupport::Nearest { margin: 0.02 }
+            PreferenceSupport::Nearest {
+                margin: 0.02,
+                min_utility: 0.5
+            }
         )
     );
+    // … in the part of the range where the data does well (recorded by training; here
+    // the whole range or less).
+    let data_quality = &planner.meta().data;
+    assert_eq!(data_quality.preference_quality.len(), 40);
+    let reliable = data_quality.reliable_region(0.5).unwrap();
+    let top = reliable.pref_max[0];
+    assert!(top <= hi && reliable.pref_min[0] >= lo, "{reliable:?}");
+    let (w, _) = planner.condition_for(&[0.9, 0.1], None);
+    assert!(close(&w, &[top - 0.02, 1.0 - top + 0.02]), "{w:?}");
+    assert_eq!(planner.support_note(), None);
+    // A threshold no preference reaches plans in the whole range, and says so.
+    planner.set_conditioning(None, nearest(0.02, 1.0));
+    assert!(planner.support_note().unwrap().contains("no preference"));
     let (w, _) = planner.condition_for(&[0.9, 0.1], None);
     assert!(close(&w, &[hi - 0.02, 1.0 - hi + 0.02]), "{w:?}");
     // The paper's setting: as asked, ω ⊙ 1.
@@ -434,10 +456,10 @@ fn planning_conditions_follow_the_support_and_the_return_target() {
         "{w:?} {r:?}"
     );
     // Nearest: outside → the range's edge (margin 0) or the margin inside it.
-    planner.set_conditioning(None, Some(PreferenceSupport::Nearest { margin: 0.0 }));
+    planner.set_conditioning(None, nearest(0.0, 0.0));
     let (w, r) = planner.condition_for(&[0.9, 0.1], None);
     assert!(close(&w, &[hi, 1.0 - hi]) && close(&r, &w), "{w:?} {r:?}");
-    planner.set_conditioning(None, Some(PreferenceSupport::Nearest { margin: 0.02 }));
+    planner.set_conditioning(None, nearest(0.02, 0.0));
     let (w, _) = planner.condition_for(&[0.0, 1.0], None);
     let edge = lo + 0.02;
     assert!(close(&w, &[edge, 1.0 - edge]), "{w:?} against {edge}");

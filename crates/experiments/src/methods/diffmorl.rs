@@ -18,6 +18,9 @@ pub static DIFFMORL: MethodFns<PlannerConfig, PlannerError> = MethodFns {
         let mut planner = DiffmorlPlanner::load(run, device)?;
         planner.set_sampling(sampling.sampler()?, sampling.guidance, sampling.temperature)?;
         planner.set_conditioning(sampling.return_target, sampling.support);
+        if let Some(note) = planner.support_note() {
+            eprintln!("{}: {note}", run.display());
+        }
         let mut recorded = serde_json::to_value(planner.sampling())
             .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
         // The conditioning keys are recorded only where they are not the paper's, as in

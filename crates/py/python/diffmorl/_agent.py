@@ -148,8 +148,9 @@ def load_agent(
     """Opens a trained run (`diffmorl train`'s output directory, any method) for acting.
 
     `sampler`, `steps`, `guidance` and `temperature` override DiffMORL's sampling, and
-    `support` ("extrapolate", "nearest" or "nearest:MARGIN") and `return_target` ("unit" or
-    "front") its conditioning, as `diffmorl eval`'s options of those names do. `threads` sets libtorch's thread count (the command line uses 1;
+    `support` ("extrapolate", "nearest", "nearest:MARGIN" or "nearest:MARGIN:MIN_UTILITY")
+    and `return_target` ("unit" or "front") its conditioning, as `diffmorl eval`'s options
+    of those names do. `threads` sets libtorch's thread count (the command line uses 1;
     pass threads=1 to reproduce its numbers to the last digit). Needs the diffmorl-agent
     wheel and libtorch 2.11 (torch==2.11.0)."""
     module = _import_agent_module()
