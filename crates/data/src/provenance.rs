@@ -91,25 +91,35 @@ impl TrainingData {
     /// `min_utility`, with the data's lacking regions. `None` where no quality is recorded
     /// or no preference reaches `min_utility`.
     pub fn reliable_region(&self, min_utility: f64) -> Option<PreferenceRegion> {
-        let good: Vec<&PreferenceQuality> = self
-            .preference_quality
-            .iter()
-            .filter(|q| q.utility >= min_utility)
-            .collect();
-        let first = good.first()?;
-        let (mut lo, mut hi) = (first.preference.clone(), first.preference.clone());
-        for q in &good[1..] {
-            for (i, &w) in q.preference.iter().enumerate() {
-                lo[i] = lo[i].min(w);
-                hi[i] = hi[i].max(w);
-            }
-        }
+        let (pref_min, pref_max) = reliable_range(&self.preference_quality, min_utility)?;
         Some(PreferenceRegion {
-            pref_min: lo,
-            pref_max: hi,
+            pref_min,
+            pref_max,
             lacking: self.region.lacking.clone(),
         })
     }
+}
+
+/// DiffMORL's cpu `support.min_utility`: plan where the data's median own utility around a
+/// preference is at least one half (docs/results/diffmorl-per-preference.md).
+pub const RELIABLE_MIN_UTILITY: f64 = 0.5;
+
+/// The per-objective range (min, max) of the preferences in `quality` whose utility is at
+/// least `min_utility`; `None` where none is.
+pub fn reliable_range(
+    quality: &[PreferenceQuality],
+    min_utility: f64,
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    let mut good = quality.iter().filter(|q| q.utility >= min_utility);
+    let first = good.next()?;
+    let (mut lo, mut hi) = (first.preference.clone(), first.preference.clone());
+    for q in good {
+        for (i, &w) in q.preference.iter().enumerate() {
+            lo[i] = lo[i].min(w);
+            hi[i] = hi[i].max(w);
+        }
+    }
+    Some((lo, hi))
 }
 
 /// How well the training data does around one of its preferences (see

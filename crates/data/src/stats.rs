@@ -39,6 +39,15 @@ pub struct DatasetStats {
     pub n_nondominated: usize,
     /// Number of lacking-region balls recorded in the dataset.
     pub n_lacking_balls: usize,
+    /// Trajectories shorter than the longest (on the MuJoCo tasks: the robot fell).
+    pub n_ended_early: usize,
+    /// The preference range where the data does well around a preference (median own
+    /// utility of the nearest trajectories at least
+    /// [`crate::provenance::RELIABLE_MIN_UTILITY`]): where DiffMORL's cpu setting plans
+    /// (`support.min_utility`); `None` where no preference reaches it.
+    pub reliable_pref_min: Option<Vec<f64>>,
+    /// Its largest preference component per objective.
+    pub reliable_pref_max: Option<Vec<f64>>,
 }
 
 /// The HV reference point a dataset is summarised against by default: its task's
@@ -61,6 +70,14 @@ pub fn dataset_stats(dataset: &Dataset, reference: &[f64]) -> Result<DatasetStat
         .map_err(|e| DataError::Argument(format!("behaviour front: {e}")))?;
     let (pref_min, pref_max) = dataset.preference_range();
     let lengths = dataset.offsets().windows(2).map(|w| w[1] - w[0]);
+    let max_length = lengths.clone().max().unwrap_or(0);
+    let behaviour_front: Vec<Vec<f64>> = diffmorl_metrics::non_dominated(&returns)
+        .into_iter()
+        .map(|i| returns[i].clone())
+        .collect();
+    let quality = crate::provenance::preference_quality(dataset, &behaviour_front);
+    let reliable =
+        crate::provenance::reliable_range(&quality, crate::provenance::RELIABLE_MIN_UTILITY);
     Ok(DatasetStats {
         env_id: m.env_id.clone(),
         n_trajectories: dataset.len(),
@@ -69,7 +86,8 @@ pub fn dataset_stats(dataset: &Dataset, reference: &[f64]) -> Result<DatasetStat
         act_dim: m.act_dim,
         n_objectives: m.n_objectives,
         min_length: lengths.clone().min().unwrap_or(0),
-        max_length: lengths.max().unwrap_or(0),
+        max_length,
+        n_ended_early: lengths.filter(|&l| l < max_length).count(),
         r_max: dataset.r_max(),
         pref_min,
         pref_max,
@@ -78,6 +96,8 @@ pub fn dataset_stats(dataset: &Dataset, reference: &[f64]) -> Result<DatasetStat
         sp: front.sp,
         n_nondominated: front.n_nondominated,
         n_lacking_balls: m.lacking.balls.len(),
+        reliable_pref_min: reliable.as_ref().map(|r| r.0.clone()),
+        reliable_pref_max: reliable.map(|r| r.1),
     })
 }
 
@@ -90,19 +110,26 @@ impl DatasetStats {
                 .collect::<Vec<_>>()
                 .join(", ")
         };
+        let reliable = match (&self.reliable_pref_min, &self.reliable_pref_max) {
+            (Some(lo), Some(hi)) => format!("[{}] .. [{}]", v(lo), v(hi)),
+            _ => "none".to_string(),
+        };
         format!(
-            "env:                {}\ntrajectories:       {}\nsteps:              {} (length {}..{})\nobs_dim / act_dim:  {} / {}\nobjectives:         {}\nR_max:              [{}]\npreference min:     [{}]\npreference max:     [{}]\nbehaviour HV:       {:.6e} (reference [{}])\nbehaviour SP:       {:.6e} ({} non-dominated returns)\nlacking-region balls: {}\n",
+            "env:                {}\ntrajectories:       {}\nsteps:              {} (length {}..{}; {} shorter than the longest)\nobs_dim / act_dim:  {} / {}\nobjectives:         {}\nR_max:              [{}]\npreference min:     [{}]\npreference max:     [{}]\nreliable range:     {} (median own utility of the nearest trajectories >= {})\nbehaviour HV:       {:.6e} (reference [{}])\nbehaviour SP:       {:.6e} ({} non-dominated returns)\nlacking-region balls: {}\n",
             self.env_id.as_deref().unwrap_or("(unknown)"),
             self.n_trajectories,
             self.n_steps,
             self.min_length,
             self.max_length,
+            self.n_ended_early,
             self.obs_dim,
             self.act_dim,
             self.n_objectives,
             v(&self.r_max),
             v(&self.pref_min),
             v(&self.pref_max),
+            reliable,
+            crate::provenance::RELIABLE_MIN_UTILITY,
             self.hv,
             v(&self.hv_reference),
             self.sp,
@@ -117,6 +144,14 @@ mod tests {
     use super::*;
     use crate::dataset::tests::toy;
 
+    fn front_of(d: &Dataset) -> Vec<Vec<f64>> {
+        let r = d.returns();
+        diffmorl_metrics::non_dominated(&r)
+            .into_iter()
+            .map(|i| r[i].clone())
+            .collect()
+    }
+
     #[test]
     fn stats_of_toy() {
         let d = toy(5);
@@ -130,5 +165,15 @@ mod tests {
         // HV = 1.5·1.5 + (3−1.5)·1 + 0 = 3.75.
         assert!((s.hv - 3.75).abs() < 1e-12, "{}", s.hv);
         assert!(s.to_text().contains("trajectories:       5"));
+        // Lengths 1..5: four end before the longest. Own utilities (against the front
+        // (1.5,1.5), (3,1), (5,0)): 2/3, 5/6, 3/5, 2/3, 1; with five trajectories every
+        // neighbourhood is all of them, median 2/3 >= 0.5: the whole range.
+        assert_eq!(s.n_ended_early, 4);
+        assert_eq!(s.reliable_pref_min, Some(vec![0.0, 0.0]));
+        assert_eq!(s.reliable_pref_max, Some(vec![1.0, 1.0]));
+        let q = crate::provenance::preference_quality(&d, &front_of(&d));
+        let own: Vec<f64> = q.iter().map(|q| q.utility).collect();
+        assert!(own.iter().all(|u| (u - 2.0 / 3.0).abs() < 1e-12), "{own:?}");
+        assert!(crate::provenance::reliable_range(&q, 0.7).is_none());
     }
 }

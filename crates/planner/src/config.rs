@@ -295,7 +295,7 @@ impl Default for PlannerConfig {
             return_target: ReturnTarget::Front,
             support: PreferenceSupport::Nearest {
                 margin: 0.02,
-                min_utility: 0.5,
+                min_utility: diffmorl_data::provenance::RELIABLE_MIN_UTILITY,
             },
             temperature: 0.0,
             checkpoint_every: 1000,
