@@ -25,35 +25,5 @@ pub use mlp_policy::{MlpPolicy, MlpPolicyConfig, PolicyKind};
 pub use modt::{Modt, ModtConfig};
 pub use moduli::{Moduli, ModuliConfig};
 
-/// Errors of the baselines.
-#[derive(Debug, thiserror::Error)]
-pub enum BaselineError {
-    /// Bad configuration, override or run directory use.
-    #[error("config: {0}")]
-    Config(String),
-    /// A preset, file, override or value of the configuration refused, by case (a bad
-    /// value names its key: [`diffmorl_core::config::ConfigError::BadValue`]).
-    #[error("config: {0}")]
-    Settings(#[from] diffmorl_core::config::ConfigError),
-    /// Data layer error.
-    #[error(transparent)]
-    Data(diffmorl_data::DataError),
-    /// Network error.
-    #[error(transparent)]
-    Net(#[from] diffmorl_nets::NetError),
-    /// Checkpoint or run-directory error (names the file).
-    #[error(transparent)]
-    Checkpoint(#[from] diffmorl_train::checkpoint::CheckpointError),
-    /// libtorch error.
-    #[error("libtorch: {0}")]
-    Torch(#[from] tch::TchError),
-    /// Training diverged.
-    #[error("{0}")]
-    Diverged(String),
-}
-
-impl From<diffmorl_train::Diverged> for BaselineError {
-    fn from(e: diffmorl_train::Diverged) -> Self {
-        Self::Diverged(e.0)
-    }
-}
+/// The baselines' errors: the method-neutral [`diffmorl_train::MethodError`].
+pub use diffmorl_train::MethodError;

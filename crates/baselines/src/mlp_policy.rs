@@ -14,7 +14,7 @@ use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, ReturnLabel};
 use diffmorl_data::mixup::Augmentation;
 use diffmorl_data::normaliser::{Normaliser, StateScaling};
-use diffmorl_data::{DataError, Dataset, TrainingData};
+use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_nets::{estimate, Activation, Mlp, MlpConfig};
@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
 
-use crate::BaselineError;
+use crate::MethodError;
 use diffmorl_core::config::RunConfig;
 use diffmorl_train::{start_run, TrainRequest, TrainStep, Weights};
 
@@ -130,7 +130,7 @@ impl Default for MlpPolicyConfig {
 }
 
 impl RunConfig for MlpPolicyConfig {
-    type Error = BaselineError;
+    type Error = MethodError;
 
     /// `cpu` (the defaults) or `paper` (PEDA's 200 000 steps).
     fn named_preset(name: &str) -> Option<Self> {
@@ -166,11 +166,9 @@ impl RunConfig for MlpPolicyConfig {
     }
 
     /// Checks ranges that serde cannot.
-    fn validate(&self) -> Result<(), BaselineError> {
-        let bad = |m: String| Err(BaselineError::Config(m));
-        self.augmentation
-            .validate()
-            .map_err(BaselineError::Config)?;
+    fn validate(&self) -> Result<(), MethodError> {
+        let bad = |m: String| Err(MethodError::Config(m));
+        self.augmentation.validate().map_err(MethodError::Config)?;
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad(format!(
                 "hidden = {:?}: needs at least one non-zero width",
@@ -182,9 +180,9 @@ impl RunConfig for MlpPolicyConfig {
         }
         use diffmorl_core::config::{check_range, MAX_LEARNING_RATE, MAX_WEIGHT_DECAY};
         check_range("learning_rate", self.learning_rate, true, MAX_LEARNING_RATE)
-            .map_err(BaselineError::from)?;
+            .map_err(MethodError::from)?;
         check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
-            .map_err(BaselineError::from)?;
+            .map_err(MethodError::from)?;
         if self.batch_size == 0 || self.checkpoint_every == 0 || self.log_every == 0 {
             return bad("batch_size, checkpoint_every and log_every must be at least 1".into());
         }
@@ -215,9 +213,9 @@ diffmorl_train::run_meta!(MlpPolicyMeta, MlpPolicyConfig);
 
 impl MlpPolicyMeta {
     /// The baseline this run trained.
-    pub fn kind(&self) -> Result<PolicyKind, BaselineError> {
+    pub fn kind(&self) -> Result<PolicyKind, MethodError> {
         PolicyKind::from_algo(&self.algo).ok_or_else(|| {
-            BaselineError::Config(format!(
+            MethodError::Config(format!(
                 "a '{}' checkpoint, not an MLP-policy (bc-plain, bc, morvs) one",
                 self.algo
             ))
@@ -235,7 +233,7 @@ impl MlpPolicyMeta {
     }
 }
 
-fn build(meta: &MlpPolicyMeta, kind: PolicyKind, vs: &nn::VarStore) -> Result<Mlp, BaselineError> {
+fn build(meta: &MlpPolicyMeta, kind: PolicyKind, vs: &nn::VarStore) -> Result<Mlp, MethodError> {
     let cfg = &meta.config;
     let mlp_cfg = MlpConfig::new(meta.input_dim(kind), cfg.hidden.clone(), meta.data.act_dim)
         .with_activation(Activation::Relu)
@@ -253,12 +251,12 @@ pub fn train(
     kind: PolicyKind,
     request: &TrainRequest<'_, MlpPolicyConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<TrainOutcome, BaselineError> {
+) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
     let (previous, meta) = start_run(
         request,
         kind.algo(),
-        |algo, config, data| -> Result<MlpPolicyMeta, BaselineError> {
+        |algo, config, data| -> Result<MlpPolicyMeta, MethodError> {
             Ok(MlpPolicyMeta {
                 algo,
                 config,
@@ -322,9 +320,9 @@ struct MlpPolicyStep<'a> {
 }
 
 impl TrainStep for MlpPolicyStep<'_> {
-    type Error = BaselineError;
+    type Error = MethodError;
 
-    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+    fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let (cfg, device, (o, u, n)) = (self.cfg, self.device, self.dims);
         let mut rng = self.stream.rng(step as u64);
         let b = cfg.augmentation.apply(
@@ -388,7 +386,7 @@ pub struct MlpPolicy {
 
 impl MlpPolicy {
     /// Loads the policy of a run directory (or checkpoint file).
-    pub fn load(run: &Path, device: Device) -> Result<Self, BaselineError> {
+    pub fn load(run: &Path, device: Device) -> Result<Self, MethodError> {
         let ckpt: Checkpoint<MlpPolicyMeta> = diffmorl_train::load_run(
             run,
             &PolicyKind::ALL.map(PolicyKind::algo),
@@ -397,7 +395,7 @@ impl MlpPolicy {
         let kind = ckpt
             .meta
             .kind()
-            .map_err(|e| BaselineError::Config(format!("{}: {e}", ckpt.path.display())))?;
+            .map_err(|e| MethodError::Config(format!("{}: {e}", ckpt.path.display())))?;
         let mut vs = nn::VarStore::new(device);
         let mlp = build(&ckpt.meta, kind, &vs)?;
         ckpt.load_into("model", &mut vs)?;
@@ -508,7 +506,7 @@ pub fn train_in_memory(
     dataset: &Dataset,
     device: Device,
     progress: &mut dyn FnMut(usize, f64),
-) -> Result<MlpPolicy, BaselineError> {
+) -> Result<MlpPolicy, MethodError> {
     diffmorl_train::in_temporary_run(
         kind.algo(),
         |run| {
@@ -520,12 +518,6 @@ pub fn train_in_memory(
         },
         |run| MlpPolicy::load(run, device),
     )
-}
-
-impl From<DataError> for BaselineError {
-    fn from(e: DataError) -> Self {
-        BaselineError::Data(e)
-    }
 }
 
 #[cfg(test)]

@@ -14,7 +14,7 @@ use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
 fn train(
     request: &TrainRequest<'_, MlpPolicyConfig>,
     progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<diffmorl_train::checkpoint::TrainOutcome, diffmorl_baselines::BaselineError> {
+) -> Result<diffmorl_train::checkpoint::TrainOutcome, diffmorl_baselines::MethodError> {
     train_kind(PolicyKind::Bc, request, progress)
 }
 
@@ -198,7 +198,7 @@ fn a_bad_value_is_matched_by_its_key() {
         .unwrap_err();
     assert_eq!(e.to_string(), "config: learning_rate = 0 must be in (0, 1]");
     match e {
-        diffmorl_baselines::BaselineError::Settings(c) => {
+        diffmorl_baselines::MethodError::Settings(c) => {
             assert_eq!(c.key(), Some("learning_rate"))
         }
         e => panic!("{e:?}"),

@@ -36,14 +36,14 @@ use std::path::PathBuf;
 pub enum BenchError {
     /// Building or running the planner failed.
     #[error(transparent)]
-    Planner(#[from] diffmorl_planner::PlannerError),
+    Planner(#[from] diffmorl_planner::MethodError),
     /// The trained planner of a run directory could not be loaded.
     #[error("loading the planner of {}", run.display())]
     Run {
         /// The run directory.
         run: PathBuf,
         /// Why.
-        source: Box<diffmorl_planner::PlannerError>,
+        source: Box<diffmorl_planner::MethodError>,
     },
     /// Reading or writing a dataset failed.
     #[error(transparent)]

@@ -27,12 +27,9 @@ pub enum ExperimentError {
     /// Data layer.
     #[error(transparent)]
     Data(#[from] diffmorl_data::DataError),
-    /// Planner.
+    /// A method's configuration, training or loading (every method's one error type).
     #[error(transparent)]
-    Planner(#[from] diffmorl_planner::PlannerError),
-    /// Baselines.
-    #[error(transparent)]
-    Baseline(#[from] diffmorl_baselines::BaselineError),
+    Method(#[from] diffmorl_train::MethodError),
     /// Evaluation.
     #[error(transparent)]
     Eval(#[from] diffmorl_eval::EvalError),
@@ -140,8 +137,7 @@ impl ExperimentError {
         match self {
             Self::BadValue { key, .. } => Some(key),
             Self::Within { source, .. } => source.key(),
-            Self::Planner(diffmorl_planner::PlannerError::Settings(e))
-            | Self::Baseline(diffmorl_baselines::BaselineError::Settings(e)) => e.key(),
+            Self::Method(diffmorl_train::MethodError::Settings(e)) => e.key(),
             _ => None,
         }
     }

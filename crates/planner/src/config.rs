@@ -8,7 +8,7 @@ use diffmorl_diffusion::{EmaConfig, Prediction, Sampler};
 use diffmorl_nets::{estimate, ConditionMode, UnetConfig};
 use serde::{Deserialize, Serialize};
 
-use crate::PlannerError;
+use crate::MethodError;
 use diffmorl_core::config::{
     check_magnitude, check_range, RunConfig, MAX_LEARNING_RATE, MAX_RETURN_TARGET,
 };
@@ -329,7 +329,7 @@ impl PlannerConfig {
 }
 
 impl RunConfig for PlannerConfig {
-    type Error = PlannerError;
+    type Error = MethodError;
 
     /// A named preset: `cpu` (the default) or `paper`.
     fn named_preset(name: &str) -> Option<Self> {
@@ -405,16 +405,16 @@ impl RunConfig for PlannerConfig {
     }
 
     /// The fragment must fit in the data's longest trajectory.
-    fn check_task(&self, task: &TaskShape) -> Result<(), PlannerError> {
+    fn check_task(&self, task: &TaskShape) -> Result<(), MethodError> {
         match diffmorl_core::memory::longer_than_the_data("horizon", self.horizon, task) {
-            Some(m) => Err(PlannerError::Config(m)),
+            Some(m) => Err(MethodError::Config(m)),
             None => Ok(()),
         }
     }
 
     /// Checks ranges that serde cannot.
-    fn validate(&self) -> Result<(), PlannerError> {
-        let bad = |m: String| Err(PlannerError::Config(m));
+    fn validate(&self) -> Result<(), MethodError> {
+        let bad = |m: String| Err(MethodError::Config(m));
         if self.horizon == 0 || self.batch_size == 0 || self.diffusion_steps == 0 {
             return bad("horizon, batch_size and diffusion_steps must be at least 1".into());
         }
@@ -425,12 +425,12 @@ impl RunConfig for PlannerConfig {
             ));
         }
         check_range("learning_rate", self.learning_rate, true, MAX_LEARNING_RATE)
-            .map_err(PlannerError::from)?;
+            .map_err(MethodError::from)?;
         check_magnitude("target_return", self.target_return, MAX_RETURN_TARGET)
-            .map_err(PlannerError::from)?;
+            .map_err(MethodError::from)?;
         self.sampler
             .validate()
-            .map_err(|e| PlannerError::Config(e.to_string()))?;
+            .map_err(|e| MethodError::Config(e.to_string()))?;
         if self.checkpoint_every == 0 || self.log_every == 0 {
             return bad("checkpoint_every and log_every must be at least 1".into());
         }
@@ -481,9 +481,9 @@ impl RunConfig for PlannerConfig {
                 ));
             }
         }
-        self.augmentation.validate().map_err(PlannerError::Config)?;
+        self.augmentation.validate().map_err(MethodError::Config)?;
         let sampling =
-            |r: diffmorl_diffusion::Result<()>| r.map_err(|e| PlannerError::Config(e.to_string()));
+            |r: diffmorl_diffusion::Result<()>| r.map_err(|e| MethodError::Config(e.to_string()));
         sampling(diffmorl_diffusion::check_guidance(self.guidance))?;
         sampling(diffmorl_diffusion::check_temperature(self.temperature))?;
         if let Some(steps) = self.sampler.steps() {

@@ -19,7 +19,7 @@ use serde::Serialize;
 use tch::{Kind, Tensor};
 
 use crate::train::batch_tensors;
-use crate::{DiffmorlPlanner, PlannerError};
+use crate::{DiffmorlPlanner, MethodError};
 
 /// One diffusion step's numbers (normalised action units, mean over the batch).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -43,7 +43,7 @@ impl DiffmorlPlanner {
         dataset: &Dataset,
         batch: usize,
         seed: u64,
-    ) -> Result<Vec<NoiseLevel>, PlannerError> {
+    ) -> Result<Vec<NoiseLevel>, MethodError> {
         let _g = tch::no_grad_guard();
         let m = &self.meta;
         let sampler = FragmentSampler::new(

@@ -47,7 +47,7 @@ use crate::train::{
     batch_tensors, build_inverse_dynamics, build_model, descend, restore_with_average,
     PlannerNetwork,
 };
-use crate::{DiffmorlPlanner, PlannerConfig, PlannerError};
+use crate::{DiffmorlPlanner, MethodError, PlannerConfig};
 use diffmorl_nets::optim::Adam;
 use diffmorl_train::{start_run, AdamRef, TrainStep, Weights};
 
@@ -120,15 +120,15 @@ pub fn distill(
     teacher_run: &Path,
     request: &TrainRequest<'_, PlannerConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<TrainOutcome, PlannerError> {
+) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
     let Some(distilled) = &cfg.distilled else {
-        return Err(PlannerError::Config(
+        return Err(MethodError::Config(
             "distill: the student's configuration must name its teacher (`distilled`)".into(),
         ));
     };
     if !(0.0..=1.0).contains(&distilled.uniform_preferences) {
-        return Err(PlannerError::Config(format!(
+        return Err(MethodError::Config(format!(
             "distill: uniform_preferences = {} must lie in [0, 1]",
             distilled.uniform_preferences
         )));
@@ -137,7 +137,7 @@ pub fn distill(
     let teacher = DiffmorlPlanner::from_checkpoint(&teacher_checkpoint, device)?;
     let tdata = &teacher.meta().data;
     if !tdata.dataset_fingerprint.matches(dataset) {
-        return Err(PlannerError::Config(format!(
+        return Err(MethodError::Config(format!(
             "distill: the dataset is not the one {} was trained on ({}); distil on the \
              teacher's training data",
             teacher_run.display(),
@@ -146,7 +146,7 @@ pub fn distill(
     }
     let (previous, meta) = start_run(request, ALGO, |algo, config, _| {
         // The teacher's description, so that the student normalises exactly as it does.
-        Ok::<_, PlannerError>(PlannerMeta {
+        Ok::<_, MethodError>(PlannerMeta {
             algo,
             config,
             data: tdata.clone(),
@@ -195,7 +195,7 @@ impl<'a> DistillStep<'a> {
         teacher: DiffmorlPlanner,
         dataset: &Dataset,
         device: Device,
-    ) -> Result<Self, PlannerError> {
+    ) -> Result<Self, MethodError> {
         let data = teacher.meta().data.clone();
         let sampler = FragmentSampler::new(
             dataset,
@@ -225,7 +225,7 @@ impl<'a> DistillStep<'a> {
             .map(|c| teacher_steps.iter().position(|&t| t == c.t))
             .collect::<Option<Vec<usize>>>()
             .ok_or_else(|| {
-                PlannerError::Config(format!(
+                MethodError::Config(format!(
                     "distill: the student's steps {:?} are not among the teacher's {:?}; \
                      choose a number of evaluations that divides the teacher's {}",
                     coefficients.iter().map(|c| c.t).collect::<Vec<_>>(),
@@ -263,7 +263,7 @@ impl<'a> DistillStep<'a> {
                 SamplerKind::Uniform,
                 PreferenceBounds::simplex(data.n_objectives),
             )
-            .map_err(|e| PlannerError::Config(e.to_string()))?,
+            .map_err(|e| MethodError::Config(e.to_string()))?,
             uniform_rows: (uniform * cfg.batch_size as f64).round() as usize,
             obs_dim: data.obs_dim as i64,
             vs,
@@ -276,9 +276,9 @@ impl<'a> DistillStep<'a> {
 }
 
 impl TrainStep for DistillStep<'_> {
-    type Error = PlannerError;
+    type Error = MethodError;
 
-    fn step(&mut self, step: usize) -> Result<f64, PlannerError> {
+    fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let (cfg, k) = (self.cfg, self.n_objectives);
         let mut rng = self.stream.rng(step as u64);
         let batch = self.sampler.sample(cfg.batch_size, &mut rng);
@@ -289,7 +289,7 @@ impl TrainStep for DistillStep<'_> {
             let w = self
                 .simplex
                 .sample(&mut rng)
-                .map_err(|e| PlannerError::Config(e.to_string()))?;
+                .map_err(|e| MethodError::Config(e.to_string()))?;
             for (dst, v) in row.iter_mut().zip(w) {
                 *dst = v as f32;
             }

@@ -26,63 +26,30 @@ pub use config::{
 pub use plan::{DiffmorlPlanner, PlanProfile};
 pub use train::{train, TrainOutcome, TrainProfile, TrainProgress};
 
-/// Errors of training and planning.
-#[derive(Debug, thiserror::Error)]
-pub enum PlannerError {
-    /// Bad configuration or override.
-    #[error("config: {0}")]
-    Config(String),
-    /// A preset, file, override or value of the configuration refused, by case (a bad
-    /// value names its key: [`diffmorl_core::config::ConfigError::BadValue`]).
-    #[error("config: {0}")]
-    Settings(#[from] diffmorl_core::config::ConfigError),
-    /// Data layer error.
-    #[error(transparent)]
-    Data(#[from] diffmorl_data::DataError),
-    /// Network error.
-    #[error(transparent)]
-    Net(#[from] diffmorl_nets::NetError),
-    /// Diffusion error.
-    #[error(transparent)]
-    Diffusion(#[from] diffmorl_diffusion::DiffusionError),
-    /// libtorch error.
-    #[error("libtorch: {0}")]
-    Tch(#[from] tch::TchError),
-    /// Checkpoint or run-directory problem (names the file).
-    #[error(transparent)]
-    Checkpoint(#[from] diffmorl_train::checkpoint::CheckpointError),
-    /// Training diverged.
-    #[error("{0}")]
-    Diverged(String),
-}
+/// DiffMORL's errors: the method-neutral [`diffmorl_train::MethodError`].
+pub use diffmorl_train::MethodError;
 
 /// Parses a device name: `cpu`, `cuda` or `cuda:N`.
-pub fn parse_device(name: &str) -> Result<tch::Device, PlannerError> {
+pub fn parse_device(name: &str) -> Result<tch::Device, MethodError> {
     match name {
         "cpu" => Ok(tch::Device::Cpu),
         "cuda" => cuda(0),
         s if s.starts_with("cuda:") => s[5..]
             .parse::<usize>()
-            .map_err(|_| PlannerError::Config(format!("device '{s}': expected cuda:N")))
+            .map_err(|_| MethodError::Config(format!("device '{s}': expected cuda:N")))
             .and_then(cuda),
-        s => Err(PlannerError::Config(format!(
+        s => Err(MethodError::Config(format!(
             "unknown device '{s}' (expected cpu, cuda or cuda:N)"
         ))),
     }
 }
 
-fn cuda(i: usize) -> Result<tch::Device, PlannerError> {
+fn cuda(i: usize) -> Result<tch::Device, MethodError> {
     if tch::Cuda::is_available() {
         Ok(tch::Device::Cuda(i))
     } else {
-        Err(PlannerError::Config(
+        Err(MethodError::Config(
             "--device cuda: libtorch sees no CUDA device in this build/machine".into(),
         ))
-    }
-}
-
-impl From<diffmorl_train::Diverged> for PlannerError {
-    fn from(e: diffmorl_train::Diverged) -> Self {
-        Self::Diverged(e.0)
     }
 }

@@ -16,7 +16,7 @@ use tch::{nn::VarStore, Device, Tensor};
 use crate::checkpoint::{self, PlannerMeta};
 use crate::config::{PreferenceSupport, ReturnTarget};
 use crate::train::{build_inverse_dynamics, build_model, PlannerNetwork};
-use crate::PlannerError;
+use crate::MethodError;
 
 /// A trained DiffMORL planner (EMA weights), usable as an evaluation [`Agent`].
 pub struct DiffmorlPlanner {
@@ -84,7 +84,7 @@ impl Denoiser for Timed<'_> {
 
 impl DiffmorlPlanner {
     /// Loads the planner of a run directory (or checkpoint file) onto `device`.
-    pub fn load(run: &Path, device: Device) -> Result<Self, PlannerError> {
+    pub fn load(run: &Path, device: Device) -> Result<Self, MethodError> {
         Self::from_checkpoint(&checkpoint::load(run)?, device)
     }
 
@@ -92,7 +92,7 @@ impl DiffmorlPlanner {
     pub fn from_checkpoint(
         ckpt: &checkpoint::Checkpoint,
         device: Device,
-    ) -> Result<Self, PlannerError> {
+    ) -> Result<Self, MethodError> {
         let meta = ckpt.meta.clone();
         let mut vs = VarStore::new(device);
         let (unet, diffusion) = build_model(
@@ -142,12 +142,10 @@ impl DiffmorlPlanner {
         sampler: Option<Sampler>,
         guidance: Option<f64>,
         temperature: Option<f64>,
-    ) -> Result<(), PlannerError> {
+    ) -> Result<(), MethodError> {
         if let Some(t) = temperature {
             if !(t.is_finite() && t >= 0.0) {
-                return Err(PlannerError::Config(format!(
-                    "temperature {t} must be >= 0"
-                )));
+                return Err(MethodError::Config(format!("temperature {t} must be >= 0")));
             }
             self.opts.temperature = t;
         }
@@ -168,13 +166,13 @@ impl DiffmorlPlanner {
         &self,
         obs: &[f64],
         next_obs: &[f64],
-    ) -> Result<Option<Vec<f64>>, PlannerError> {
+    ) -> Result<Option<Vec<f64>>, MethodError> {
         let Some(invdyn) = &self.invdyn else {
             return Ok(None);
         };
         let o = self.meta.data.obs_dim;
         if obs.len() != o || next_obs.len() != o {
-            return Err(PlannerError::Config(format!(
+            return Err(MethodError::Config(format!(
                 "inverse_dynamics_action needs two states of obs_dim {o} values (got {} and {})",
                 obs.len(),
                 next_obs.len()
@@ -329,7 +327,7 @@ impl DiffmorlPlanner {
         obs: &[f64],
         prefs: &[&[f64]],
         targets: Option<&[&[f64]]>,
-    ) -> Result<Vec<f64>, PlannerError> {
+    ) -> Result<Vec<f64>, MethodError> {
         let (o, u, k) = (
             self.meta.data.obs_dim,
             self.meta.data.act_dim,

@@ -19,7 +19,7 @@ use tch::{nn::VarStore, Device, Kind, Tensor};
 
 use crate::checkpoint::{PlannerMeta, ALGO};
 use crate::config::{ActionSource, Network};
-use crate::{PlannerConfig, PlannerError};
+use crate::{MethodError, PlannerConfig};
 use diffmorl_nets::optim::Adam;
 use diffmorl_train::{start_run, AdamRef, TrainRequest, TrainStep, Weights};
 use serde::Serialize;
@@ -37,7 +37,7 @@ pub fn build_model(
     act_dim: usize,
     n_objectives: usize,
     vs: &VarStore,
-) -> Result<(PlannerNetwork, GaussianDiffusion), PlannerError> {
+) -> Result<(PlannerNetwork, GaussianDiffusion), MethodError> {
     let net: PlannerNetwork = match cfg.network {
         Network::Unet => {
             let unet_cfg = cfg.unet(obs_dim, act_dim, n_objectives);
@@ -145,13 +145,13 @@ pub fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Condition) {
 pub fn train(
     request: &TrainRequest<'_, PlannerConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<TrainOutcome, PlannerError> {
+) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
     // The data's quality per preference is recorded for `support.min_utility`, which
     // evaluation may set whatever the training configuration says.
     let (previous, meta) = start_run(request, ALGO, |algo, config, data| {
         let data = data.with_preference_quality(dataset);
-        Ok::<_, PlannerError>(PlannerMeta { algo, config, data })
+        Ok::<_, MethodError>(PlannerMeta { algo, config, data })
     })?;
 
     let mut learner = build_learner(cfg, dataset, &meta.data, device)?;
@@ -213,7 +213,7 @@ pub(crate) fn descend(
     (adam, ema, vs): (&mut Adam, &mut Ema, &VarStore),
     step: usize,
     mut profile: Option<(&mut TrainProfile, &mut Instant)>,
-) -> Result<f64, PlannerError> {
+) -> Result<f64, MethodError> {
     let mut record = |phase: fn(&mut TrainProfile) -> &mut f64| {
         if let Some((p, clock)) = profile.as_mut() {
             *phase(p) += lap(clock);
@@ -240,7 +240,7 @@ pub(crate) fn restore_with_average(
     average: Option<&crate::Checkpoint>,
     request: &TrainRequest<'_, PlannerConfig>,
     (vs, ema, adam): (&mut VarStore, &mut Ema, &mut Adam),
-) -> Result<diffmorl_train::Schedule, PlannerError> {
+) -> Result<diffmorl_train::Schedule, MethodError> {
     if let Some(a) = average {
         a.load_into("ema", vs)?;
         *ema = Ema::new(vs, request.config.ema.clone())?;
@@ -257,7 +257,7 @@ pub fn learner<'a>(
     dataset: &Dataset,
     data: &TrainingData,
     device: Device,
-) -> Result<DiffmorlStep<'a>, PlannerError> {
+) -> Result<DiffmorlStep<'a>, MethodError> {
     build_learner(cfg, dataset, data, device)
 }
 
@@ -266,7 +266,7 @@ fn build_learner<'a>(
     dataset: &Dataset,
     data: &TrainingData,
     device: Device,
-) -> Result<DiffmorlStep<'a>, PlannerError> {
+) -> Result<DiffmorlStep<'a>, MethodError> {
     let sampler = FragmentSampler::new(
         dataset,
         &data.normaliser,
@@ -277,7 +277,7 @@ fn build_learner<'a>(
         let (unet, diffusion) =
             build_model(cfg, data.obs_dim, data.act_dim, data.n_objectives, &vs)?;
         let invdyn = build_inverse_dynamics(cfg, data.obs_dim, data.act_dim, &vs);
-        Ok::<_, PlannerError>((unet, diffusion, invdyn))
+        Ok::<_, MethodError>((unet, diffusion, invdyn))
     })?;
     let adam = Adam::new(
         diffmorl_nets::optim::trainable_by_name(&vs, &[]),
@@ -332,9 +332,9 @@ impl DiffmorlStep<'_> {
 }
 
 impl TrainStep for DiffmorlStep<'_> {
-    type Error = PlannerError;
+    type Error = MethodError;
 
-    fn step(&mut self, step: usize) -> Result<f64, PlannerError> {
+    fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let cfg = self.cfg;
         let mut clock = Instant::now();
         let mut rng = self.batch_stream.rng(step as u64);

@@ -8,13 +8,16 @@
 //!   and [`learner::restore`], the resume head (live weights, Adam moments, loss history);
 //! - [`run`]: opening a run for training ([`run::start_run`]: the `--resume` checks and
 //!   `config.json`) and a trained run for use ([`run::load_run`]), for every method's
-//!   metadata ([`run::RunMeta`]).
+//!   metadata ([`run::RunMeta`]);
+//! - [`error`]: [`MethodError`], the one error type of every method.
 #![warn(missing_docs)]
 
 pub mod checkpoint;
+pub mod error;
 pub mod learner;
 pub mod run;
 pub mod testing;
 
+pub use error::MethodError;
 pub use learner::{fit, restore, AdamRef, Diverged, Schedule, TrainStep, Weights};
 pub use run::{in_temporary_run, load_run, start_run, RunMeta, TrainRequest};

@@ -10,7 +10,7 @@ use tch::{nn, Device, Tensor};
 
 use super::network::{actor_net, mean_log_std};
 use super::{CqlMeta, ALGO};
-use crate::BaselineError;
+use crate::MethodError;
 
 /// A trained CQL(P) actor acting deterministically (a = tanh(mean)) for a batch of
 /// preferences.
@@ -25,7 +25,7 @@ pub struct CqlPolicy {
 
 impl CqlPolicy {
     /// Loads the actor of a run directory (or checkpoint file).
-    pub fn load(run: &Path, device: Device) -> Result<Self, BaselineError> {
+    pub fn load(run: &Path, device: Device) -> Result<Self, MethodError> {
         let ckpt: Checkpoint<CqlMeta> = diffmorl_train::load_run(run, &[ALGO], "CQL(P) ('cql')")?;
         let mut vs = nn::VarStore::new(device);
         let actor = actor_net(&ckpt.meta, &vs.root() / "actor")?;

@@ -22,7 +22,7 @@ use diffmorl_data::TrainingData;
 use diffmorl_nets::estimate;
 use serde::{Deserialize, Serialize};
 
-use crate::BaselineError;
+use crate::MethodError;
 
 pub use agent::CqlPolicy;
 pub use train::{train, training_batch, transition_sampler};
@@ -99,7 +99,7 @@ impl Default for CqlConfig {
 }
 
 impl RunConfig for CqlConfig {
-    type Error = BaselineError;
+    type Error = MethodError;
 
     /// `cpu` (the defaults) or `paper` (the official CQL settings, 1 M steps).
     fn named_preset(name: &str) -> Option<Self> {
@@ -152,11 +152,9 @@ impl RunConfig for CqlConfig {
     }
 
     /// Checks ranges that serde cannot.
-    fn validate(&self) -> Result<(), BaselineError> {
-        let bad = |m: String| Err(BaselineError::Config(m));
-        self.augmentation
-            .validate()
-            .map_err(BaselineError::Config)?;
+    fn validate(&self) -> Result<(), MethodError> {
+        let bad = |m: String| Err(MethodError::Config(m));
+        self.augmentation.validate().map_err(MethodError::Config)?;
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad(format!(
                 "hidden = {:?}: needs at least one non-zero width",
@@ -171,7 +169,7 @@ impl RunConfig for CqlConfig {
             ("critic_lr", self.critic_lr, MAX_LEARNING_RATE),
             ("cql_temperature", self.cql_temperature, 100.0),
         ] {
-            check_range(name, v, true, max).map_err(BaselineError::from)?;
+            check_range(name, v, true, max).map_err(MethodError::from)?;
         }
         if !(0.0..=1.0).contains(&self.discount) {
             return bad(format!("discount = {} must be in [0, 1]", self.discount));

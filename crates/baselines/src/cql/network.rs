@@ -6,7 +6,7 @@ use diffmorl_nets::{Activation, Mlp, MlpConfig};
 use tch::{nn, Kind, Tensor};
 
 use super::CqlMeta;
-use crate::BaselineError;
+use crate::MethodError;
 
 /// Bounds of the actor's log-std (CQL repository, `d4rl/rlkit/torch/sac/policies.py`).
 const LOG_STD_MIN: f64 = -5.0;
@@ -16,7 +16,7 @@ const MEAN_BOUND: f64 = 9.0;
 /// Data actions reach ±1 exactly (min-max normalisation); atanh needs them inside.
 const ATANH_BOUND: f64 = 1.0 - 1e-6;
 
-pub(super) fn actor_net(meta: &CqlMeta, p: nn::Path) -> Result<Mlp, BaselineError> {
+pub(super) fn actor_net(meta: &CqlMeta, p: nn::Path) -> Result<Mlp, MethodError> {
     let cfg = MlpConfig::new(
         meta.policy_input(),
         meta.config.hidden.clone(),
@@ -26,7 +26,7 @@ pub(super) fn actor_net(meta: &CqlMeta, p: nn::Path) -> Result<Mlp, BaselineErro
     Ok(Mlp::new(&p, &cfg)?)
 }
 
-pub(super) fn critic_net(meta: &CqlMeta, p: nn::Path) -> Result<Mlp, BaselineError> {
+pub(super) fn critic_net(meta: &CqlMeta, p: nn::Path) -> Result<Mlp, MethodError> {
     let cfg = MlpConfig::new(
         meta.policy_input() + meta.data.act_dim,
         meta.config.hidden.clone(),
@@ -99,11 +99,11 @@ pub(super) struct Nets {
     pub(super) target_pairs: Vec<(Tensor, Tensor)>,
 }
 
-pub(super) fn build_nets(meta: &CqlMeta, vs: &nn::VarStore) -> Result<Nets, BaselineError> {
+pub(super) fn build_nets(meta: &CqlMeta, vs: &nn::VarStore) -> Result<Nets, MethodError> {
     let root = vs.root();
     let (actor, q1, q2, q1_target, q2_target) =
         diffmorl_nets::with_seeded_init(splitmix64(meta.config.seed), || {
-            Ok::<_, BaselineError>((
+            Ok::<_, MethodError>((
                 actor_net(meta, &root / "actor")?,
                 critic_net(meta, &root / "q1")?,
                 critic_net(meta, &root / "q2")?,
@@ -120,7 +120,7 @@ pub(super) fn build_nets(meta: &CqlMeta, vs: &nn::VarStore) -> Result<Nets, Base
         for (target, live) in [("q1_target.", "q1."), ("q2_target.", "q2.")] {
             if let Some(rest) = name.strip_prefix(target) {
                 let source = vars.get(&format!("{live}{rest}")).ok_or_else(|| {
-                    BaselineError::Config(format!("target variable '{name}' has no source"))
+                    MethodError::Config(format!("target variable '{name}' has no source"))
                 })?;
                 target_pairs.push((vars[name].shallow_clone(), source.shallow_clone()));
             }

@@ -15,7 +15,7 @@ use tch::{nn, Device, Kind, Tensor};
 
 use super::network::{build_nets, data_log_prob, q_value, sample_policy, Nets};
 use super::{CqlConfig, CqlMeta, ALGO};
-use crate::BaselineError;
+use crate::MethodError;
 
 /// An Adam over the variables of `vs` whose names start with one of `prefixes`, in name
 /// order.
@@ -195,7 +195,7 @@ fn train_step(
 pub fn transition_sampler(
     dataset: &Dataset,
     norm: &Normaliser,
-) -> Result<FragmentSampler, BaselineError> {
+) -> Result<FragmentSampler, MethodError> {
     Ok(FragmentSampler::new(
         dataset,
         norm,
@@ -216,10 +216,10 @@ pub fn training_batch(cfg: &CqlConfig, sampler: &FragmentSampler, step: usize) -
 pub fn train(
     request: &TrainRequest<'_, CqlConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<TrainOutcome, BaselineError> {
+) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
     let (previous, meta) = start_run(request, ALGO, |algo, config, data| {
-        Ok::<_, BaselineError>(CqlMeta { algo, config, data })
+        Ok::<_, MethodError>(CqlMeta { algo, config, data })
     })?;
     let dims = (meta.data.obs_dim, meta.data.act_dim, meta.data.n_objectives);
     let sampler = transition_sampler(dataset, &meta.data.normaliser)?;
@@ -257,9 +257,9 @@ struct CqlStep<'a> {
 }
 
 impl TrainStep for CqlStep<'_> {
-    type Error = BaselineError;
+    type Error = MethodError;
 
-    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+    fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let b = training_batch(self.cfg, &self.sampler, step);
         let l = train_step(
             &self.nets,
@@ -271,7 +271,7 @@ impl TrainStep for CqlStep<'_> {
             self.device,
         );
         if !(l.critic.is_finite() && l.actor.is_finite()) {
-            return Err(BaselineError::Diverged(format!(
+            return Err(MethodError::Diverged(format!(
                 "CQL losses are critic {} and actor {} at step {step}; lower critic_lr or policy_lr",
                 l.critic, l.actor
             )));

@@ -27,7 +27,7 @@ pub struct Modt {
 
 impl Modt {
     /// Loads the policy of a run directory (or checkpoint file).
-    pub fn load(run: &Path, device: Device) -> Result<Self, BaselineError> {
+    pub fn load(run: &Path, device: Device) -> Result<Self, MethodError> {
         let ckpt: Checkpoint<ModtMeta> =
             diffmorl_train::load_run(run, &[ALGO], "MODT(P) ('modt')")?;
         let mut vs = nn::VarStore::new(device);
@@ -76,10 +76,10 @@ impl Modt {
 
     /// Conditions on the last `steps` steps from now on (1 ≤ steps ≤ context_len; PEDA
     /// evaluates with 5).
-    pub fn set_eval_context(&mut self, steps: usize) -> Result<(), BaselineError> {
+    pub fn set_eval_context(&mut self, steps: usize) -> Result<(), MethodError> {
         let k = self.meta.config.context_len;
         if steps == 0 || steps > k {
-            return Err(BaselineError::Config(format!(
+            return Err(MethodError::Config(format!(
                 "eval context {steps} must be in 1..={k} (the run's context_len)"
             )));
         }
@@ -223,7 +223,7 @@ pub fn train_in_memory(
     dataset: &Dataset,
     device: Device,
     progress: &mut dyn FnMut(usize, f64),
-) -> Result<Modt, BaselineError> {
+) -> Result<Modt, MethodError> {
     diffmorl_train::in_temporary_run(
         ALGO,
         |run| {

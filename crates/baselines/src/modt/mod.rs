@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
-use crate::BaselineError;
+use crate::MethodError;
 use diffmorl_core::config::RunConfig;
 use diffmorl_train::{start_run, TrainRequest, TrainStep, Weights};
 
@@ -113,7 +113,7 @@ impl ModtConfig {
 }
 
 impl RunConfig for ModtConfig {
-    type Error = BaselineError;
+    type Error = MethodError;
 
     /// `cpu` (the defaults) or `paper` (PEDA's d = 512, warm-up 10 000, 200 000 steps).
     fn named_preset(name: &str) -> Option<Self> {
@@ -161,19 +161,17 @@ impl RunConfig for ModtConfig {
     }
 
     /// The context must fit in the data's longest trajectory.
-    fn check_task(&self, task: &TaskShape) -> Result<(), BaselineError> {
+    fn check_task(&self, task: &TaskShape) -> Result<(), MethodError> {
         match diffmorl_core::memory::longer_than_the_data("context_len", self.context_len, task) {
-            Some(m) => Err(BaselineError::Config(m)),
+            Some(m) => Err(MethodError::Config(m)),
             None => Ok(()),
         }
     }
 
     /// Checks ranges that serde cannot.
-    fn validate(&self) -> Result<(), BaselineError> {
-        let bad = |m: String| Err(BaselineError::Config(m));
-        self.augmentation
-            .validate()
-            .map_err(BaselineError::Config)?;
+    fn validate(&self) -> Result<(), MethodError> {
+        let bad = |m: String| Err(MethodError::Config(m));
+        self.augmentation.validate().map_err(MethodError::Config)?;
         if self.context_len == 0 {
             return bad("context_len must be at least 1".into());
         }
@@ -197,9 +195,9 @@ impl RunConfig for ModtConfig {
         }
         use diffmorl_core::config::{check_range, MAX_LEARNING_RATE, MAX_WEIGHT_DECAY};
         check_range("learning_rate", self.learning_rate, true, MAX_LEARNING_RATE)
-            .map_err(BaselineError::from)?;
+            .map_err(MethodError::from)?;
         check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
-            .map_err(BaselineError::from)?;
+            .map_err(MethodError::from)?;
         if !(self.grad_clip >= 0.0 && self.grad_clip.is_finite()) {
             return bad(format!(
                 "grad_clip = {} must be ≥ 0 (0: no clipping)",

@@ -8,7 +8,7 @@ pub fn sampler(
     cfg: &ModtConfig,
     dataset: &Dataset,
     norm: &Normaliser,
-) -> Result<FragmentSampler, BaselineError> {
+) -> Result<FragmentSampler, MethodError> {
     Ok(FragmentSampler::new(
         dataset,
         norm,
@@ -52,12 +52,12 @@ pub(super) fn clip_grad_norm(params: &[Tensor], max_norm: f64) -> f64 {
 pub fn train(
     request: &TrainRequest<'_, ModtConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<TrainOutcome, BaselineError> {
+) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
     let (previous, meta) = start_run(
         request,
         ALGO,
-        |algo, config, data| -> Result<ModtMeta, BaselineError> {
+        |algo, config, data| -> Result<ModtMeta, MethodError> {
             Ok(ModtMeta {
                 algo,
                 config,
@@ -103,9 +103,9 @@ struct ModtStep<'a> {
 }
 
 impl TrainStep for ModtStep<'_> {
-    type Error = BaselineError;
+    type Error = MethodError;
 
-    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+    fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let (cfg, device, (o, u, n, k)) = (self.cfg, self.device, self.dims);
         let b = training_batch(cfg, &self.sampler, step);
         let rows = b.size as i64;

@@ -18,7 +18,7 @@ pub struct Moduli {
 impl Moduli {
     /// Loads the planner of a run directory (or checkpoint file): EMA weights of the
     /// planner and slider, live weights of the inverse dynamics.
-    pub fn load(run: &Path, device: Device) -> Result<Self, BaselineError> {
+    pub fn load(run: &Path, device: Device) -> Result<Self, MethodError> {
         let ckpt: Checkpoint<ModuliMeta> =
             diffmorl_train::load_run(run, &[ALGO], "MODULI ('moduli')")?;
         ckpt.meta.config.validate()?;
@@ -57,9 +57,9 @@ impl Moduli {
 
     /// Switches sliding guidance on or off for the next [`Agent::reset`] (an error if
     /// the run trained no slider). Off plans every preference as plain MODULI does.
-    pub fn set_slider(&mut self, on: bool) -> Result<(), BaselineError> {
+    pub fn set_slider(&mut self, on: bool) -> Result<(), MethodError> {
         if on && self.nets.slider.is_none() {
-            return Err(BaselineError::Config(
+            return Err(MethodError::Config(
                 "this MODULI run trained no slider (slider.steps = 0)".into(),
             ));
         }
@@ -80,7 +80,7 @@ impl Moduli {
         &mut self,
         active: &[usize],
         obs: &[f64],
-    ) -> Result<(Vec<f64>, Vec<f64>), BaselineError> {
+    ) -> Result<(Vec<f64>, Vec<f64>), MethodError> {
         let (o, u, n) = (
             self.meta.data.obs_dim,
             self.meta.data.act_dim,
@@ -88,13 +88,13 @@ impl Moduli {
         );
         let b = active.len();
         if obs.len() != b * o {
-            return Err(BaselineError::Config(format!(
+            return Err(MethodError::Config(format!(
                 "{} observation values for {b} environments × obs_dim {o}",
                 obs.len()
             )));
         }
         if let Some(&i) = active.iter().find(|&&i| i >= self.targets.len()) {
-            return Err(BaselineError::Config(format!(
+            return Err(MethodError::Config(format!(
                 "environment {i} is not in the batch of {} preferences (call reset first)",
                 self.targets.len()
             )));
@@ -151,10 +151,10 @@ impl Moduli {
                 &mut self.rng,
             ),
         }
-        .map_err(|e| BaselineError::Config(format!("sampling: {e}")))?;
+        .map_err(|e| MethodError::Config(format!("sampling: {e}")))?;
         let s1 = x0.select(1, 1);
         let a = tch::no_grad(|| self.nets.invdyn.forward(&s0, &s1));
-        let to_vec = |t: Tensor| -> Result<Vec<f32>, BaselineError> {
+        let to_vec = |t: Tensor| -> Result<Vec<f32>, MethodError> {
             Ok(Vec::<f32>::try_from(
                 t.to_device(Device::Cpu).contiguous().view(-1),
             )?)

@@ -20,7 +20,7 @@ impl LabelledSampler {
         horizon: usize,
         cfg: &ModuliConfig,
         eps: f64,
-    ) -> Result<Self, BaselineError> {
+    ) -> Result<Self, MethodError> {
         let scores = value::normalised_scores(dataset, cfg.terminal_penalty, eps);
         Ok(Self {
             sampler: FragmentSampler::new(
@@ -113,7 +113,7 @@ pub fn training_batch(
     cfg: &ModuliConfig,
     dataset: &Dataset,
     step: usize,
-) -> Result<Batch, BaselineError> {
+) -> Result<Batch, MethodError> {
     cfg.validate()?;
     let data = TrainingData::describe(dataset, "batch", cfg.state_scaling)?;
     let eps = cfg

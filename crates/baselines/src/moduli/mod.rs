@@ -41,7 +41,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
-use crate::BaselineError;
+use crate::MethodError;
 use diffmorl_core::config::RunConfig;
 use diffmorl_train::{start_run, AdamRef, Schedule, TrainRequest, TrainStep, Weights};
 use dit::{planner_net, DitConfig, InvDynamics, PlannerNet};
@@ -203,7 +203,7 @@ impl ModuliConfig {
 }
 
 impl RunConfig for ModuliConfig {
-    type Error = BaselineError;
+    type Error = MethodError;
 
     /// `cpu` (the defaults) or `paper` (MODULI's sizes and 200 000 steps).
     fn named_preset(name: &str) -> Option<Self> {
@@ -289,12 +289,12 @@ impl RunConfig for ModuliConfig {
     }
 
     /// A horizon that is set must fit in the data's longest trajectory.
-    fn check_task(&self, task: &TaskShape) -> Result<(), BaselineError> {
+    fn check_task(&self, task: &TaskShape) -> Result<(), MethodError> {
         let too_long = self
             .horizon
             .and_then(|h| diffmorl_core::memory::longer_than_the_data("horizon", h, task));
         match too_long {
-            Some(m) => Err(BaselineError::Config(m)),
+            Some(m) => Err(MethodError::Config(m)),
             None => Ok(()),
         }
     }
@@ -302,16 +302,14 @@ impl RunConfig for ModuliConfig {
     /// Checks ranges that serde cannot.
     // `usize::is_multiple_of` needs Rust 1.87; the workspace declares 1.85.
     #[allow(clippy::manual_is_multiple_of)]
-    fn validate(&self) -> Result<(), BaselineError> {
-        let bad = |m: String| Err(BaselineError::Config(m));
-        self.augmentation
-            .validate()
-            .map_err(BaselineError::Config)?;
+    fn validate(&self) -> Result<(), MethodError> {
+        let bad = |m: String| Err(MethodError::Config(m));
+        self.augmentation.validate().map_err(MethodError::Config)?;
         for check in [
             diffmorl_diffusion::check_guidance(self.guidance),
             diffmorl_diffusion::check_temperature(self.temperature),
         ] {
-            check.map_err(|e| BaselineError::Config(e.to_string()))?;
+            check.map_err(|e| MethodError::Config(e.to_string()))?;
         }
         if self.horizon.is_some_and(|h| h < 2) {
             return bad(format!(
@@ -353,12 +351,12 @@ impl RunConfig for ModuliConfig {
             check_magnitude, check_range, MAX_LEARNING_RATE, MAX_RETURN_TARGET, MAX_WEIGHT_DECAY,
         };
         for (name, v) in positive {
-            check_range(name, v, true, MAX_LEARNING_RATE).map_err(BaselineError::from)?;
+            check_range(name, v, true, MAX_LEARNING_RATE).map_err(MethodError::from)?;
         }
         check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
-            .map_err(BaselineError::from)?;
+            .map_err(MethodError::from)?;
         check_magnitude("target_value", self.target_value, MAX_RETURN_TARGET)
-            .map_err(BaselineError::from)?;
+            .map_err(MethodError::from)?;
         let non_negative = [
             ("weight_decay", self.weight_decay),
             ("next_state_weight", self.next_state_weight),

@@ -45,13 +45,12 @@ pub(super) fn build(meta: &ModuliMeta, vs: &VarStore) -> Nets {
 pub(super) fn diffusion_of(
     meta: &ModuliMeta,
     device: Device,
-) -> Result<GaussianDiffusion, BaselineError> {
+) -> Result<GaussianDiffusion, MethodError> {
     let mut dcfg = DiffusionConfig::new(meta.data.obs_dim as i64, 0);
     dcfg.n_steps = meta.config.diffusion_steps;
     dcfg.cond_drop_prob = meta.config.cond_drop_prob;
     dcfg.prediction = Prediction::Sample;
-    GaussianDiffusion::new(dcfg, device)
-        .map_err(|e| BaselineError::Config(format!("diffusion: {e}")))
+    GaussianDiffusion::new(dcfg, device).map_err(|e| MethodError::Config(format!("diffusion: {e}")))
 }
 
 /// Copies every variable of `vs` from the checkpoint: the inverse dynamics from
@@ -61,7 +60,7 @@ pub(super) fn load_store(
     vs: &mut VarStore,
     prefix: &str,
     invdyn_prefix: &str,
-) -> Result<(), BaselineError> {
+) -> Result<(), MethodError> {
     let _g = tch::no_grad_guard();
     let device = vs.device();
     for (name, mut var) in vs.variables() {
@@ -72,7 +71,7 @@ pub(super) fn load_store(
         };
         let t = ckpt.tensor(from, &name, device)?;
         if t.size() != var.size() {
-            return Err(BaselineError::Config(format!(
+            return Err(MethodError::Config(format!(
                 "{}: '{from}.{name}' has shape {:?}, the network expects {:?}",
                 ckpt.path.display(),
                 t.size(),

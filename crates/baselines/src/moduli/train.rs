@@ -54,14 +54,14 @@ pub(super) fn planner_loss(
 pub fn train(
     request: &TrainRequest<'_, ModuliConfig>,
     on_progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<TrainOutcome, BaselineError> {
+) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
     let (previous, meta) = start_run(
         request,
         ALGO,
-        |algo, config, data| -> Result<ModuliMeta, BaselineError> {
+        |algo, config, data| -> Result<ModuliMeta, MethodError> {
             if data.obs_dim == 0 || data.act_dim == 0 {
-                return Err(BaselineError::Config(format!(
+                return Err(MethodError::Config(format!(
                     "{}: MODULI needs states and actions (obs_dim {}, act_dim {})",
                     request.dataset_name, data.obs_dim, data.act_dim
                 )));
@@ -160,8 +160,8 @@ pub fn train(
 }
 
 /// An EMA failure as MODULI's error.
-pub(super) fn ema_error(e: diffmorl_diffusion::DiffusionError) -> BaselineError {
-    BaselineError::Config(format!("EMA: {e}"))
+pub(super) fn ema_error(e: diffmorl_diffusion::DiffusionError) -> MethodError {
+    MethodError::Config(format!("EMA: {e}"))
 }
 
 /// MODULI's optimisation step: planner and inverse dynamics for `train_steps`, then the
@@ -182,9 +182,9 @@ struct ModuliStep<'a> {
 }
 
 impl TrainStep for ModuliStep<'_> {
-    type Error = BaselineError;
+    type Error = MethodError;
 
-    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+    fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let (cfg, u) = (self.cfg, self.u);
         let batch = self.labelled.draw(cfg, step);
         let (states, actions, mask, cond) = batch_tensors(&batch, self.device);

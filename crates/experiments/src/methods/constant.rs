@@ -6,7 +6,6 @@
 
 use std::path::Path;
 
-use diffmorl_baselines::BaselineError;
 use diffmorl_core::config::{check_range, RunConfig};
 use diffmorl_core::memory::{Footprint, TaskShape};
 use diffmorl_core::SeedStream;
@@ -16,6 +15,7 @@ use diffmorl_data::TrainingData;
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
+use diffmorl_train::MethodError;
 use diffmorl_train::{start_run, TrainRequest, TrainStep, Weights};
 use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Kind, Tensor};
@@ -23,7 +23,7 @@ use tch::{nn, Device, Kind, Tensor};
 use super::fns::{opened, MethodFns};
 
 /// `--algo constant`.
-pub static CONSTANT: MethodFns<ConstantConfig, BaselineError> = MethodFns {
+pub static CONSTANT: MethodFns<ConstantConfig> = MethodFns {
     name: "constant",
     label: "Constant (test)",
     has_sampler: false,
@@ -71,19 +71,19 @@ impl Default for ConstantConfig {
 }
 
 impl RunConfig for ConstantConfig {
-    type Error = BaselineError;
+    type Error = MethodError;
 
     fn named_preset(name: &str) -> Option<Self> {
         matches!(name, "cpu" | "paper").then(Self::default)
     }
 
-    fn validate(&self) -> Result<(), BaselineError> {
+    fn validate(&self) -> Result<(), MethodError> {
         if self.batch_size == 0 || self.log_every == 0 || self.checkpoint_every == 0 {
-            return Err(BaselineError::Config(
+            return Err(MethodError::Config(
                 "batch_size, log_every and checkpoint_every must be at least 1".into(),
             ));
         }
-        check_range("learning_rate", self.learning_rate, true, 1.0).map_err(BaselineError::from)
+        check_range("learning_rate", self.learning_rate, true, 1.0).map_err(MethodError::from)
     }
 
     fn footprint(&self, task: &TaskShape) -> Footprint {
@@ -112,10 +112,10 @@ diffmorl_train::run_meta!(ConstantMeta, ConstantConfig);
 fn train(
     request: &TrainRequest<'_, ConstantConfig>,
     progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<TrainOutcome, BaselineError> {
+) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
     let (previous, meta) = start_run(request, CONSTANT.name, |algo, config, data| {
-        Ok::<_, BaselineError>(ConstantMeta { algo, config, data })
+        Ok::<_, MethodError>(ConstantMeta { algo, config, data })
     })?;
     let sampler = FragmentSampler::new(
         dataset,
@@ -151,9 +151,9 @@ struct ConstantStep<'a> {
 }
 
 impl TrainStep for ConstantStep<'_> {
-    type Error = BaselineError;
+    type Error = MethodError;
 
-    fn step(&mut self, step: usize) -> Result<f64, BaselineError> {
+    fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let (o, u) = self.dims;
         let mut rng = self.stream.rng(step as u64);
         let b = self.sampler.sample(self.cfg.batch_size, &mut rng);
@@ -180,7 +180,7 @@ struct ConstantPolicy {
 }
 
 impl ConstantPolicy {
-    fn load(run: &Path, _device: Device) -> Result<Self, BaselineError> {
+    fn load(run: &Path, _device: Device) -> Result<Self, MethodError> {
         let ckpt: Checkpoint<ConstantMeta> =
             diffmorl_train::load_run(run, &[CONSTANT.name], "constant-action")?;
         let normalised = Vec::<f32>::try_from(&ckpt.tensor("model", "action", Device::Cpu)?)?;

@@ -1,12 +1,11 @@
 //! CQL(P), conservative Q-learning conditioned on the preference (`diffmorl_baselines::cql`).
 
 use diffmorl_baselines::cql::{self as method, CqlConfig};
-use diffmorl_baselines::BaselineError;
 
 use super::fns::{opened, MethodFns};
 
 /// CQL(P) (`--algo cql`).
-pub static CQL: MethodFns<CqlConfig, BaselineError> = MethodFns {
+pub static CQL: MethodFns<CqlConfig> = MethodFns {
     name: "cql",
     label: "CQL(P)",
     has_sampler: false,

@@ -1,14 +1,14 @@
 //! DiffMORL, the paper's planner (`diffmorl_planner`): the only method with sampler
 //! settings to replace at evaluation.
 
-use diffmorl_planner::{DiffmorlPlanner, PlannerConfig, PlannerError};
+use diffmorl_planner::{DiffmorlPlanner, PlannerConfig};
 
 use super::fns::MethodFns;
 use crate::method::OpenedRun;
 use crate::ExperimentError;
 
 /// DiffMORL (`--algo diffmorl`).
-pub static DIFFMORL: MethodFns<PlannerConfig, PlannerError> = MethodFns {
+pub static DIFFMORL: MethodFns<PlannerConfig> = MethodFns {
     name: "diffmorl",
     label: "DiffMORL",
     has_sampler: true,

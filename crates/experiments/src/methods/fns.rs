@@ -7,23 +7,25 @@ use diffmorl_core::config::RunConfig;
 use diffmorl_data::TrainingData;
 use diffmorl_eval::Agent;
 use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
+use diffmorl_train::MethodError;
 use tch::Device;
 
 use crate::method::{refuse_sampling, resolve, resolve_json, Method, OpenedRun, TrainRequest};
 use crate::runs::{ConfigChoice, SamplingOverrides};
 use crate::ExperimentError;
 
-/// The crate function that trains a method with configuration `C`.
-pub type TrainFn<C, E> = fn(
+/// The crate function that trains a method with configuration `C` (every method fails
+/// with the one [`MethodError`]).
+pub type TrainFn<C> = fn(
     &diffmorl_train::TrainRequest<'_, C>,
     &mut dyn FnMut(&TrainProgress),
-) -> Result<TrainOutcome, E>;
+) -> Result<TrainOutcome, MethodError>;
 
 /// The function that opens a run directory, with the sampler settings to apply.
 pub type LoadFn = fn(&Path, Device, &SamplingOverrides) -> Result<OpenedRun, ExperimentError>;
 
 /// A method given by its names and its crate's functions.
-pub struct MethodFns<C: 'static, E: 'static> {
+pub struct MethodFns<C: 'static> {
     /// `--algo` name.
     pub name: &'static str,
     /// Table label.
@@ -34,7 +36,7 @@ pub struct MethodFns<C: 'static, E: 'static> {
     /// Its [`Method::sampling_keys`].
     pub sampling_keys: &'static [&'static str],
     /// Trains.
-    pub train: TrainFn<C, E>,
+    pub train: TrainFn<C>,
     /// Opens a run.
     pub load: LoadFn,
 }
@@ -48,11 +50,10 @@ pub fn opened<A: Agent + 'static>(agent: A, data: TrainingData) -> OpenedRun {
     }
 }
 
-impl<C, E> Method for MethodFns<C, E>
+impl<C> Method for MethodFns<C>
 where
     C: RunConfig + 'static,
-    E: 'static,
-    ExperimentError: From<C::Error> + From<E>,
+    ExperimentError: From<C::Error>,
 {
     fn name(&self) -> &'static str {
         self.name

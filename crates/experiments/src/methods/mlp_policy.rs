@@ -3,28 +3,26 @@
 //! baseline.
 
 use diffmorl_baselines::mlp_policy::{self, MlpPolicy, MlpPolicyConfig, PolicyKind};
-use diffmorl_baselines::BaselineError;
 use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
+use diffmorl_train::MethodError;
 use diffmorl_train::TrainRequest;
 
 use super::fns::{opened, MethodFns};
 
 /// BC(P) (`--algo bc`): behaviour cloning conditioned on the preference.
-pub static BC: MethodFns<MlpPolicyConfig, BaselineError> =
-    of_kind::<{ PolicyKind::Bc as u8 }>("BC(P)");
+pub static BC: MethodFns<MlpPolicyConfig> = of_kind::<{ PolicyKind::Bc as u8 }>("BC(P)");
 
 /// MORvS(P) (`--algo morvs`): BC(P) also conditioned on the weighted return-to-go.
-pub static MORVS: MethodFns<MlpPolicyConfig, BaselineError> =
-    of_kind::<{ PolicyKind::Rvs as u8 }>("MORvS(P)");
+pub static MORVS: MethodFns<MlpPolicyConfig> = of_kind::<{ PolicyKind::Rvs as u8 }>("MORvS(P)");
 
 /// BC (`--algo bc-plain`): behaviour cloning that does not see the preference, the
 /// sanity baseline a preference-conditioned method must beat.
-pub static BC_PLAIN: MethodFns<MlpPolicyConfig, BaselineError> =
+pub static BC_PLAIN: MethodFns<MlpPolicyConfig> =
     of_kind::<{ PolicyKind::Plain as u8 }>("BC (no ω)");
 
 /// The method of the kind whose discriminant is `K` (`PolicyKind::Bc as u8`) under the
 /// table label `label`.
-const fn of_kind<const K: u8>(label: &'static str) -> MethodFns<MlpPolicyConfig, BaselineError> {
+const fn of_kind<const K: u8>(label: &'static str) -> MethodFns<MlpPolicyConfig> {
     MethodFns {
         name: PolicyKind::from_discriminant(K).algo(),
         label,
@@ -38,7 +36,7 @@ const fn of_kind<const K: u8>(label: &'static str) -> MethodFns<MlpPolicyConfig,
 fn train_kind<const K: u8>(
     request: &TrainRequest<'_, MlpPolicyConfig>,
     progress: &mut dyn FnMut(&TrainProgress),
-) -> Result<TrainOutcome, BaselineError> {
+) -> Result<TrainOutcome, MethodError> {
     mlp_policy::train(PolicyKind::from_discriminant(K), request, progress)
 }
 

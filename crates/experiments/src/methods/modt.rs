@@ -1,12 +1,11 @@
 //! MODT(P), the multi-objective Decision Transformer of PEDA (`diffmorl_baselines::modt`).
 
 use diffmorl_baselines::modt::{self as method, ModtConfig};
-use diffmorl_baselines::BaselineError;
 
 use super::fns::{opened, MethodFns};
 
 /// MODT(P) (`--algo modt`).
-pub static MODT: MethodFns<ModtConfig, BaselineError> = MethodFns {
+pub static MODT: MethodFns<ModtConfig> = MethodFns {
     name: "modt",
     label: "MODT(P)",
     has_sampler: false,

@@ -1,12 +1,11 @@
 //! MODULI (Yuan et al., ICML 2025), a diffusion planner conditioned on normalised returns (`diffmorl_baselines::moduli`).
 
 use diffmorl_baselines::moduli::{self as method, ModuliConfig};
-use diffmorl_baselines::BaselineError;
 
 use super::fns::{opened, MethodFns};
 
 /// MODULI (`--algo moduli`).
-pub static MODULI: MethodFns<ModuliConfig, BaselineError> = MethodFns {
+pub static MODULI: MethodFns<ModuliConfig> = MethodFns {
     name: "moduli",
     label: "MODULI",
     has_sampler: false,
