@@ -52,7 +52,7 @@ impl DemoHooks for Terminal {
         spec: &EvalSpec,
     ) -> Result<EvalReport, ExperimentError> {
         evaluate_with_progress(loaded, run, spec, "cpu")
-            .map_err(|e| ExperimentError::Invalid(format!("{e:#}")))
+            .map_err(|e| ExperimentError::Other(format!("{e:#}")))
     }
 }
 

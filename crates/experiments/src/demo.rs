@@ -94,33 +94,41 @@ pub fn run_demo(
     // Every option is checked before the folder is made and data collected, so a bad one
     // leaves nothing behind that would block the corrected rerun.
     if a.steps == 0 || a.trajectories < 2 || a.seeds == 0 {
-        return Err(ExperimentError::Invalid(format!(
-            "the demo needs at least 1 training step, 2 trajectories and 1 evaluation seed \
-             (got --steps {}, --trajectories {}, --seeds {})",
-            a.steps, a.trajectories, a.seeds
-        )));
+        let key = if a.steps == 0 {
+            "steps"
+        } else if a.trajectories < 2 {
+            "trajectories"
+        } else {
+            "seeds"
+        };
+        return Err(ExperimentError::bad_value(
+            key,
+            format!(
+                "the demo needs at least 1 training step, 2 trajectories and 1 evaluation seed \
+                 (got --steps {}, --trajectories {}, --seeds {})",
+                a.steps, a.trajectories, a.seeds
+            ),
+        ));
     }
     let grid = PreferenceGrid::with_count(2, a.prefs)
-        .map_err(|e| ExperimentError::Invalid(format!("prefs: {e}")))?;
+        .map_err(|e| ExperimentError::bad_value("prefs", format!("prefs: {e}")))?;
     let diffmorl = Algorithm::parse("diffmorl")?;
     for mixup in [true, false] {
         runs::resolve_config(diffmorl, &demo_config(a.steps, a.seed, mixup))
-            .map_err(|e| ExperimentError::Invalid(format!("--steps {}: {e}", a.steps)))?;
+            .map_err(|e| e.within(format!("--steps {}", a.steps)))?;
     }
     crate::create_fresh_dir(out)?;
     hooks.log(&format!("demo: writing everything to {}", out.display()));
 
     // 1–2. Data.
-    let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))
-        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))?;
     let mut cc = diffmorl_collect::CollectConfig::new(ENV, a.trajectories, a.seed, sampler);
     cc.max_attempts_per_trajectory = 1;
     let behaviour = diffmorl_envs::behaviour_policy(ENV, 0.3)?;
     let complete = diffmorl_collect::collect(&cc, behaviour.as_ref(), None, &|_| {})?;
     let complete_path = out.join("complete.safetensors");
     diffmorl_data::save(&complete, &complete_path, OverwritePolicy::Refuse)?;
-    let region = LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2)
-        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let region = LackingRegion::new(vec![vec![0.5, 0.5]], vec![0.1], 2)?;
     let incomplete = diffmorl_data::make_incomplete(&complete, &region)?;
     diffmorl_data::save(
         &incomplete,

@@ -76,26 +76,26 @@ pub fn first_actions(
         "MO-LQR-2obj" => 2,
         "MO-LQR-3obj" => 3,
         other => {
-            return Err(ExperimentError::Invalid(format!(
-                "the first-action diagnostic needs a task with a known optimal policy (MO-LQR-2obj, MO-LQR-3obj); the run is on {other}"
-            )))
+            return Err(ExperimentError::bad_value(
+                "run",
+                format!(
+                    "the first-action diagnostic needs a task with a known optimal policy (MO-LQR-2obj, MO-LQR-3obj); the run is on {other}"
+                ),
+            ))
         }
     };
     if prefs.is_empty() {
-        return Err(ExperimentError::Invalid(
-            "no preferences to diagnose".into(),
+        return Err(ExperimentError::bad_value(
+            "prefs",
+            "no preferences to diagnose",
         ));
     }
     let config = MoLqrConfig::with_objectives(n);
     let x0 = diffmorl_envs::make_env(env_id)?.reset(seed);
-    agent
-        .reset(prefs, seed)
-        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    agent.reset(prefs, seed).map_err(ExperimentError::Agent)?;
     let active: Vec<usize> = (0..prefs.len()).collect();
     let obs: Vec<f64> = prefs.iter().flat_map(|_| x0.iter().copied()).collect();
-    let actions = agent
-        .act(&active, &obs)
-        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let actions = agent.act(&active, &obs).map_err(ExperimentError::Agent)?;
     let act_dim = actions.len() / prefs.len();
     let mut rows = Vec::with_capacity(prefs.len());
     for (p, planned) in prefs.iter().zip(actions.chunks_exact(act_dim)) {
@@ -231,13 +231,15 @@ pub fn action_errors(
     seed: u64,
 ) -> Result<ActionErrorSummary, ExperimentError> {
     if samples == 0 || bins == 0 {
-        return Err(ExperimentError::Invalid(
-            "the action-error diagnostic needs at least one sample and one bin".into(),
+        return Err(ExperimentError::bad_value(
+            if samples == 0 { "samples" } else { "bins" },
+            "the action-error diagnostic needs at least one sample and one bin",
         ));
     }
     if data.n_steps() == 0 {
-        return Err(ExperimentError::Invalid(
-            "the dataset has no steps to draw states from".into(),
+        return Err(ExperimentError::bad_value(
+            "dataset",
+            "the dataset has no steps to draw states from",
         ));
     }
     let meta = data.meta();
@@ -264,18 +266,17 @@ pub fn action_errors(
                 .map(|&v| f64::from(v))
         })
         .collect();
-    agent
-        .reset(&prefs, seed)
-        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    agent.reset(&prefs, seed).map_err(ExperimentError::Agent)?;
     let active: Vec<usize> = (0..samples).collect();
-    let actions = agent
-        .act(&active, &obs)
-        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let actions = agent.act(&active, &obs).map_err(ExperimentError::Agent)?;
     if actions.len() != samples * u {
-        return Err(ExperimentError::Invalid(format!(
-            "the agent returned {} action values for {samples} states of action dimension {u}",
-            actions.len()
-        )));
+        return Err(ExperimentError::Agent(
+            format!(
+                "the agent returned {} action values for {samples} states of action dimension {u}",
+                actions.len()
+            )
+            .into(),
+        ));
     }
     let all = data.actions();
     let variance = action_variance(data);
@@ -447,10 +448,13 @@ pub fn rollout_errors(
     let spec = diffmorl_envs::make_env(env_id)?.spec().clone();
     let meta = data.meta();
     if meta.obs_dim != spec.obs_dim || meta.act_dim != spec.act_dim {
-        return Err(ExperimentError::Invalid(format!(
-            "the dataset has states of {} and actions of {} values; {env_id} has {} and {}",
-            meta.obs_dim, meta.act_dim, spec.obs_dim, spec.act_dim
-        )));
+        return Err(ExperimentError::bad_value(
+            "dataset",
+            format!(
+                "the dataset has states of {} and actions of {} values; {env_id} has {} and {}",
+                meta.obs_dim, meta.act_dim, spec.obs_dim, spec.act_dim
+            ),
+        ));
     }
     let (o, u) = (spec.obs_dim, spec.act_dim);
     let variance = action_variance(data);
@@ -462,8 +466,7 @@ pub fn rollout_errors(
         planned: Vec::new(),
     };
     let state_variance = column_variance(data.observations(), o);
-    let returns = diffmorl_eval::run_episodes(&mut rec, env_id, prefs, seed, 1, &mut |_| {})
-        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let returns = diffmorl_eval::run_episodes(&mut rec, env_id, prefs, seed, 1, &mut |_| {})?;
     let clip = |a: &[f64]| -> Vec<f64> {
         a.iter()
             .zip(spec.action_low.iter().zip(&spec.action_high))

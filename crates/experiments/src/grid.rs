@@ -122,8 +122,7 @@ pub fn run_grid_case_study(
     log: &mut dyn FnMut(&str),
 ) -> Result<Vec<GridStudyResult>, ExperimentError> {
     crate::create_fresh_dir(out)?;
-    let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))
-        .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+    let sampler = PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2))?;
     let mut cc = CollectConfig::new(ENV, cfg.trajectories, cfg.seed, sampler);
     cc.label_from_return = true;
     let policy = diffmorl_envs::behaviour_policy(ENV, 0.0)?;

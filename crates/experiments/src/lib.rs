@@ -124,9 +124,42 @@ pub enum ExperimentError {
         #[source]
         source: Box<ExperimentError>,
     },
-    /// A bad argument or setting (the message names it and what was expected).
+    /// A preference sampler refused (bounds that hold no preference).
+    #[error(transparent)]
+    Sampler(#[from] diffmorl_core::sampler::SamplerError),
+    /// A preference grid refused (too few points for the objectives).
+    #[error(transparent)]
+    Grid(#[from] diffmorl_core::grid::GridError),
+    /// A lacking region refused (centres, radii).
+    #[error(transparent)]
+    Region(#[from] diffmorl_core::region::RegionError),
+    /// An agent's `reset` or `act` failed.
     #[error("{0}")]
-    Invalid(String),
+    Agent(#[source] diffmorl_eval::AgentError),
+    /// A dataset of an experiment whose recorded specification differs from the file's:
+    /// its cells were trained on the recorded one.
+    #[error("dataset '{dataset}' changed since its data was made: {} records a different specification of dataset '{dataset}' ({differences}), and its cells were trained on that data. Use a new output folder, or remove {} with its data and the cells on it", record.display(), record.display())]
+    DatasetChanged {
+        /// The dataset's name.
+        dataset: String,
+        /// The record of the specification it was made with (`data/<name>.json`).
+        record: std::path::PathBuf,
+        /// What differs.
+        differences: String,
+    },
+    /// No PGMORL policy file for a task that generates D4MORL data.
+    #[error("no policy file for {env}: set `policies = PATH` in the dataset or DIFFMORL_PGMORL to a folder holding {env}.safetensors. {}", diffmorl_collect::pgmorl::POLICY_SOURCE)]
+    NoPolicyFile {
+        /// The task.
+        env: String,
+    },
+    /// A report asked of directories that hold no finished cell.
+    #[error("no finished cells (no cell.json) under the given directories")]
+    NoCells,
+    /// A message from a caller outside this library (the command line's demo evaluation),
+    /// kept as it was given.
+    #[error("{0}")]
+    Other(String),
 }
 
 impl ExperimentError {

@@ -104,7 +104,7 @@ pub fn resolve_json<C: RunConfig>(
 where
     ExperimentError: From<C::Error>,
 {
-    serde_json::to_value(resolve::<C>(choice)?).map_err(|e| ExperimentError::Invalid(e.to_string()))
+    Ok(serde_json::to_value(resolve::<C>(choice)?).expect("plain data"))
 }
 
 /// The error of a method without a sampler that was given sampler settings.

@@ -65,7 +65,10 @@ pub fn load_dataset(env_id: &str, path: &Path) -> Result<Dataset, ExperimentErro
             dataset
                 .meta()
                 .check_fits(s)
-                .map_err(|m| ExperimentError::Invalid(format!("{}: {m}", path.display())))?;
+                .map_err(|message| ExperimentError::File {
+                    path: path.to_path_buf(),
+                    message,
+                })?;
             dataset.meta_mut().env_id = Some(env_id.to_string());
             dataset.meta_mut().objective_names = s.objective_names.clone();
         }

@@ -46,16 +46,11 @@ pub fn check_recorded_spec(spec: &DatasetSpec, out: &Path) -> Result<(), Experim
         return Ok(());
     }
     let record = out.join("data").join(format!("{}.json", spec.name));
-    Err(ExperimentError::Invalid(format!(
-        "dataset '{}' changed since its data was made: {} records a different specification \
-         of dataset '{}' ({}), and its cells were trained on that data. Use a new output \
-         folder, or remove {} with its data and the cells on it",
-        spec.name,
-        record.display(),
-        spec.name,
-        differences.join("; "),
-        record.display()
-    )))
+    Err(ExperimentError::DatasetChanged {
+        dataset: spec.name.clone(),
+        record,
+        differences: differences.join("; "),
+    })
 }
 
 /// Makes (or finds) the files of dataset `spec` under `out/data`. A dataset already there
@@ -119,11 +114,10 @@ pub fn prepare_dataset(
             None,
         ) => {
             let n = diffmorl_envs::make_env(&spec.env)?.spec().n_objectives;
-            let kind = preferences
-                .parse()
-                .map_err(|e: String| ExperimentError::Invalid(format!("preferences: {e}")))?;
-            let sampler = PreferenceSampler::new(kind, PreferenceBounds::simplex(n))
-                .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+            let kind = preferences.parse().map_err(|e: String| {
+                ExperimentError::bad_value("preferences", format!("preferences: {e}"))
+            })?;
+            let sampler = PreferenceSampler::new(kind, PreferenceBounds::simplex(n))?;
             let policy = diffmorl_envs::behaviour_policy(&spec.env, *noise)?;
             log(&format!(
                 "collecting {trajectories} trajectories of {} for dataset {}",
@@ -146,8 +140,7 @@ pub fn prepare_dataset(
                 inc.centres.clone(),
                 inc.radii.clone(),
                 complete.meta().n_objectives,
-            )
-            .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+            )?;
             let kept = diffmorl_data::make_incomplete(&complete, &region)?;
             log(&format!(
                 "dataset {}: {} of {} trajectories kept outside the lacking region",
@@ -209,17 +202,20 @@ pub(super) fn generate(
     let file = match policies {
         Some(p) => p.clone(),
         None => diffmorl_collect::pgmorl::policy_file_from_env(env).ok_or_else(|| {
-            ExperimentError::Invalid(format!(
-                "no policy file for {env}: set `policies = PATH` in the dataset or DIFFMORL_PGMORL to a folder holding {env}.safetensors. {}",
-                diffmorl_collect::pgmorl::POLICY_SOURCE
-            ))
+            ExperimentError::NoPolicyFile {
+                env: env.to_string(),
+            }
         })?,
     };
     let policies = PgmorlPolicies::load(&file)?;
     let cfg = GenerateConfig {
         env_id: env.to_string(),
-        quality: quality.parse().map_err(ExperimentError::Invalid)?,
-        preferences: preferences.parse().map_err(ExperimentError::Invalid)?,
+        quality: quality
+            .parse()
+            .map_err(|m| ExperimentError::bad_value("quality", m))?,
+        preferences: preferences
+            .parse()
+            .map_err(|m| ExperimentError::bad_value("preferences", m))?,
         n_trajectories: trajectories,
         seed,
     };

@@ -228,9 +228,10 @@ fn check_path_name(what: &str, name: &str) -> Result<(), ExperimentError> {
     if ok {
         return Ok(());
     }
-    Err(ExperimentError::Invalid(format!(
-        "{what} '{name}': use letters, digits, '-', '_' or '.' (not first)"
-    )))
+    Err(ExperimentError::bad_value(
+        what,
+        format!("{what} '{name}': use letters, digits, '-', '_' or '.' (not first)"),
+    ))
 }
 
 /// `label` as a directory name: `MODT(P)` → `modt-p`.
@@ -283,22 +284,28 @@ impl ExperimentConfig {
     /// Checks names, counts and every algorithm's configuration (so that a typo fails
     /// before hours of training, not in the middle).
     pub fn validate(&self) -> Result<(), ExperimentError> {
-        let bad = |m: String| Err(ExperimentError::Invalid(m));
+        let bad = |key: &str, m: String| Err(ExperimentError::bad_value(key, m));
         if self.seeds.is_empty() || self.datasets.is_empty() || self.algorithms.is_empty() {
-            return bad("needs at least one seed, one [[dataset]] and one [[algorithm]]".into());
+            return bad(
+                "experiment",
+                "needs at least one seed, one [[dataset]] and one [[algorithm]]".into(),
+            );
         }
         let mut seeds = self.seeds.clone();
         seeds.sort_unstable();
         seeds.dedup();
         if seeds.len() != self.seeds.len() {
-            return bad(format!("seeds {:?} repeat a seed", self.seeds));
+            return bad("seeds", format!("seeds {:?} repeat a seed", self.seeds));
         }
         check_path_name("experiment name", &self.name)?;
         let mut names = std::collections::BTreeSet::new();
         for d in &self.datasets {
             check_path_name("dataset name", &d.name)?;
             if !names.insert(d.name.clone()) {
-                return bad(format!("dataset name '{}' appears twice", d.name));
+                return bad(
+                    "dataset name",
+                    format!("dataset name '{}' appears twice", d.name),
+                );
             }
             let env = diffmorl_envs::make_env(&d.env)?;
             if let Some(inc) = &d.incomplete {
@@ -307,16 +314,19 @@ impl ExperimentConfig {
                     inc.radii.clone(),
                     env.spec().n_objectives,
                 )
-                .map_err(|e| ExperimentError::Invalid(format!("dataset {}: {e}", d.name)))?;
+                .map_err(|e| ExperimentError::from(e).within(format!("dataset {}", d.name)))?;
             }
         }
         let mut labels = std::collections::BTreeSet::new();
         for a in &self.algorithms {
             if !labels.insert(slug(&a.label())) {
-                return bad(format!(
-                    "algorithm label '{}' is used twice (set distinct `label`s)",
-                    a.label()
-                ));
+                return bad(
+                    "label",
+                    format!(
+                        "algorithm label '{}' is used twice (set distinct `label`s)",
+                        a.label()
+                    ),
+                );
             }
             runs::resolve_config(a.algo, &a.config)
                 .map_err(|e| e.within(format!("algorithm {}", a.label())))?;
@@ -325,10 +335,13 @@ impl ExperimentConfig {
                 .map_err(|e| e.within(format!("algorithm {} (sampling)", a.label())))?;
             for (env, overrides) in &a.task_overrides {
                 if !self.datasets.iter().any(|d| d.env == *env) {
-                    return bad(format!(
-                        "algorithm {}: task_overrides names {env}, which no [[dataset]] of this file is on",
-                        a.label()
-                    ));
+                    return bad(
+                        "task_overrides",
+                        format!(
+                            "algorithm {}: task_overrides names {env}, which no [[dataset]] of this file is on",
+                            a.label()
+                        ),
+                    );
                 }
                 let mut choice = a.config.clone();
                 choice.overrides.extend(overrides.iter().cloned());
@@ -490,10 +503,13 @@ impl ExperimentConfig {
             }
         }
         serde_json::from_value(merged).map_err(|e| {
-            ExperimentError::Invalid(format!(
-                "{}: the sampler settings of {} do not read as sampling overrides ({e})",
-                cell.label, self.name
-            ))
+            ExperimentError::bad_value(
+                "sampling",
+                format!(
+                    "{}: the sampler settings of {} do not read as sampling overrides ({e})",
+                    cell.label, self.name
+                ),
+            )
         })
     }
 
@@ -556,7 +572,7 @@ overrides = ["train_steps=5"]
 "#
         );
         let cfg: ExperimentConfig =
-            toml::from_str(&text).map_err(|e| ExperimentError::Invalid(format!("{e}")))?;
+            toml::from_str(&text).map_err(|e| ExperimentError::bad_value("experiment", e))?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -602,6 +618,58 @@ overrides = ["train_steps=5"]
             assert!(e.contains("dataset name") && e.contains(bad), "{bad}: {e}");
         }
         assert!(parse_named("table1-cpu_v2.1", "hc-expert.narrow", "").is_ok());
+    }
+
+    /// A caller tells the experiment file's mistakes, a changed dataset and an empty report
+    /// apart by case and key, not by parsing the message (which stays one line).
+    #[test]
+    fn experiment_errors_are_matched_by_case_and_key() {
+        let e = parse_named("../x", "lqr", "").unwrap_err();
+        assert_eq!(e.key(), Some("experiment name"), "{e}");
+        let e = parse_named("t", "a b", "").unwrap_err();
+        assert_eq!(e.key(), Some("dataset name"), "{e}");
+        let cfg = parse("").unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let opts = RunOptions {
+            jobs: 1,
+            only: vec![999],
+            device: tch::Device::Cpu,
+            device_name: "cpu".into(),
+        };
+        let e = run(&cfg, dir.path(), &opts, &|_| {}).unwrap_err();
+        assert_eq!(e.key(), Some("cell"), "{e}");
+        assert!(e.to_string().contains("cell 999 does not exist"), "{e}");
+
+        let e = crate::report::collect_cells(&[dir.path().join("none")]).unwrap_err();
+        assert!(
+            matches!(&e, ExperimentError::File { path, .. } if path.ends_with("none")),
+            "{e}"
+        );
+        let e = crate::report::write_report(&[], &dir.path().join("r"), false).unwrap_err();
+        assert!(matches!(e, ExperimentError::NoCells), "{e}");
+
+        // A dataset whose recorded recipe differs: the case names it and its record.
+        let data = dir.path().join("data");
+        std::fs::create_dir_all(&data).unwrap();
+        let mut other = cfg.datasets[0].clone();
+        other.source = DataSource::Collect {
+            trajectories: 11,
+            seed: 0,
+            noise: 0.1,
+            preferences: "uniform".into(),
+        };
+        std::fs::write(data.join("lqr.json"), serde_json::to_vec(&other).unwrap()).unwrap();
+        let e = data::check_recorded_spec(&cfg.datasets[0], dir.path()).unwrap_err();
+        match &e {
+            ExperimentError::DatasetChanged {
+                dataset, record, ..
+            } => {
+                assert_eq!(dataset, "lqr");
+                assert!(record.ends_with("data/lqr.json"));
+            }
+            _ => panic!("{e}"),
+        }
+        assert!(!e.to_string().contains('\n'));
     }
 
     /// Sampler settings of an algorithm are checked with the file, not in the rollouts.

@@ -67,12 +67,15 @@ pub fn run(
     let cells = cfg.cells();
     for &i in &opts.only {
         if i >= cells.len() {
-            return Err(ExperimentError::Invalid(format!(
-                "cell {i} does not exist ({} has {} cells, 0..{})",
-                cfg.name,
-                cells.len(),
-                cells.len()
-            )));
+            return Err(ExperimentError::bad_value(
+                "cell",
+                format!(
+                    "cell {i} does not exist ({} has {} cells, 0..{})",
+                    cfg.name,
+                    cells.len(),
+                    cells.len()
+                ),
+            ));
         }
     }
     let selected: Vec<Cell> = cells

@@ -5,7 +5,6 @@ use diffmorl_planner::{DiffmorlPlanner, PlannerConfig};
 
 use super::fns::MethodFns;
 use crate::method::OpenedRun;
-use crate::ExperimentError;
 
 /// DiffMORL (`--algo diffmorl`).
 pub static DIFFMORL: MethodFns<PlannerConfig> = MethodFns {
@@ -21,8 +20,7 @@ pub static DIFFMORL: MethodFns<PlannerConfig> = MethodFns {
         if let Some(note) = planner.support_note() {
             eprintln!("{}: {note}", run.display());
         }
-        let mut recorded = serde_json::to_value(planner.sampling())
-            .map_err(|e| ExperimentError::Invalid(e.to_string()))?;
+        let mut recorded = serde_json::to_value(planner.sampling()).expect("plain data");
         // The conditioning keys are recorded only where they are not the paper's, as in
         // `config.json`, so that evaluations recorded before they existed compare equal.
         let (target, support) = planner.conditioning();

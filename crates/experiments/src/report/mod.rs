@@ -54,10 +54,10 @@ pub fn collect_cells(roots: &[PathBuf]) -> Result<Vec<FinishedCell>, ExperimentE
     let mut found = Vec::new();
     for root in roots {
         if !root.is_dir() {
-            return Err(ExperimentError::Invalid(format!(
-                "{}: not a directory of experiment results",
-                root.display()
-            )));
+            return Err(ExperimentError::File {
+                path: root.clone(),
+                message: "not a directory of experiment results".into(),
+            });
         }
         walk(root, &mut found)?;
     }
@@ -145,9 +145,7 @@ pub fn write_report(
     force: bool,
 ) -> Result<WrittenReport, ExperimentError> {
     if cells.is_empty() {
-        return Err(ExperimentError::Invalid(
-            "no finished cells (no cell.json) under the given directories".into(),
-        ));
+        return Err(ExperimentError::NoCells);
     }
     let policy = if force {
         OverwritePolicy::Replace
