@@ -91,7 +91,8 @@ impl TrainingData {
     /// `min_utility`, with the data's lacking regions. `None` where no quality is recorded
     /// or no preference reaches `min_utility`.
     pub fn reliable_region(&self, min_utility: f64) -> Option<PreferenceRegion> {
-        let (pref_min, pref_max) = reliable_range(&self.preference_quality, min_utility)?;
+        let full = (self.region.pref_min.clone(), self.region.pref_max.clone());
+        let (pref_min, pref_max) = reliable_range(&self.preference_quality, min_utility, full)?;
         Some(PreferenceRegion {
             pref_min,
             pref_max,
@@ -105,11 +106,16 @@ impl TrainingData {
 pub const RELIABLE_MIN_UTILITY: f64 = 0.5;
 
 /// The per-objective range (min, max) of the preferences in `quality` whose utility is at
-/// least `min_utility`; `None` where none is.
+/// least `min_utility`; `None` where none is, and the data's `full` range where all are
+/// (the scored trajectories of a thinned dataset need not reach its edges).
 pub fn reliable_range(
     quality: &[PreferenceQuality],
     min_utility: f64,
+    full: (Vec<f64>, Vec<f64>),
 ) -> Option<(Vec<f64>, Vec<f64>)> {
+    if !quality.is_empty() && quality.iter().all(|q| q.utility >= min_utility) {
+        return Some(full);
+    }
     let mut good = quality.iter().filter(|q| q.utility >= min_utility);
     let first = good.next()?;
     let (mut lo, mut hi) = (first.preference.clone(), first.preference.clone());
@@ -298,8 +304,16 @@ mod tests {
         let back: TrainingData =
             serde_json::from_value(serde_json::to_value(&with).unwrap()).unwrap();
         assert_eq!(back, with);
-        // Large datasets are thinned to QUALITY_MAX_TRAJECTORIES, evenly.
-        let big = data(2 * QUALITY_MAX_TRAJECTORIES + 1, |_| 1.0);
-        assert!(described(&big).preference_quality.len() <= QUALITY_MAX_TRAJECTORIES);
+        // Large datasets are thinned to QUALITY_MAX_TRAJECTORIES, evenly; where the data does
+        // well everywhere the reliable region is still the whole range, to its edges.
+        let big = described(&data(2 * QUALITY_MAX_TRAJECTORIES + 2, |_| 1.0));
+        assert!(big.preference_quality.len() <= QUALITY_MAX_TRAJECTORIES);
+        let scored_max = big
+            .preference_quality
+            .iter()
+            .map(|q| q.preference[0])
+            .fold(0.0, f64::max);
+        assert!(scored_max < 1.0);
+        assert_eq!(big.reliable_region(0.5).unwrap().pref_max[0], 1.0);
     }
 }

@@ -76,8 +76,11 @@ pub fn dataset_stats(dataset: &Dataset, reference: &[f64]) -> Result<DatasetStat
         .map(|i| returns[i].clone())
         .collect();
     let quality = crate::provenance::preference_quality(dataset, &behaviour_front);
-    let reliable =
-        crate::provenance::reliable_range(&quality, crate::provenance::RELIABLE_MIN_UTILITY);
+    let reliable = crate::provenance::reliable_range(
+        &quality,
+        crate::provenance::RELIABLE_MIN_UTILITY,
+        (pref_min.clone(), pref_max.clone()),
+    );
     Ok(DatasetStats {
         env_id: m.env_id.clone(),
         n_trajectories: dataset.len(),
@@ -174,6 +177,6 @@ mod tests {
         let q = crate::provenance::preference_quality(&d, &front_of(&d));
         let own: Vec<f64> = q.iter().map(|q| q.utility).collect();
         assert!(own.iter().all(|u| (u - 2.0 / 3.0).abs() < 1e-12), "{own:?}");
-        assert!(crate::provenance::reliable_range(&q, 0.7).is_none());
+        assert!(crate::provenance::reliable_range(&q, 0.7, (vec![], vec![])).is_none());
     }
 }
