@@ -30,6 +30,9 @@ pub struct DiffmorlPlanner {
     target_return: f64,
     return_target: ReturnTarget,
     support: PreferenceSupport,
+    /// The range `support` plans in (the data's, or its reliable part under
+    /// `min_utility`), found once when the support is set rather than at every plan.
+    planning_region: diffmorl_core::PreferenceRegion,
     pub(crate) device: Device,
     prefs: Vec<Vec<f64>>,
     /// Optional normalised return target per environment of the batch.
@@ -82,6 +85,22 @@ impl Denoiser for Timed<'_> {
     }
 }
 
+/// The range planning under `support` projects into: the data's preference range, or
+/// under `min_utility > 0` its reliable part. A run recorded before the data's quality
+/// existed has none and plans in the whole range ([`DiffmorlPlanner::support_note`] says
+/// so).
+fn planning_region(
+    data: &diffmorl_data::TrainingData,
+    support: PreferenceSupport,
+) -> diffmorl_core::PreferenceRegion {
+    match support {
+        PreferenceSupport::Nearest { min_utility, .. } if min_utility > 0.0 => data
+            .reliable_region(min_utility)
+            .unwrap_or_else(|| data.region.clone()),
+        _ => data.region.clone(),
+    }
+}
+
 impl DiffmorlPlanner {
     /// Loads the planner of a run directory (or checkpoint file) onto `device`.
     pub fn load(run: &Path, device: Device) -> Result<Self, MethodError> {
@@ -116,6 +135,7 @@ impl DiffmorlPlanner {
             target_return: meta.config.target_return,
             return_target: meta.config.return_target,
             support: meta.config.support,
+            planning_region: planning_region(&meta.data, meta.config.support),
             meta,
             _vs: vs,
             unet,
@@ -242,6 +262,7 @@ impl DiffmorlPlanner {
         }
         if let Some(s) = support {
             self.support = s;
+            self.planning_region = planning_region(&self.meta.data, s);
         }
     }
 
@@ -254,19 +275,8 @@ impl DiffmorlPlanner {
         let data = &self.meta.data;
         let w = match self.support {
             PreferenceSupport::Extrapolate => pref.to_vec(),
-            PreferenceSupport::Nearest {
-                margin,
-                min_utility,
-            } => {
-                // A run recorded before the data's quality existed has none: the whole
-                // range (`support_note` says so).
-                let reliable = (min_utility > 0.0)
-                    .then(|| data.reliable_region(min_utility))
-                    .flatten();
-                reliable
-                    .as_ref()
-                    .unwrap_or(&data.region)
-                    .nearest_in_shrunk_range(pref, margin)
+            PreferenceSupport::Nearest { margin, .. } => {
+                self.planning_region.nearest_in_shrunk_range(pref, margin)
             }
         };
         let goal: Vec<f64> = match (target, self.return_target) {
