@@ -298,6 +298,16 @@ impl Dataset {
         self.iter().map(|t| t.vector_return()).collect()
     }
 
+    /// The non-dominated returns of the trajectories (the behaviour front), in trajectory
+    /// order.
+    pub fn behaviour_front(&self) -> Vec<Vec<f64>> {
+        let returns = self.returns();
+        diffmorl_metrics::non_dominated(&returns)
+            .into_iter()
+            .map(|i| returns[i].clone())
+            .collect()
+    }
+
     /// Preference of every trajectory.
     pub fn preference_rows(&self) -> Vec<Vec<f64>> {
         self.preferences

@@ -55,11 +55,7 @@ impl TrainingData {
             ))
         })?;
         let (pref_min, pref_max) = dataset.preference_range();
-        let returns = dataset.returns();
-        let dataset_front = diffmorl_metrics::non_dominated(&returns)
-            .into_iter()
-            .map(|i| returns[i].clone())
-            .collect();
+        let dataset_front = dataset.behaviour_front();
         Ok(Self {
             env_id,
             objective_names: m.objective_names.clone(),

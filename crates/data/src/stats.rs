@@ -71,11 +71,7 @@ pub fn dataset_stats(dataset: &Dataset, reference: &[f64]) -> Result<DatasetStat
     let (pref_min, pref_max) = dataset.preference_range();
     let lengths = dataset.offsets().windows(2).map(|w| w[1] - w[0]);
     let max_length = lengths.clone().max().unwrap_or(0);
-    let behaviour_front: Vec<Vec<f64>> = diffmorl_metrics::non_dominated(&returns)
-        .into_iter()
-        .map(|i| returns[i].clone())
-        .collect();
-    let quality = crate::provenance::preference_quality(dataset, &behaviour_front);
+    let quality = crate::provenance::preference_quality(dataset, &dataset.behaviour_front());
     let reliable = crate::provenance::reliable_range(
         &quality,
         crate::provenance::RELIABLE_MIN_UTILITY,
@@ -147,14 +143,6 @@ mod tests {
     use super::*;
     use crate::dataset::tests::toy;
 
-    fn front_of(d: &Dataset) -> Vec<Vec<f64>> {
-        let r = d.returns();
-        diffmorl_metrics::non_dominated(&r)
-            .into_iter()
-            .map(|i| r[i].clone())
-            .collect()
-    }
-
     #[test]
     fn stats_of_toy() {
         let d = toy(5);
@@ -174,7 +162,7 @@ mod tests {
         assert_eq!(s.n_ended_early, 4);
         assert_eq!(s.reliable_pref_min, Some(vec![0.0, 0.0]));
         assert_eq!(s.reliable_pref_max, Some(vec![1.0, 1.0]));
-        let q = crate::provenance::preference_quality(&d, &front_of(&d));
+        let q = crate::provenance::preference_quality(&d, &d.behaviour_front());
         let own: Vec<f64> = q.iter().map(|q| q.utility).collect();
         assert!(own.iter().all(|u| (u - 2.0 / 3.0).abs() < 1e-12), "{own:?}");
         assert!(crate::provenance::reliable_range(&q, 0.7, (vec![], vec![])).is_none());

@@ -140,7 +140,7 @@ fn parse_support(s: &str) -> Result<diffmorl_planner::PreferenceSupport, Experim
 
 impl SamplingOverrides {
     /// Parses the command line's `--return-target` (`unit` | `front`) and `--support`
-    /// (`extrapolate` | `nearest`) into these settings' fields.
+    /// (`extrapolate` | `nearest[:MARGIN[:MIN_UTILITY]]`) into these settings' fields.
     pub fn with_conditioning(
         mut self,
         return_target: Option<&str>,
