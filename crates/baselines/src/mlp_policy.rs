@@ -12,13 +12,13 @@ use diffmorl_core::memory::{Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
 use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, ReturnLabel};
-use diffmorl_data::mixup::Augmentation;
-use diffmorl_data::normaliser::{Normaliser, StateScaling};
+use diffmorl_data::normaliser::Normaliser;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_nets::{estimate, Activation, Mlp, MlpConfig};
 use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
+use diffmorl_train::{DataSettings, TrainSettings};
 use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::{Device, Kind, Tensor};
@@ -95,20 +95,12 @@ pub struct MlpPolicyConfig {
     pub learning_rate: f64,
     /// AdamW's decoupled weight decay.
     pub weight_decay: f64,
-    /// Batch size before augmentation.
-    pub batch_size: usize,
-    /// Training steps.
-    pub train_steps: usize,
-    /// Augmentation of batches (mixup applies to ω, s, a with one λ per pair).
-    pub augmentation: Augmentation,
-    /// State normalisation.
-    pub state_scaling: StateScaling,
-    /// Checkpoint every this many steps (and at the end).
-    pub checkpoint_every: usize,
-    /// Report the mean loss every this many steps.
-    pub log_every: usize,
-    /// Seed.
-    pub seed: u64,
+    /// The schedule: steps, batch size before augmentation, log and checkpoint intervals,
+    /// seed.
+    pub train: TrainSettings,
+    /// Augmentation of batches (mixup applies to ω, s, a with one λ per pair) and state
+    /// normalisation.
+    pub data: DataSettings,
 }
 
 impl Default for MlpPolicyConfig {
@@ -118,13 +110,14 @@ impl Default for MlpPolicyConfig {
             dropout: 0.1,
             learning_rate: 1e-4,
             weight_decay: 1e-3,
-            batch_size: 64,
-            train_steps: 5_000,
-            augmentation: Augmentation::None,
-            state_scaling: StateScaling::MinMax,
-            checkpoint_every: 1_000,
-            log_every: 100,
-            seed: 0,
+            train: TrainSettings {
+                steps: 5_000,
+                batch_size: 64,
+                log_every: 100,
+                checkpoint_every: 1_000,
+                seed: 0,
+            },
+            data: DataSettings::default(),
         }
     }
 }
@@ -137,8 +130,11 @@ impl RunConfig for MlpPolicyConfig {
         match name {
             "cpu" => Some(Self::default()),
             "paper" => Some(Self {
-                train_steps: 200_000,
-                checkpoint_every: 10_000,
+                train: TrainSettings {
+                    steps: 200_000,
+                    checkpoint_every: 10_000,
+                    ..Self::default().train
+                },
                 ..Self::default()
             }),
             _ => None,
@@ -148,7 +144,7 @@ impl RunConfig for MlpPolicyConfig {
     /// The MLP's parameters (with ω and the return condition as inputs) and activations
     /// over a batch with its augmentation, and the batch.
     fn footprint(&self, task: &TaskShape) -> Footprint {
-        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
+        let (rows, batch) = self.data.augmentation.footprint_rows(self.train.batch_size);
         let hidden = format!("hidden = {:?}", self.hidden);
         let input = task.obs_dim + 2 * task.n_objectives;
         let mut f = Footprint::new();
@@ -168,7 +164,8 @@ impl RunConfig for MlpPolicyConfig {
     /// Checks ranges that serde cannot.
     fn validate(&self) -> Result<(), MethodError> {
         let bad = |m: String| Err(MethodError::Config(m));
-        self.augmentation.validate().map_err(MethodError::Config)?;
+        self.train.validate()?;
+        self.data.validate()?;
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad(format!(
                 "hidden = {:?}: needs at least one non-zero width",
@@ -183,9 +180,6 @@ impl RunConfig for MlpPolicyConfig {
             .map_err(MethodError::from)?;
         check_range("weight_decay", self.weight_decay, false, MAX_WEIGHT_DECAY)
             .map_err(MethodError::from)?;
-        if self.batch_size == 0 || self.checkpoint_every == 0 || self.log_every == 0 {
-            return bad("batch_size, checkpoint_every and log_every must be at least 1".into());
-        }
         Ok(())
     }
 }
@@ -240,7 +234,7 @@ fn build(meta: &MlpPolicyMeta, kind: PolicyKind, vs: &nn::VarStore) -> Result<Ml
         .with_dropout(cfg.dropout)
         .with_output_activation(Activation::Tanh);
     Ok(diffmorl_nets::with_seeded_init(
-        splitmix64(cfg.seed),
+        splitmix64(cfg.train.seed),
         || Mlp::new(&vs.root(), &mlp_cfg),
     )?)
 }
@@ -298,7 +292,7 @@ pub fn train(
         mlp,
         vs,
         adam,
-        stream: SeedStream::new(cfg.seed, "bc-batch"),
+        stream: SeedStream::new(cfg.train.seed, "bc-batch"),
         dims: (o, u, n),
         device,
     };
@@ -325,8 +319,8 @@ impl TrainStep for MlpPolicyStep<'_> {
     fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let (cfg, device, (o, u, n)) = (self.cfg, self.device, self.dims);
         let mut rng = self.stream.rng(step as u64);
-        let b = cfg.augmentation.apply(
-            self.sampler.sample(cfg.batch_size, &mut rng),
+        let b = cfg.data.augmentation.apply(
+            self.sampler.sample(cfg.train.batch_size, &mut rng),
             step,
             &mut rng,
         );
@@ -353,7 +347,7 @@ impl TrainStep for MlpPolicyStep<'_> {
         let input = Tensor::cat(&parts, 1);
         // Dropout draws from libtorch's global generator: seed it per step (under the
         // process-wide lock) so that a resumed run draws the same masks.
-        let seed = splitmix64(cfg.seed ^ splitmix64(step as u64));
+        let seed = splitmix64(cfg.train.seed ^ splitmix64(step as u64));
         let loss = diffmorl_nets::with_seeded_init(seed, || {
             let pred = self.mlp.forward(&input, true);
             (pred - a).square().mean(Kind::Float)
@@ -539,7 +533,10 @@ mod tests {
         .unwrap();
         let cfg = MlpPolicyConfig {
             hidden: vec![8],
-            train_steps: 2,
+            train: TrainSettings {
+                steps: 2,
+                ..MlpPolicyConfig::default().train
+            },
             ..MlpPolicyConfig::default()
         };
         let mut p =

@@ -12,17 +12,21 @@ use tch::Device;
 
 mod common;
 use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
+use diffmorl_train::{DataSettings, TrainSettings};
 
 /// A small, fast configuration for the tests.
 fn small(steps: usize) -> CqlConfig {
     CqlConfig {
         hidden: vec![32, 32],
-        batch_size: 64,
         cql_samples: 4,
         bc_warmup_steps: 10,
-        train_steps: steps,
-        checkpoint_every: steps,
-        log_every: 10,
+        train: TrainSettings {
+            batch_size: 64,
+            steps,
+            checkpoint_every: steps,
+            log_every: 10,
+            ..CqlConfig::default().train
+        },
         ..CqlConfig::default()
     }
 }
@@ -38,9 +42,12 @@ fn bellman_error_falls_tenfold_on_a_tiny_dataset() {
         hidden: vec![64, 64],
         discount: 0.9,
         tau: 0.05,
-        train_steps: 800,
-        log_every: 50,
-        checkpoint_every: 800,
+        train: TrainSettings {
+            steps: 800,
+            log_every: 50,
+            checkpoint_every: 800,
+            ..small(800).train
+        },
         ..small(800)
     };
     let out = train(
@@ -66,11 +73,17 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     let dir = tempfile::tempdir().unwrap();
     // The warm-up ends inside the first half, so both actor losses cross the resume.
     let cfg = CqlConfig {
-        checkpoint_every: 20,
+        train: TrainSettings {
+            checkpoint_every: 20,
+            ..small(40).train
+        },
         ..small(40)
     };
     let half = CqlConfig {
-        train_steps: 20,
+        train: TrainSettings {
+            steps: 20,
+            ..cfg.train.clone()
+        },
         ..cfg.clone()
     };
     // Includes the check that a second new run into the same directory is refused.
@@ -143,7 +156,10 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     let bc = dir.path().join("bc");
     let bc_cfg = MlpPolicyConfig {
         hidden: vec![8],
-        train_steps: 2,
+        train: TrainSettings {
+            steps: 2,
+            ..MlpPolicyConfig::default().train
+        },
         ..MlpPolicyConfig::default()
     };
     mlp_policy::train(
@@ -168,7 +184,10 @@ fn mixup_trains_on_larger_batches_with_soft_terminations() {
     one_thread();
     let data = lqr_data(20, 0.1, 4);
     let mixup = CqlConfig {
-        augmentation: Augmentation::Mixup(MixupConfig::default()),
+        data: DataSettings {
+            augmentation: Augmentation::Mixup(MixupConfig::default()),
+            ..small(30).data
+        },
         ..small(30)
     };
     let plain = small(30);
@@ -197,7 +216,7 @@ fn mixup_trains_on_larger_batches_with_soft_terminations() {
     assert!(a != c);
     let mut p = CqlPolicy::load(&dir.path().join("mt"), Device::Cpu).unwrap();
     assert!(matches!(
-        p.meta().config.augmentation,
+        p.meta().config.data.augmentation,
         Augmentation::Mixup(_)
     ));
     p.reset(&[vec![0.5, 0.5]], 0).unwrap();
@@ -215,9 +234,12 @@ fn expert_lqr_reaches_most_of_the_optimal_hypervolume() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = CqlConfig {
         cql_samples: 4,
-        train_steps: 2500,
-        checkpoint_every: 2500,
-        log_every: 500,
+        train: TrainSettings {
+            steps: 2500,
+            checkpoint_every: 2500,
+            log_every: 500,
+            ..CqlConfig::default().train
+        },
         ..CqlConfig::default()
     };
     train(

@@ -9,6 +9,7 @@ use tch::Device;
 
 mod common;
 use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
+use diffmorl_train::TrainSettings;
 
 #[allow(clippy::too_many_arguments)]
 fn train(
@@ -33,10 +34,13 @@ fn loss_falls(kind: PolicyKind) {
         hidden: vec![64, 64],
         dropout: 0.0,
         learning_rate: 1e-3,
-        train_steps: 600,
-        batch_size: 64,
-        log_every: 50,
-        checkpoint_every: 600,
+        train: TrainSettings {
+            steps: 600,
+            batch_size: 64,
+            log_every: 50,
+            checkpoint_every: 600,
+            ..MlpPolicyConfig::default().train
+        },
         ..MlpPolicyConfig::default()
     };
     let out = train_kind(
@@ -60,13 +64,19 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = MlpPolicyConfig {
         hidden: vec![32, 32],
-        train_steps: 40,
-        checkpoint_every: 20,
-        log_every: 10,
+        train: TrainSettings {
+            steps: 40,
+            checkpoint_every: 20,
+            log_every: 10,
+            ..MlpPolicyConfig::default().train
+        },
         ..MlpPolicyConfig::default()
     };
     let half = MlpPolicyConfig {
-        train_steps: 20,
+        train: TrainSettings {
+            steps: 20,
+            ..cfg.train.clone()
+        },
         ..cfg.clone()
     };
     // Includes the check that a second new run into the same directory is refused.
@@ -104,6 +114,56 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     assert!(e.to_string().contains("nothing"), "{e}");
 }
 
+/// A run written before the shared settings were nested (flat `train_steps`, `batch_size`,
+/// `augmentation`, … in its `config.json` and checkpoint) loads with the same
+/// configuration and resumes to the same bytes as a run trained straight through.
+#[test]
+fn a_run_recorded_in_the_flat_layout_loads_and_resumes_bit_for_bit() {
+    one_thread();
+    let data = lqr_data(20, 0.1, 2);
+    let dir = tempfile::tempdir().unwrap();
+    let full = MlpPolicyConfig {
+        hidden: vec![16],
+        train: TrainSettings {
+            steps: 30,
+            checkpoint_every: 15,
+            log_every: 5,
+            ..MlpPolicyConfig::default().train
+        },
+        ..MlpPolicyConfig::default()
+    };
+    let half = MlpPolicyConfig {
+        train: TrainSettings {
+            steps: 15,
+            ..full.train.clone()
+        },
+        ..full.clone()
+    };
+    let (straight, old) = (dir.path().join("straight"), dir.path().join("old"));
+    let run = |cfg: &MlpPolicyConfig, at: &std::path::Path, resume: bool| {
+        train(
+            &TrainRequest::new(cfg, &data, at).named("d").resume(resume),
+            &mut quiet,
+        )
+        .unwrap();
+    };
+    run(&full, &straight, false);
+    run(&half, &old, false);
+    diffmorl_train::testing::rewrite_recorded_config(&old, diffmorl_train::testing::flat_layout);
+    let recorded = std::fs::read_to_string(old.join("config.json")).unwrap();
+    assert!(recorded.contains("\"train_steps\": 15"), "{recorded}");
+    assert!(!recorded.contains("\"train\""), "{recorded}");
+    let meta = diffmorl_train::checkpoint::read_meta_json(&old).unwrap();
+    assert_eq!(meta["config"]["train"]["steps"], 15, "read nested: {meta}");
+    assert_eq!(
+        MlpPolicy::load(&old, Device::Cpu).unwrap().meta().config,
+        half
+    );
+    run(&full, &old, true);
+    let read = |d: &std::path::Path| std::fs::read(d.join("checkpoint.safetensors")).unwrap();
+    assert!(read(&straight) == read(&old), "the resumed old run differs");
+}
+
 #[test]
 fn expert_lqr_bc_is_close_to_the_optimum_in_distribution() {
     one_thread();
@@ -128,10 +188,13 @@ fn expert_lqr(kind: PolicyKind) -> (f64, f64) {
         hidden: vec![256, 256],
         dropout: 0.0,
         learning_rate: 1e-3,
-        batch_size: 256,
-        train_steps: 3000,
-        checkpoint_every: 3000,
-        log_every: 500,
+        train: TrainSettings {
+            batch_size: 256,
+            steps: 3000,
+            checkpoint_every: 3000,
+            log_every: 500,
+            ..MlpPolicyConfig::default().train
+        },
         ..MlpPolicyConfig::default()
     };
     train_kind(
@@ -162,10 +225,13 @@ fn plain_bc_ignores_the_preference_and_falls_short_of_bc_p() {
         hidden: vec![64, 64],
         dropout: 0.0,
         learning_rate: 1e-3,
-        batch_size: 128,
-        train_steps: 300,
-        checkpoint_every: 300,
-        log_every: 100,
+        train: TrainSettings {
+            batch_size: 128,
+            steps: 300,
+            checkpoint_every: 300,
+            log_every: 100,
+            ..MlpPolicyConfig::default().train
+        },
         ..MlpPolicyConfig::default()
     };
     train_kind(

@@ -10,6 +10,7 @@ use tch::Device;
 
 mod common;
 use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
+use diffmorl_train::{DataSettings, TrainSettings};
 
 /// A small network for tests: d 32, 2 layers, 2 heads, context 10.
 fn small() -> ModtConfig {
@@ -20,7 +21,10 @@ fn small() -> ModtConfig {
         n_layer: 2,
         n_head: 2,
         warmup_steps: 20,
-        batch_size: 32,
+        train: TrainSettings {
+            batch_size: 32,
+            ..ModtConfig::default().train
+        },
         ..ModtConfig::default()
     }
 }
@@ -33,9 +37,12 @@ fn loss_falls_tenfold_on_a_tiny_dataset() {
     let cfg = ModtConfig {
         dropout: 0.0,
         learning_rate: 1e-3,
-        train_steps: 400,
-        log_every: 50,
-        checkpoint_every: 400,
+        train: TrainSettings {
+            steps: 400,
+            log_every: 50,
+            checkpoint_every: 400,
+            ..small().train
+        },
         ..small()
     };
     let out = train(
@@ -62,13 +69,19 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     let data = lqr_data(20, 0.1, 2);
     let dir = tempfile::tempdir().unwrap();
     let cfg = ModtConfig {
-        train_steps: 40,
-        checkpoint_every: 20,
-        log_every: 10,
+        train: TrainSettings {
+            steps: 40,
+            checkpoint_every: 20,
+            log_every: 10,
+            ..small().train
+        },
         ..small()
     };
     let half = ModtConfig {
-        train_steps: 20,
+        train: TrainSettings {
+            steps: 20,
+            ..cfg.train.clone()
+        },
         ..cfg.clone()
     };
     // Includes the check that a second new run into the same directory is refused.
@@ -94,7 +107,10 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     .unwrap();
     assert!(e.to_string().contains("configuration"), "{e}");
     let more = ModtConfig {
-        train_steps: 60,
+        train: TrainSettings {
+            steps: 60,
+            ..cfg.train.clone()
+        },
         ..cfg.clone()
     };
     let e = train(
@@ -141,7 +157,10 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
         &TrainRequest::new(
             &diffmorl_baselines::MlpPolicyConfig {
                 hidden: vec![8],
-                train_steps: 1,
+                train: TrainSettings {
+                    steps: 1,
+                    ..diffmorl_baselines::MlpPolicyConfig::default().train
+                },
                 ..Default::default()
             },
             &data,
@@ -160,12 +179,15 @@ fn return_token_starts_at_one_and_falls_by_the_normalised_reward() {
     one_thread();
     let data = lqr_data(20, 0.1, 4);
     let cfg = ModtConfig {
-        train_steps: 2,
         eval_context: 3,
+        train: TrainSettings {
+            steps: 2,
+            ..small().train
+        },
         ..small()
     };
     let mut p = modt::train_in_memory(&cfg, &data, Device::Cpu, &mut |_, _| {}).unwrap();
-    let norm = TrainingData::describe(&data, "d", cfg.state_scaling)
+    let norm = TrainingData::describe(&data, "d", cfg.data.state_scaling)
         .unwrap()
         .normaliser;
     p.reset(&[vec![0.25, 0.75], vec![1.0, 0.0]], 0).unwrap();
@@ -197,13 +219,19 @@ fn mixup_trains_on_larger_batches() {
     let data = lqr_data(20, 0.1, 5);
     let plain = small();
     let mixed = ModtConfig {
-        augmentation: Augmentation::Mixup(MixupConfig::default()),
-        train_steps: 30,
-        checkpoint_every: 30,
-        log_every: 10,
+        train: TrainSettings {
+            steps: 30,
+            checkpoint_every: 30,
+            log_every: 10,
+            ..small().train
+        },
+        data: DataSettings {
+            augmentation: Augmentation::Mixup(MixupConfig::default()),
+            ..small().data
+        },
         ..small()
     };
-    let norm = TrainingData::describe(&data, "d", plain.state_scaling)
+    let norm = TrainingData::describe(&data, "d", plain.data.state_scaling)
         .unwrap()
         .normaliser;
     let sampler = modt::sampler(&plain, &data, &norm).unwrap();
@@ -226,7 +254,7 @@ fn mixup_trains_on_larger_batches() {
     assert!(out.history.iter().all(|(_, l)| l.is_finite()));
     let p = Modt::load(dir.path(), Device::Cpu).unwrap();
     assert!(matches!(
-        p.meta().config.augmentation,
+        p.meta().config.data.augmentation,
         Augmentation::Mixup(_)
     ));
 }
@@ -245,10 +273,13 @@ fn expert_lqr_reaches_most_of_the_optimal_hypervolume() {
         dropout: 0.0,
         learning_rate: 1e-3,
         warmup_steps: 100,
-        batch_size: 64,
-        train_steps: 1000,
-        checkpoint_every: 1000,
-        log_every: 500,
+        train: TrainSettings {
+            batch_size: 64,
+            steps: 1000,
+            checkpoint_every: 1000,
+            log_every: 500,
+            ..ModtConfig::default().train
+        },
         ..ModtConfig::default()
     };
     let t0 = std::time::Instant::now();

@@ -13,6 +13,7 @@ use tch::Device;
 mod common;
 use common::{lqr_data, one_thread, quiet, score_on_lqr, ENV};
 use diffmorl_core::config::RunConfig;
+use diffmorl_train::{DataSettings, TrainSettings};
 
 /// A small network for tests.
 fn small(steps: usize) -> ModuliConfig {
@@ -23,9 +24,12 @@ fn small(steps: usize) -> ModuliConfig {
         depth: 1,
         cond_hidden: 32,
         invdyn_hidden: 64,
-        train_steps: steps,
-        checkpoint_every: steps.max(1),
-        log_every: 50,
+        train: TrainSettings {
+            steps,
+            checkpoint_every: steps.max(1),
+            log_every: 50,
+            ..ModuliConfig::default().train
+        },
         ..ModuliConfig::default()
     }
 }
@@ -81,7 +85,10 @@ fn expert_lqr_reaches_most_of_the_optimal_hypervolume() {
         depth: 2,
         learning_rate: 1e-3,
         invdyn_learning_rate: 1e-3,
-        batch_size: 128,
+        train: TrainSettings {
+            batch_size: 128,
+            ..small(1000).train
+        },
         ..small(1000)
     };
     let t = std::time::Instant::now();
@@ -116,12 +123,18 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     let data = lqr_data(20, 0.1, 2);
     let dir = tempfile::tempdir().unwrap();
     let cfg = ModuliConfig {
-        checkpoint_every: 20,
-        log_every: 10,
+        train: TrainSettings {
+            checkpoint_every: 20,
+            log_every: 10,
+            ..small(40).train
+        },
         ..small(40)
     };
     let half = ModuliConfig {
-        train_steps: 20,
+        train: TrainSettings {
+            steps: 20,
+            ..cfg.train.clone()
+        },
         ..cfg.clone()
     };
     // Includes the check that a second new run into the same directory is refused.
@@ -183,7 +196,10 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     let bc = dir.path().join("bc");
     let bc_cfg = diffmorl_baselines::MlpPolicyConfig {
         hidden: vec![8],
-        train_steps: 2,
+        train: TrainSettings {
+            steps: 2,
+            ..diffmorl_baselines::MlpPolicyConfig::default().train
+        },
         ..Default::default()
     };
     diffmorl_baselines::mlp_policy::train(
@@ -218,14 +234,17 @@ fn slider_phase_resumes_bit_for_bit() {
     let data = lqr_data(20, 0.1, 5);
     let dir = tempfile::tempdir().unwrap();
     let cfg = ModuliConfig {
-        checkpoint_every: 5,
-        log_every: 5,
         slider: SliderConfig {
             steps: 20,
             d_model: 16,
             n_heads: 2,
             depth: 1,
             ..SliderConfig::default()
+        },
+        train: TrainSettings {
+            checkpoint_every: 5,
+            log_every: 5,
+            ..small(10).train
         },
         ..small(10)
     };
@@ -250,7 +269,10 @@ fn slider_phase_resumes_bit_for_bit() {
     )
     .unwrap();
     let longer_base = ModuliConfig {
-        train_steps: 12,
+        train: TrainSettings {
+            steps: 12,
+            ..cfg.train.clone()
+        },
         ..cfg.clone()
     };
     let err = train(
@@ -262,7 +284,7 @@ fn slider_phase_resumes_bit_for_bit() {
     .err()
     .unwrap();
     assert!(
-        err.to_string().contains("train_steps can no longer change"),
+        err.to_string().contains("train.steps can no longer change"),
         "{err}"
     );
     train(
@@ -285,7 +307,10 @@ fn mixup_trains_on_larger_batches() {
     let data = lqr_data(20, 0.1, 4);
     let plain = small(30);
     let mixed = ModuliConfig {
-        augmentation: Augmentation::Mixup(MixupConfig::default()),
+        data: DataSettings {
+            augmentation: Augmentation::Mixup(MixupConfig::default()),
+            ..plain.data
+        },
         ..plain.clone()
     };
     let b0 = training_batch(&plain, &data, 3).unwrap();
@@ -434,7 +459,7 @@ fn cpu_preset_on_expert_lqr() {
     .unwrap();
     eprintln!(
         "cpu preset: {} steps in {:.1}s, loss {:?}",
-        cfg.train_steps,
+        cfg.train.steps,
         t.elapsed().as_secs_f64(),
         out.history.iter().step_by(5).collect::<Vec<_>>()
     );

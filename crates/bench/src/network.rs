@@ -89,12 +89,12 @@ fn setup(opts: &NetworkOptions) -> Result<(tch::Device, PlannerConfig, usize), B
 /// learner's own [`TrainStep`], from a step at which the paper preset's EMA already averages.
 pub fn train_step(opts: &NetworkOptions) -> Result<NetworkReport, BenchError> {
     let (device, mut cfg, reps) = setup(opts)?;
-    let batch = opts.batch.unwrap_or(cfg.batch_size);
-    cfg.batch_size = batch;
+    let batch = opts.batch.unwrap_or(cfg.train.batch_size);
+    cfg.train.batch_size = batch;
     let mut data = synthetic_dataset(64, 200)?;
     // A label for the run's provenance record; no environment is built from it.
     data.meta_mut().env_id = Some("synthetic (HalfCheetah-shaped)".into());
-    let described = TrainingData::describe(&data, "synthetic", cfg.state_scaling)?;
+    let described = TrainingData::describe(&data, "synthetic", cfg.data.state_scaling)?;
     let mut learner = diffmorl_planner::train::learner(&cfg, &data, &described, device)?;
     let parameters = diffmorl_nets::num_parameters(learner.weights().model);
     let mut times = Vec::new();

@@ -38,9 +38,9 @@ pub fn run(c: CaseStudy) -> anyhow::Result<()> {
                 seed: a.seed,
                 ..GridStudyConfig::default()
             };
-            cfg.planner.train_steps = a.steps;
-            cfg.planner.checkpoint_every = a.steps.max(1);
-            cfg.bc.train_steps = a.steps;
+            cfg.planner.train.steps = a.steps;
+            cfg.planner.train.checkpoint_every = a.steps.max(1);
+            cfg.bc.train.steps = a.steps;
             run_grid_case_study(&cfg, &a.out, &mut |l| eprintln!("{l}"))?;
             eprintln!("case study written to {}", a.out.display());
             Ok(())

@@ -29,7 +29,7 @@ pub struct TrainArgs {
     /// Preset: cpu (default) or paper.
     #[arg(long, default_value = "cpu")]
     pub preset: String,
-    /// Override a config key, e.g. --set train_steps=5000 --set augmentation.kind=none.
+    /// Override a config key, e.g. --set train.steps=5000 --set data.augmentation.kind=none (the flat `train_steps`, `augmentation.…` of older configurations are aliases).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Run directory: config.json, checkpoint.safetensors and the training log,

@@ -99,9 +99,52 @@ pub trait RunConfig: Serialize + DeserializeOwned + Sized {
         })
     }
 
-    /// Reads a config file (`.toml` or `.json`); missing keys take the defaults.
+    /// Reads a config file (`.toml` or `.json`); missing keys take the defaults of the
+    /// first preset (a `[train]` table that sets only `steps` keeps the method's batch
+    /// size). A file written with the flat keys of before the shared settings were nested
+    /// (`train_steps`, `augmentation`, …; see [`NESTED_KEYS`]) reads the same.
     fn from_file(path: &std::path::Path) -> Result<Self, Self::Error> {
-        let cfg: Self = read_config_file(path).map_err(ConfigError::File)?;
+        // A file in today's layout reads as it is (infinite values and the lines of bad
+        // ones included); the shared tables have no defaults of their own, so a file that
+        // sets part of one, or is written flat, is read again over the method's defaults.
+        let cfg = match read_config_file::<Self>(path) {
+            Ok(cfg) => cfg,
+            Err(direct) => {
+                let file: serde_json::Value = read_config_file(path).map_err(ConfigError::File)?;
+                let over_defaults = |mut file: serde_json::Value| {
+                    nest_flat_keys(&mut file);
+                    let defaults =
+                        Self::named_preset(Self::PRESETS[0]).expect("the first preset exists");
+                    let mut merged = serde_json::to_value(defaults).expect("config serialises");
+                    merge_over(&mut merged, file);
+                    serde_json::from_value::<Self>(merged)
+                };
+                let flat: Vec<(&str, &str)> = NESTED_KEYS
+                    .iter()
+                    .filter(|(key, _)| file.get(*key).is_some())
+                    .copied()
+                    .collect();
+                over_defaults(file.clone()).map_err(|e| {
+                    if flat.is_empty() {
+                        return ConfigError::File(direct);
+                    }
+                    // An old flat file's own keys are unknown to today's layout, so the
+                    // direct error would name one of them: name the key whose value is
+                    // wrong (the one without which the file reads), if it is one of those.
+                    let culprit = flat.iter().find(|(key, _)| {
+                        let mut without = file.clone();
+                        without.as_object_mut().expect("a table").remove(*key);
+                        over_defaults(without).is_ok()
+                    });
+                    ConfigError::File(match culprit {
+                        Some((key, nested)) => {
+                            format!("{}: {key} (now {nested}): {e}", path.display())
+                        }
+                        None => format!("{}: {e}", path.display()),
+                    })
+                })?
+            }
+        };
         cfg.validate()?;
         Ok(cfg)
     }
@@ -210,8 +253,103 @@ pub fn parse_toml<T: DeserializeOwned>(text: &str) -> Result<T, String> {
     })
 }
 
+/// The keys every method's configuration shares, as configurations wrote them before they
+/// were nested (`train` for the schedule, `data` for the training data's augmentation and
+/// scaling), each with the dotted key it has now. Old `config.json` files, checkpoints and
+/// config files are read through [`nest_flat_keys`]; `--set` takes the old keys as aliases
+/// ([`apply_overrides`]).
+pub const NESTED_KEYS: &[(&str, &str)] = &[
+    ("train_steps", "train.steps"),
+    ("batch_size", "train.batch_size"),
+    ("log_every", "train.log_every"),
+    ("checkpoint_every", "train.checkpoint_every"),
+    ("seed", "train.seed"),
+    ("augmentation", "data.augmentation"),
+    ("state_scaling", "data.state_scaling"),
+];
+
+/// Moves the flat keys of [`NESTED_KEYS`] that a configuration `value` still has at its
+/// top into their nested places (`train_steps` → `train.steps`); a value already nested is
+/// left as it is. Returns whether anything moved.
+pub fn nest_flat_keys(value: &mut serde_json::Value) -> bool {
+    let Some(obj) = value.as_object_mut() else {
+        return false;
+    };
+    let mut moved = false;
+    for (flat, nested) in NESTED_KEYS {
+        let Some(v) = obj.remove(*flat) else {
+            continue;
+        };
+        let (section, key) = nested.split_once('.').expect("nested keys are dotted");
+        let table = obj
+            .entry(section.to_string())
+            .or_insert_with(|| serde_json::Value::Object(Default::default()));
+        if let Some(t) = table.as_object_mut() {
+            // A key given in both layouts: the nested one is the newer.
+            t.entry(key.to_string()).or_insert(v);
+            moved = true;
+        }
+    }
+    moved
+}
+
+/// `key` with an old flat first segment (see [`NESTED_KEYS`]) replaced by its nested
+/// place, where the configuration `value` has no such top-level key but has the section:
+/// `train_steps` → `train.steps`, `augmentation.stop_step` → `data.augmentation.stop_step`.
+/// Any other key comes back as it is.
+fn nested_alias(value: &serde_json::Value, key: &str) -> String {
+    let (first, rest) = match key.split_once('.') {
+        Some((f, r)) => (f, Some(r)),
+        None => (key, None),
+    };
+    let Some(obj) = value.as_object() else {
+        return key.to_string();
+    };
+    if obj.contains_key(first) {
+        return key.to_string();
+    }
+    match NESTED_KEYS.iter().find(|(flat, _)| *flat == first) {
+        Some((_, nested)) if obj.contains_key(nested.split_once('.').expect("dotted").0) => {
+            match rest {
+                Some(r) => format!("{nested}.{r}"),
+                None => nested.to_string(),
+            }
+        }
+        _ => key.to_string(),
+    }
+}
+
+/// Writes `over`'s keys into `base`, table by table. A tagged table (one with a `kind`)
+/// that names another variant than `base`'s replaces it whole, as `--set
+/// augmentation.kind=…` does.
+fn merge_over(base: &mut serde_json::Value, over: serde_json::Value) {
+    match (base, over) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot @ serde_json::Value::Object(_)) if v.is_object() => {
+                        let other_variant = v
+                            .get("kind")
+                            .is_some_and(|kind| slot.get("kind") != Some(kind));
+                        if other_variant {
+                            *slot = v;
+                        } else {
+                            merge_over(slot, v);
+                        }
+                    }
+                    _ => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
+    }
+}
+
 /// Applies `key=value` overrides to `cfg` (dotted keys reach nested fields, e.g.
-/// `augmentation.lambda0=0.5`). Values are JSON when they parse as JSON (numbers,
+/// `data.augmentation.lambda0=0.5`; the flat keys of [`NESTED_KEYS`] are aliases,
+/// `train_steps=5` sets `train.steps`). Values are JSON when they parse as JSON (numbers,
 /// booleans, lists), strings otherwise. Setting a `kind` to another variant replaces the
 /// whole tagged object, e.g. `augmentation.kind=none`; setting it to the variant it has
 /// keeps its fields. Unknown keys are refused with the known ones.
@@ -229,6 +367,7 @@ pub fn apply_overrides<T: Serialize + DeserializeOwned>(
             .ok_or_else(|| format!("--set '{o}': expected key=value"))?;
         let parsed: serde_json::Value = serde_json::from_str(value)
             .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
+        let key = nested_alias(&v, key);
         let parts: Vec<&str> = key.split('.').collect();
         set_path(&mut v, &parts, parsed).map_err(|m| format!("--set '{o}': {m}"))?;
         if let Ok(read) = serde_json::from_value::<T>(v.clone()) {
@@ -471,6 +610,180 @@ mod tests {
             err.to_string().contains("typo.toml"),
             "names the file: {err}"
         );
+    }
+
+    /// A configuration in the nested layout of the methods' (`train`, `data`).
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    struct Nested {
+        lr: f64,
+        train: Schedule,
+        data: Data,
+    }
+
+    /// Without defaults of its own, as `diffmorl_train::TrainSettings`.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Schedule {
+        steps: usize,
+        batch_size: usize,
+    }
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(default, deny_unknown_fields)]
+    struct Data {
+        augmentation: Aug,
+    }
+
+    impl Default for Data {
+        fn default() -> Self {
+            Self {
+                augmentation: Aug::Plain,
+            }
+        }
+    }
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+    enum Aug {
+        Plain,
+        Mixup { lambda0: f64 },
+    }
+
+    impl Default for Nested {
+        /// A method's own schedule, not the schedule type's defaults.
+        fn default() -> Self {
+            Self {
+                lr: 0.1,
+                train: Schedule {
+                    steps: 50,
+                    batch_size: 64,
+                },
+                data: Data {
+                    augmentation: Aug::Mixup { lambda0: 0.2 },
+                },
+            }
+        }
+    }
+
+    impl RunConfig for Nested {
+        type Error = ConfigError;
+
+        fn named_preset(name: &str) -> Option<Self> {
+            (name == "cpu").then(Self::default)
+        }
+
+        fn validate(&self) -> Result<(), ConfigError> {
+            Ok(())
+        }
+
+        fn footprint(&self, _task: &crate::memory::TaskShape) -> crate::memory::Footprint {
+            crate::memory::Footprint::new()
+        }
+    }
+
+    /// Configurations written flat before `train` and `data` existed read into the nested
+    /// layout, from a file and as `--set` keys; a file that sets part of `train` keeps the
+    /// method's other values.
+    #[test]
+    fn the_flat_keys_of_before_read_into_the_nested_layout() {
+        let base = Nested::default();
+        let set =
+            |o: &[&str]| base.with_overrides(&o.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        // The old keys are aliases of the nested ones.
+        let c = set(&["train_steps=7", "batch_size=3"]).unwrap();
+        assert_eq!(
+            c.train,
+            Schedule {
+                steps: 7,
+                batch_size: 3
+            }
+        );
+        assert_eq!(set(&["train.steps=8"]).unwrap().train.steps, 8);
+        let c = set(&["augmentation.kind=plain"]).unwrap();
+        assert_eq!(c.data.augmentation, Aug::Plain);
+        assert_eq!(
+            set(&["augmentation.lambda0=4"]).unwrap().data.augmentation,
+            Aug::Mixup { lambda0: 4.0 }
+        );
+        let e = set(&["trian_steps=7"]).unwrap_err().to_string();
+        assert!(e.contains("unknown key 'trian_steps'"), "{e}");
+        // A configuration that still has the flat key keeps it as its own.
+        assert_eq!(
+            Toy::default()
+                .with_overrides(&["steps=4".into()])
+                .unwrap()
+                .steps,
+            4
+        );
+
+        // A value in the old layout, as config.json and checkpoints hold it.
+        let mut old = serde_json::json!({
+            "lr": 0.5, "train_steps": 9, "batch_size": 2,
+            "augmentation": {"kind": "plain"}
+        });
+        assert!(nest_flat_keys(&mut old));
+        let read: Nested = serde_json::from_value(old.clone()).unwrap();
+        assert_eq!(
+            read.train,
+            Schedule {
+                steps: 9,
+                batch_size: 2
+            }
+        );
+        assert_eq!(read.data.augmentation, Aug::Plain);
+        assert!(!nest_flat_keys(&mut old), "a nested value stays as it is");
+        assert_eq!(serde_json::from_value::<Nested>(old).unwrap(), read);
+
+        let tmp = tempfile::tempdir().unwrap();
+        let file = |name: &str, text: &str| {
+            let p = tmp.path().join(name);
+            std::fs::write(&p, text).unwrap();
+            Nested::from_file(&p)
+        };
+        let flat = file(
+            "flat.toml",
+            "train_steps = 9\n[augmentation]\nkind = \"plain\"\n",
+        )
+        .unwrap();
+        assert_eq!(
+            flat.train,
+            Schedule {
+                steps: 9,
+                batch_size: 64
+            }
+        );
+        assert_eq!(flat.data.augmentation, Aug::Plain);
+        // Part of a table: the rest is the method's.
+        let part = file("part.toml", "[train]\nsteps = 4\n").unwrap();
+        assert_eq!(
+            part.train,
+            Schedule {
+                steps: 4,
+                batch_size: 64
+            }
+        );
+        let json = file("old.json", r#"{"train_steps": 3, "lr": 0.2}"#).unwrap();
+        let e = file("old-typo.json", r#"{"train_steps": 3, "lrr": 0.2}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("old-typo.json") && e.contains("lrr"), "{e}");
+        // Today's layout keeps values JSON cannot hold.
+        let inf = file("inf.toml", "lr = inf\n[train]\nsteps = 2\nbatch_size = 3\n").unwrap();
+        assert!(inf.lr.is_infinite());
+        assert_eq!(
+            (json.train.steps, json.train.batch_size, json.lr),
+            (3, 64, 0.2)
+        );
+        // A bad value still names its line.
+        let e = file("bad.toml", "[train]\nsteps = \"x\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.toml") && e.contains("line 2"), "{e}");
+        let e = file("typo.toml", "[train]\nstep = 4\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("typo.toml") && e.contains("step"), "{e}");
     }
 
     #[derive(Debug, PartialEq, Serialize, Deserialize)]

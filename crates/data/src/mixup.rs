@@ -96,7 +96,7 @@ impl Augmentation {
         if let Augmentation::Mixup(m) = self {
             if !(m.lambda0.is_finite() && (0.0..=MAX_LAMBDA0).contains(&m.lambda0)) {
                 return Err(format!(
-                    "augmentation.lambda0 = {:?}: expected a number in [0, {MAX_LAMBDA0}] \
+                    "data.augmentation.lambda0 = {:?}: expected a number in [0, {MAX_LAMBDA0}] \
                      (λ ~ U(−λ0, 1 + λ0))",
                     m.lambda0
                 ));
@@ -117,12 +117,12 @@ impl Augmentation {
     }
 
     /// The rows of a batch of `batch_size` once augmented (saturating), and the keys a
-    /// memory estimate names them by (`batch_size = 64, augmentation.extra = 32`).
+    /// memory estimate names them by (`train.batch_size = 64, data.augmentation.extra = 32`).
     pub fn footprint_rows(&self, batch_size: usize) -> (usize, String) {
         let extra = self.extra_rows(batch_size);
         let keys = match *self {
-            Augmentation::None => format!("batch_size = {batch_size}"),
-            _ => format!("batch_size = {batch_size}, augmentation.extra = {extra}"),
+            Augmentation::None => format!("train.batch_size = {batch_size}"),
+            _ => format!("train.batch_size = {batch_size}, data.augmentation.extra = {extra}"),
         };
         (batch_size.saturating_add(extra), keys)
     }

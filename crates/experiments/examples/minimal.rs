@@ -35,12 +35,12 @@ fn main() -> anyhow::Result<()> {
             "horizon=4",
             "dim=16",
             "dim_mults=[1,2]",
-            "train_steps=1500",
-            "batch_size=64",
+            "train.steps=1500",
+            "train.batch_size=64",
             "action_weight=10",
             "learning_rate=0.001",
-            "checkpoint_every=1500",
-            "log_every=500",
+            "train.checkpoint_every=1500",
+            "train.log_every=500",
         ]
         .map(String::from)
         .to_vec(),

@@ -64,17 +64,17 @@ pub fn demo_config(steps: usize, seed: u64, mixup: bool) -> ConfigChoice {
         "horizon=8".to_string(),
         "dim=32".into(),
         "dim_mults=[1,2]".into(),
-        format!("train_steps={steps}"),
-        "batch_size=256".into(),
+        format!("train.steps={steps}"),
+        "train.batch_size=256".into(),
         "action_weight=10".into(),
-        format!("checkpoint_every={}", steps.max(1)),
-        format!("log_every={}", (steps / 10).max(1)),
-        format!("seed={seed}"),
+        format!("train.checkpoint_every={}", steps.max(1)),
+        format!("train.log_every={}", (steps / 10).max(1)),
+        format!("train.seed={seed}"),
     ];
     if mixup {
-        overrides.push(format!("augmentation.stop_step={}", 2 * steps / 3));
+        overrides.push(format!("data.augmentation.stop_step={}", 2 * steps / 3));
     } else {
-        overrides.push("augmentation.kind=none".into());
+        overrides.push("data.augmentation.kind=none".into());
     }
     ConfigChoice {
         preset: Some("cpu".into()),
@@ -313,6 +313,7 @@ mod tests {
     use super::*;
     use diffmorl_data::mixup::{Augmentation, MixupConfig};
     use diffmorl_planner::PlannerConfig;
+    use diffmorl_train::TrainSettings;
 
     /// The demo's settings as a struct: the overrides must resolve to exactly these (mixup
     /// that stops at N′ = 2/3 of the steps), or the README's demo numbers would change.
@@ -321,15 +322,17 @@ mod tests {
             horizon: 8,
             dim: 32,
             dim_mults: vec![1, 2],
-            train_steps: steps,
-            batch_size: 256,
             action_weight: 10.0,
-            checkpoint_every: steps.max(1),
-            log_every: (steps / 10).max(1),
-            seed,
+            train: TrainSettings {
+                steps,
+                batch_size: 256,
+                checkpoint_every: steps.max(1),
+                log_every: (steps / 10).max(1),
+                seed,
+            },
             ..PlannerConfig::default()
         };
-        cfg.augmentation = if mixup {
+        cfg.data.augmentation = if mixup {
             Augmentation::Mixup(MixupConfig {
                 stop_step: Some(2 * steps / 3),
                 ..MixupConfig::default()

@@ -20,6 +20,7 @@ use diffmorl_envs::grid::{
 use diffmorl_eval::{run_episodes, Agent};
 use diffmorl_planner::{train, DiffmorlPlanner, PlannerConfig};
 use diffmorl_plot::{Heatmap, PlotOptions};
+use diffmorl_train::TrainSettings;
 use serde::{Deserialize, Serialize};
 
 use crate::ExperimentError;
@@ -48,17 +49,23 @@ impl Default for GridStudyConfig {
             horizon: 4,
             dim: 32,
             dim_mults: vec![1, 2],
-            train_steps: 2000,
-            batch_size: 256,
-            checkpoint_every: 2000,
-            log_every: 200,
+            train: TrainSettings {
+                steps: 2000,
+                batch_size: 256,
+                checkpoint_every: 2000,
+                log_every: 200,
+                seed: 0,
+            },
             ..PlannerConfig::default()
         };
         let bc = MlpPolicyConfig {
-            train_steps: 2000,
-            batch_size: 256,
             learning_rate: 1e-3,
-            checkpoint_every: 2000,
+            train: TrainSettings {
+                steps: 2000,
+                batch_size: 256,
+                checkpoint_every: 2000,
+                ..MlpPolicyConfig::default().train
+            },
             ..MlpPolicyConfig::default()
         };
         Self {
@@ -141,7 +148,7 @@ pub fn run_grid_case_study(
 
     let run_dir = out.join("run-diffmorl");
     let mut pcfg = cfg.planner.clone();
-    pcfg.seed = cfg.seed;
+    pcfg.train.seed = cfg.seed;
     let request =
         diffmorl_train::TrainRequest::new(&pcfg, &data, &run_dir).named("data.safetensors");
     train(&request, &mut |p| {
@@ -164,8 +171,8 @@ pub fn run_grid_case_study(
     )?];
 
     let mut bcfg = cfg.bc.clone();
-    bcfg.seed = cfg.seed;
-    bcfg.augmentation = Augmentation::None;
+    bcfg.train.seed = cfg.seed;
+    bcfg.data.augmentation = Augmentation::None;
     let mut bc = train_in_memory(
         PolicyKind::Bc,
         &bcfg,
@@ -207,9 +214,9 @@ pub fn run_grid_case_study(
         "\n{} trajectories, {} requests per goal, DiffMORL {} steps (horizon {}), BC(P) {} steps.\n",
         data.len(),
         cfg.episodes_per_goal,
-        pcfg.train_steps,
+        pcfg.train.steps,
         pcfg.horizon,
-        bcfg.train_steps
+        bcfg.train.steps
     );
     let json = serde_json::to_vec_pretty(&serde_json::json!({"config": cfg, "results": results}))
         .expect("json");

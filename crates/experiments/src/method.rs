@@ -344,7 +344,7 @@ mod tests {
             .unwrap();
         let lr = diffmorl.iter().find(|k| k.key == "learning_rate").unwrap();
         assert_eq!((lr.cpu.as_str(), lr.paper.as_str()), ("0.001", "0.0002"));
-        assert!(diffmorl.iter().any(|k| k.key == "augmentation.kind"));
+        assert!(diffmorl.iter().any(|k| k.key == "data.augmentation.kind"));
         // The U-Net is the default and is written only when set; a chosen DiT shows its keys.
         assert!(!diffmorl.iter().any(|k| k.key.starts_with("network.")));
         let dit = Algorithm::parse("diffmorl")

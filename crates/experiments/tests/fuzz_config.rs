@@ -23,7 +23,7 @@ const ENV: &str = "MO-LQR-2obj";
 
 /// Keys whose large values are legitimate and only make a run long (a run of 10^18 steps
 /// is not an error): they get the hostile values that are not large.
-const RUN_LENGTH_KEYS: &[&str] = &["train_steps", "slider.steps"];
+const RUN_LENGTH_KEYS: &[&str] = &["train.steps", "slider.steps"];
 
 /// Cases that once failed (algorithm, key, value).
 const REGRESSIONS: &[(&str, &str, &str)] = &[

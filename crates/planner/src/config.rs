@@ -12,6 +12,7 @@ use crate::MethodError;
 use diffmorl_core::config::{
     check_magnitude, check_range, RunConfig, MAX_LEARNING_RATE, MAX_RETURN_TARGET,
 };
+use diffmorl_train::{DataSettings, TrainSettings};
 
 /// The denoising network: the temporal U-Net of the paper (Fig. 7; its sizes are the
 /// flat keys `dim`, `dim_mults`, `kernel_size`, `condition_mode`) or CleanDiffuser's
@@ -178,10 +179,6 @@ pub struct PlannerConfig {
     /// `paper` preset). At a few thousand steps ε-prediction plans nearly the same
     /// fragment for every ω (docs/results/diffmorl-diagnosis.md).
     pub prediction: Prediction,
-    /// Batch size b (before augmentation).
-    pub batch_size: usize,
-    /// Training steps N.
-    pub train_steps: usize,
     /// Adam learning rate. Default 1e-3: at a few thousand steps it comes closer to the
     /// optimum than Decision Diffuser's 2e-4 (the `paper` preset) on MO-LQR, with the same
     /// HV on two objectives and 0.987 instead of 0.90 of the optimum on three
@@ -201,10 +198,6 @@ pub struct PlannerConfig {
     /// so runs recorded before this key existed compare equal.
     #[serde(skip_serializing_if = "ActionSource::is_plan")]
     pub action: ActionSource,
-    /// Batch augmentation: mixup (MT, the default), none (CT) or noise.
-    pub augmentation: Augmentation,
-    /// State normalisation.
-    pub state_scaling: StateScaling,
     /// Return label of fragments.
     pub return_label: ReturnLabel,
     /// Sampler used for planning.
@@ -232,12 +225,12 @@ pub struct PlannerConfig {
     /// Decision Diffuser plans at 0.5, closer to the mode; 0, the cpu default, makes DDIM
     /// deterministic from x_K = 0).
     pub temperature: f64,
-    /// Checkpoint every this many steps (and at the end).
-    pub checkpoint_every: usize,
-    /// Report progress every this many steps.
-    pub log_every: usize,
-    /// Master seed of the run.
-    pub seed: u64,
+    /// The schedule: training steps N, batch size b (before augmentation), log and
+    /// checkpoint intervals, the master seed.
+    pub train: TrainSettings,
+    /// Batch augmentation (mixup, MT, the default; none, CT; or noise) and state
+    /// normalisation.
+    pub data: DataSettings,
     /// Set on a planner made by `diffmorl distill` (see [`crate::distill`]): which teacher
     /// it reproduces and how. Not written into `config.json` when unset, so runs recorded
     /// before this key existed compare equal.
@@ -278,16 +271,12 @@ impl Default for PlannerConfig {
             action_weight: 1.0,
             cond_drop_prob: 0.25,
             prediction: Prediction::Sample,
-            batch_size: 256,
-            train_steps: 20_000,
             learning_rate: 1e-3,
             ema: EmaConfig {
                 decay: 0.995,
                 start_step: 0,
                 update_every: 1,
             },
-            augmentation: Augmentation::Mixup(MixupConfig::default()),
-            state_scaling: StateScaling::MinMax,
             return_label: ReturnLabel::Trajectory,
             sampler: Sampler::ddim(8),
             guidance: 1.2,
@@ -298,9 +287,17 @@ impl Default for PlannerConfig {
                 min_utility: diffmorl_data::provenance::RELIABLE_MIN_UTILITY,
             },
             temperature: 0.0,
-            checkpoint_every: 1000,
-            log_every: 100,
-            seed: 0,
+            train: TrainSettings {
+                steps: 20_000,
+                batch_size: 256,
+                log_every: 100,
+                checkpoint_every: 1000,
+                seed: 0,
+            },
+            data: DataSettings {
+                augmentation: Augmentation::Mixup(MixupConfig::default()),
+                state_scaling: StateScaling::MinMax,
+            },
             distilled: None,
         }
     }
@@ -315,8 +312,11 @@ impl PlannerConfig {
         Self {
             dim: 128,
             dim_mults: vec![1, 4, 8],
-            train_steps: 400_000,
-            checkpoint_every: 10_000,
+            train: TrainSettings {
+                steps: 400_000,
+                checkpoint_every: 10_000,
+                ..Self::default().train
+            },
             prediction: Prediction::Epsilon,
             ema: EmaConfig::default(),
             learning_rate: 2e-4,
@@ -344,7 +344,7 @@ impl RunConfig for PlannerConfig {
     /// augmentation, the batch itself, the diffusion schedule and the inverse dynamics.
     fn footprint(&self, task: &TaskShape) -> Footprint {
         let (o, u, n) = (task.obs_dim, task.act_dim, task.n_objectives);
-        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
+        let (rows, batch) = self.data.augmentation.footprint_rows(self.train.batch_size);
         let h = self.horizon;
         let mut f = Footprint::new();
         match self.network {
@@ -415,8 +415,10 @@ impl RunConfig for PlannerConfig {
     /// Checks ranges that serde cannot.
     fn validate(&self) -> Result<(), MethodError> {
         let bad = |m: String| Err(MethodError::Config(m));
-        if self.horizon == 0 || self.batch_size == 0 || self.diffusion_steps == 0 {
-            return bad("horizon, batch_size and diffusion_steps must be at least 1".into());
+        self.train.validate()?;
+        self.data.validate()?;
+        if self.horizon == 0 || self.diffusion_steps == 0 {
+            return bad("horizon and diffusion_steps must be at least 1".into());
         }
         if !(0.0..=1.0).contains(&self.cond_drop_prob) {
             return bad(format!(
@@ -431,9 +433,6 @@ impl RunConfig for PlannerConfig {
         self.sampler
             .validate()
             .map_err(|e| MethodError::Config(e.to_string()))?;
-        if self.checkpoint_every == 0 || self.log_every == 0 {
-            return bad("checkpoint_every and log_every must be at least 1".into());
-        }
         if let ActionSource::InverseDynamics { hidden } = self.action {
             if self.horizon < 2 || hidden == 0 {
                 return bad(format!(
@@ -481,7 +480,6 @@ impl RunConfig for PlannerConfig {
                 ));
             }
         }
-        self.augmentation.validate().map_err(MethodError::Config)?;
         let sampling =
             |r: diffmorl_diffusion::Result<()>| r.map_err(|e| MethodError::Config(e.to_string()));
         sampling(diffmorl_diffusion::check_guidance(self.guidance))?;
@@ -556,17 +554,17 @@ mod tests {
                 "condition_mode=pc".into(),
             ])
             .unwrap();
-        assert_eq!(c.train_steps, 123);
+        assert_eq!(c.train.steps, 123);
         assert_eq!(c.dim_mults, vec![1, 2]);
         assert_eq!(c.condition_mode, ConditionMode::Pc);
-        match c.augmentation {
+        match c.data.augmentation {
             Augmentation::Mixup(m) => assert_eq!(m.lambda0, 0.5),
             other => panic!("{other:?}"),
         }
         let none = c
             .with_overrides(&["augmentation.kind=none".into()])
             .unwrap();
-        assert_eq!(none.augmentation, Augmentation::None);
+        assert_eq!(none.data.augmentation, Augmentation::None);
         // A variant chosen by `kind` starts from its defaults; its fields can follow.
         let back = none
             .with_overrides(&[
@@ -574,7 +572,7 @@ mod tests {
                 "augmentation.extra=32".into(),
             ])
             .unwrap();
-        match back.augmentation {
+        match back.data.augmentation {
             Augmentation::Mixup(m) => assert_eq!((m.extra, m.lambda0), (Some(32), 0.2)),
             other => panic!("{other:?}"),
         }
@@ -584,7 +582,10 @@ mod tests {
                 "augmentation.noise=additive".into(),
             ])
             .unwrap();
-        assert!(matches!(noise.augmentation, Augmentation::Noise { .. }));
+        assert!(matches!(
+            noise.data.augmentation,
+            Augmentation::Noise { .. }
+        ));
         // Typos inside a variant are still refused.
         let typo = none
             .with_overrides(&[
@@ -622,10 +623,18 @@ mod tests {
         let text = toml::to_string(&c).unwrap();
         let back: PlannerConfig = toml::from_str(&text).unwrap();
         assert_eq!(back, c);
-        let partial: PlannerConfig =
-            toml::from_str("train_steps = 7\n[augmentation]\nkind = \"none\"\n").unwrap();
-        assert_eq!(partial.train_steps, 7);
-        assert_eq!(partial.augmentation, Augmentation::None);
+        // A file that sets part of the shared tables keeps the planner's other values.
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("partial.toml");
+        std::fs::write(
+            &file,
+            "[train]\nsteps = 7\n[data.augmentation]\nkind = \"none\"\n",
+        )
+        .unwrap();
+        let partial = PlannerConfig::from_file(&file).unwrap();
+        assert_eq!((partial.train.steps, partial.train.batch_size), (7, 256));
+        assert_eq!(partial.data.augmentation, Augmentation::None);
+        assert_eq!(partial.data.state_scaling, StateScaling::MinMax);
     }
 }
 

@@ -49,6 +49,7 @@ use crate::train::{
 };
 use crate::{DiffmorlPlanner, MethodError, PlannerConfig};
 use diffmorl_nets::optim::Adam;
+use diffmorl_train::TrainSettings;
 use diffmorl_train::{start_run, AdamRef, TrainStep, Weights};
 
 pub use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
@@ -98,10 +99,13 @@ pub fn student_config(
     PlannerConfig {
         sampler: Sampler::ddim(settings.evals),
         guidance: 1.0,
-        train_steps: settings.train_steps,
         learning_rate: settings.learning_rate,
-        batch_size: settings.batch_size,
-        seed: settings.seed,
+        train: TrainSettings {
+            steps: settings.train_steps,
+            batch_size: settings.batch_size,
+            seed: settings.seed,
+            ..teacher.train.clone()
+        },
         distilled: Some(Distillation {
             teacher: teacher_run.display().to_string(),
             teacher_step,
@@ -264,12 +268,12 @@ impl<'a> DistillStep<'a> {
                 PreferenceBounds::simplex(data.n_objectives),
             )
             .map_err(|e| MethodError::Config(e.to_string()))?,
-            uniform_rows: (uniform * cfg.batch_size as f64).round() as usize,
+            uniform_rows: (uniform * cfg.train.batch_size as f64).round() as usize,
             obs_dim: data.obs_dim as i64,
             vs,
             adam,
             ema,
-            stream: SeedStream::new(cfg.seed, "distill"),
+            stream: SeedStream::new(cfg.train.seed, "distill"),
             device,
         })
     }
@@ -281,7 +285,7 @@ impl TrainStep for DistillStep<'_> {
     fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let (cfg, k) = (self.cfg, self.n_objectives);
         let mut rng = self.stream.rng(step as u64);
-        let batch = self.sampler.sample(cfg.batch_size, &mut rng);
+        let batch = self.sampler.sample(cfg.train.batch_size, &mut rng);
         let b = batch.size;
         let mut preference = batch.preference.clone();
         for row in preference.chunks_exact_mut(k).take(self.uniform_rows) {
@@ -302,7 +306,10 @@ impl TrainStep for DistillStep<'_> {
         let cond = Condition::new(pref.shallow_clone(), &pref * self.teacher.target_return());
 
         // The teacher's trajectory, exactly as it plans.
-        let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
+        let mut noise = NoiseRng::new(
+            splitmix64(cfg.train.seed ^ splitmix64(step as u64)),
+            self.device,
+        );
         let opts = self.teacher.sampling().clone();
         let x_init = noise.normal(&x.size()) * opts.temperature;
         // x after the initial inpainting and after each of the teacher's steps.

@@ -273,12 +273,13 @@ fn build_learner<'a>(
         FragmentConfig::new(cfg.horizon, cfg.return_label),
     )?;
     let vs = VarStore::new(device);
-    let (unet, diffusion, invdyn) = diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {
-        let (unet, diffusion) =
-            build_model(cfg, data.obs_dim, data.act_dim, data.n_objectives, &vs)?;
-        let invdyn = build_inverse_dynamics(cfg, data.obs_dim, data.act_dim, &vs);
-        Ok::<_, MethodError>((unet, diffusion, invdyn))
-    })?;
+    let (unet, diffusion, invdyn) =
+        diffmorl_nets::with_seeded_init(splitmix64(cfg.train.seed), || {
+            let (unet, diffusion) =
+                build_model(cfg, data.obs_dim, data.act_dim, data.n_objectives, &vs)?;
+            let invdyn = build_inverse_dynamics(cfg, data.obs_dim, data.act_dim, &vs);
+            Ok::<_, MethodError>((unet, diffusion, invdyn))
+        })?;
     let adam = Adam::new(
         diffmorl_nets::optim::trainable_by_name(&vs, &[]),
         cfg.learning_rate,
@@ -294,7 +295,7 @@ fn build_learner<'a>(
         vs,
         adam,
         ema,
-        batch_stream: SeedStream::new(cfg.seed, "batch"),
+        batch_stream: SeedStream::new(cfg.train.seed, "batch"),
         device,
         profile: TrainProfile::default(),
     })
@@ -338,21 +339,24 @@ impl TrainStep for DiffmorlStep<'_> {
         let cfg = self.cfg;
         let mut clock = Instant::now();
         let mut rng = self.batch_stream.rng(step as u64);
-        let batch = cfg.augmentation.apply(
-            self.sampler.sample(cfg.batch_size, &mut rng),
+        let batch = cfg.data.augmentation.apply(
+            self.sampler.sample(cfg.train.batch_size, &mut rng),
             step,
             &mut rng,
         );
         let (x, mask, cond) = batch_tensors(&batch, self.device);
         self.profile.batch_s += lap(&mut clock);
-        let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
+        let mut noise = NoiseRng::new(
+            splitmix64(cfg.train.seed ^ splitmix64(step as u64)),
+            self.device,
+        );
         let cond = self.diffusion.drop_return_condition(&cond, &mut noise);
         let mut loss = self
             .diffusion
             .loss(self.unet.as_ref(), &x, &cond, &mask, &mut noise)?;
         if let Some(invdyn) = &self.invdyn {
             // Only the drawn fragments: mixed ones are not transitions of the task.
-            let drawn = cfg.batch_size.min(batch.size) as i64;
+            let drawn = cfg.train.batch_size.min(batch.size) as i64;
             loss += inverse_dynamics_loss(invdyn, &x, &mask, drawn, self.obs_dim);
         }
         self.profile.forward_s += lap(&mut clock);

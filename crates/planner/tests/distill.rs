@@ -9,7 +9,7 @@ use diffmorl_data::Dataset;
 use diffmorl_diffusion::Sampler;
 use diffmorl_planner::distill::{distill, student_config, DistillSettings};
 use diffmorl_planner::{train, DiffmorlPlanner, PlannerConfig};
-use diffmorl_train::TrainRequest;
+use diffmorl_train::{TrainRequest, TrainSettings};
 use tch::Device;
 
 mod common;
@@ -32,10 +32,13 @@ fn teacher(data: &Dataset, dir: &Path) {
         horizon: 8,
         dim: 8,
         dim_mults: vec![1, 2],
-        train_steps: 100,
-        checkpoint_every: 100,
-        log_every: 100,
         action_weight: 10.0,
+        train: TrainSettings {
+            steps: 100,
+            checkpoint_every: 100,
+            log_every: 100,
+            ..PlannerConfig::default().train
+        },
         ..PlannerConfig::default()
     };
     train(&TrainRequest::new(&cfg, data, dir).named("d"), &mut |_| {}).unwrap();
@@ -150,9 +153,9 @@ fn distillation_resumes_bit_for_bit_and_refuses_what_it_cannot_do() {
         .config
         .clone();
     let mut full = student_config(&tcfg, &teacher_dir, 100, &settings(2, 20));
-    full.checkpoint_every = 10;
+    full.train.checkpoint_every = 10;
     let mut half = full.clone();
-    half.train_steps = 10;
+    half.train.steps = 10;
     let run = |req: &TrainRequest<'_, PlannerConfig>,
                p: &mut dyn FnMut(&diffmorl_planner::TrainProgress)| {
         distill(&teacher_dir, req, p)

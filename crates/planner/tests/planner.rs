@@ -12,17 +12,21 @@ use tch::Device;
 
 mod common;
 use common::{lqr_data, ENV};
+use diffmorl_train::TrainSettings;
 
 fn small_config(steps: usize) -> PlannerConfig {
     PlannerConfig {
         horizon: 8,
         dim: 32,
         dim_mults: vec![1, 2],
-        train_steps: steps,
-        batch_size: 256,
         action_weight: 10.0,
-        checkpoint_every: steps,
-        log_every: steps,
+        train: TrainSettings {
+            steps,
+            batch_size: 256,
+            checkpoint_every: steps,
+            log_every: steps,
+            ..PlannerConfig::default().train
+        },
         ..PlannerConfig::default()
     }
 }
@@ -32,7 +36,10 @@ fn small_config(steps: usize) -> PlannerConfig {
 /// they keep their margins, printed by `--nocapture`).
 fn release_config() -> PlannerConfig {
     PlannerConfig {
-        batch_size: 128,
+        train: TrainSettings {
+            batch_size: 128,
+            ..small_config(3000).train
+        },
         ..small_config(3000)
     }
 }
@@ -57,11 +64,11 @@ fn resume_continues_bit_for_bit_and_new_runs_refuse_old_dirs() {
     );
     let mut cfg = small_config(20);
     cfg.dim = 8;
-    cfg.checkpoint_every = 10;
+    cfg.train.checkpoint_every = 10;
     cfg.ema.start_step = 0;
     cfg.ema.update_every = 1;
     let mut half = cfg.clone();
-    half.train_steps = 10;
+    half.train.steps = 10;
     // The inverse-dynamics model's weights, EMA and Adam state resume exactly too.
     let inv_dir = tempfile::tempdir().unwrap();
     let with_inv = |c: &PlannerConfig| PlannerConfig {
@@ -126,7 +133,7 @@ fn tiny_planner_with_inverse_dynamics_recovers_the_recorded_actions() {
     let action_error = |steps: usize| -> f64 {
         let dir = tempfile::tempdir().unwrap();
         let mut cfg = small_config(steps);
-        cfg.augmentation = Augmentation::None;
+        cfg.data.augmentation = Augmentation::None;
         cfg.action = ActionSource::InverseDynamics { hidden: 64 };
         train(
             &TrainRequest::new(&cfg, &data, dir.path()).named("one"),
@@ -156,7 +163,7 @@ fn tiny_planner_with_inverse_dynamics_recovers_the_recorded_actions() {
     // A planner without the model has none.
     let plain = tempfile::tempdir().unwrap();
     let mut cfg = small_config(1);
-    cfg.augmentation = Augmentation::None;
+    cfg.data.augmentation = Augmentation::None;
     train(&TrainRequest::new(&cfg, &data, plain.path()), &mut quiet).unwrap();
     let planner = DiffmorlPlanner::load(plain.path(), Device::Cpu).unwrap();
     assert!(planner
@@ -175,7 +182,7 @@ fn replays_one_trajectory(action: ActionSource) {
     let target = data.trajectory(0).vector_return();
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = small_config(1500);
-    cfg.augmentation = Augmentation::None;
+    cfg.data.augmentation = Augmentation::None;
     cfg.action = action;
     train(
         &TrainRequest::new(&cfg, &data, dir.path()).named("one"),
@@ -292,7 +299,7 @@ fn dit_planner_resumes_bit_for_bit_and_replays_one_trajectory() {
     );
     let mut cfg = small_config(20);
     cfg.network = dit;
-    cfg.checkpoint_every = 10;
+    cfg.train.checkpoint_every = 10;
     let straight = dir.path().join("straight");
     train(
         &TrainRequest::new(&cfg, &data, &straight).named("d"),
@@ -301,7 +308,7 @@ fn dit_planner_resumes_bit_for_bit_and_replays_one_trajectory() {
     .unwrap();
     let halves = dir.path().join("halves");
     let mut half = cfg.clone();
-    half.train_steps = 10;
+    half.train.steps = 10;
     train(
         &TrainRequest::new(&half, &data, &halves).named("d"),
         &mut quiet,
@@ -327,7 +334,7 @@ fn dit_planner_resumes_bit_for_bit_and_replays_one_trajectory() {
     let mut cfg = small_config(1500);
     cfg.network = dit;
     cfg.learning_rate = 1e-3;
-    cfg.augmentation = Augmentation::None;
+    cfg.data.augmentation = Augmentation::None;
     let run = dir.path().join("one");
     train(
         &TrainRequest::new(&cfg, &one, &run).named("one"),
@@ -363,7 +370,8 @@ fn the_learner_profile_times_every_phase_of_its_steps() {
     cfg.dim = 8;
     cfg.ema.start_step = 0;
     cfg.ema.update_every = 1;
-    let described = diffmorl_data::TrainingData::describe(&data, "lqr", cfg.state_scaling).unwrap();
+    let described =
+        diffmorl_data::TrainingData::describe(&data, "lqr", cfg.data.state_scaling).unwrap();
     let mut learner =
         diffmorl_planner::train::learner(&cfg, &data, &described, Device::Cpu).unwrap();
     learner.step(0).unwrap();

@@ -105,11 +105,11 @@ pub enum CheckpointError {
         /// The method asked for.
         algo: String,
     },
-    /// `--resume` with another configuration than the run's (only `train_steps` may
+    /// `--resume` with another configuration than the run's (only `train.steps` may
     /// change).
     #[error(
         "--resume: the configuration differs from the one {} was trained with in {} (only \
-         train_steps may change)",
+         train.steps may change)",
         checkpoint.display(),
         if keys.is_empty() { "some key".to_string() } else { keys.join(", ") }
     )]
@@ -256,7 +256,18 @@ pub fn read_meta_json(run: &Path) -> Result<serde_json::Value, CheckpointError> 
         .get("meta")
         .and_then(|m| m.as_str())
         .ok_or_else(|| err("no 'meta'".into()))?;
-    serde_json::from_str(m).map_err(|e| err(format!("bad 'meta': {e}")))
+    parse_meta(m).map_err(|e| err(format!("bad 'meta': {e}")))
+}
+
+/// A checkpoint's `meta` JSON as `M`, its configuration's flat keys of before the shared
+/// settings were nested moved into place first
+/// ([`nest_flat_keys`](diffmorl_core::config::nest_flat_keys)), so that old runs load.
+fn parse_meta<M: DeserializeOwned>(m: &str) -> Result<M, serde_json::Error> {
+    let mut v: serde_json::Value = serde_json::from_str(m)?;
+    if let Some(config) = v.get_mut("config") {
+        diffmorl_core::config::nest_flat_keys(config);
+    }
+    serde_json::from_value(v)
 }
 
 /// The training steps a checkpoint holds (its `step` metadata), read from the header
@@ -352,7 +363,7 @@ impl<M: DeserializeOwned> Checkpoint<M> {
         let meta: M = md
             .get("meta")
             .ok_or_else(|| err("no 'meta'".into()))
-            .and_then(|m| serde_json::from_str(m).map_err(|e| err(format!("bad 'meta': {e}"))))?;
+            .and_then(|m| parse_meta(m).map_err(|e| err(format!("bad 'meta': {e}"))))?;
         let st = SafeTensors::deserialize(&bytes).map_err(|e| err(format!("corrupt ({e})")))?;
         let mut tensors = HashMap::new();
         for (name, view) in st.tensors() {

@@ -9,6 +9,8 @@
 //! - [`run`]: opening a run for training ([`run::start_run`]: the `--resume` checks and
 //!   `config.json`) and a trained run for use ([`run::load_run`]), for every method's
 //!   metadata ([`run::RunMeta`]);
+//! - [`settings`]: [`TrainSettings`] and [`DataSettings`], the schedule and the data
+//!   settings every method's configuration nests (`train`, `data`), checked once;
 //! - [`error`]: [`MethodError`], the one error type of every method.
 #![warn(missing_docs)]
 
@@ -16,8 +18,10 @@ pub mod checkpoint;
 pub mod error;
 pub mod learner;
 pub mod run;
+pub mod settings;
 pub mod testing;
 
 pub use error::MethodError;
 pub use learner::{fit, restore, AdamRef, Diverged, Schedule, TrainStep, Weights};
 pub use run::{in_temporary_run, load_run, start_run, RunMeta, TrainRequest};
+pub use settings::{DataSettings, TrainSettings};

@@ -123,7 +123,7 @@ pub trait RunMeta: Clone + Serialize + DeserializeOwned {
     /// How `config` scales the states (recorded in the description of the training data).
     fn state_scaling(config: &Self::Config) -> StateScaling;
     /// `saved` with the keys that a resumed run may change taken from `requested`
-    /// (`train_steps` for every method). `--resume` refuses any other difference.
+    /// (`train.steps` for every method). `--resume` refuses any other difference.
     fn resumable(saved: &Self::Config, requested: &Self::Config) -> Self::Config;
     /// The steps of a run of `config` and how often it logs and checkpoints (starting at
     /// step 0; [`restore`](crate::restore) moves the start of a resumed run).
@@ -138,9 +138,9 @@ pub trait RunMeta: Clone + Serialize + DeserializeOwned {
 }
 
 /// Implements [`RunMeta`] for a metadata struct with the fields `algo: String`,
-/// `config` (of a configuration type with `train_steps`, `log_every`, `checkpoint_every` and
-/// `state_scaling` fields) and `data: TrainingData`, where a run is `train_steps` long and
-/// `train_steps` is the only key a resumed run may change:
+/// `config` (of a configuration type with the shared `train: TrainSettings` and `data:
+/// DataSettings` fields, [`crate::settings`]) and `data: TrainingData`, where a run is
+/// `train.steps` long and `train.steps` is the only key a resumed run may change:
 /// `run_meta!(CqlMeta, CqlConfig);`. A method with more to check implements the trait
 /// itself.
 #[macro_export]
@@ -161,19 +161,15 @@ macro_rules! run_meta {
                 &self.data
             }
             fn state_scaling(config: &$config) -> $crate::run::StateScaling {
-                config.state_scaling
+                config.data.state_scaling
             }
             fn resumable(saved: &$config, requested: &$config) -> $config {
                 let mut same = saved.clone();
-                same.train_steps = requested.train_steps;
+                same.train.steps = requested.train.steps;
                 same
             }
             fn schedule(config: &$config) -> $crate::Schedule {
-                $crate::Schedule::new(
-                    config.train_steps,
-                    config.log_every,
-                    config.checkpoint_every,
-                )
+                config.train.schedule()
             }
         }
     };
@@ -220,7 +216,7 @@ where
     let total = M::schedule(config).total;
     if total == 0 {
         return Err(CheckpointError::Refused(
-            "train_steps is 0: a run needs at least 1 step (it would leave no checkpoint)".into(),
+            "train.steps is 0: a run needs at least 1 step (it would leave no checkpoint)".into(),
         )
         .into());
     }
@@ -260,7 +256,7 @@ where
             if total < p.step {
                 return Err(CheckpointError::Refused(format!(
                     "--resume: {} has trained {} steps, more than the {total} this \
-                     configuration runs; set train_steps so that the run is at least {} steps",
+                     configuration runs; set train.steps so that the run is at least {} steps",
                     p.path.display(),
                     p.step,
                     p.step

@@ -16,16 +16,18 @@ mod train;
 use diffmorl_core::config::RunConfig;
 use diffmorl_core::memory::{product, Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
 use diffmorl_data::fragments::Batch;
-use diffmorl_data::mixup::Augmentation;
-use diffmorl_data::normaliser::StateScaling;
 use diffmorl_data::TrainingData;
 use diffmorl_nets::estimate;
+use diffmorl_train::{DataSettings, TrainSettings};
 use serde::{Deserialize, Serialize};
 
 use crate::MethodError;
 
 pub use agent::CqlPolicy;
 pub use train::{train, training_batch, transition_sampler};
+
+/// The largest CQL penalty weight α accepted.
+pub const MAX_CQL_ALPHA: f64 = 1e4;
 
 /// The `--algo` name and checkpoint `algo` of CQL(P).
 pub const ALGO: &str = "cql";
@@ -41,8 +43,6 @@ pub struct CqlConfig {
     pub policy_lr: f64,
     /// Adam learning rate of the critics.
     pub critic_lr: f64,
-    /// Transitions per batch before augmentation.
-    pub batch_size: usize,
     /// Discount γ of the scalarised reward.
     pub discount: f64,
     /// Polyak rate τ of the target critics.
@@ -60,18 +60,12 @@ pub struct CqlConfig {
     /// Leave the entropy term −α log π(a'|s') out of the Bellman target (CQL's launcher
     /// default).
     pub deterministic_backup: bool,
-    /// Training steps.
-    pub train_steps: usize,
-    /// Augmentation of batches (mixup mixes ω, s, a, s', rewards and `done`).
-    pub augmentation: Augmentation,
-    /// State normalisation.
-    pub state_scaling: StateScaling,
-    /// Checkpoint every this many steps (and at the end).
-    pub checkpoint_every: usize,
-    /// Report the mean loss every this many steps.
-    pub log_every: usize,
-    /// Seed.
-    pub seed: u64,
+    /// The schedule: steps, transitions per batch before augmentation, log and checkpoint
+    /// intervals, seed.
+    pub train: TrainSettings,
+    /// Augmentation of batches (mixup mixes ω, s, a, s', rewards and `done`) and state
+    /// normalisation.
+    pub data: DataSettings,
 }
 
 impl Default for CqlConfig {
@@ -80,7 +74,6 @@ impl Default for CqlConfig {
             hidden: vec![64, 64],
             policy_lr: 3e-4,
             critic_lr: 1e-3,
-            batch_size: 128,
             discount: 0.99,
             tau: 0.005,
             cql_alpha: 5.0,
@@ -88,12 +81,14 @@ impl Default for CqlConfig {
             cql_temperature: 1.0,
             bc_warmup_steps: 500,
             deterministic_backup: true,
-            train_steps: 5_000,
-            augmentation: Augmentation::None,
-            state_scaling: StateScaling::MinMax,
-            checkpoint_every: 1_000,
-            log_every: 100,
-            seed: 0,
+            train: TrainSettings {
+                steps: 5_000,
+                batch_size: 128,
+                log_every: 100,
+                checkpoint_every: 1_000,
+                seed: 0,
+            },
+            data: DataSettings::default(),
         }
     }
 }
@@ -109,11 +104,14 @@ impl RunConfig for CqlConfig {
                 hidden: vec![256, 256, 256],
                 policy_lr: 1e-4,
                 critic_lr: 3e-4,
-                batch_size: 256,
                 bc_warmup_steps: 40_000,
-                train_steps: 1_000_000,
-                checkpoint_every: 10_000,
-                log_every: 1_000,
+                train: TrainSettings {
+                    steps: 1_000_000,
+                    batch_size: 256,
+                    log_every: 1_000,
+                    checkpoint_every: 10_000,
+                    seed: 0,
+                },
                 ..Self::default()
             }),
             _ => None,
@@ -125,7 +123,7 @@ impl RunConfig for CqlConfig {
     /// (random, at s and at s′), and the batch.
     fn footprint(&self, task: &TaskShape) -> Footprint {
         let (o, u, n) = (task.obs_dim, task.act_dim, task.n_objectives);
-        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
+        let (rows, batch) = self.data.augmentation.footprint_rows(self.train.batch_size);
         let hidden = format!("hidden = {:?}", self.hidden);
         let params = estimate::mlp_parameters(o + n, &self.hidden, 2 * u)
             .saturating_add(estimate::mlp_parameters(o + n + u, &self.hidden, 1).saturating_mul(4));
@@ -154,7 +152,8 @@ impl RunConfig for CqlConfig {
     /// Checks ranges that serde cannot.
     fn validate(&self) -> Result<(), MethodError> {
         let bad = |m: String| Err(MethodError::Config(m));
-        self.augmentation.validate().map_err(MethodError::Config)?;
+        self.train.validate()?;
+        self.data.validate()?;
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad(format!(
                 "hidden = {:?}: needs at least one non-zero width",
@@ -177,17 +176,12 @@ impl RunConfig for CqlConfig {
         if !(self.tau > 0.0 && self.tau <= 1.0) {
             return bad(format!("tau = {} must be in (0, 1]", self.tau));
         }
-        if !(self.cql_alpha >= 0.0 && self.cql_alpha.is_finite()) {
-            return bad(format!("cql_alpha = {} must be ≥ 0", self.cql_alpha));
-        }
-        if self.batch_size == 0
-            || self.cql_samples == 0
-            || self.checkpoint_every == 0
-            || self.log_every == 0
-        {
-            return bad(
-                "batch_size, cql_samples, checkpoint_every and log_every must be at least 1".into(),
-            );
+        // Far above the Q-values' scale the weighted penalty overflows the critic loss
+        // (1e300 made it inf at step 0); CQL's own runs use 1 to 10.
+        check_range("cql_alpha", self.cql_alpha, false, MAX_CQL_ALPHA)
+            .map_err(MethodError::from)?;
+        if self.cql_samples == 0 {
+            return bad("cql_samples = 0: expected at least 1".into());
         }
         Ok(())
     }

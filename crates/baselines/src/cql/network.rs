@@ -102,7 +102,7 @@ pub(super) struct Nets {
 pub(super) fn build_nets(meta: &CqlMeta, vs: &nn::VarStore) -> Result<Nets, MethodError> {
     let root = vs.root();
     let (actor, q1, q2, q1_target, q2_target) =
-        diffmorl_nets::with_seeded_init(splitmix64(meta.config.seed), || {
+        diffmorl_nets::with_seeded_init(splitmix64(meta.config.train.seed), || {
             Ok::<_, MethodError>((
                 actor_net(meta, &root / "actor")?,
                 critic_net(meta, &root / "q1")?,

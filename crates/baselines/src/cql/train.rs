@@ -92,7 +92,7 @@ fn train_step(
 
     // Every random draw of the step from (seed, step): resume is bit-for-bit.
     let mut rng = NoiseRng::new(
-        splitmix64(cfg.seed ^ splitmix64(step as u64 ^ 0xC0C1_C0C1)),
+        splitmix64(cfg.train.seed ^ splitmix64(step as u64 ^ 0xC0C1_C0C1)),
         device,
     );
     let big_n = cfg.cql_samples as i64;
@@ -206,9 +206,12 @@ pub fn transition_sampler(
 /// The (augmented) batch of training step `step`: `batch_size` transitions drawn from
 /// `(seed, step)`, followed by the augmentation's synthetic ones.
 pub fn training_batch(cfg: &CqlConfig, sampler: &FragmentSampler, step: usize) -> Batch {
-    let mut rng = SeedStream::new(cfg.seed, "cql-batch").rng(step as u64);
-    cfg.augmentation
-        .apply(sampler.sample(cfg.batch_size, &mut rng), step, &mut rng)
+    let mut rng = SeedStream::new(cfg.train.seed, "cql-batch").rng(step as u64);
+    cfg.data.augmentation.apply(
+        sampler.sample(cfg.train.batch_size, &mut rng),
+        step,
+        &mut rng,
+    )
 }
 
 /// Trains CQL(P) as `request` asks (see the module docs for the run directory and

@@ -16,8 +16,7 @@ use diffmorl_core::memory::{product, Footprint, TaskShape, F32, TRAINED_PARAMETE
 use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, ReturnLabel};
-use diffmorl_data::mixup::Augmentation;
-use diffmorl_data::normaliser::{Normaliser, StateScaling};
+use diffmorl_data::normaliser::Normaliser;
 use diffmorl_data::{Dataset, TrainingData};
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::estimate;
@@ -25,6 +24,7 @@ use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_nets::transformer::Gpt2Block;
 use diffmorl_nets::Activation;
 use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
+use diffmorl_train::{DataSettings, TrainSettings};
 use serde::{Deserialize, Serialize};
 use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
@@ -64,20 +64,12 @@ pub struct ModtConfig {
     pub warmup_steps: usize,
     /// Global gradient-norm clip (0 turns clipping off).
     pub grad_clip: f64,
-    /// Batch size (fragments) before augmentation.
-    pub batch_size: usize,
-    /// Training steps.
-    pub train_steps: usize,
-    /// Augmentation of batches (mixup mixes ω, s, a, the returns-to-go and timesteps).
-    pub augmentation: Augmentation,
-    /// State normalisation.
-    pub state_scaling: StateScaling,
-    /// Checkpoint every this many steps (and at the end).
-    pub checkpoint_every: usize,
-    /// Report the mean loss every this many steps.
-    pub log_every: usize,
-    /// Seed.
-    pub seed: u64,
+    /// The schedule: steps, batch size (fragments) before augmentation, log and checkpoint
+    /// intervals, seed.
+    pub train: TrainSettings,
+    /// Augmentation of batches (mixup mixes ω, s, a, the returns-to-go and timesteps) and
+    /// state normalisation.
+    pub data: DataSettings,
 }
 
 impl Default for ModtConfig {
@@ -94,13 +86,14 @@ impl Default for ModtConfig {
             weight_decay: 1e-3,
             warmup_steps: 200,
             grad_clip: 0.25,
-            batch_size: 64,
-            train_steps: 2_000,
-            augmentation: Augmentation::None,
-            state_scaling: StateScaling::MinMax,
-            checkpoint_every: 1_000,
-            log_every: 100,
-            seed: 0,
+            train: TrainSettings {
+                steps: 2_000,
+                batch_size: 64,
+                log_every: 100,
+                checkpoint_every: 1_000,
+                seed: 0,
+            },
+            data: DataSettings::default(),
         }
     }
 }
@@ -122,8 +115,11 @@ impl RunConfig for ModtConfig {
             "paper" => Some(Self {
                 embed_dim: 512,
                 warmup_steps: 10_000,
-                train_steps: 200_000,
-                checkpoint_every: 10_000,
+                train: TrainSettings {
+                    steps: 200_000,
+                    checkpoint_every: 10_000,
+                    ..Self::default().train
+                },
                 ..Self::default()
             }),
             _ => None,
@@ -134,7 +130,7 @@ impl RunConfig for ModtConfig {
     /// longest trajectory), its activations over a batch of `context_len` steps of three
     /// tokens each (return, state, action), and the batch.
     fn footprint(&self, task: &TaskShape) -> Footprint {
-        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
+        let (rows, batch) = self.data.augmentation.footprint_rows(self.train.batch_size);
         let (d, layers, k) = (self.embed_dim, self.n_layer, self.context_len);
         let sizes = format!("embed_dim = {d}, n_layer = {layers}");
         let params = estimate::transformer_parameters(d, layers)
@@ -171,7 +167,8 @@ impl RunConfig for ModtConfig {
     /// Checks ranges that serde cannot.
     fn validate(&self) -> Result<(), MethodError> {
         let bad = |m: String| Err(MethodError::Config(m));
-        self.augmentation.validate().map_err(MethodError::Config)?;
+        self.train.validate()?;
+        self.data.validate()?;
         if self.context_len == 0 {
             return bad("context_len must be at least 1".into());
         }
@@ -206,9 +203,6 @@ impl RunConfig for ModtConfig {
         }
         if self.warmup_steps == 0 {
             return bad("warmup_steps must be at least 1 (1: no warm-up)".into());
-        }
-        if self.batch_size == 0 || self.checkpoint_every == 0 || self.log_every == 0 {
-            return bad("batch_size, checkpoint_every and log_every must be at least 1".into());
         }
         Ok(())
     }

@@ -91,7 +91,7 @@ impl DecisionTransformer {
 }
 
 pub(super) fn build(meta: &ModtMeta, vs: &nn::VarStore) -> DecisionTransformer {
-    diffmorl_nets::with_seeded_init(splitmix64(meta.config.seed), || {
+    diffmorl_nets::with_seeded_init(splitmix64(meta.config.train.seed), || {
         DecisionTransformer::new(&vs.root(), meta)
     })
 }

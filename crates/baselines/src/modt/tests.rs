@@ -3,6 +3,7 @@
 use super::train::clip_grad_norm;
 use super::*;
 use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
+use diffmorl_data::normaliser::StateScaling;
 
 fn toy_meta(d: usize, heads: usize, layers: usize) -> ModtMeta {
     let sampler =

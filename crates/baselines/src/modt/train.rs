@@ -19,9 +19,9 @@ pub fn sampler(
 /// The (augmented) batch of training step `step`: drawn from `SeedStream(seed, "modt-batch")`
 /// at `step`, so that a resumed run sees the same batches.
 pub fn training_batch(cfg: &ModtConfig, sampler: &FragmentSampler, step: usize) -> Batch {
-    let mut rng = SeedStream::new(cfg.seed, "modt-batch").rng(step as u64);
-    let b = sampler.sample(cfg.batch_size, &mut rng);
-    cfg.augmentation.apply(b, step, &mut rng)
+    let mut rng = SeedStream::new(cfg.train.seed, "modt-batch").rng(step as u64);
+    let b = sampler.sample(cfg.train.batch_size, &mut rng);
+    cfg.data.augmentation.apply(b, step, &mut rng)
 }
 
 /// Scales all gradients so that their global L2 norm is at most `max_norm` (PyTorch's
@@ -119,7 +119,7 @@ impl TrainStep for ModtStep<'_> {
         let mask = tensor(&b.mask, &[rows, k, 1]);
         // Dropout draws from libtorch's global generator: seed it per step (under the
         // process-wide lock) so that a resumed run draws the same masks.
-        let seed = splitmix64(cfg.seed ^ splitmix64(step as u64));
+        let seed = splitmix64(cfg.train.seed ^ splitmix64(step as u64));
         let loss = diffmorl_nets::with_seeded_init(seed, || {
             let pred = self
                 .net

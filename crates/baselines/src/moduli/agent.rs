@@ -33,7 +33,7 @@ impl Moduli {
                 eta: 0.0,
             },
             guidance: Some(cfg.guidance),
-            clip_denoised: cfg.state_scaling == StateScaling::MinMax,
+            clip_denoised: cfg.data.state_scaling == StateScaling::MinMax,
             temperature: cfg.temperature,
         };
         let diffusion = diffusion_of(&ckpt.meta, device)?;

@@ -37,10 +37,10 @@ impl LabelledSampler {
     /// The augmented batch of training step `step`: fragments from
     /// `SeedStream(seed, "moduli-batch").seed(step)`, mixup from `.rng(step)`.
     pub(super) fn draw(&self, cfg: &ModuliConfig, step: usize) -> Batch {
-        let stream = SeedStream::new(cfg.seed, "moduli-batch");
+        let stream = SeedStream::new(cfg.train.seed, "moduli-batch");
         let mut rng = stream.rng(step as u64);
-        let batch = self.sample(cfg.batch_size, stream.seed(step as u64));
-        cfg.augmentation.apply(batch, step, &mut rng)
+        let batch = self.sample(cfg.train.batch_size, stream.seed(step as u64));
+        cfg.data.augmentation.apply(batch, step, &mut rng)
     }
 
     /// `size` fragments with starts uniform over all steps, drawn from `key` (SplitMix
@@ -115,7 +115,7 @@ pub fn training_batch(
     step: usize,
 ) -> Result<Batch, MethodError> {
     cfg.validate()?;
-    let data = TrainingData::describe(dataset, "batch", cfg.state_scaling)?;
+    let data = TrainingData::describe(dataset, "batch", cfg.data.state_scaling)?;
     let eps = cfg
         .neighbourhood_eps
         .unwrap_or_else(|| value::default_eps(data.n_objectives, dataset.len()));

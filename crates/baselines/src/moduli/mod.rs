@@ -37,6 +37,7 @@ use diffmorl_nets::estimate;
 use diffmorl_nets::optim::Adam;
 use diffmorl_nets::{Condition, Denoiser};
 use diffmorl_train::checkpoint::{self, Checkpoint, CheckpointError, TrainOutcome, TrainProgress};
+use diffmorl_train::{DataSettings, TrainSettings};
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
@@ -111,10 +112,6 @@ pub struct ModuliConfig {
     pub next_state_weight: f64,
     /// Classifier-free dropout probability of the whole condition.
     pub cond_drop_prob: f64,
-    /// Batch size before augmentation.
-    pub batch_size: usize,
-    /// Steps of planner + inverse-dynamics training.
-    pub train_steps: usize,
     /// AdamW learning rate of the planner.
     pub learning_rate: f64,
     /// AdamW weight decay of the planner (and slider).
@@ -142,16 +139,13 @@ pub struct ModuliConfig {
     pub target_value: f64,
     /// Sliding guidance.
     pub slider: SliderConfig,
-    /// Augmentation of training batches (mixup mixes ω, states, actions and values).
-    pub augmentation: Augmentation,
-    /// State normalisation (x̂₀ is clipped to [−1, 1] only with `min_max`).
-    pub state_scaling: StateScaling,
-    /// Checkpoint every this many steps (and at the end).
-    pub checkpoint_every: usize,
-    /// Report the mean loss every this many steps.
-    pub log_every: usize,
-    /// Seed.
-    pub seed: u64,
+    /// The schedule: steps of planner + inverse-dynamics training (the slider's follow,
+    /// `slider.steps`), batch size before augmentation, log and checkpoint intervals, seed.
+    pub train: TrainSettings,
+    /// Augmentation of training batches (mixup mixes ω, states, actions and values) and
+    /// state normalisation (x̂₀ is clipped to [−1, 1] only with `min_max`; the default
+    /// here is `gaussian`).
+    pub data: DataSettings,
 }
 
 impl Default for ModuliConfig {
@@ -166,8 +160,6 @@ impl Default for ModuliConfig {
             diffusion_steps: 20,
             next_state_weight: 10.0,
             cond_drop_prob: 0.25,
-            batch_size: 64,
-            train_steps: 3_000,
             learning_rate: 2e-4,
             weight_decay: 1e-5,
             ema_decay: 0.995,
@@ -181,11 +173,17 @@ impl Default for ModuliConfig {
             temperature: 0.5,
             target_value: 1.0,
             slider: SliderConfig::default(),
-            augmentation: Augmentation::None,
-            state_scaling: StateScaling::Gaussian,
-            checkpoint_every: 1_000,
-            log_every: 100,
-            seed: 0,
+            train: TrainSettings {
+                steps: 3_000,
+                batch_size: 64,
+                log_every: 100,
+                checkpoint_every: 1_000,
+                seed: 0,
+            },
+            data: DataSettings {
+                augmentation: Augmentation::None,
+                state_scaling: StateScaling::Gaussian,
+            },
         }
     }
 }
@@ -217,8 +215,11 @@ impl RunConfig for ModuliConfig {
                 depth: 4,
                 cond_hidden: 128,
                 invdyn_hidden: 1024,
-                train_steps: 200_000,
-                checkpoint_every: 10_000,
+                train: TrainSettings {
+                    steps: 200_000,
+                    checkpoint_every: 10_000,
+                    ..Self::default().train
+                },
                 slider: SliderConfig {
                     d_model: 384,
                     n_heads: 6,
@@ -237,7 +238,7 @@ impl RunConfig for ModuliConfig {
     /// defaults (32) is counted.
     fn footprint(&self, task: &TaskShape) -> Footprint {
         let (o, u, n) = (task.obs_dim, task.act_dim, task.n_objectives);
-        let (rows, batch) = self.augmentation.footprint_rows(self.batch_size);
+        let (rows, batch) = self.data.augmentation.footprint_rows(self.train.batch_size);
         let h = self.horizon.unwrap_or(32);
         let mut f = Footprint::new();
         let mut dit = |prefix: &str, d: usize, heads: usize, depth: usize| {
@@ -304,7 +305,8 @@ impl RunConfig for ModuliConfig {
     #[allow(clippy::manual_is_multiple_of)]
     fn validate(&self) -> Result<(), MethodError> {
         let bad = |m: String| Err(MethodError::Config(m));
-        self.augmentation.validate().map_err(MethodError::Config)?;
+        self.train.validate()?;
+        self.data.validate()?;
         for check in [
             diffmorl_diffusion::check_guidance(self.guidance),
             diffmorl_diffusion::check_temperature(self.temperature),
@@ -389,9 +391,6 @@ impl RunConfig for ModuliConfig {
         if !self.guidance.is_finite() || !self.target_value.is_finite() {
             return bad("guidance and target_value must be finite".into());
         }
-        if self.batch_size == 0 || self.checkpoint_every == 0 || self.log_every == 0 {
-            return bad("batch_size, checkpoint_every and log_every must be at least 1".into());
-        }
         if self.diffusion_steps >= 1 << 31 {
             return bad(format!(
                 "diffusion_steps = {} is too large",
@@ -436,12 +435,12 @@ impl diffmorl_train::RunMeta for ModuliMeta {
         &self.data
     }
     fn state_scaling(config: &ModuliConfig) -> StateScaling {
-        config.state_scaling
+        config.data.state_scaling
     }
-    /// `train_steps`, and a run with a slider may lengthen or shorten its slider phase.
+    /// `train.steps`, and a run with a slider may lengthen or shorten its slider phase.
     fn resumable(saved: &ModuliConfig, requested: &ModuliConfig) -> ModuliConfig {
         let mut same = saved.clone();
-        same.train_steps = requested.train_steps;
+        same.train.steps = requested.train.steps;
         if same.slider.steps > 0 && requested.slider.steps > 0 {
             same.slider.steps = requested.slider.steps;
         }
@@ -450,28 +449,28 @@ impl diffmorl_train::RunMeta for ModuliMeta {
     /// The base phase (planner and inverse dynamics), then the slider phase.
     fn schedule(config: &ModuliConfig) -> diffmorl_train::Schedule {
         diffmorl_train::Schedule::new(
-            config.train_steps + config.slider.steps,
-            config.log_every,
-            config.checkpoint_every,
+            config.train.steps + config.slider.steps,
+            config.train.log_every,
+            config.train.checkpoint_every,
         )
     }
     /// The slider trains after the base phase, so once it has started (or the base phase
-    /// has passed the new `train_steps`) the base phase can no longer change length.
+    /// has passed the new `train.steps`) the base phase can no longer change length.
     fn check_resume(
         previous: &Checkpoint<Self>,
         requested: &ModuliConfig,
     ) -> Result<(), CheckpointError> {
         let saved = &previous.meta.config;
-        let base_done = previous.step.min(saved.train_steps);
+        let base_done = previous.step.min(saved.train.steps);
         if requested.slider.steps > 0
-            && requested.train_steps != saved.train_steps
-            && (previous.step > saved.train_steps || requested.train_steps < base_done)
+            && requested.train.steps != saved.train.steps
+            && (previous.step > saved.train.steps || requested.train.steps < base_done)
         {
             return Err(CheckpointError::Refused(format!(
                 "--resume: {} has trained {base_done} base steps and its slider \
-                 follows them; train_steps can no longer change to {}",
+                 follows them; train.steps can no longer change to {}",
                 previous.path.display(),
-                requested.train_steps
+                requested.train.steps
             )));
         }
         Ok(())

@@ -24,7 +24,7 @@ pub(super) fn build(meta: &ModuliMeta, vs: &VarStore) -> Nets {
         n_heads: cfg.n_heads as i64,
         depth: cfg.depth as i64,
     };
-    diffmorl_nets::with_seeded_init(splitmix64(cfg.seed), || {
+    diffmorl_nets::with_seeded_init(splitmix64(cfg.train.seed), || {
         let root = vs.root();
         Nets {
             planner: planner_net(&(&root / "planner"), base, n, cfg.cond_hidden as i64),

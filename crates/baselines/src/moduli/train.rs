@@ -119,7 +119,7 @@ pub fn train(
             }
             // The update counts follow from the phase: planner and inverse dynamics
             // step in the base phase, the slider after it.
-            let base_done = p.step.min(p.meta.config.train_steps) as i64;
+            let base_done = p.step.min(p.meta.config.train.steps) as i64;
             adam_p.t = base_done;
             adam_i.t = base_done;
             adam_s.t = p.step as i64 - base_done;
@@ -188,9 +188,12 @@ impl TrainStep for ModuliStep<'_> {
         let (cfg, u) = (self.cfg, self.u);
         let batch = self.labelled.draw(cfg, step);
         let (states, actions, mask, cond) = batch_tensors(&batch, self.device);
-        let mut noise = NoiseRng::new(splitmix64(cfg.seed ^ splitmix64(step as u64)), self.device);
+        let mut noise = NoiseRng::new(
+            splitmix64(cfg.train.seed ^ splitmix64(step as u64)),
+            self.device,
+        );
         let weights = row_weights(&mask, cfg.next_state_weight);
-        let loss = if step < cfg.train_steps {
+        let loss = if step < cfg.train.steps {
             let cond = self.diffusion.drop_return_condition(&cond, &mut noise);
             let lp = planner_loss(
                 &self.nets.planner,
@@ -227,7 +230,7 @@ impl TrainStep for ModuliStep<'_> {
                 .slider
                 .as_ref()
                 .expect("slider steps imply a slider");
-            if step == cfg.train_steps {
+            if step == cfg.train.steps {
                 // From here on the base is frozen at its EMA weights: copy them into the
                 // live planner, so the slider trains against the planner that plans
                 // and the EMA's blends of the planner become no-ops.

@@ -114,7 +114,7 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
     let list = ok(&["experiment", "list", &p("edited.toml"), "--out", &out]);
     assert_eq!(list.matches("changed").count(), 2, "{list}");
     assert!(
-        list.contains("train_steps: 40 in the run, 41 now"),
+        list.contains("train.steps: 40 in the run, 41 now"),
         "{list}"
     );
     let edited = run(&[
@@ -129,7 +129,7 @@ fn experiment_runs_every_cell_once_resumes_and_reports() {
     let log = String::from_utf8_lossy(&edited.stderr).to_string();
     assert!(!edited.status.success(), "{log}");
     assert!(
-        log.contains("finished with another configuration (train_steps: 40 in the run, 41 now)"),
+        log.contains("finished with another configuration (train.steps: 40 in the run, 41 now)"),
         "{log}"
     );
     assert!(dir

@@ -68,11 +68,22 @@ fn bad_arguments_are_refused_before_work_starts() {
             ".toml or .json",
         ],
     );
-    std::fs::write(p("bad.toml"), "train_steps = \"x\"\n").unwrap();
+    std::fs::write(p("bad.toml"), "[train]\nsteps = \"x\"\n").unwrap();
     let a = train(&["--config", &p("bad.toml")]);
     fails(
         &a.iter().map(String::as_str).collect::<Vec<_>>(),
-        &["bad.toml", "line 1, column 15", "expected usize"],
+        &["bad.toml", "line 2, column 9", "expected usize"],
+    );
+    // A file of the flat layout of before names the key it holds.
+    std::fs::write(p("old.toml"), "train_steps = \"x\"\n").unwrap();
+    let a = train(&["--config", &p("old.toml")]);
+    fails(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        &[
+            "old.toml",
+            "train_steps (now train.steps)",
+            "expected usize",
+        ],
     );
     std::fs::write(p("bad-experiment.toml"), "name = \n").unwrap();
     fails(
@@ -82,7 +93,7 @@ fn bad_arguments_are_refused_before_work_starts() {
     let a = train(&["--set", "train_steps=0"]);
     fails(
         &a.iter().map(String::as_str).collect::<Vec<_>>(),
-        &["train_steps is 0"],
+        &["train.steps is 0"],
     );
     assert!(!dir.path().join("run/checkpoint.safetensors").exists());
     // Refused once the run has started (by the network): its config.json, lock file and

@@ -422,7 +422,7 @@ impl ExperimentConfig {
             }
         }
         let recorded_path = dir.join("run/config.json");
-        let recorded: serde_json::Value = match std::fs::read(&recorded_path) {
+        let mut recorded: serde_json::Value = match std::fs::read(&recorded_path) {
             Ok(bytes) => serde_json::from_slice(&bytes)
                 .map_err(|e| ExperimentError::file(&recorded_path, e))?,
             Err(e) => {
@@ -432,17 +432,32 @@ impl ExperimentConfig {
                 )))
             }
         };
+        // A run recorded before the shared settings were nested compares in today's layout.
+        diffmorl_core::config::nest_flat_keys(&mut recorded);
         let wanted = runs::resolve_config(cell.algo, &self.cell_config(cell))?;
         let sampling_keys = cell.algo.method().sampling_keys();
         let show =
             |v: Option<&serde_json::Value>| v.map_or("(unset)".to_string(), |v| v.to_string());
         let differing: Vec<String> = match (&wanted, &recorded) {
-            (serde_json::Value::Object(w), serde_json::Value::Object(r)) => w
-                .keys()
-                .chain(r.keys().filter(|k| !w.contains_key(*k)))
-                .filter(|k| w.get(*k) != r.get(*k) && !sampling_keys.contains(&k.as_str()))
-                .map(|k| format!("{k}: {} in the run, {} now", show(r.get(k)), show(w.get(k))))
-                .collect(),
+            (serde_json::Value::Object(_), serde_json::Value::Object(_)) => {
+                // Leaf by leaf, so that a message names `train.steps`, not all of `train`;
+                // a planning-time key is compared with the evaluation below.
+                let leaves = |v| -> std::collections::BTreeMap<String, serde_json::Value> {
+                    diffmorl_core::config::json_leaves(v)
+                        .into_iter()
+                        .map(|(k, v)| (k, v.clone()))
+                        .collect()
+                };
+                let (w, r) = (leaves(&wanted), leaves(&recorded));
+                let keys: std::collections::BTreeSet<&String> = w.keys().chain(r.keys()).collect();
+                keys.into_iter()
+                    .filter(|k| {
+                        let top = k.split('.').next().unwrap_or(k);
+                        w.get(*k) != r.get(*k) && !sampling_keys.contains(&top)
+                    })
+                    .map(|k| format!("{k}: {} in the run, {} now", show(r.get(k)), show(w.get(k))))
+                    .collect()
+            }
             _ if wanted == recorded => Vec::new(),
             _ => vec!["the whole configuration".into()],
         };
@@ -588,7 +603,7 @@ overrides = ["train_steps=5"]
                 .into_iter()
                 .find(|c| c.dataset == dataset)
                 .unwrap();
-            runs::resolve_config(cell.algo, &cfg.cell_config(&cell)).unwrap()["train_steps"]
+            runs::resolve_config(cell.algo, &cfg.cell_config(&cell)).unwrap()["train"]["steps"]
                 .as_u64()
                 .unwrap()
         };

@@ -10,13 +10,12 @@ use diffmorl_core::config::{check_range, RunConfig};
 use diffmorl_core::memory::{Footprint, TaskShape};
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, ReturnLabel};
-use diffmorl_data::normaliser::StateScaling;
 use diffmorl_data::TrainingData;
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
 use diffmorl_train::MethodError;
-use diffmorl_train::{start_run, TrainRequest, TrainStep, Weights};
+use diffmorl_train::{start_run, DataSettings, TrainRequest, TrainSettings, TrainStep, Weights};
 use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Kind, Tensor};
 
@@ -40,32 +39,27 @@ pub static CONSTANT: MethodFns<ConstantConfig> = MethodFns {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ConstantConfig {
-    /// Optimisation steps.
-    pub train_steps: usize,
-    /// Rows per step.
-    pub batch_size: usize,
     /// Adam's learning rate.
     pub learning_rate: f64,
-    /// Log every this many steps.
-    pub log_every: usize,
-    /// Checkpoint every this many steps.
-    pub checkpoint_every: usize,
-    /// Seed of the batches.
-    pub seed: u64,
-    /// State scaling of the normaliser (unused by the action, recorded with the data).
-    pub state_scaling: StateScaling,
+    /// The schedule (steps, rows per step, intervals, the seed of the batches).
+    pub train: TrainSettings,
+    /// The data settings (the state scaling is unused by the action and recorded with the
+    /// data; batches are not augmented).
+    pub data: DataSettings,
 }
 
 impl Default for ConstantConfig {
     fn default() -> Self {
         Self {
-            train_steps: 40,
-            batch_size: 32,
             learning_rate: 0.05,
-            log_every: 10,
-            checkpoint_every: 20,
-            seed: 0,
-            state_scaling: StateScaling::default(),
+            train: TrainSettings {
+                steps: 40,
+                batch_size: 32,
+                log_every: 10,
+                checkpoint_every: 20,
+                seed: 0,
+            },
+            data: DataSettings::default(),
         }
     }
 }
@@ -78,9 +72,11 @@ impl RunConfig for ConstantConfig {
     }
 
     fn validate(&self) -> Result<(), MethodError> {
-        if self.batch_size == 0 || self.log_every == 0 || self.checkpoint_every == 0 {
+        self.train.validate()?;
+        if self.data.augmentation != diffmorl_data::mixup::Augmentation::None {
             return Err(MethodError::Config(
-                "batch_size, log_every and checkpoint_every must be at least 1".into(),
+                "data.augmentation: the constant policy trains on plain batches; expected none"
+                    .into(),
             ));
         }
         check_range("learning_rate", self.learning_rate, true, 1.0).map_err(MethodError::from)
@@ -89,8 +85,8 @@ impl RunConfig for ConstantConfig {
     fn footprint(&self, task: &TaskShape) -> Footprint {
         let mut f = Footprint::new();
         f.add(
-            format!("batch_size = {}", self.batch_size),
-            Batch::bytes(self.batch_size, 1, task),
+            format!("train.batch_size = {}", self.train.batch_size),
+            Batch::bytes(self.train.batch_size, 1, task),
         );
         f
     }
@@ -132,7 +128,7 @@ fn train(
         action,
         vs,
         adam,
-        stream: SeedStream::new(cfg.seed, "constant-batch"),
+        stream: SeedStream::new(cfg.train.seed, "constant-batch"),
         dims: (meta.data.obs_dim, meta.data.act_dim),
         device,
     };
@@ -156,7 +152,7 @@ impl TrainStep for ConstantStep<'_> {
     fn step(&mut self, step: usize) -> Result<f64, MethodError> {
         let (o, u) = self.dims;
         let mut rng = self.stream.rng(step as u64);
-        let b = self.sampler.sample(self.cfg.batch_size, &mut rng);
+        let b = self.sampler.sample(self.cfg.train.batch_size, &mut rng);
         let x = Tensor::from_slice(&b.x)
             .view([b.size as i64, (o + u) as i64])
             .to_device(self.device);
@@ -222,7 +218,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let full = ConstantConfig::default();
         let half = ConstantConfig {
-            train_steps: 20,
+            train: TrainSettings {
+                steps: 20,
+                ..full.train.clone()
+            },
             ..full.clone()
         };
         let (straight, resumed) =
