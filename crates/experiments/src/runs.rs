@@ -33,7 +33,7 @@ pub struct ConfigChoice {
     pub preset: Option<String>,
     /// A `.toml` or `.json` file of the algorithm's configuration (unset keys: defaults).
     pub file: Option<PathBuf>,
-    /// `key=value` overrides, e.g. `train_steps=5000`.
+    /// `key=value` overrides, e.g. `train.steps=5000` (or its alias `train_steps=5000`).
     pub overrides: Vec<String>,
 }
 

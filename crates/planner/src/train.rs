@@ -140,7 +140,7 @@ pub fn batch_tensors(b: &Batch, device: Device) -> (Tensor, Tensor, Condition) {
 /// Trains a DiffMORL planner as `request` asks.
 ///
 /// A new run refuses an existing run directory that holds a checkpoint; `request.resume`
-/// continues from it (the configuration must be the same except `train_steps`, and the
+/// continues from it (the configuration must be the same except `train.steps`, and the
 /// dataset must be the same).
 pub fn train(
     request: &TrainRequest<'_, PlannerConfig>,

@@ -641,7 +641,7 @@ impl LossLog {
 
 /// The checks of `--resume`: the configuration may differ from the checkpoint's only in
 /// its step count (`saved_with_new_steps` is the saved configuration with the new
-/// `train_steps` put in), and the training data must have the recorded fingerprint.
+/// `train.steps` put in), and the training data must have the recorded fingerprint.
 pub fn ensure_resumable<C: PartialEq + Serialize>(
     checkpoint_path: &Path,
     saved_with_new_steps: &C,

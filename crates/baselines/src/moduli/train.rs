@@ -164,7 +164,7 @@ pub(super) fn ema_error(e: diffmorl_diffusion::DiffusionError) -> MethodError {
     MethodError::Config(format!("EMA: {e}"))
 }
 
-/// MODULI's optimisation step: planner and inverse dynamics for `train_steps`, then the
+/// MODULI's optimisation step: planner and inverse dynamics for `train.steps`, then the
 /// slider against the frozen (EMA) planner; the EMA follows every step.
 struct ModuliStep<'a> {
     cfg: &'a ModuliConfig,
