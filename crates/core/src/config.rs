@@ -458,14 +458,27 @@ pub fn json_leaves(value: &serde_json::Value) -> Vec<(String, &serde_json::Value
     out
 }
 
-/// The keys in which two JSON values (configurations, dataset specifications) differ, as
-/// `key: A then, B now` (nested keys joined with dots); empty when they are the same.
-pub fn json_differences(then: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {
-    fn walk(
+/// The keys in which two JSON values (configurations, dataset specifications) differ, each
+/// with its value in `then` and in `now` (`None`: unset there); nested keys are joined with
+/// dots, tables compared key by key, anything else whole.
+pub fn json_key_differences<'a>(
+    then: &'a serde_json::Value,
+    now: &'a serde_json::Value,
+) -> Vec<(
+    String,
+    Option<&'a serde_json::Value>,
+    Option<&'a serde_json::Value>,
+)> {
+    type Difference<'a> = (
+        String,
+        Option<&'a serde_json::Value>,
+        Option<&'a serde_json::Value>,
+    );
+    fn walk<'a>(
         path: &str,
-        a: Option<&serde_json::Value>,
-        b: Option<&serde_json::Value>,
-        out: &mut Vec<String>,
+        a: Option<&'a serde_json::Value>,
+        b: Option<&'a serde_json::Value>,
+        out: &mut Vec<Difference<'a>>,
     ) {
         use serde_json::Value::Object;
         match (a, b) {
@@ -480,18 +493,27 @@ pub fn json_differences(then: &serde_json::Value, now: &serde_json::Value) -> Ve
                     walk(&p, x.get(k), y.get(k), out);
                 }
             }
-            (a, b) if a != b => {
-                let show = |v: Option<&serde_json::Value>| {
-                    v.map_or("(unset)".to_string(), |v| v.to_string())
-                };
-                out.push(format!("{path}: {} then, {} now", show(a), show(b)));
-            }
+            (a, b) if a != b => out.push((path.to_string(), a, b)),
             _ => {}
         }
     }
     let mut out = Vec::new();
     walk("", Some(then), Some(now), &mut out);
     out
+}
+
+/// A value of [`json_key_differences`] as a message: the value, or `(unset)`.
+pub fn show_json(v: Option<&serde_json::Value>) -> String {
+    v.map_or("(unset)".to_string(), |v| v.to_string())
+}
+
+/// The keys in which two JSON values differ ([`json_key_differences`]), as `key: A then, B
+/// now`; empty when they are the same.
+pub fn json_differences(then: &serde_json::Value, now: &serde_json::Value) -> Vec<String> {
+    json_key_differences(then, now)
+        .into_iter()
+        .map(|(key, a, b)| format!("{key}: {} then, {} now", show_json(a), show_json(b)))
+        .collect()
 }
 
 #[cfg(test)]

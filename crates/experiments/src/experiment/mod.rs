@@ -436,26 +436,17 @@ impl ExperimentConfig {
         diffmorl_core::config::nest_flat_keys(&mut recorded);
         let wanted = runs::resolve_config(cell.algo, &self.cell_config(cell))?;
         let sampling_keys = cell.algo.method().sampling_keys();
-        let show =
-            |v: Option<&serde_json::Value>| v.map_or("(unset)".to_string(), |v| v.to_string());
+        let show = diffmorl_core::config::show_json;
         let differing: Vec<String> = match (&wanted, &recorded) {
+            // Key by key, so that a message names `train.steps`, not all of `train`; a
+            // planning-time key is compared with the evaluation below.
             (serde_json::Value::Object(_), serde_json::Value::Object(_)) => {
-                // Leaf by leaf, so that a message names `train.steps`, not all of `train`;
-                // a planning-time key is compared with the evaluation below.
-                let leaves = |v| -> std::collections::BTreeMap<String, serde_json::Value> {
-                    diffmorl_core::config::json_leaves(v)
-                        .into_iter()
-                        .map(|(k, v)| (k, v.clone()))
-                        .collect()
-                };
-                let (w, r) = (leaves(&wanted), leaves(&recorded));
-                let keys: std::collections::BTreeSet<&String> = w.keys().chain(r.keys()).collect();
-                keys.into_iter()
-                    .filter(|k| {
-                        let top = k.split('.').next().unwrap_or(k);
-                        w.get(*k) != r.get(*k) && !sampling_keys.contains(&top)
+                diffmorl_core::config::json_key_differences(&recorded, &wanted)
+                    .into_iter()
+                    .filter(|(key, _, _)| {
+                        !sampling_keys.contains(&key.split('.').next().unwrap_or(key))
                     })
-                    .map(|k| format!("{k}: {} in the run, {} now", show(r.get(k)), show(w.get(k))))
+                    .map(|(key, r, w)| format!("{key}: {} in the run, {} now", show(r), show(w)))
                     .collect()
             }
             _ if wanted == recorded => Vec::new(),
