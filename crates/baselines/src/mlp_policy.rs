@@ -184,13 +184,13 @@ impl RunConfig for MlpPolicyConfig {
     }
 }
 
-/// What an MLP-policy checkpoint records besides its weights.
+/// What an MLP-policy checkpoint records besides its weights: the configuration, the data
+/// and [`MlpPolicyExtra`] (its `algo` is [`PolicyKind::algo`]).
+pub type MlpPolicyMeta = diffmorl_train::RunMeta<MlpPolicyConfig, MlpPolicyExtra>;
+
+/// What an MLP-policy run records besides its configuration and data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MlpPolicyMeta {
-    /// `bc` or `morvs` ([`PolicyKind::algo`]).
-    pub algo: String,
-    /// The exact configuration of the run.
-    pub config: MlpPolicyConfig,
+pub struct MlpPolicyExtra {
     /// Episode length T of the return condition (the longest trajectory of the data).
     pub horizon: usize,
     /// MORvS: per-objective range of the normalised ḡ labels seen in training; the
@@ -199,40 +199,54 @@ pub struct MlpPolicyMeta {
     /// rewards are not stationary).
     #[serde(default)]
     pub condition_range: (Vec<f64>, Vec<f64>),
-    /// The training data.
-    pub data: TrainingData,
 }
 
-diffmorl_train::run_meta!(MlpPolicyMeta, MlpPolicyConfig);
+impl diffmorl_train::MethodConfig for MlpPolicyConfig {
+    fn train_settings(&self) -> &TrainSettings {
+        &self.train
+    }
+    fn train_settings_mut(&mut self) -> &mut TrainSettings {
+        &mut self.train
+    }
+    fn data_settings(&self) -> &DataSettings {
+        &self.data
+    }
+}
 
-impl MlpPolicyMeta {
-    /// The baseline this run trained.
-    pub fn kind(&self) -> Result<PolicyKind, MethodError> {
-        PolicyKind::from_algo(&self.algo).ok_or_else(|| {
+impl PolicyKind {
+    /// The baseline a run trained, by the `algo` its metadata records.
+    pub fn of_run(meta: &MlpPolicyMeta) -> Result<PolicyKind, MethodError> {
+        PolicyKind::from_algo(&meta.algo).ok_or_else(|| {
             MethodError::Config(format!(
                 "a '{}' checkpoint, not an MLP-policy (bc-plain, bc, morvs) one",
-                self.algo
+                meta.algo
             ))
         })
     }
 
-    fn input_dim(&self, kind: PolicyKind) -> usize {
-        let n = self.data.n_objectives;
-        let n_pref = if kind.conditions_on_preference() {
+    /// The network's input width on `data`: the state, then the preference and the return
+    /// condition where this baseline takes them.
+    fn input_dim(self, data: &TrainingData) -> usize {
+        let n = data.n_objectives;
+        let n_pref = if self.conditions_on_preference() {
             n
         } else {
             0
         };
-        self.data.obs_dim + n_pref + if kind.conditions_on_return() { n } else { 0 }
+        data.obs_dim + n_pref + if self.conditions_on_return() { n } else { 0 }
     }
 }
 
 fn build(meta: &MlpPolicyMeta, kind: PolicyKind, vs: &nn::VarStore) -> Result<Mlp, MethodError> {
     let cfg = &meta.config;
-    let mlp_cfg = MlpConfig::new(meta.input_dim(kind), cfg.hidden.clone(), meta.data.act_dim)
-        .with_activation(Activation::Relu)
-        .with_dropout(cfg.dropout)
-        .with_output_activation(Activation::Tanh);
+    let mlp_cfg = MlpConfig::new(
+        kind.input_dim(&meta.data),
+        cfg.hidden.clone(),
+        meta.data.act_dim,
+    )
+    .with_activation(Activation::Relu)
+    .with_dropout(cfg.dropout)
+    .with_output_activation(Activation::Tanh);
     Ok(diffmorl_nets::with_seeded_init(
         splitmix64(cfg.train.seed),
         || Mlp::new(&vs.root(), &mlp_cfg),
@@ -247,19 +261,12 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
-    let (previous, meta) = start_run(
-        request,
-        kind.algo(),
-        |algo, config, data| -> Result<MlpPolicyMeta, MethodError> {
-            Ok(MlpPolicyMeta {
-                algo,
-                config,
-                horizon: dataset.longest_trajectory(),
-                condition_range: (Vec::new(), Vec::new()),
-                data,
-            })
-        },
-    )?;
+    let (previous, meta) = start_run(request, kind.algo(), |_, _| {
+        Ok::<_, MethodError>(MlpPolicyExtra {
+            horizon: dataset.longest_trajectory(),
+            condition_range: (Vec::new(), Vec::new()),
+        })
+    })?;
     let (o, u, n) = (meta.data.obs_dim, meta.data.act_dim, meta.data.n_objectives);
     // Horizon-1 fragments are single (s, a) rows with the trajectory's ω and (MORvS) ḡ.
     let sampler = FragmentSampler::new(
@@ -269,7 +276,7 @@ pub fn train(
             1,
             if kind.conditions_on_return() {
                 ReturnLabel::AverageToGo {
-                    horizon: meta.horizon,
+                    horizon: meta.extra.horizon,
                 }
             } else {
                 ReturnLabel::Trajectory
@@ -278,7 +285,7 @@ pub fn train(
     )?;
     let mut meta = meta;
     if kind.conditions_on_return() {
-        meta.condition_range = sampler.label_range();
+        meta.extra.condition_range = sampler.label_range();
     }
     let mut vs = nn::VarStore::new(device);
     let mlp = build(&meta, kind, &vs)?;
@@ -386,9 +393,7 @@ impl MlpPolicy {
             &PolicyKind::ALL.map(PolicyKind::algo),
             "MLP-policy (bc-plain, bc, morvs)",
         )?;
-        let kind = ckpt
-            .meta
-            .kind()
+        let kind = PolicyKind::of_run(&ckpt.meta)
             .map_err(|e| MethodError::Config(format!("{}: {e}", ckpt.path.display())))?;
         let mut vs = nn::VarStore::new(device);
         let mlp = build(&ckpt.meta, kind, &vs)?;
@@ -415,7 +420,7 @@ impl MlpPolicy {
     /// `use_max_rtg` target averaged over the remaining steps,
     /// `(ω ⊙ R_max − Σ_{k<t} ω ⊙ r_k) / (T − t)`.
     fn average_target(&self, i: usize) -> Vec<f64> {
-        let remaining = self.meta.horizon.saturating_sub(self.steps[i]).max(1) as f64;
+        let remaining = self.meta.extra.horizon.saturating_sub(self.steps[i]).max(1) as f64;
         self.prefs[i]
             .iter()
             .zip(&self.norm.r_max)
@@ -440,7 +445,7 @@ impl Agent for MlpPolicy {
             self.meta.data.n_objectives,
             self.meta.data.act_dim,
         );
-        let d = self.meta.input_dim(self.kind);
+        let d = self.kind.input_dim(&self.meta.data);
         let b = active.len();
         let mut input = vec![0f32; b * d];
         for (k, &i) in active.iter().enumerate() {
@@ -455,10 +460,10 @@ impl Agent for MlpPolicy {
                 at += n;
             }
             if self.kind.conditions_on_return() {
-                let horizon = self.meta.horizon as f64;
+                let horizon = self.meta.extra.horizon as f64;
                 let projected: Vec<f64> =
                     self.average_target(i).iter().map(|g| g * horizon).collect();
-                let (lo, hi) = &self.meta.condition_range;
+                let (lo, hi) = &self.meta.extra.condition_range;
                 for (k, (dst, v)) in row[at..]
                     .iter_mut()
                     .zip(self.norm.normalise_return(&projected))
@@ -541,8 +546,8 @@ mod tests {
         };
         let mut p =
             train_in_memory(PolicyKind::Rvs, &cfg, &data, Device::Cpu, &mut |_, _| {}).unwrap();
-        assert_eq!(p.meta().horizon, 50);
-        let (lo, hi) = p.meta().condition_range.clone();
+        assert_eq!(p.meta().extra.horizon, 50);
+        let (lo, hi) = p.meta().extra.condition_range.clone();
         assert!(lo.iter().zip(&hi).all(|(l, h)| l <= h) && lo.len() == 2);
         p.reset(&[vec![0.25, 0.75]], 0).unwrap();
         let r_max = p.norm.r_max.clone();

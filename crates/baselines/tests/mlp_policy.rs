@@ -154,7 +154,10 @@ fn a_run_recorded_in_the_flat_layout_loads_and_resumes_bit_for_bit() {
     assert!(recorded.contains("\"train_steps\": 15"), "{recorded}");
     assert!(!recorded.contains("\"train\""), "{recorded}");
     let meta = diffmorl_train::checkpoint::read_meta_json(&old).unwrap();
-    assert_eq!(meta["config"]["train"]["steps"], 15, "read nested: {meta}");
+    assert_eq!(
+        meta["config"]["train_steps"], 15,
+        "the checkpoint is flat: {meta}"
+    );
     assert_eq!(
         MlpPolicy::load(&old, Device::Cpu).unwrap().meta().config,
         half

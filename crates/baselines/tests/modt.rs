@@ -127,7 +127,7 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     let mut q = Modt::load(&halves, Device::Cpu).unwrap();
     assert_eq!(p.meta().algo, "modt");
     assert_eq!(p.meta().data.env_id, ENV);
-    assert_eq!(p.meta().max_ep_len, 50);
+    assert_eq!(p.meta().extra.max_ep_len, 50);
     let prefs = vec![vec![0.3, 0.7], vec![0.9, 0.1]];
     p.reset(&prefs, 0).unwrap();
     q.reset(&prefs, 0).unwrap();

@@ -173,8 +173,8 @@ fn checkpoint_round_trip_and_bit_for_bit_resume() {
     let mut q = Moduli::load(&halves, Device::Cpu).unwrap();
     assert_eq!(p.meta().algo, ALGO);
     assert_eq!(p.meta().data.env_id, ENV);
-    assert_eq!(p.meta().horizon, 4);
-    assert!(p.meta().preference_support.is_empty());
+    assert_eq!(p.meta().extra.horizon, 4);
+    assert!(p.meta().extra.preference_support.is_empty());
     let prefs = vec![vec![0.3, 0.7], vec![0.9, 0.1]];
     p.reset(&prefs, 7).unwrap();
     q.reset(&prefs, 7).unwrap();
@@ -298,7 +298,7 @@ fn slider_phase_resumes_bit_for_bit() {
     let b = std::fs::read(halves.join("checkpoint.safetensors")).unwrap();
     assert!(a == b, "a run resumed inside the slider phase differs");
     let agent = Moduli::load(&straight, Device::Cpu).unwrap();
-    assert_eq!(agent.meta().preference_support.len(), 20);
+    assert_eq!(agent.meta().extra.preference_support.len(), 20);
 }
 
 #[test]

@@ -76,6 +76,11 @@ pub trait RunConfig: Serialize + DeserializeOwned + Sized {
         Ok(())
     }
 
+    /// Brings a configuration recorded by an earlier version (a checkpoint's, already
+    /// nested by [`nest_flat_keys`]) to today's reading, for the keys whose default
+    /// changed in a way that decides what a saved run does. Nothing by default.
+    fn upgrade_recorded(_recorded: &mut serde_json::Value) {}
+
     /// [`RunConfig::footprint`] checked against the memory available now, as this
     /// configuration's error.
     fn check_footprint(

@@ -1,9 +1,6 @@
 //! The planner's checkpoint: the shared format of [`diffmorl_train::checkpoint`] (model,
 //! EMA and Adam tensors plus JSON metadata) with [`PlannerMeta`] as its metadata.
 
-use diffmorl_data::TrainingData;
-use serde::{Deserialize, Serialize};
-
 use crate::PlannerConfig;
 
 pub use diffmorl_train::checkpoint::{
@@ -17,21 +14,11 @@ pub const ALGO: &str = "diffmorl";
 /// A planner checkpoint.
 pub type Checkpoint = diffmorl_train::checkpoint::Checkpoint<PlannerMeta>;
 
-/// What a trained planner needs besides its weights. The training data's description is
-/// flattened into the same JSON object, so the metadata reads as one flat record.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PlannerMeta {
-    /// Algorithm label (`diffmorl`).
-    pub algo: String,
-    /// The exact configuration of the run.
-    #[serde(deserialize_with = "config_of_checkpoint")]
-    pub config: PlannerConfig,
-    /// Task, dimensions, normaliser, preference support and front of the training data.
-    #[serde(flatten)]
-    pub data: TrainingData,
-}
-
-diffmorl_train::run_meta!(PlannerMeta, PlannerConfig);
+/// What a trained planner needs besides its weights: its configuration and the
+/// description of its training data (task, dimensions, normaliser, preference support and
+/// quality, front). Planners trained before this layout recorded the data's fields beside
+/// `algo` and `config`; [`RunMeta`](diffmorl_train::RunMeta) reads those too.
+pub type PlannerMeta = diffmorl_train::RunMeta<PlannerConfig>;
 
 /// Reads DiffMORL's checkpoint of `run` (a run directory or a checkpoint file), refusing
 /// another method's by name.
@@ -41,35 +28,63 @@ pub fn load(
     diffmorl_train::load_run(run, &[ALGO], "DiffMORL ('diffmorl')")
 }
 
-/// Reads a checkpoint's configuration. Checkpoints written before `prediction` existed
-/// trained ε-networks; a missing key must not take today's default (x₀), so it reads as
-/// `epsilon`. `prediction` is the only key whose default changed that decides how a saved
-/// planner samples; the EMA schedule (whose default changed too) matters for training
-/// only, and resuming with another schedule is refused by the resume check.
-fn config_of_checkpoint<'de, D: serde::Deserializer<'de>>(d: D) -> Result<PlannerConfig, D::Error> {
-    let mut v = serde_json::Value::deserialize(d)?;
-    if let Some(o) = v.as_object_mut() {
-        o.entry("prediction").or_insert_with(|| "epsilon".into());
-    }
-    serde_json::from_value(v).map_err(serde::de::Error::custom)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
+    use diffmorl_data::normaliser::StateScaling;
+    use diffmorl_data::TrainingData;
+
+    fn toy_meta() -> PlannerMeta {
+        let sampler =
+            PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
+        let policy = diffmorl_envs::behaviour_policy("MO-LQR-2obj", 0.1).unwrap();
+        let data = diffmorl_collect::collect(
+            &diffmorl_collect::CollectConfig::new("MO-LQR-2obj", 3, 0, sampler),
+            policy.as_ref(),
+            None,
+            &|_| {},
+        )
+        .unwrap();
+        PlannerMeta {
+            algo: ALGO.into(),
+            config: PlannerConfig::default(),
+            extra: diffmorl_train::NoExtra {},
+            data: TrainingData::describe(&data, "toy", StateScaling::MinMax).unwrap(),
+        }
+    }
 
     #[test]
     fn a_checkpoint_config_without_prediction_reads_as_epsilon() {
-        let mut v = serde_json::to_value(PlannerConfig::default()).unwrap();
-        assert_eq!(v["prediction"], "sample");
-        v.as_object_mut().unwrap().remove("prediction");
-        let meta = serde_json::json!({ "config": v });
-        let cfg = config_of_checkpoint(meta["config"].clone()).unwrap();
-        assert_eq!(cfg.prediction, diffmorl_diffusion::Prediction::Epsilon);
-        let full = serde_json::to_value(PlannerConfig::default()).unwrap();
+        let meta = toy_meta();
+        let mut v = serde_json::to_value(&meta).unwrap();
+        assert_eq!(v["config"]["prediction"], "sample");
+        let full: PlannerMeta = serde_json::from_value(v.clone()).unwrap();
         assert_eq!(
-            config_of_checkpoint(full).unwrap().prediction,
+            full.config.prediction,
             diffmorl_diffusion::Prediction::Sample
         );
+        v["config"].as_object_mut().unwrap().remove("prediction");
+        let old: PlannerMeta = serde_json::from_value(v).unwrap();
+        assert_eq!(
+            old.config.prediction,
+            diffmorl_diffusion::Prediction::Epsilon
+        );
+    }
+
+    #[test]
+    fn the_layout_of_before_with_the_data_beside_the_config_reads_the_same() {
+        let meta = toy_meta();
+        let nested = serde_json::to_value(&meta).unwrap();
+        assert!(nested["data"].is_object(), "the data nests under `data`");
+        // The layout planners recorded before: the data's fields beside algo and config.
+        let mut flat = serde_json::Map::new();
+        flat.insert("algo".into(), nested["algo"].clone());
+        flat.insert("config".into(), nested["config"].clone());
+        for (k, v) in nested["data"].as_object().unwrap() {
+            flat.insert(k.clone(), v.clone());
+        }
+        let read: PlannerMeta = serde_json::from_value(flat.into()).unwrap();
+        assert_eq!(read, meta);
     }
 }

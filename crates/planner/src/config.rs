@@ -328,8 +328,31 @@ impl PlannerConfig {
     }
 }
 
+impl diffmorl_train::MethodConfig for PlannerConfig {
+    fn train_settings(&self) -> &TrainSettings {
+        &self.train
+    }
+    fn train_settings_mut(&mut self) -> &mut TrainSettings {
+        &mut self.train
+    }
+    fn data_settings(&self) -> &DataSettings {
+        &self.data
+    }
+}
+
 impl RunConfig for PlannerConfig {
     type Error = MethodError;
+
+    /// Checkpoints written before `prediction` existed trained ε-networks; a missing key
+    /// must not take today's default (x₀), so it reads as `epsilon`. `prediction` is the
+    /// only key whose default changed that decides how a saved planner samples; the EMA
+    /// schedule (whose default changed too) matters for training only, and resuming with
+    /// another schedule is refused by the resume check.
+    fn upgrade_recorded(recorded: &mut serde_json::Value) {
+        if let Some(o) = recorded.as_object_mut() {
+            o.entry("prediction").or_insert_with(|| "epsilon".into());
+        }
+    }
 
     /// A named preset: `cpu` (the default) or `paper`.
     fn named_preset(name: &str) -> Option<Self> {

@@ -41,7 +41,7 @@ use diffmorl_diffusion::{
 use diffmorl_nets::Condition;
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
-use crate::checkpoint::{PlannerMeta, ALGO};
+use crate::checkpoint::ALGO;
 use crate::config::Distillation;
 use crate::train::{
     batch_tensors, build_inverse_dynamics, build_model, descend, restore_with_average,
@@ -50,7 +50,7 @@ use crate::train::{
 use crate::{DiffmorlPlanner, MethodError, PlannerConfig};
 use diffmorl_nets::optim::Adam;
 use diffmorl_train::TrainSettings;
-use diffmorl_train::{start_run, AdamRef, TrainStep, Weights};
+use diffmorl_train::{start_run, AdamRef, NoExtra, TrainStep, Weights};
 
 pub use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
 pub use diffmorl_train::TrainRequest;
@@ -148,13 +148,10 @@ pub fn distill(
             tdata.dataset_name
         )));
     }
-    let (previous, meta) = start_run(request, ALGO, |algo, config, _| {
+    let (previous, meta) = start_run(request, ALGO, |_, data| {
         // The teacher's description, so that the student normalises exactly as it does.
-        Ok::<_, MethodError>(PlannerMeta {
-            algo,
-            config,
-            data: tdata.clone(),
-        })
+        *data = tdata.clone();
+        Ok::<_, MethodError>(NoExtra {})
     })?;
     let mut learner = DistillStep::new(cfg, teacher, dataset, device)?;
     let l = &mut learner;

@@ -17,11 +17,11 @@ use diffmorl_nets::inverse_dynamics::InvDynamics;
 use diffmorl_nets::{Condition, Denoiser, TemporalUnet};
 use tch::{nn::VarStore, Device, Kind, Tensor};
 
-use crate::checkpoint::{PlannerMeta, ALGO};
+use crate::checkpoint::ALGO;
 use crate::config::{ActionSource, Network};
 use crate::{MethodError, PlannerConfig};
 use diffmorl_nets::optim::Adam;
-use diffmorl_train::{start_run, AdamRef, TrainRequest, TrainStep, Weights};
+use diffmorl_train::{start_run, AdamRef, NoExtra, TrainRequest, TrainStep, Weights};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -149,9 +149,9 @@ pub fn train(
     let (cfg, dataset, run_dir, device) = request.parts();
     // The data's quality per preference is recorded for `support.min_utility`, which
     // evaluation may set whatever the training configuration says.
-    let (previous, meta) = start_run(request, ALGO, |algo, config, data| {
-        let data = data.with_preference_quality(dataset);
-        Ok::<_, MethodError>(PlannerMeta { algo, config, data })
+    let (previous, meta) = start_run(request, ALGO, |_, data| {
+        *data = data.clone().with_preference_quality(dataset);
+        Ok::<_, MethodError>(NoExtra {})
     })?;
 
     let mut learner = build_learner(cfg, dataset, &meta.data, device)?;

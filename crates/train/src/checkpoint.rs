@@ -259,15 +259,10 @@ pub fn read_meta_json(run: &Path) -> Result<serde_json::Value, CheckpointError> 
     parse_meta(m).map_err(|e| err(format!("bad 'meta': {e}")))
 }
 
-/// A checkpoint's `meta` JSON as `M`, its configuration's flat keys of before the shared
-/// settings were nested moved into place first
-/// ([`nest_flat_keys`](diffmorl_core::config::nest_flat_keys)), so that old runs load.
+/// A checkpoint's `meta` JSON as `M` (a method's [`RunMeta`](crate::RunMeta), which reads
+/// the layouts of earlier versions too).
 fn parse_meta<M: DeserializeOwned>(m: &str) -> Result<M, serde_json::Error> {
-    let mut v: serde_json::Value = serde_json::from_str(m)?;
-    if let Some(config) = v.get_mut("config") {
-        diffmorl_core::config::nest_flat_keys(config);
-    }
-    serde_json::from_value(v)
+    serde_json::from_str(m)
 }
 
 /// The training steps a checkpoint holds (its `step` metadata), read from the header

@@ -16,7 +16,7 @@ use tch::{Device, Tensor};
 use crate::checkpoint::{
     self, Checkpoint, CheckpointError, CheckpointParts, LossLog, TrainOutcome, TrainProgress,
 };
-use crate::run::{RunMeta, TrainRequest};
+use crate::run::{MethodConfig, TrainRequest};
 
 /// The optimiser state a checkpoint holds: the algorithm's own Adam, or one built for the
 /// checkpoint from several (CQL(P)'s actor, critic and temperature; MODULI's phases).
@@ -183,17 +183,17 @@ pub fn fit<S: TrainStep, M: Serialize>(
 }
 
 /// The resume head: loads `previous`'s live weights into `vs` and its moments into each
-/// of `adams`, and returns the run's schedule ([`RunMeta::schedule`] of the request's
+/// of `adams`, and returns the run's schedule ([`MethodConfig::schedule`] of the request's
 /// configuration) starting at the checkpoint's step with its loss history (from step 0
 /// for a new run). Methods with an average load it (`previous.load_into("ema", …)`)
 /// before this call, since the average is built from the store's weights.
-pub fn restore<M: RunMeta>(
+pub fn restore<C: MethodConfig, M>(
     previous: Option<&Checkpoint<M>>,
-    request: &TrainRequest<'_, M::Config>,
+    request: &TrainRequest<'_, C>,
     vs: &mut VarStore,
     adams: &mut [&mut Adam],
 ) -> Result<Schedule, CheckpointError> {
-    let schedule = M::schedule(request.config);
+    let schedule = request.config.schedule();
     restore_from(
         previous,
         request.run_dir,

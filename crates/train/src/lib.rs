@@ -8,7 +8,7 @@
 //!   and [`learner::restore`], the resume head (live weights, Adam moments, loss history);
 //! - [`run`]: opening a run for training ([`run::start_run`]: the `--resume` checks and
 //!   `config.json`) and a trained run for use ([`run::load_run`]), for every method's
-//!   metadata ([`run::RunMeta`]);
+//!   metadata ([`run::RunMeta`], over its [`run::MethodConfig`]);
 //! - [`settings`]: [`TrainSettings`] and [`DataSettings`], the schedule and the data
 //!   settings every method's configuration nests (`train`, `data`), checked once;
 //! - [`error`]: [`MethodError`], the one error type of every method.
@@ -23,5 +23,7 @@ pub mod testing;
 
 pub use error::MethodError;
 pub use learner::{fit, restore, AdamRef, Diverged, Schedule, TrainStep, Weights};
-pub use run::{in_temporary_run, load_run, start_run, RunMeta, TrainRequest};
+pub use run::{
+    in_temporary_run, load_run, start_run, MethodConfig, NoExtra, RunMeta, TrainRequest,
+};
 pub use settings::{DataSettings, TrainSettings};

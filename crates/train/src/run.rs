@@ -1,22 +1,21 @@
 //! The two ends of a run's life that every method shares: [`start_run`] (open the run
 //! directory, refuse another method's run by name, check `--resume`, write `config.json`)
 //! and [`load_run`] (read a trained run's checkpoint, refusing another method's by name).
-//! A method describes its checkpoint metadata once, with [`RunMeta`].
+//! A method's checkpoint metadata is one [`RunMeta`]: its name, its configuration (a
+//! [`MethodConfig`]), what it records besides, and its training data.
 
 use std::path::Path;
 
 use diffmorl_core::config::RunConfig;
-/// How a configuration scales the states (re-exported for [`run_meta!`](crate::run_meta)).
-pub use diffmorl_data::normaliser::StateScaling;
-/// The training data's description, as [`RunMeta::data`] returns it (re-exported for
-/// [`run_meta!`](crate::run_meta)).
+/// The training data's description, as [`RunMeta::data`] holds it.
 pub use diffmorl_data::TrainingData;
 use diffmorl_data::{DataError, Dataset};
 use serde::de::DeserializeOwned;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use tch::Device;
 
 use crate::checkpoint::{self, Checkpoint, CheckpointError};
+use crate::{DataSettings, TrainSettings};
 
 /// What every method's `train` is asked to do, besides reporting progress: train with
 /// `config` on `dataset` into `run_dir`. `C` is the method's configuration type (the
@@ -106,73 +105,118 @@ impl<'a, C> TrainRequest<'a, C> {
     }
 }
 
-/// What a method's checkpoint metadata holds that the shared run head needs: the method's
-/// name, its configuration and the description of its training data.
-pub trait RunMeta: Clone + Serialize + DeserializeOwned {
-    /// The method's configuration (`config.json`).
-    type Config: Clone + PartialEq + Serialize + RunConfig;
+/// A method's configuration as the shared run head reads it: the schedule and data
+/// settings it nests ([`TrainSettings`] as `train`, [`DataSettings`] as `data`), the keys a
+/// resumed run may change, and the checks of `--resume` that only the method knows.
+pub trait MethodConfig: Clone + PartialEq + Serialize + RunConfig {
+    /// The schedule (`train`).
+    fn train_settings(&self) -> &TrainSettings;
+    /// The schedule, to change (a resumed run takes the requested `train.steps`).
+    fn train_settings_mut(&mut self) -> &mut TrainSettings;
+    /// The augmentation and state scaling (`data`).
+    fn data_settings(&self) -> &DataSettings;
 
-    /// The method's name as `--algo` spells it (`"algo"` in the metadata).
-    fn algo(&self) -> &str;
-    /// The configuration the run was trained with.
-    fn config(&self) -> &Self::Config;
-    /// Replaces the configuration (a resumed run records the one it continues with).
-    fn set_config(&mut self, config: Self::Config);
-    /// The training data the run was started on.
-    fn data(&self) -> &TrainingData;
-    /// How `config` scales the states (recorded in the description of the training data).
-    fn state_scaling(config: &Self::Config) -> StateScaling;
-    /// `saved` with the keys that a resumed run may change taken from `requested`
-    /// (`train.steps` for every method). `--resume` refuses any other difference.
-    fn resumable(saved: &Self::Config, requested: &Self::Config) -> Self::Config;
-    /// The steps of a run of `config` and how often it logs and checkpoints (starting at
-    /// step 0; [`restore`](crate::restore) moves the start of a resumed run).
-    fn schedule(config: &Self::Config) -> crate::Schedule;
-    /// Checks of `--resume` beyond the configuration and the data (none by default).
+    /// `saved` with the keys that a resumed run may change taken from `requested`:
+    /// `train.steps` by default. `--resume` refuses any other difference.
+    fn resumable(saved: &Self, requested: &Self) -> Self {
+        let mut same = saved.clone();
+        same.train_settings_mut().steps = requested.train_settings().steps;
+        same
+    }
+
+    /// The steps of a run of this configuration and how often it logs and checkpoints
+    /// (starting at step 0; [`restore`](crate::restore) moves the start of a resumed
+    /// run): `train`'s by default.
+    fn schedule(&self) -> crate::Schedule {
+        self.train_settings().schedule()
+    }
+
+    /// Checks of `--resume` beyond the configuration and the data, given the saved
+    /// configuration, the steps the checkpoint at `path` has trained and the requested
+    /// configuration (none by default).
     fn check_resume(
-        _previous: &Checkpoint<Self>,
-        _requested: &Self::Config,
+        _saved: &Self,
+        _trained: usize,
+        _path: &Path,
+        _requested: &Self,
     ) -> Result<(), CheckpointError> {
         Ok(())
     }
 }
 
-/// Implements [`RunMeta`] for a metadata struct with the fields `algo: String`,
-/// `config` (of a configuration type with the shared `train: TrainSettings` and `data:
-/// DataSettings` fields, [`crate::settings`]) and `data: TrainingData`, where a run is
-/// `train.steps` long and `train.steps` is the only key a resumed run may change:
-/// `run_meta!(CqlMeta, CqlConfig);`. A method with more to check implements the trait
-/// itself.
-#[macro_export]
-macro_rules! run_meta {
-    ($meta:ty, $config:ty) => {
-        impl $crate::RunMeta for $meta {
-            type Config = $config;
-            fn algo(&self) -> &str {
-                &self.algo
-            }
-            fn config(&self) -> &$config {
-                &self.config
-            }
-            fn set_config(&mut self, config: $config) {
-                self.config = config;
-            }
-            fn data(&self) -> &$crate::run::TrainingData {
-                &self.data
-            }
-            fn state_scaling(config: &$config) -> $crate::run::StateScaling {
-                config.data.state_scaling
-            }
-            fn resumable(saved: &$config, requested: &$config) -> $config {
-                let mut same = saved.clone();
-                same.train.steps = requested.train.steps;
-                same
-            }
-            fn schedule(config: &$config) -> $crate::Schedule {
-                config.train.schedule()
-            }
+/// A method's checkpoint metadata: the method's name, the configuration it trained with,
+/// what the method records besides (`extra`, whose fields sit beside the others in the
+/// JSON: MODT(P)'s `max_ep_len`, for one) and the description of its training data.
+///
+/// Reading it also reads the layouts of earlier versions: a configuration written flat,
+/// before the shared settings were nested
+/// ([`nest_flat_keys`](diffmorl_core::config::nest_flat_keys)), the configuration's own
+/// changes ([`RunConfig::upgrade_recorded`]), and DiffMORL's metadata of before this
+/// struct, whose training data's fields stood beside `algo` and `config` instead of under
+/// `data`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunMeta<C, X = NoExtra> {
+    /// The method's name as `--algo` spells it.
+    pub algo: String,
+    /// The exact configuration of the run.
+    pub config: C,
+    /// What the method records besides.
+    #[serde(flatten)]
+    pub extra: X,
+    /// The training data: task, dimensions, normaliser, preference support and front.
+    pub data: TrainingData,
+}
+
+/// The `extra` of a method that records nothing besides its configuration and data.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NoExtra {}
+
+impl<'de, C, X> Deserialize<'de> for RunMeta<C, X>
+where
+    C: RunConfig,
+    X: DeserializeOwned,
+{
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        #[derive(Deserialize)]
+        #[serde(bound = "C: DeserializeOwned, X: DeserializeOwned")]
+        struct Layout<C, X> {
+            algo: String,
+            config: C,
+            #[serde(flatten)]
+            extra: X,
+            data: TrainingData,
         }
-    };
+        let mut v = serde_json::Value::deserialize(d)?;
+        let o = v
+            .as_object_mut()
+            .ok_or_else(|| D::Error::custom("run metadata: expected a JSON object"))?;
+        if !o.contains_key("data") {
+            // DiffMORL's metadata of before: the data's fields beside `algo` and `config`
+            // (it recorded nothing besides).
+            let fields: Vec<String> = o
+                .keys()
+                .filter(|k| *k != "algo" && *k != "config")
+                .cloned()
+                .collect();
+            let data: serde_json::Map<String, serde_json::Value> = fields
+                .into_iter()
+                .filter_map(|k| o.remove(&k).map(|value| (k, value)))
+                .collect();
+            o.insert("data".into(), data.into());
+        }
+        if let Some(config) = o.get_mut("config") {
+            diffmorl_core::config::nest_flat_keys(config);
+            C::upgrade_recorded(config);
+        }
+        let l: Layout<C, X> = serde_json::from_value(v).map_err(D::Error::custom)?;
+        Ok(Self {
+            algo: l.algo,
+            config: l.config,
+            extra: l.extra,
+            data: l.data,
+        })
+    }
 }
 
 /// The `algo` recorded in the checkpoint of `run` (a run directory or a checkpoint file),
@@ -188,23 +232,27 @@ pub fn recorded_algo(run: &Path) -> Option<String> {
 
 /// Validates the configuration and opens `request.run_dir` for training `algo`: a new run
 /// (refusing a directory that already holds a checkpoint unless `request.resume`) gets the
-/// metadata `fresh` builds from the method's name, the configuration and the description
-/// of the training data (with states scaled as [`RunMeta::state_scaling`] says); with
-/// `resume`, the checkpoint must be one of `algo`'s, with the same configuration up to
-/// [`RunMeta::resumable`] and the same data, and its metadata is kept with the new
+/// metadata of the method's name, the configuration, the description of the training
+/// data (with states scaled as the configuration's `data.state_scaling` says) and what
+/// `extra` builds from the configuration and that description (which it may complete:
+/// DiffMORL adds the data's preference quality); with `resume`, the checkpoint
+/// must be one of `algo`'s, with the same configuration up to
+/// [`MethodConfig::resumable`] and the same data, and its metadata is kept with the new
 /// configuration. Writes `config.json` only once every check has passed, so a refused
 /// resume leaves the run as it was.
 ///
 /// Returns the checkpoint to continue from (for [`crate::restore`]) and the run's
 /// metadata.
-pub fn start_run<M, E>(
-    request: &TrainRequest<'_, M::Config>,
+#[allow(clippy::type_complexity)]
+pub fn start_run<C, X, E>(
+    request: &TrainRequest<'_, C>,
     algo: &str,
-    fresh: impl FnOnce(String, M::Config, TrainingData) -> Result<M, E>,
-) -> Result<(Option<Checkpoint<M>>, M), E>
+    extra: impl FnOnce(&C, &mut TrainingData) -> Result<X, E>,
+) -> Result<(Option<Checkpoint<RunMeta<C, X>>>, RunMeta<C, X>), E>
 where
-    M: RunMeta,
-    E: From<CheckpointError> + From<DataError> + From<<M::Config as RunConfig>::Error>,
+    C: MethodConfig,
+    X: Clone + Serialize + DeserializeOwned,
+    E: From<CheckpointError> + From<DataError> + From<C::Error>,
 {
     let (run_dir, config, resume) = (request.run_dir, request.config, request.resume);
     config.validate()?;
@@ -213,7 +261,7 @@ where
     let task = request.dataset.task_shape();
     config.check_task(&task)?;
     config.check_footprint(&format!("training {algo}"), &task)?;
-    let total = M::schedule(config).total;
+    let total = config.schedule().total;
     if total == 0 {
         return Err(CheckpointError::Refused(
             "train.steps is 0: a run needs at least 1 step (it would leave no checkpoint)".into(),
@@ -235,22 +283,22 @@ where
             return Err(refuse(&found).into());
         }
     }
-    let previous: Option<Checkpoint<M>> = checkpoint::open_run(run_dir, resume)?;
+    let previous: Option<Checkpoint<RunMeta<C, X>>> = checkpoint::open_run(run_dir, resume)?;
     let meta = match &previous {
         Some(p) => {
-            if p.meta.algo() != algo {
-                return Err(refuse(p.meta.algo()).into());
+            if p.meta.algo != algo {
+                return Err(refuse(&p.meta.algo).into());
             }
-            let data = p.meta.data();
+            let data = &p.meta.data;
             checkpoint::ensure_resumable(
                 &p.path,
-                &M::resumable(p.meta.config(), config),
+                &C::resumable(&p.meta.config, config),
                 config,
                 &data.dataset_fingerprint,
                 &data.dataset_name,
                 request.dataset,
             )?;
-            M::check_resume(p, config)?;
+            C::check_resume(&p.meta.config, p.step, &p.path, config)?;
             // A run cannot be resumed to fewer steps than it has: config.json would record
             // a length the checkpoint already exceeds.
             if total < p.step {
@@ -263,21 +311,27 @@ where
                 ))
                 .into());
             }
-            let mut meta = p.meta.clone();
-            meta.set_config(config.clone());
-            meta
+            RunMeta {
+                config: config.clone(),
+                ..p.meta.clone()
+            }
         }
-        None => fresh(
-            algo.to_string(),
-            config.clone(),
-            TrainingData::describe(
+        None => {
+            let mut data = TrainingData::describe(
                 request.dataset,
                 request.dataset_name,
-                M::state_scaling(config),
-            )?,
-        )?,
+                config.data_settings().state_scaling,
+            )?;
+            let extra = extra(config, &mut data)?;
+            RunMeta {
+                algo: algo.to_string(),
+                config: config.clone(),
+                extra,
+                data,
+            }
+        }
     };
-    checkpoint::write_config(run_dir, meta.config())?;
+    checkpoint::write_config(run_dir, &meta.config)?;
     Ok((previous, meta))
 }
 

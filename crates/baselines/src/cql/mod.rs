@@ -16,7 +16,6 @@ mod train;
 use diffmorl_core::config::RunConfig;
 use diffmorl_core::memory::{product, Footprint, TaskShape, F32, TRAINED_PARAMETER_BYTES};
 use diffmorl_data::fragments::Batch;
-use diffmorl_data::TrainingData;
 use diffmorl_nets::estimate;
 use diffmorl_train::{DataSettings, TrainSettings};
 use serde::{Deserialize, Serialize};
@@ -187,21 +186,22 @@ impl RunConfig for CqlConfig {
     }
 }
 
-/// What a CQL(P) checkpoint records besides its weights.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CqlMeta {
-    /// Always [`ALGO`] (`cql`).
-    pub algo: String,
-    /// The exact configuration of the run.
-    pub config: CqlConfig,
-    /// The training data.
-    pub data: TrainingData,
+/// What a CQL(P) checkpoint records besides its weights: its configuration and data.
+pub type CqlMeta = diffmorl_train::RunMeta<CqlConfig>;
+
+impl diffmorl_train::MethodConfig for CqlConfig {
+    fn train_settings(&self) -> &TrainSettings {
+        &self.train
+    }
+    fn train_settings_mut(&mut self) -> &mut TrainSettings {
+        &mut self.train
+    }
+    fn data_settings(&self) -> &DataSettings {
+        &self.data
+    }
 }
 
-diffmorl_train::run_meta!(CqlMeta, CqlConfig);
-
-impl CqlMeta {
-    fn policy_input(&self) -> usize {
-        self.data.obs_dim + self.data.n_objectives
-    }
+/// The policy's input width: the state and the preference.
+fn policy_input(meta: &CqlMeta) -> usize {
+    meta.data.obs_dim + meta.data.n_objectives
 }

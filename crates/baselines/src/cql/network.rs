@@ -18,7 +18,7 @@ const ATANH_BOUND: f64 = 1.0 - 1e-6;
 
 pub(super) fn actor_net(meta: &CqlMeta, p: nn::Path) -> Result<Mlp, MethodError> {
     let cfg = MlpConfig::new(
-        meta.policy_input(),
+        super::policy_input(meta),
         meta.config.hidden.clone(),
         2 * meta.data.act_dim,
     )
@@ -28,7 +28,7 @@ pub(super) fn actor_net(meta: &CqlMeta, p: nn::Path) -> Result<Mlp, MethodError>
 
 pub(super) fn critic_net(meta: &CqlMeta, p: nn::Path) -> Result<Mlp, MethodError> {
     let cfg = MlpConfig::new(
-        meta.policy_input() + meta.data.act_dim,
+        super::policy_input(meta) + meta.data.act_dim,
         meta.config.hidden.clone(),
         1,
     )

@@ -10,11 +10,11 @@ use diffmorl_diffusion::NoiseRng;
 use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_nets::Mlp;
 use diffmorl_train::checkpoint::{TrainOutcome, TrainProgress};
-use diffmorl_train::{start_run, AdamRef, TrainRequest, TrainStep, Weights};
+use diffmorl_train::{start_run, AdamRef, NoExtra, TrainRequest, TrainStep, Weights};
 use tch::{nn, Device, Kind, Tensor};
 
 use super::network::{build_nets, data_log_prob, q_value, sample_policy, Nets};
-use super::{CqlConfig, CqlMeta, ALGO};
+use super::{CqlConfig, ALGO};
 use crate::MethodError;
 
 /// An Adam over the variables of `vs` whose names start with one of `prefixes`, in name
@@ -221,9 +221,7 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
-    let (previous, meta) = start_run(request, ALGO, |algo, config, data| {
-        Ok::<_, MethodError>(CqlMeta { algo, config, data })
-    })?;
+    let (previous, meta) = start_run(request, ALGO, |_, _| Ok::<_, MethodError>(NoExtra {}))?;
     let dims = (meta.data.obs_dim, meta.data.act_dim, meta.data.n_objectives);
     let sampler = transition_sampler(dataset, &meta.data.normaliser)?;
     let mut vs = nn::VarStore::new(device);

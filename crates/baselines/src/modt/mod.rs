@@ -17,7 +17,7 @@ use diffmorl_core::seed::splitmix64;
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, ReturnLabel};
 use diffmorl_data::normaliser::Normaliser;
-use diffmorl_data::{Dataset, TrainingData};
+use diffmorl_data::Dataset;
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::estimate;
 use diffmorl_nets::optim::{trainable_by_name, Adam};
@@ -208,20 +208,28 @@ impl RunConfig for ModtConfig {
     }
 }
 
-/// What a MODT(P) checkpoint records besides its weights.
+/// What a MODT(P) checkpoint records besides its weights: the configuration, the data and
+/// [`ModtExtra`].
+pub type ModtMeta = diffmorl_train::RunMeta<ModtConfig, ModtExtra>;
+
+/// What a MODT(P) run records besides its configuration and data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ModtMeta {
-    /// `modt`.
-    pub algo: String,
-    /// The exact configuration of the run.
-    pub config: ModtConfig,
+pub struct ModtExtra {
     /// Rows of the timestep embedding: the longest trajectory of the training data.
     pub max_ep_len: usize,
-    /// The training data.
-    pub data: TrainingData,
 }
 
-diffmorl_train::run_meta!(ModtMeta, ModtConfig);
+impl diffmorl_train::MethodConfig for ModtConfig {
+    fn train_settings(&self) -> &TrainSettings {
+        &self.train
+    }
+    fn train_settings_mut(&mut self) -> &mut TrainSettings {
+        &mut self.train
+    }
+    fn data_settings(&self) -> &DataSettings {
+        &self.data
+    }
+}
 
 mod agent;
 mod network;

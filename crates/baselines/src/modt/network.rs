@@ -31,7 +31,7 @@ impl DecisionTransformer {
         Self {
             embed_timestep: nn::embedding(
                 root / "embed_timestep",
-                meta.max_ep_len as i64,
+                meta.extra.max_ep_len as i64,
                 d as i64,
                 Default::default(),
             ),
@@ -46,7 +46,7 @@ impl DecisionTransformer {
             predict_action: lin("predict_action", d, u),
             d: d as i64,
             heads: cfg.n_head as i64,
-            max_ep_len: meta.max_ep_len as i64,
+            max_ep_len: meta.extra.max_ep_len as i64,
             act: cfg.activation,
             dropout: cfg.dropout,
         }

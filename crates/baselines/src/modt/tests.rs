@@ -4,6 +4,7 @@ use super::train::clip_grad_norm;
 use super::*;
 use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
 use diffmorl_data::normaliser::StateScaling;
+use diffmorl_data::TrainingData;
 
 fn toy_meta(d: usize, heads: usize, layers: usize) -> ModtMeta {
     let sampler =
@@ -24,7 +25,7 @@ fn toy_meta(d: usize, heads: usize, layers: usize) -> ModtMeta {
             n_layer: layers,
             ..ModtConfig::default()
         },
-        max_ep_len: 50,
+        extra: ModtExtra { max_ep_len: 50 },
         data: TrainingData::describe(&data, "toy", StateScaling::MinMax).unwrap(),
     }
 }
@@ -225,4 +226,22 @@ fn config_validation_names_the_problem() {
         .unwrap();
     assert_eq!((o.embed_dim, o.eval_context), (32, 5));
     assert!(ok.with_overrides(&["n_head=7".into()]).is_err());
+}
+
+#[test]
+fn the_metadata_keeps_its_layout_with_the_extra_beside_the_config() {
+    // The layout MODT(P)'s checkpoints have always had: `max_ep_len` between `config` and
+    // `data`, so that runs recorded before RunMeta<Config, Extra> read and write the same.
+    let meta = toy_meta(8, 2, 1);
+    let text = serde_json::to_string(&meta).unwrap();
+    let (config, data) = (
+        serde_json::to_string(&meta.config).unwrap(),
+        serde_json::to_string(&meta.data).unwrap(),
+    );
+    assert_eq!(
+        text,
+        format!(r#"{{"algo":"modt","config":{config},"max_ep_len":50,"data":{data}}}"#)
+    );
+    let read: ModtMeta = serde_json::from_str(&text).unwrap();
+    assert_eq!(read, meta);
 }

@@ -54,18 +54,11 @@ pub fn train(
     on_progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
-    let (previous, meta) = start_run(
-        request,
-        ALGO,
-        |algo, config, data| -> Result<ModtMeta, MethodError> {
-            Ok(ModtMeta {
-                algo,
-                config,
-                max_ep_len: dataset.longest_trajectory(),
-                data,
-            })
-        },
-    )?;
+    let (previous, meta) = start_run(request, ALGO, |_, _| {
+        Ok::<_, MethodError>(ModtExtra {
+            max_ep_len: dataset.longest_trajectory(),
+        })
+    })?;
     let sampler = sampler(cfg, dataset, &meta.data.normaliser)?;
     let (o, u, n) = (meta.data.obs_dim, meta.data.act_dim, meta.data.n_objectives);
     let k = cfg.context_len as i64;

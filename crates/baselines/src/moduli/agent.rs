@@ -126,7 +126,7 @@ impl Moduli {
         let s0 = Tensor::from_slice(&state)
             .view([bi, o as i64])
             .to_device(dev);
-        let horizon = self.meta.horizon as i64;
+        let horizon = self.meta.extra.horizon as i64;
         let sliding = targets.iter().any(|t| t.delta != 0.0);
         let x0 = match (&self.nets.slider, sliding) {
             (Some(slider), true) => {
@@ -183,7 +183,7 @@ impl Agent for Moduli {
         if let Some((i, p)) = prefs.iter().enumerate().find(|(_, p)| p.len() != n) {
             return Err(format!("preference {i} has {} components, expected {n}", p.len()).into());
         }
-        let support = &self.meta.preference_support;
+        let support = &self.meta.extra.preference_support;
         let threshold = self.meta.config.slider.threshold;
         self.targets = prefs
             .iter()

@@ -401,13 +401,13 @@ impl RunConfig for ModuliConfig {
     }
 }
 
-/// What a MODULI checkpoint records besides its weights.
+/// What a MODULI checkpoint records besides its weights: the configuration, the data and
+/// [`ModuliExtra`].
+pub type ModuliMeta = diffmorl_train::RunMeta<ModuliConfig, ModuliExtra>;
+
+/// What a MODULI run records besides its configuration and data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ModuliMeta {
-    /// `moduli`.
-    pub algo: String,
-    /// The exact configuration of the run.
-    pub config: ModuliConfig,
+pub struct ModuliExtra {
     /// The fragment length H used (the configuration's, or MODULI's rule for the task).
     pub horizon: usize,
     /// The neighbourhood radius of the value labels.
@@ -416,26 +416,17 @@ pub struct ModuliMeta {
     /// empty without a slider.
     #[serde(default)]
     pub preference_support: Vec<Vec<f32>>,
-    /// The training data.
-    pub data: TrainingData,
 }
 
-impl diffmorl_train::RunMeta for ModuliMeta {
-    type Config = ModuliConfig;
-    fn algo(&self) -> &str {
-        &self.algo
+impl diffmorl_train::MethodConfig for ModuliConfig {
+    fn train_settings(&self) -> &TrainSettings {
+        &self.train
     }
-    fn config(&self) -> &ModuliConfig {
-        &self.config
+    fn train_settings_mut(&mut self) -> &mut TrainSettings {
+        &mut self.train
     }
-    fn set_config(&mut self, config: ModuliConfig) {
-        self.config = config;
-    }
-    fn data(&self) -> &TrainingData {
+    fn data_settings(&self) -> &DataSettings {
         &self.data
-    }
-    fn state_scaling(config: &ModuliConfig) -> StateScaling {
-        config.data.state_scaling
     }
     /// `train.steps`, and a run with a slider may lengthen or shorten its slider phase.
     fn resumable(saved: &ModuliConfig, requested: &ModuliConfig) -> ModuliConfig {
@@ -447,29 +438,30 @@ impl diffmorl_train::RunMeta for ModuliMeta {
         same
     }
     /// The base phase (planner and inverse dynamics), then the slider phase.
-    fn schedule(config: &ModuliConfig) -> diffmorl_train::Schedule {
+    fn schedule(&self) -> diffmorl_train::Schedule {
         diffmorl_train::Schedule::new(
-            config.train.steps + config.slider.steps,
-            config.train.log_every,
-            config.train.checkpoint_every,
+            self.train.steps + self.slider.steps,
+            self.train.log_every,
+            self.train.checkpoint_every,
         )
     }
     /// The slider trains after the base phase, so once it has started (or the base phase
     /// has passed the new `train.steps`) the base phase can no longer change length.
     fn check_resume(
-        previous: &Checkpoint<Self>,
+        saved: &ModuliConfig,
+        trained: usize,
+        path: &Path,
         requested: &ModuliConfig,
     ) -> Result<(), CheckpointError> {
-        let saved = &previous.meta.config;
-        let base_done = previous.step.min(saved.train.steps);
+        let base_done = trained.min(saved.train.steps);
         if requested.slider.steps > 0
             && requested.train.steps != saved.train.steps
-            && (previous.step > saved.train.steps || requested.train.steps < base_done)
+            && (trained > saved.train.steps || requested.train.steps < base_done)
         {
             return Err(CheckpointError::Refused(format!(
                 "--resume: {} has trained {base_done} base steps and its slider \
                  follows them; train.steps can no longer change to {}",
-                previous.path.display(),
+                path.display(),
                 requested.train.steps
             )));
         }

@@ -59,16 +59,14 @@ pub fn train(
     let (previous, meta) = start_run(
         request,
         ALGO,
-        |algo, config, data| -> Result<ModuliMeta, MethodError> {
+        |_, data| -> Result<ModuliExtra, MethodError> {
             if data.obs_dim == 0 || data.act_dim == 0 {
                 return Err(MethodError::Config(format!(
                     "{}: MODULI needs states and actions (obs_dim {}, act_dim {})",
                     request.dataset_name, data.obs_dim, data.act_dim
                 )));
             }
-            Ok(ModuliMeta {
-                algo,
-                config,
+            Ok(ModuliExtra {
                 horizon: cfg.resolved_horizon(&data.env_id),
                 neighbourhood_eps: cfg
                     .neighbourhood_eps
@@ -78,16 +76,15 @@ pub fn train(
                 } else {
                     Vec::new()
                 },
-                data,
             })
         },
     )?;
     let labelled = LabelledSampler::new(
         dataset,
         &meta.data.normaliser,
-        meta.horizon,
+        meta.extra.horizon,
         cfg,
-        meta.neighbourhood_eps,
+        meta.extra.neighbourhood_eps,
     )?;
     let diffusion = diffusion_of(&meta, device)?;
     let mut vs = VarStore::new(device);
@@ -154,7 +151,7 @@ pub fn train(
     let schedule = Schedule {
         start,
         history,
-        ..<ModuliMeta as diffmorl_train::RunMeta>::schedule(&meta.config)
+        ..diffmorl_train::MethodConfig::schedule(&meta.config)
     };
     diffmorl_train::fit(&mut learner, &meta, run_dir, schedule, on_progress)
 }

@@ -201,14 +201,9 @@ fn edit_checkpoint_env_id(path: &Path, env_id: &str) {
     let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
     let meta = header["__metadata__"]["meta"].as_str().unwrap().to_string();
     let mut meta: serde_json::Value = serde_json::from_str(&meta).unwrap();
-    // DiffMORL's metadata holds the data's description at its top, the baselines' under
-    // `data`.
-    let data = if meta.get("data").is_some() {
-        &mut meta["data"]
-    } else {
-        &mut meta
-    };
-    assert!(data.get("env_id").is_some(), "{data}");
+    // Every method's metadata holds the data's description under `data`.
+    let data = &mut meta["data"];
+    assert!(data.get("env_id").is_some(), "{meta}");
     data["env_id"] = serde_json::Value::String(env_id.into());
     header["__metadata__"]["meta"] = serde_json::Value::String(meta.to_string());
     let mut text = serde_json::to_vec(&header).unwrap();

@@ -10,12 +10,13 @@ use diffmorl_core::config::{check_range, RunConfig};
 use diffmorl_core::memory::{Footprint, TaskShape};
 use diffmorl_core::SeedStream;
 use diffmorl_data::fragments::{Batch, FragmentConfig, FragmentSampler, ReturnLabel};
-use diffmorl_data::TrainingData;
 use diffmorl_eval::{Agent, AgentError};
 use diffmorl_nets::optim::{trainable_by_name, Adam};
 use diffmorl_train::checkpoint::{Checkpoint, TrainOutcome, TrainProgress};
 use diffmorl_train::MethodError;
-use diffmorl_train::{start_run, DataSettings, TrainRequest, TrainSettings, TrainStep, Weights};
+use diffmorl_train::{
+    start_run, DataSettings, MethodConfig, NoExtra, TrainRequest, TrainSettings, TrainStep, Weights,
+};
 use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Kind, Tensor};
 
@@ -92,26 +93,28 @@ impl RunConfig for ConstantConfig {
     }
 }
 
-/// The checkpoint's metadata.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct ConstantMeta {
-    /// `constant`.
-    pub algo: String,
-    /// The run's configuration.
-    pub config: ConstantConfig,
-    /// The training data.
-    pub data: TrainingData,
-}
+/// The checkpoint's metadata: the configuration and the data, nothing besides.
+pub type ConstantMeta = diffmorl_train::RunMeta<ConstantConfig>;
 
-diffmorl_train::run_meta!(ConstantMeta, ConstantConfig);
+impl MethodConfig for ConstantConfig {
+    fn train_settings(&self) -> &TrainSettings {
+        &self.train
+    }
+    fn train_settings_mut(&mut self) -> &mut TrainSettings {
+        &mut self.train
+    }
+    fn data_settings(&self) -> &DataSettings {
+        &self.data
+    }
+}
 
 fn train(
     request: &TrainRequest<'_, ConstantConfig>,
     progress: &mut dyn FnMut(&TrainProgress),
 ) -> Result<TrainOutcome, MethodError> {
     let (cfg, dataset, run_dir, device) = request.parts();
-    let (previous, meta) = start_run(request, CONSTANT.name, |algo, config, data| {
-        Ok::<_, MethodError>(ConstantMeta { algo, config, data })
+    let (previous, meta) = start_run(request, CONSTANT.name, |_, _| {
+        Ok::<_, MethodError>(NoExtra {})
     })?;
     let sampler = FragmentSampler::new(
         dataset,
