@@ -201,17 +201,8 @@ pub struct MlpPolicyExtra {
     pub condition_range: (Vec<f64>, Vec<f64>),
 }
 
-impl diffmorl_train::MethodConfig for MlpPolicyConfig {
-    fn train_settings(&self) -> &TrainSettings {
-        &self.train
-    }
-    fn train_settings_mut(&mut self) -> &mut TrainSettings {
-        &mut self.train
-    }
-    fn data_settings(&self) -> &DataSettings {
-        &self.data
-    }
-}
+diffmorl_train::shared_settings!(MlpPolicyConfig);
+impl diffmorl_train::MethodConfig for MlpPolicyConfig {}
 
 impl PolicyKind {
     /// The baseline a run trained, by the `algo` its metadata records.

@@ -114,6 +114,34 @@ fn rollout(cfg: &CollectConfig, policy: &dyn Policy, i: u64) -> Result<Rollout, 
     Ok(r)
 }
 
+/// `n` trajectories of `env_id`'s built-in behaviour policy with action noise `noise`, at
+/// preferences drawn uniformly from the simplex with `seed`: the small datasets of tests
+/// and examples (on MO-LQR, whose exact front is known).
+pub fn behaviour_dataset(
+    env_id: &str,
+    n: usize,
+    noise: f64,
+    seed: u64,
+) -> Result<Dataset, DataError> {
+    let n_objectives = make_env(env_id)
+        .map_err(|e| DataError::Argument(e.to_string()))?
+        .spec()
+        .n_objectives;
+    let sampler = diffmorl_core::PreferenceSampler::new(
+        diffmorl_core::SamplerKind::Uniform,
+        diffmorl_core::PreferenceBounds::simplex(n_objectives),
+    )
+    .map_err(|e| DataError::Argument(e.to_string()))?;
+    let policy = diffmorl_envs::behaviour_policy(env_id, noise)
+        .map_err(|e| DataError::Argument(e.to_string()))?;
+    collect(
+        &CollectConfig::new(env_id, n, seed, sampler),
+        policy.as_ref(),
+        None,
+        &|_| {},
+    )
+}
+
 /// A filter on a trajectory's vector return (`true` keeps it).
 pub type ReturnFilter<'a> = &'a (dyn Fn(&[f64]) -> bool + Sync);
 

@@ -13,4 +13,4 @@
 pub mod collect;
 pub mod pgmorl;
 
-pub use collect::{collect, collect_to_file, CollectConfig};
+pub use collect::{behaviour_dataset, collect, collect_to_file, CollectConfig};

@@ -31,21 +31,11 @@ pub fn load(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
     use diffmorl_data::normaliser::StateScaling;
     use diffmorl_data::TrainingData;
 
     fn toy_meta() -> PlannerMeta {
-        let sampler =
-            PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
-        let policy = diffmorl_envs::behaviour_policy("MO-LQR-2obj", 0.1).unwrap();
-        let data = diffmorl_collect::collect(
-            &diffmorl_collect::CollectConfig::new("MO-LQR-2obj", 3, 0, sampler),
-            policy.as_ref(),
-            None,
-            &|_| {},
-        )
-        .unwrap();
+        let data = diffmorl_collect::behaviour_dataset("MO-LQR-2obj", 3, 0.1, 0).unwrap();
         PlannerMeta {
             algo: ALGO.into(),
             config: PlannerConfig::default(),

@@ -328,17 +328,8 @@ impl PlannerConfig {
     }
 }
 
-impl diffmorl_train::MethodConfig for PlannerConfig {
-    fn train_settings(&self) -> &TrainSettings {
-        &self.train
-    }
-    fn train_settings_mut(&mut self) -> &mut TrainSettings {
-        &mut self.train
-    }
-    fn data_settings(&self) -> &DataSettings {
-        &self.data
-    }
-}
+diffmorl_train::shared_settings!(PlannerConfig);
+impl diffmorl_train::MethodConfig for PlannerConfig {}
 
 impl RunConfig for PlannerConfig {
     type Error = MethodError;

@@ -105,17 +105,42 @@ impl<'a, C> TrainRequest<'a, C> {
     }
 }
 
-/// A method's configuration as the shared run head reads it: the schedule and data
-/// settings it nests ([`TrainSettings`] as `train`, [`DataSettings`] as `data`), the keys a
-/// resumed run may change, and the checks of `--resume` that only the method knows.
-pub trait MethodConfig: Clone + PartialEq + Serialize + RunConfig {
+/// The settings every method's configuration nests: [`TrainSettings`] as `train` and
+/// [`DataSettings`] as `data`. [`shared_settings!`](crate::shared_settings) implements it
+/// for a configuration with those two fields.
+pub trait SharedSettings {
     /// The schedule (`train`).
     fn train_settings(&self) -> &TrainSettings;
     /// The schedule, to change (a resumed run takes the requested `train.steps`).
     fn train_settings_mut(&mut self) -> &mut TrainSettings;
     /// The augmentation and state scaling (`data`).
     fn data_settings(&self) -> &DataSettings;
+}
 
+/// Implements [`SharedSettings`] for a configuration whose fields `train` and `data` are
+/// the shared settings: `diffmorl_train::shared_settings!(CqlConfig);`.
+#[macro_export]
+macro_rules! shared_settings {
+    ($config:ty) => {
+        impl $crate::run::SharedSettings for $config {
+            fn train_settings(&self) -> &$crate::TrainSettings {
+                &self.train
+            }
+            fn train_settings_mut(&mut self) -> &mut $crate::TrainSettings {
+                &mut self.train
+            }
+            fn data_settings(&self) -> &$crate::DataSettings {
+                &self.data
+            }
+        }
+    };
+}
+
+/// A method's configuration as the shared run head reads it: its shared settings, the keys
+/// a resumed run may change, and the checks of `--resume` that only the method knows. The
+/// defaults fit a run that is `train.steps` long and may change only that on `--resume`
+/// (`impl MethodConfig for CqlConfig {}`); MODULI's slider phase overrides them.
+pub trait MethodConfig: Clone + PartialEq + Serialize + RunConfig + SharedSettings {
     /// `saved` with the keys that a resumed run may change taken from `requested`:
     /// `train.steps` by default. `--resume` refuses any other difference.
     fn resumable(saved: &Self, requested: &Self) -> Self {

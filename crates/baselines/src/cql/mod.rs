@@ -189,17 +189,8 @@ impl RunConfig for CqlConfig {
 /// What a CQL(P) checkpoint records besides its weights: its configuration and data.
 pub type CqlMeta = diffmorl_train::RunMeta<CqlConfig>;
 
-impl diffmorl_train::MethodConfig for CqlConfig {
-    fn train_settings(&self) -> &TrainSettings {
-        &self.train
-    }
-    fn train_settings_mut(&mut self) -> &mut TrainSettings {
-        &mut self.train
-    }
-    fn data_settings(&self) -> &DataSettings {
-        &self.data
-    }
-}
+diffmorl_train::shared_settings!(CqlConfig);
+impl diffmorl_train::MethodConfig for CqlConfig {}
 
 /// The policy's input width: the state and the preference.
 fn policy_input(meta: &CqlMeta) -> usize {

@@ -219,17 +219,8 @@ pub struct ModtExtra {
     pub max_ep_len: usize,
 }
 
-impl diffmorl_train::MethodConfig for ModtConfig {
-    fn train_settings(&self) -> &TrainSettings {
-        &self.train
-    }
-    fn train_settings_mut(&mut self) -> &mut TrainSettings {
-        &mut self.train
-    }
-    fn data_settings(&self) -> &DataSettings {
-        &self.data
-    }
-}
+diffmorl_train::shared_settings!(ModtConfig);
+impl diffmorl_train::MethodConfig for ModtConfig {}
 
 mod agent;
 mod network;

@@ -2,21 +2,11 @@
 
 use super::train::clip_grad_norm;
 use super::*;
-use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
 use diffmorl_data::normaliser::StateScaling;
 use diffmorl_data::TrainingData;
 
 fn toy_meta(d: usize, heads: usize, layers: usize) -> ModtMeta {
-    let sampler =
-        PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
-    let policy = diffmorl_envs::behaviour_policy("MO-LQR-2obj", 0.1).unwrap();
-    let data = diffmorl_collect::collect(
-        &diffmorl_collect::CollectConfig::new("MO-LQR-2obj", 3, 0, sampler),
-        policy.as_ref(),
-        None,
-        &|_| {},
-    )
-    .unwrap();
+    let data = diffmorl_collect::behaviour_dataset("MO-LQR-2obj", 3, 0.1, 0).unwrap();
     ModtMeta {
         algo: ALGO.into(),
         config: ModtConfig {

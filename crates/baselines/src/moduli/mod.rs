@@ -418,16 +418,8 @@ pub struct ModuliExtra {
     pub preference_support: Vec<Vec<f32>>,
 }
 
+diffmorl_train::shared_settings!(ModuliConfig);
 impl diffmorl_train::MethodConfig for ModuliConfig {
-    fn train_settings(&self) -> &TrainSettings {
-        &self.train
-    }
-    fn train_settings_mut(&mut self) -> &mut TrainSettings {
-        &mut self.train
-    }
-    fn data_settings(&self) -> &DataSettings {
-        &self.data
-    }
     /// `train.steps`, and a run with a slider may lengthen or shorten its slider phase.
     fn resumable(saved: &ModuliConfig, requested: &ModuliConfig) -> ModuliConfig {
         let mut same = saved.clone();

@@ -2,8 +2,7 @@
 //! policy and the scores of a policy against the exact (Riccati) optimum.
 #![allow(dead_code)] // each test file uses its own subset
 
-use diffmorl_collect::{collect, CollectConfig};
-use diffmorl_core::{PreferenceBounds, PreferenceGrid, PreferenceSampler, SamplerKind};
+use diffmorl_core::PreferenceGrid;
 use diffmorl_data::Dataset;
 use diffmorl_eval::{known_front, run_episodes, Agent};
 use diffmorl_train::checkpoint::TrainProgress;
@@ -13,16 +12,7 @@ pub const ENV: &str = "MO-LQR-2obj";
 
 /// `n` trajectories of the LQR behaviour policy with `noise` (0.1: near-expert).
 pub fn lqr_data(n: usize, noise: f64, seed: u64) -> Dataset {
-    let sampler =
-        PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
-    let policy = diffmorl_envs::behaviour_policy(ENV, noise).unwrap();
-    collect(
-        &CollectConfig::new(ENV, n, seed, sampler),
-        policy.as_ref(),
-        None,
-        &|_| {},
-    )
-    .unwrap()
+    diffmorl_collect::behaviour_dataset(ENV, n, noise, seed).unwrap()
 }
 
 /// A progress callback that prints nothing.

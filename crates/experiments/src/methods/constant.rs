@@ -96,17 +96,8 @@ impl RunConfig for ConstantConfig {
 /// The checkpoint's metadata: the configuration and the data, nothing besides.
 pub type ConstantMeta = diffmorl_train::RunMeta<ConstantConfig>;
 
-impl MethodConfig for ConstantConfig {
-    fn train_settings(&self) -> &TrainSettings {
-        &self.train
-    }
-    fn train_settings_mut(&mut self) -> &mut TrainSettings {
-        &mut self.train
-    }
-    fn data_settings(&self) -> &DataSettings {
-        &self.data
-    }
-}
+diffmorl_train::shared_settings!(ConstantConfig);
+impl MethodConfig for ConstantConfig {}
 
 fn train(
     request: &TrainRequest<'_, ConstantConfig>,
@@ -206,13 +197,7 @@ mod tests {
     use crate::runs::Algorithm;
 
     fn lqr_data() -> diffmorl_data::Dataset {
-        use diffmorl_core::{PreferenceBounds, PreferenceSampler, SamplerKind};
-        let sampler =
-            PreferenceSampler::new(SamplerKind::Uniform, PreferenceBounds::simplex(2)).unwrap();
-        let cfg = diffmorl_collect::CollectConfig::new("MO-LQR-2obj", 20, 0, sampler);
-        let env = diffmorl_envs::make_env("MO-LQR-2obj").unwrap();
-        let policy = diffmorl_envs::behaviour_policy(env.spec().id.as_str(), 0.3).unwrap();
-        diffmorl_collect::collect(&cfg, &policy, None, &|_| {}).unwrap()
+        diffmorl_collect::behaviour_dataset("MO-LQR-2obj", 20, 0.3, 0).unwrap()
     }
 
     #[test]
