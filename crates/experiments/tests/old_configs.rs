@@ -1,7 +1,8 @@
 //! Runs recorded before every method's shared settings were nested (`train` for the
 //! schedule, `data` for augmentation and scaling) hold them flat in their `config.json`
-//! (`train_steps`, `batch_size`, `augmentation`, …). The committed cells under
-//! docs/results/cells are such runs: each one's configuration still reads as its method's,
+//! (`train_steps`, `batch_size`, `augmentation`, …). Most committed cells under
+//! docs/results/cells are such runs (those written since are nested): each one's
+//! configuration still reads as its method's,
 //! with the same values, and the experiment runner still counts them as the experiment
 //! file's (none "changed").
 
@@ -76,9 +77,10 @@ fn every_committed_flat_config_reads_as_its_method_with_the_same_values() {
         methods.insert(algo.algo().to_string());
         checked += 1;
     }
-    // Every committed cell predates the nesting, and every method has some.
+    // Most committed cells predate the nesting (the rest, written since, are nested and
+    // checked the same way), and every method has some.
     assert!(checked > 500, "{checked} of {}", files.len());
-    assert_eq!(flat, checked);
+    assert!(flat > 500, "{flat} flat of {checked}");
     assert_eq!(
         methods.into_iter().collect::<Vec<_>>(),
         ["bc", "cql", "diffmorl", "modt", "moduli", "morvs"]
