@@ -219,15 +219,12 @@ where
         if !o.contains_key("data") {
             // DiffMORL's metadata of before: the data's fields beside `algo` and `config`
             // (it recorded nothing besides).
-            let fields: Vec<String> = o
-                .keys()
-                .filter(|k| *k != "algo" && *k != "config")
-                .cloned()
-                .collect();
-            let data: serde_json::Map<String, serde_json::Value> = fields
-                .into_iter()
-                .filter_map(|k| o.remove(&k).map(|value| (k, value)))
-                .collect();
+            let mut data = std::mem::take(o);
+            for key in ["algo", "config"] {
+                if let Some(value) = data.remove(key) {
+                    o.insert(key.into(), value);
+                }
+            }
             o.insert("data".into(), data.into());
         }
         if let Some(config) = o.get_mut("config") {
